@@ -1,0 +1,27 @@
+# musclepipe: `make reproduce` sets up and runs the main job; `make test` runs the tests.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: setup test reproduce bench clean
+
+$(BIN)/musclepipe: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $@
+
+setup: $(BIN)/musclepipe
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+reproduce: setup
+	$(BIN)/musclepipe tables --out reports/tables.md
+	$(BIN)/musclepipe tables --claims --out reports/claims.md
+
+bench: setup
+	$(BIN)/python benchmarks/bench_kernel.py
+
+clean:
+	rm -rf $(VENV) reports/*.md

@@ -1,0 +1,17 @@
+"""musclepipe: Zeren (2007)'s nine Simulink muscle models as a verified, fast simulator."""
+
+from .catalogue import MODELS, End, Model, get_model
+from .errors import InputError, MusclepipeError, SimulationDiverged
+from .parameters import THESIS, Parameter, resolve
+from .protocols import Protocol, ReflexPhase, Stimulation
+from .quantities import ending_point, saturation_point
+from .relations import FREQUENCIES_HZ
+from .solve import SIMULATOR_VERSION, BatchResult, RunSpec, auto_substeps, simulate, simulate_batch
+
+__all__ = [
+    "MODELS", "End", "Model", "get_model", "InputError", "MusclepipeError", "SimulationDiverged",
+    "THESIS", "Parameter", "resolve", "Protocol", "ReflexPhase", "Stimulation", "ending_point",
+    "saturation_point", "FREQUENCIES_HZ", "SIMULATOR_VERSION", "BatchResult", "RunSpec",
+    "auto_substeps", "simulate", "simulate_batch",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,138 @@
+"""The ``musclepipe`` command: a thin layer over :mod:`musclepipe.solve` and friends.
+
+Bad input prints one line (``error: ...``) to stderr and exits with code 2; a diverged run exits
+with code 1.  Nothing is written in either case.
+"""
+
+from __future__ import annotations
+
+import enum
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from .catalogue import MODELS, End
+from .errors import InputError, MusclepipeError, SimulationDiverged
+from .parameters import THESIS, unknown_name_error
+from .protocols import ReflexPhase
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
+
+
+class EndChoice(str, enum.Enum):
+    fixed = "fixed"
+    free = "free"
+    held_then_free = "held-then-free"
+
+
+class PhaseChoice(str, enum.Enum):
+    product = "product"
+    integrated = "integrated"
+
+
+def _fail(message: str, code: int = 2) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def parse_sets(items: List[str]) -> dict[str, str]:
+    """``NAME=VALUE`` pairs from ``--set``; values are checked by :func:`parameters.resolve`."""
+    out: dict[str, str] = {}
+    names = {p.name for p in THESIS}
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--set {item!r} is not NAME=VALUE")
+        name, value = (s.strip() for s in item.split("=", 1))
+        if name not in names:
+            raise unknown_name_error(name)
+        out[name] = value
+    return out
+
+
+@app.command()
+def run(
+    model: str = typer.Option(..., "--model", "-m", help="thesis model, 1-9"),
+    frequency: str = typer.Option(..., "--frequency", "-f", help="stimulation frequency: 20, 40, 60, 80 or 100 Hz"),
+    load: str = typer.Option("0", "--load", "-l", help="external force ef on Body3, N"),
+    out: Path = typer.Option(..., "--out", "-o", help="Parquet file to write"),
+    duration: Optional[str] = typer.Option(None, "--duration", "-d", help="simulated seconds (default: the thesis's for the model)"),
+    sets: List[str] = typer.Option([], "--set", "-s", help="parameter override NAME=VALUE (repeatable; see `musclepipe params`)"),
+    twitch: bool = typer.Option(False, "--twitch", help="single twitch at t = 0 instead of a tetanus"),
+    end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
+    reflex_phase: PhaseChoice = typer.Option(PhaseChoice.product, "--reflex-phase", help="how f + Ia drives the stimulus (Models 7-8)"),
+    substeps: Optional[str] = typer.Option(None, "--substeps", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
+) -> None:
+    """Simulate one model and write one row per sample (1e-4 s) to a Parquet file."""
+    from .io import write_parquet
+    from .solve import simulate
+
+    try:
+        if out.suffix != ".parquet":
+            raise InputError(f"--out {str(out)!r} must end in .parquet")
+        if out.exists() and out.is_dir():
+            raise InputError(f"--out {str(out)!r} is a directory")
+        df = simulate(
+            model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
+            end=None if end is None else End[end.name.upper()],
+            reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps,
+        )
+        write_parquet(df, out, {"command": " ".join(sys.argv)})
+    except SimulationDiverged as exc:
+        _fail(str(exc), 1)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    except OSError as exc:
+        _fail(f"cannot write {str(out)!r}: {exc.strerror or exc}")
+    from .quantities import ending_point, saturation_point
+
+    typer.echo(f"wrote {out} ({len(df)} samples); saturation point {saturation_point(df):.4f} N, "
+               f"ending point {ending_point(df):.4f} mm")
+
+
+@app.command()
+def params() -> None:
+    """Print the thesis parameter set: name, value, unit, source."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="thesis parameters (Zeren 2007)")
+    for col in ("name", "value", "unit", "source", "description"):
+        table.add_column(col)
+    for p in THESIS:
+        table.add_row(p.name, f"{p.value:g}", p.unit, p.source, p.description)
+    Console(width=160).print(table)
+
+
+@app.command()
+def models() -> None:
+    """List the nine models and their parts."""
+    for m in MODELS.values():
+        parts = [n for n in ("fv", "fl", "spindle", "reflex", "hard_stop") if getattr(m, n)]
+        typer.echo(f"{m.number}  {m.name:<24} end={m.end.name.lower():<15} parts={'+'.join(parts) or '-':<26} "
+                   f"duration={m.duration_s:g} s  ({m.results})")
+
+
+@app.command()
+def tables(
+    claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
+) -> None:
+    """Reproduce Tables 5.1-5.5 (or the claims) and print them beside the thesis's values."""
+    from .tables import claims_markdown, tables_markdown
+
+    text = claims_markdown() if claims else tables_markdown()
+    typer.echo(text, nl=False)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

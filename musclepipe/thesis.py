@@ -1,0 +1,37 @@
+"""The thesis's reported tables (immutable reference data in ``data/reference/``).
+
+Each cell carries its tolerance: ``tolerance_pct`` of the value, or half a unit of the last
+printed digit where that is larger.  Cells with a ``note`` starting "inconsistent" are not
+fitted: they are checked to contradict the isometric identity instead.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+#: Shipped in the repository (the package is installed editable, see the README).
+_REPO_CSV = Path(__file__).resolve().parent.parent / "data" / "reference" / "thesis_tables.csv"
+
+
+def reference_tables() -> pd.DataFrame:
+    df = pd.read_csv(_REPO_CSV, keep_default_na=False)
+    half_unit = 0.5 * 10.0 ** (-df["printed_decimals"].astype(float))
+    df["tolerance_abs"] = (df["tolerance_pct"] / 100.0 * df["value"].abs()).where(
+        lambda x: x >= half_unit, half_unit)
+    df["inconsistent"] = df["note"].str.startswith("inconsistent")
+    return df
+
+
+#: Cells we reproduce just outside their tolerance, with what we measured about them.  The
+#: comparison reports them as ``fail``; the tests require them to stay within ``limit_pct``.
+KNOWN_DEVIATIONS = {
+    (5.5, 60): dict(
+        limit_pct=0.31,
+        reason=("Model 9 at 60 Hz: 3.6788 N vs 3.69 N is -0.305 % (tolerance 0.300 %); it is the "
+                "refined-step limit (1e-7 relative) and the independent scipy solver agrees, so "
+                "the gap is not our numerics; the thesis's ode45 at its default rtol 1e-3, or its "
+                "reading of the ripple off the scope, is the likely source"),
+    ),
+}

@@ -1,0 +1,103 @@
+"""The command line as a user runs it: `musclepipe run`, `params`, bad input (one line, exit 2)."""
+
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+
+import musclepipe as mp
+from musclepipe.io import read_metadata
+
+CLI = [sys.executable, "-m", "musclepipe.cli"]
+
+
+def _run(*args):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+
+
+def test_run_writes_parquet_with_metadata(tmp_path):
+    out = tmp_path / "m4.parquet"
+    r = _run("run", "--model", "4", "--frequency", "100", "--load", "5", "--duration", "0.5",
+             "--set", "se_stiffness=3000", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    table = pq.read_table(out)
+    assert table.num_rows == 5001
+    for col in ("time_s", "total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "ce_velocity_filtered_cm_s",
+                "se_force_N", "spindle_se_length_mm", "ia_rate_hz", "stimulus_frequency_hz"):
+        assert col in table.column_names
+    meta = read_metadata(out)
+    assert meta["model"] == 4 and meta["protocol"] == "free" and meta["load_N"] == 5.0
+    assert meta["parameters"]["se_stiffness"] == 3000.0 and meta["overrides"] == {"se_stiffness": 3000.0}
+    assert len(meta["parameters"]) == len(mp.THESIS)
+    df = table.to_pandas()
+    ref = mp.simulate(4, 100, 5.0, 0.5, {"se_stiffness": 3000})
+    assert (df.se_force_N.to_numpy() == ref.se_force_N.to_numpy()).all()  # same numbers, bit for bit
+
+
+def test_run_defaults_to_thesis_duration(tmp_path):
+    out = tmp_path / "m1.parquet"
+    assert _run("run", "-m", "1", "-f", "60", "-o", str(out)).returncode == 0
+    assert pq.read_metadata(out).num_rows == 10001  # Model 1: 1 s
+
+
+def test_params_lists_every_parameter():
+    r = _run("params")
+    assert r.returncode == 0
+    for p in mp.THESIS:
+        assert p.name in r.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["-m", "10", "-f", "100"], "model '10'"),
+    (["-m", "x", "-f", "100"], "model 'x'"),
+    (["-m", "1", "-f", "70"], "frequency '70'"),
+    (["-m", "1", "-f", "abc"], "frequency 'abc'"),
+    (["-m", "2", "-f", "100", "-l", "nan"], "load 'nan'"),
+    (["-m", "2", "-f", "100", "-l", "inf"], "load 'inf'"),
+    (["-m", "2", "-f", "100", "-l", "heavy"], "load 'heavy'"),
+    (["-m", "1", "-f", "100", "-s", "muscle_mass=0"], "muscle_mass='0' must be > 0"),
+    (["-m", "1", "-f", "100", "-s", "load_mass=-1"], "load_mass='-1' must be > 0"),
+    (["-m", "1", "-f", "100", "-s", "se_stiffness=nan"], "se_stiffness='nan'"),
+    (["-m", "1", "-f", "100", "-s", "pe_damping=soft"], "pe_damping='soft' is not a number"),
+    (["-m", "1", "-f", "100", "-s", "muscle_mas=0.02"], "did you mean muscle_mass"),
+    (["-m", "1", "-f", "100", "-s", "muscle_mass"], "is not NAME=VALUE"),
+    (["-m", "1", "-f", "100", "-d", "0"], "duration '0' must be > 0"),
+    (["-m", "1", "-f", "100", "-d", "-1"], "duration '-1' must be > 0"),
+])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, needle):
+    out = tmp_path / "x.parquet"
+    r = _run("run", *args, "-o", str(out))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_divergence_is_a_clear_error_and_writes_nothing(tmp_path):
+    out = tmp_path / "x.parquet"
+    r = _run("run", "-m", "1", "-f", "100", "-s", "pe_damping=500", "--substeps", "1", "-o", str(out))
+    assert r.returncode == 1
+    line = r.stderr.strip()
+    assert "diverged" in line and "model 1" in line and "pe_damping=500" in line and "t=" in line
+    assert not out.exists()
+
+
+def test_existing_file_is_kept_on_bad_input(tmp_path):
+    out = tmp_path / "keep.parquet"
+    assert _run("run", "-m", "1", "-f", "100", "-d", "0.1", "-o", str(out)).returncode == 0
+    before = out.read_bytes()
+    assert _run("run", "-m", "1", "-f", "70", "-o", str(out)).returncode == 2
+    assert out.read_bytes() == before
+
+
+def test_api_bad_input():
+    with pytest.raises(mp.InputError, match="one of 1-9"):
+        mp.simulate(0, 100)
+    with pytest.raises(mp.InputError, match="one of 20, 40"):
+        mp.simulate(1, 50)
+    with pytest.raises(mp.InputError, match="unknown parameter"):
+        mp.simulate(1, 100, overrides={"kse": 1})
+    with pytest.raises(mp.InputError, match="finite"):
+        mp.simulate(2, 100, float("inf"))
