@@ -75,22 +75,29 @@ THESIS: tuple[Parameter, ...] = (
 BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in THESIS})
 
 
-def _check_value(p: Parameter, raw: object) -> float:
-    if isinstance(raw, bool):
-        raise InputError(f"parameter {p.name}={raw!r} is not a number ({p.unit})")
+def check_number(label: str, raw: object, unit: str, positive: bool = False, nonnegative: bool = False,
+                 integer: bool = False) -> float:
+    """A finite float from user input, or an :class:`InputError` naming ``label`` and the value."""
+    head = f"{label}{raw!r}" if label.endswith("=") else f"{label} {raw!r}"
     try:
+        if isinstance(raw, bool):
+            raise ValueError
         value = float(raw)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise InputError(f"parameter {p.name}={raw!r} is not a number ({p.unit})") from None
+        raise InputError(f"{head} is not a number ({unit})") from None
     if not math.isfinite(value):
-        raise InputError(f"parameter {p.name}={raw!r} must be a finite number ({p.unit})")
-    if p.positive and value <= 0:
-        raise InputError(f"parameter {p.name}={raw!r} must be > 0 ({p.unit})")
-    if p.nonnegative and value < 0:
-        raise InputError(f"parameter {p.name}={raw!r} must be >= 0 ({p.unit})")
-    if p.integer and value != int(value):
-        raise InputError(f"parameter {p.name}={raw!r} must be a whole number")
+        raise InputError(f"{head} must be a finite number ({unit})")
+    if positive and value <= 0:
+        raise InputError(f"{head} must be > 0 ({unit})")
+    if nonnegative and value < 0:
+        raise InputError(f"{head} must be >= 0 ({unit})")
+    if integer and value != int(value):
+        raise InputError(f"{head} must be a whole number")
     return value
+
+
+def _check_value(p: Parameter, raw: object) -> float:
+    return check_number(f"parameter {p.name}=", raw, p.unit, p.positive, p.nonnegative, p.integer)
 
 
 def unknown_name_error(name: str) -> InputError:

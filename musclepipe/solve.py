@@ -17,7 +17,7 @@ import pandas as pd
 from . import kernel
 from .catalogue import End, Model, get_model
 from .errors import InputError, SimulationDiverged
-from .parameters import THESIS, resolve
+from .parameters import THESIS, check_number, resolve
 from .protocols import Protocol, ReflexPhase, Stimulation, default_protocol
 from .relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
 
@@ -76,27 +76,10 @@ def check_frequency(frequency: object) -> int:
     return int(f)
 
 
-def check_number(name: str, value: object, unit: str, positive: bool = False) -> float:
-    if isinstance(value, bool):
-        raise InputError(f"{name} {value!r} is not a number ({unit})")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name} {value!r} is not a number ({unit})") from None
-    if not math.isfinite(x):
-        raise InputError(f"{name} {value!r} must be a finite number ({unit})")
-    if positive and x <= 0:
-        raise InputError(f"{name} {value!r} must be > 0 ({unit})")
-    return x
-
-
 def check_substeps(substeps: object) -> int | None:
     if substeps is None:
         return None
-    x = check_number("substeps", substeps, "RK4 steps per sample interval", positive=True)
-    if x != int(x):
-        raise InputError(f"substeps {substeps!r} must be a whole number")
-    return int(x)
+    return int(check_number("substeps", substeps, "RK4 steps per sample interval", positive=True, integer=True))
 
 
 def auto_substeps(p: Mapping[str, float]) -> int:
