@@ -130,6 +130,20 @@ def tables(
         out.write_text(text)
 
 
+def _register_sweep_commands() -> None:
+    """`musclepipe sweep` and `musclepipe status` live in :mod:`musclepipe.sweep_cli`."""
+    import importlib.util
+
+    if importlib.util.find_spec("musclepipe.sweep_cli") is None:  # not built yet
+        return
+    from .sweep_cli import register
+
+    register(app)
+
+
+_register_sweep_commands()
+
+
 def main() -> None:
     app()
 

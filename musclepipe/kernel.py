@@ -295,14 +295,15 @@ def flag(value: bool):
 
 
 @njit(cache=True)
-def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub, n_fine, fine_intervals, n_samples, fv_t,
+def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_all, n_samples, fv_t,
               fl_t, spindle_t, stop_t, has_reflex, end_mode, single_twitch, integrated_phase, out,
               status, fail_time):
     """Simulate R runs of one model for n_samples sample hits each (t = k * filter_period).
 
     P (len(LAYOUT), R) parameters; ef_all, f_all (R,) load (N) and base frequency (Hz); fv
-    tables (R, nodes) with node counts fvn; fl tables (R, 9); n_sub RK4 steps per interval,
-    n_fine steps in the first ``fine_intervals`` intervals after a stimulus (the CE force jumps
+    tables (R, nodes) with node counts fvn; fl tables (R, 9); per run (R,) int arrays:
+    n_sub_all RK4 steps per interval, n_fine_all steps in the first ``fine_all`` intervals
+    after a stimulus (the CE force jumps
     there and excites the fast damper mode, see :func:`musclepipe.solve.step_plan`);
     fv_t .. stop_t: :data:`ON` / :data:`OFF` for the model's parts.
     Writes out (R, NCOL, n_samples); status[j] = 1 and fail_time[j] when run j diverged.
@@ -332,14 +333,14 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub, n_fine, fine_interval
     e0 = np.zeros(R)
     for j in range(R):
         dt = P[DT, j]
-        hs = dt / n_sub
+        hs = dt / n_sub_all[j]
         D[D_INV_M, j] = 2.0 / P[MM, j]
         D[D_INV_ML, j] = 1.0 / P[ML, j]
         D[D_INV_LO, j] = 1.0 / P[LO, j]
         D[D_HS, j] = hs
         D[D_Q1, j] = math.exp(-0.5 * hs / P[T1, j])
         D[D_Q2, j] = math.exp(-0.5 * hs / P[T2, j])
-        D[D_HSF, j] = dt / n_fine
+        D[D_HSF, j] = dt / n_fine_all[j]
         D[D_Q1F, j] = math.exp(-0.5 * D[D_HSF, j] / P[T1, j])
         D[D_Q2F, j] = math.exp(-0.5 * D[D_HSF, j] / P[T2, j])
         D[D_KT2, j] = 0.5 * P[KT, j]
@@ -439,7 +440,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub, n_fine, fine_interval
             t_end = (k + 1) * dt
             phi_e = _snap(phi_a + F * dt) if integrated_phase else _snap(F * t_end)
             ta = t
-            nsk = n_fine if since[j] < fine_intervals else n_sub
+            nsk = n_fine_all[j] if since[j] < fine_all[j] else n_sub_all[j]
             n = math.floor(phi_a) + 1.0
             trel = P[TREL, j]
             while True:
@@ -460,7 +461,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub, n_fine, fine_interval
                 ta = tn
                 if is_stim:
                     since[j] = 0
-                    nsk = n_fine
+                    nsk = n_fine_all[j]
                     nstim[j] += 1.0
                     n += 1.0
                     E[0, j] = 1.0

@@ -124,7 +124,6 @@ class _Setup:
     model: Model
     protocol: Protocol
     duration: float
-    n_samples: int
 
 
 def _setup(model, duration, twitch, end, reflex_phase) -> _Setup:
@@ -139,7 +138,7 @@ def _setup(model, duration, twitch, end, reflex_phase) -> _Setup:
         reflex_phase=reflex_phase,
     )
     dur = m.duration_s if duration is None else check_number("duration", duration, "s", positive=True)
-    return _Setup(m, proto, dur, 0)
+    return _Setup(m, proto, dur)
 
 
 def _n_samples(duration: float, dt: float) -> int:
@@ -158,9 +157,9 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     fvy = np.array([a[1] for a in fv])
     fvn = np.array([a[2] for a in fv], dtype=np.int64)
     fly = np.array([FL_FACTOR[f] for f in freqs], dtype=np.float64)
-    nsub = max(auto_substeps(p) for p in params) if substeps is None else int(substeps)
+    nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
     nfine = nsub * FINE_FACTOR
-    fine_intervals = max(fine_window(p) for p in params)
+    fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
     out = np.empty((R, kernel.NCOL, n_samples))
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
@@ -172,7 +171,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
         int(pr.end), pr.stimulation is Stimulation.SINGLE_TWITCH,
         pr.reflex_phase is ReflexPhase.INTEGRATED, out, status, fail,
     )
-    return out, status, fail, np.full(R, nsub)
+    return out, status, fail, nsub
 
 
 def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int) -> pd.DataFrame:
@@ -239,13 +238,18 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     return _frame(setup, spec, p, out[0], int(nsub[0]))
 
 
+#: Runs per kernel call in :func:`simulate_batch` (bounds the output buffer: 3 MB per 2-s run).
+BATCH_CHUNK = 16
+
+
 def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
                    twitch: bool = False, end: End | None = None,
                    reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
                    substeps: int | None = None) -> list[BatchResult]:
     """Simulate many loads/parameter sets/frequencies of one model in one kernel call.
 
-    The kernel's run loop is inside its sample loop, so the runs advance together.  A run that
+    One kernel call per chunk of BATCH_CHUNK runs (the runs are simulated one after the other
+    inside it: advancing them together measured 2.7x slower, see the README).  A run that
     diverges comes back with ``frame=None`` and its error; the others are unaffected.  Bad input
     in any spec raises :class:`InputError` before anything runs.
     """
@@ -258,7 +262,8 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     groups: dict[float, list[int]] = {}
     for i, p in enumerate(params):  # runs of one kernel call share the sample grid
         groups.setdefault(p["filter_period"], []).append(i)
-    for dt, idx in groups.items():
+    chunks = [(dt, idx[a:a + BATCH_CHUNK]) for dt, idx in groups.items() for a in range(0, len(idx), BATCH_CHUNK)]
+    for dt, idx in chunks:
         n = _n_samples(setup.duration, dt)
         out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in idx], [params[i] for i in idx], substeps, n)
         for j, i in enumerate(idx):
