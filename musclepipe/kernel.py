@@ -72,17 +72,6 @@ _SNAP = 1e-9
 ND = 11
 
 
-@njit(cache=True, inline="always")
-def _fl(r, fly, j):
-    """Force-length factor: linear in the nine nodes 0.6..1.4, zero outside (Fig. 4.29)."""
-    if r < 0.6 or r > 1.4:
-        return 0.0
-    s = (r - 0.6) * 10.0
-    i = min(int(s), 7)
-    w = s - i
-    return fly[j, i] + w * (fly[j, i + 1] - fly[j, i])
-
-
 @njit(cache=True)
 def _fv(v, fvx, fvy, n, j):
     """Force-velocity factor, linear interpolation and extrapolation (Simulink Interp-Extrap)."""
@@ -95,108 +84,131 @@ def _fv(v, fvx, fvy, n, j):
     return fvy[j, i] + (v - fvx[j, i]) * (fvy[j, i + 1] - fvy[j, i]) / (fvx[j, i + 1] - fvx[j, i])
 
 
+#: Positions in the constants tuple of :func:`_consts` (scalars only, so the step loop holds
+#: them in registers and touches no array).
+(C_GAIN, C_KPE, C_PE0, C_B, C_KSE, C_SE0, C_IM, C_IML, C_ILO, C_A1, C_A2, C_BP, C_KT2, C_CSP,
+ C_KSS, C_KP, C_LP0, C_LS0, C_LSTOP, C_LT0, C_FL) = range(21)
+
+
 @njit(cache=True, inline="always")
-def _spindle(L, Ldot, lp, P, D, j, has_stop):
+def _consts(P, D, fly, j):
+    """Run j's constants as one tuple of scalars; the nine fl nodes come last."""
+    return (P[GAIN, j], P[KPE, j], P[PE0, j], P[BPE, j], P[KSE, j], P[SE0, j], D[D_INV_M, j],
+            D[D_INV_ML, j], D[D_INV_LO, j], P[A1, j], P[A2, j], P[BP, j], D[D_KT2, j], D[D_C, j],
+            P[KSS, j], P[KP, j], P[LP0, j], P[LS0, j], P[LSTOP, j], P[LT0, j],
+            fly[j, 0], fly[j, 1], fly[j, 2], fly[j, 3], fly[j, 4], fly[j, 5], fly[j, 6], fly[j, 7],
+            fly[j, 8])
+
+
+@njit(cache=True, inline="always")
+def _fl(r, c):
+    """Force-length factor: linear in the nine nodes 0.6..1.4, zero outside (Fig. 4.29).
+    The node pair is picked by a chain of selects on constant tuple positions (no memory)."""
+    if r < 0.6 or r > 1.4:
+        return 0.0
+    s = min((r - 0.6) * 10.0, 7.999999999)
+    i = int(s)
+    w = s - i
+    lo, hi = c[C_FL], c[C_FL + 1]
+    if i == 1:
+        lo, hi = c[C_FL + 1], c[C_FL + 2]
+    elif i == 2:
+        lo, hi = c[C_FL + 2], c[C_FL + 3]
+    elif i == 3:
+        lo, hi = c[C_FL + 3], c[C_FL + 4]
+    elif i == 4:
+        lo, hi = c[C_FL + 4], c[C_FL + 5]
+    elif i == 5:
+        lo, hi = c[C_FL + 5], c[C_FL + 6]
+    elif i == 6:
+        lo, hi = c[C_FL + 6], c[C_FL + 7]
+    elif i == 7:
+        lo, hi = c[C_FL + 7], c[C_FL + 8]
+    return lo + w * (hi - lo)
+
+
+@njit(cache=True, inline="always")
+def _spindle(L, Ldot, lp, c, has_stop):
     """Massless spindle chain between Body1 and Body2 (SPEC §6).
 
     Tissue springs, pole (spring + damper) and SE carry one tension T.  Returns
     (T, d lp/dt of the state, pole length, pole velocity, SE length, SE velocity).
     """
-    kt2 = D[D_KT2, j]
-    c = D[D_C, j]
-    kss = P[KSS, j]
-    kp = P[KP, j]
-    bp = P[BP, j]
-    lp0 = P[LP0, j]
-    ls0 = P[LS0, j]
-    lstop = P[LSTOP, j]
-    base = L - 2.0 * P[LT0, j]
+    kt2 = c[C_KT2]
+    csp = c[C_CSP]
+    kss = c[C_KSS]
+    kp = c[C_KP]
+    bp = c[C_BP]
+    lp0 = c[C_LP0]
+    ls0 = c[C_LS0]
+    lstop = c[C_LSTOP]
+    base = L - 2.0 * c[C_LT0]
     if bp > 0.0:
-        T = (base - lp - ls0) / c
+        T = (base - lp - ls0) / csp
         ls = ls0 + T / kss
         contact = has_stop and ls < lstop
         if contact:
             T = (base - lp - lstop) * kt2
             ls = lstop
         lpd = (T - kp * (lp - lp0)) / bp
-        lsd = 0.0 if contact else (Ldot - lpd) / (c * kss)
+        lsd = 0.0 if contact else (Ldot - lpd) / (csp * kss)
         return T, lpd, lp, lpd, ls, lsd
     # no pole damping: the chain is algebraic
-    lpa = (base - ls0 + c * kp * lp0) / (1.0 + c * kp)
+    lpa = (base - ls0 + csp * kp * lp0) / (1.0 + csp * kp)
     T = kp * (lpa - lp0)
     ls = ls0 + T / kss
     if has_stop and ls < lstop:
         lpa = ((base - lstop) * kt2 + kp * lp0) / (kt2 + kp)
         T = kp * (lpa - lp0)
         return T, 0.0, lpa, Ldot * kt2 / (kt2 + kp), lstop, 0.0
-    lpv = Ldot / (1.0 + c * kp)
+    lpv = Ldot / (1.0 + csp * kp)
     return T, 0.0, lpa, lpv, ls, kp * lpv / kss
 
 
 @njit(cache=True, inline="always")
-def _consts(P, D, fly, j):
-    """The run's constants as one tuple of scalars (kept in registers in the step loop)."""
-    return (P[GAIN, j], P[KPE, j], P[PE0, j], P[BPE, j], P[KSE, j], P[SE0, j], D[D_INV_M, j],
-            D[D_INV_ML, j], D[D_INV_LO, j], P[A1, j], P[A2, j], P[BP, j],
-            fly[j])
-
-
-@njit(cache=True, inline="always")
-def _fl_c(r, c):
-    """_fl on the table held in the constants tuple."""
-    if r < 0.6 or r > 1.4:
-        return 0.0
-    s = (r - 0.6) * 10.0
-    i = min(int(s), 7)
-    w = s - i
-    lo = c[12][i]
-    return lo + w * (c[12][i + 1] - lo)
-
-
-@njit(cache=True, inline="always")
-def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, P, D, j, has_fl, has_spindle, has_stop):
+def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, has_stop):
     """Accelerations and power terms (SPEC §1): CE, PE, damper (and spindle) between Body1 and
     Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  c: :func:`_consts`."""
     L = x2 - x1
     Ldot = v2 - v1
-    fce = c[0] * hv * fvh
+    fce = c[C_GAIN] * hv * fvh
     if has_fl:
-        fce *= _fl_c(L * c[8], c)
-    b = c[3]
-    tm = fce + c[1] * (L - c[2]) + b * Ldot
+        fce *= _fl(L * c[C_ILO], c)
+    b = c[C_B]
+    tm = fce + c[C_KPE] * (L - c[C_PE0]) + b * Ldot
     lpd = 0.0
     ppole = 0.0
     if has_spindle:
-        ts, lpd, _, lpv, _, _ = _spindle(L, Ldot, lp, P, D, j, has_stop)
+        ts, lpd, _, lpv, _, _ = _spindle(L, Ldot, lp, c, has_stop)
         tm += ts
-        ppole = c[11] * lpv * lpv
-    tl = c[4] * (x1 - c[5])
-    tr = c[4] * (x3 - x2 - c[5])
-    im = c[6]
-    a3 = (ef - tr) * c[7] * free
+        ppole = c[C_BP] * lpv * lpv
+    tl = c[C_KSE] * (x1 - c[C_SE0])
+    tr = c[C_KSE] * (x3 - x2 - c[C_SE0])
+    im = c[C_IM]
+    a3 = (ef - tr) * c[C_IML] * free
     dx3 = v3 * free
     return (v1, (tm - tl) * im, v2, (tr - tm) * im, dx3, a3, lpd,
             -fce * Ldot, ef * dx3, b * Ldot * Ldot, ppole)
 
 
 @njit(cache=True, inline="always")
-def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, P, D, j,
-         has_fl, has_spindle, has_stop):
+def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle,
+         has_stop):
     """One RK4 step of length hs for run j; returns the increments of the 11 states.  The
     twitch exponentials at the stage times are e * q**(0, 1, 1, 2) with q = exp(-hs/(2 tau))."""
-    a1 = c[9]
-    a2 = c[10]
+    a1 = c[C_A1]
+    a2 = c[C_A2]
     h0 = a1 * e1 - a2 * e2
     hm = a1 * e1 * q1 - a2 * e2 * q2
     h1 = a1 * e1 * q1 * q1 - a2 * e2 * q2 * q2
     hh = 0.5 * hs
-    k1 = _rhs(x1, v1, x2, v2, x3, v3, lp, h0, fvh, free, ef, c, P, D, j, has_fl, has_spindle, has_stop)
+    k1 = _rhs(x1, v1, x2, v2, x3, v3, lp, h0, fvh, free, ef, c, has_fl, has_spindle, has_stop)
     k2 = _rhs(x1 + hh * k1[0], v1 + hh * k1[1], x2 + hh * k1[2], v2 + hh * k1[3], x3 + hh * k1[4],
-              v3 + hh * k1[5], lp + hh * k1[6], hm, fvh, free, ef, c, P, D, j, has_fl, has_spindle, has_stop)
+              v3 + hh * k1[5], lp + hh * k1[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop)
     k3 = _rhs(x1 + hh * k2[0], v1 + hh * k2[1], x2 + hh * k2[2], v2 + hh * k2[3], x3 + hh * k2[4],
-              v3 + hh * k2[5], lp + hh * k2[6], hm, fvh, free, ef, c, P, D, j, has_fl, has_spindle, has_stop)
+              v3 + hh * k2[5], lp + hh * k2[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop)
     k4 = _rhs(x1 + hs * k3[0], v1 + hs * k3[1], x2 + hs * k3[2], v2 + hs * k3[3], x3 + hs * k3[4],
-              v3 + hs * k3[5], lp + hs * k3[6], h1, fvh, free, ef, c, P, D, j, has_fl, has_spindle, has_stop)
+              v3 + hs * k3[5], lp + hs * k3[6], h1, fvh, free, ef, c, has_fl, has_spindle, has_stop)
     w = hs / 6.0
     return (w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
             w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
@@ -212,7 +224,7 @@ def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, P, D,
 
 
 @njit(cache=True, inline="always")
-def _advance(S, j, t0, t1, n_steps, E, fvh, free, ef, P, D, fly, has_fl, has_spindle, has_stop):
+def _advance(S, j, t0, t1, n_steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop):
     """Integrate run j over [t0, t1] (no event inside) with n_steps equal RK4 steps; E[0:2, j]
     are the twitch exponentials exp(-(t - t_stim)/tau) at t0 and are advanced to t1."""
     hs = (t1 - t0) / n_steps
@@ -227,12 +239,11 @@ def _advance(S, j, t0, t1, n_steps, E, fvh, free, ef, P, D, fly, has_fl, has_spi
         q2 = math.exp(-0.5 * hs / P[T2, j])
     e1 = E[0, j]
     e2 = E[1, j]
-    c = _consts(P, D, fly, j)
     x1, v1, x2, v2, x3, v3, lp = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j]
     w1, w2, w3, w4 = S[7, j], S[8, j], S[9, j], S[10, j]
     for _ in range(n_steps):
-        d = _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, P, D, j,
-                 has_fl, has_spindle, has_stop)
+        d = _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl,
+                 has_spindle, has_stop)
         x1 += d[0]
         v1 += d[1]
         x2 += d[2]
@@ -267,7 +278,7 @@ def _negative(p):
 
 
 @njit(cache=True)
-def _energy(S, j, P, D, has_spindle, has_stop):
+def _energy(S, j, P, c, has_spindle, has_stop):
     """Kinetic + elastic energy of run j (J)."""
     x1, v1, x2, v2, x3, v3, lp = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j]
     kse = P[KSE, j]
@@ -276,8 +287,8 @@ def _energy(S, j, P, D, has_spindle, has_stop):
     e = 0.25 * P[MM, j] * (v1 * v1 + v2 * v2) + 0.5 * P[ML, j] * v3 * v3
     e += 0.5 * kse * ((x1 - s0) ** 2 + (x3 - x2 - s0) ** 2) + 0.5 * P[KPE, j] * (L - P[PE0, j]) ** 2
     if has_spindle:
-        ts, _, lpa, _, ls, _ = _spindle(L, v2 - v1, lp, P, D, j, has_stop)
-        e += ts * ts / (2.0 * D[D_KT2, j]) + 0.5 * P[KSS, j] * (ls - P[LS0, j]) ** 2
+        ts, _, lpa, _, ls, _ = _spindle(L, v2 - v1, lp, c, has_stop)
+        e += ts * ts / (2.0 * c[C_KT2]) + 0.5 * P[KSS, j] * (ls - P[LS0, j]) ** 2
         e += 0.5 * P[KP, j] * (lpa - P[LP0, j]) ** 2
     return e
 
@@ -349,10 +360,11 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         S[2, j] = P[SE0, j] + P[CE0, j]
         S[4, j] = 2.0 * P[SE0, j] + P[CE0, j]
         S[6, j] = P[LPI, j]
-        e0[j] = _energy(S, j, P, D, has_spindle, has_stop)
+        e0[j] = _energy(S, j, P, _consts(P, D, fly, j), has_spindle, has_stop)
         status[j] = STATUS_OK
         fail_time[j] = np.nan
     for j in range(R):
+        c = _consts(P, D, fly, j)
         for k in range(n_samples):
             dt = P[DT, j]
             t = k * dt
@@ -375,7 +387,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             vsf = 0.0
             ia = 0.0
             if has_spindle:
-                ts, _, _, _, ls, lsd = _spindle(L, Ldot, S[6, j], P, D, j, has_stop)
+                ts, _, _, _, ls, lsd = _spindle(L, Ldot, S[6, j], c, has_stop)
                 sum_s[j] += lsd - buf_s[j, sl]
                 buf_s[j, sl] = lsd
                 vsf = sum_s[j] / taps
@@ -405,7 +417,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 E[1, j] = 1.0
             # --- record the sample: state at t and the inputs held over the interval from t
             hv = P[A1, j] * E[0, j] - P[A2, j] * E[1, j]
-            flv = _fl(L * D[D_INV_LO, j], fly, j) if has_fl else 1.0
+            flv = _fl(L * c[C_ILO], c) if has_fl else 1.0
             out[j, 0, k] = S[4, j]
             out[j, 1, k] = L
             out[j, 2, k] = vce
@@ -423,7 +435,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             out[j, 14, k] = S[7, j]
             out[j, 15, k] = S[8, j]
             out[j, 16, k] = S[9, j] + S[10, j]
-            out[j, 17, k] = _energy(S, j, P, D, has_spindle, has_stop) - e0[j]
+            out[j, 17, k] = _energy(S, j, P, c, has_spindle, has_stop) - e0[j]
             out[j, 18, k] = nstim[j]
             check = 0.0
             for i in range(NSTATE):
@@ -457,7 +469,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 if tn >= t_end:
                     break
                 steps = max(1, int(math.ceil(nsk * (tn - ta) / dt - 1e-9)))
-                _advance(S, j, ta, tn, steps, E, fvh, free, ef, P, D, fly, has_fl, has_spindle, has_stop)
+                _advance(S, j, ta, tn, steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
                 ta = tn
                 if is_stim:
                     since[j] = 0
@@ -470,9 +482,9 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     released[j] = True
                     free = 1.0
             if ta == t:
-                _advance(S, j, t, t_end, nsk, E, fvh, free, ef, P, D, fly, has_fl, has_spindle, has_stop)
+                _advance(S, j, t, t_end, nsk, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
             else:
                 steps = max(1, int(math.ceil(nsk * (t_end - ta) / dt - 1e-9)))
-                _advance(S, j, ta, t_end, steps, E, fvh, free, ef, P, D, fly, has_fl, has_spindle, has_stop)
+                _advance(S, j, ta, t_end, steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
             phi_prev[j] = phi_e
             since[j] += 1
