@@ -462,7 +462,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     tn = t + (n - phi_a) / F if integrated_phase else n / F
                     is_stim = True
                 is_rel = False
-                if end_mode == END_HELD and not released[j] and ta < trel < tn - _SNAP * dt:
+                if end_mode == END_HELD and not released[j] and ta + _SNAP * dt < trel < tn - _SNAP * dt:
                     tn = trel
                     is_stim = False
                     is_rel = True
@@ -478,7 +478,8 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     n += 1.0
                     E[0, j] = 1.0
                     E[1, j] = 1.0
-                if is_rel:
+                # a release at (or within rounding of) the instant just reached
+                if is_rel or (end_mode == END_HELD and not released[j] and trel <= ta + _SNAP * dt):
                     released[j] = True
                     free = 1.0
             if ta == t:

@@ -99,3 +99,12 @@ def test_fv_lookup_extrapolates_linearly():
     assert fv(80, 40.0) < 0
     assert fl(100, 0.55) == 0.0 and fl(100, 1.0) == 1.0 and fl(100, 1.45) == 0.0
     assert fl(100, 0.85) == pytest.approx(-6.25 * 0.85**2 + 12.5 * 0.85 - 5.25, abs=0.02)
+
+
+def test_release_at_a_stimulus_instant_is_not_delayed():
+    """Model 9 with release_time on a 60 Hz stimulus (between sample hits): the release happens
+    there, as it does an instant earlier, not at the next hit."""
+    at = mp.simulate(9, 60, 2.0, duration=1.03, overrides={"release_time": 61 / 60})
+    before = mp.simulate(9, 60, 2.0, duration=1.03, overrides={"release_time": 61 / 60 - 1e-9})
+    assert at.total_length_mm.iloc[10167] != 50.0
+    assert abs(at.total_length_mm - before.total_length_mm).max() < 1e-6
