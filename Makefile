@@ -19,9 +19,10 @@ test: setup
 reproduce: setup
 	$(BIN)/musclepipe tables --out reports/tables.md
 	$(BIN)/musclepipe tables --claims --out reports/claims.md
+	$(BIN)/musclepipe figures --out reports/figures
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 
 clean:
-	rm -rf $(VENV) reports/*.md
+	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures

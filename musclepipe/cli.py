@@ -130,6 +130,15 @@ def tables(
         out.write_text(text)
 
 
+@app.command()
+def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs")) -> None:
+    """Re-draw the thesis's chapter-5 figures from our runs (PNG, thesis axes and units)."""
+    from .figures import render_all
+
+    paths = render_all(out)
+    typer.echo(f"wrote {len(paths)} figures to {out}")
+
+
 def _register_sweep_commands() -> None:
     """`musclepipe sweep` and `musclepipe status` live in :mod:`musclepipe.sweep_cli`."""
     import importlib.util
