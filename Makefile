@@ -20,9 +20,10 @@ reproduce: setup
 	$(BIN)/musclepipe tables --out reports/tables.md
 	$(BIN)/musclepipe tables --claims --out reports/claims.md
 	$(BIN)/musclepipe figures --out reports/figures
+	$(BIN)/python -m musclepipe.quickrelease reports
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures
+	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release*
