@@ -1,0 +1,71 @@
+"""Benchmark of the simulation core (not a test): `python benchmarks/bench_kernel.py`.
+
+Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
+after compile; the batch entry point on 100 loads; the naive scipy baseline (solve_ivp RK45 at
+its default tolerance, one call per 1e-4 s interval) in the same run; and the cold-cache compile
+time measured in a fresh interpreter with an empty NUMBA_CACHE_DIR.  Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import musclepipe as mp
+
+
+def _best_rate(fn, sim_seconds, repeats):
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return sim_seconds / best
+
+
+def cold_compile_s() -> float:
+    code = ("import time; t0 = time.perf_counter(); import musclepipe as mp; "
+            "mp.simulate(4, 100, 5.0, 2.0); print(time.perf_counter() - t0)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip())
+
+
+def naive_scipy_rate(duration: float = 0.1) -> float:
+    from musclepipe.reference import simulate_reference
+
+    t0 = time.perf_counter()
+    simulate_reference(4, 100, 5.0, duration, rtol=1e-3, atol=1e-6, method="RK45")
+    return duration / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    mp.simulate(4, 100, 5.0, 2.0)  # compile (or load the cache)
+    single = _best_rate(lambda: mp.simulate(4, 100, 5.0, 2.0), 2.0, 30)
+    specs = [mp.RunSpec(100, load) for load in np.linspace(0.0, 10.0, 100)]
+    mp.simulate_batch(4, specs[:2], 2.0)
+    batch = _best_rate(lambda: mp.simulate_batch(4, specs, 2.0), 2.0 * len(specs), 3)
+    naive = naive_scipy_rate()
+    cold = cold_compile_s()
+    rows = {
+        "simulate (Model 4, 100 Hz, 5 N, 2 s), simulated s per wall s": single,
+        "simulate_batch (100 loads), simulated s per wall s": batch,
+        "naive scipy solve_ivp per interval, simulated s per wall s": naive,
+        "speed-up of simulate over the naive baseline": single / naive,
+        "cold-cache compile + first run, s": cold,
+    }
+    print("| measure | value |\n|---|---|")
+    for k, v in rows.items():
+        print(f"| {k} | {v:,.1f} |")
+    print(json.dumps({"single": single, "batch": batch, "naive": naive, "cold_s": cold}), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
