@@ -295,7 +295,8 @@ def _energy(S, j, P, c, has_spindle, has_stop):
 
 #: Every function compiles with error_model="numpy": a float division by zero gives inf/nan
 #: (caught by the divergence check) instead of a Python exception, which removes a branch from
-#: every division and measured ~1.8x faster.  Parameters are validated before the kernel runs.
+#: every division (1.9x on the step loop of an experimental run-interleaved kernel; within noise
+#: for Model 4 here).  Parameters are validated before the kernel runs.
 #: Compile-time flags: numba specialises on argument types, and the length of a tuple is part of
 #: its type, so ``()`` / ``(1,)`` make a part absent / present in the machine code itself.  Each
 #: model thus gets a kernel without the branches of the parts it lacks (measured 1.5-2x faster
