@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test reproduce bench clean
+.PHONY: setup test reproduce compare bench clean
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,9 +18,15 @@ test: setup
 
 reproduce: setup
 	$(BIN)/musclepipe tables --out reports/tables.md
-	$(BIN)/musclepipe tables --claims --out reports/claims.md
+	$(BIN)/musclepipe tables --claims --out reports/claims.md --csv reports/claims.csv
 	$(BIN)/musclepipe figures --out reports/figures
 	$(BIN)/python -m musclepipe.quickrelease reports
+
+# The thesis sweep -> points -> judged tables (exits 1 while a cell fails; see the README).
+compare: setup
+	$(BIN)/musclepipe sweep configs/thesis.toml --data data
+	$(BIN)/musclepipe analyze --data data
+	$(BIN)/musclepipe compare --data data --out reports/comparison.csv
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

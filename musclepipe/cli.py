@@ -119,15 +119,65 @@ def models() -> None:
 def tables(
     claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
 ) -> None:
     """Reproduce Tables 5.1-5.5 (or the claims) and print them beside the thesis's values."""
-    from .tables import claims_markdown, tables_markdown
+    from .tables import claims_frame, claims_markdown, tables_markdown
 
+    if claims and csv is not None:
+        csv.parent.mkdir(parents=True, exist_ok=True)
+        claims_frame().to_csv(csv, index=False)
     text = claims_markdown() if claims else tables_markdown()
     typer.echo(text, nl=False)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text)
+
+
+@app.command()
+def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory of `musclepipe sweep`")) -> None:
+    """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
+    from .analysis import POINTS, analyze as _analyze
+
+    try:
+        points = _analyze(data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
+
+
+@app.command()
+def compare(
+    data: Path = typer.Option(..., "--data", "-d", help="data directory (after `musclepipe analyze`)"),
+    out: Path = typer.Option(Path("reports/comparison.csv"), "--out", "-o", help="CSV to write"),
+) -> None:
+    """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from .analysis import compare as _compare
+
+    try:
+        rows = _compare(data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(out, index=False)
+    table = Table(title="Zeren 2007, Tables 5.1-5.5: thesis vs reproduced")
+    for col in ("table", "model", "f (Hz)", "quantity", "thesis", "reproduced", "deviation", "tolerance", "verdict"):
+        table.add_column(col)
+    for r in rows.itertuples():
+        rep = "-" if r.reproduced is None or r.reproduced != r.reproduced else f"{r.reproduced:.4f}"
+        table.add_row(str(r.table), str(r.model), str(r.frequency_hz), f"{r.quantity} ({r.unit})", f"{r.thesis:g}",
+                      rep, f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict)
+    Console(width=140).print(table)
+    bad = rows[rows.verdict.isin(["fail", "missing"])]
+    for r in bad.itertuples():
+        typer.echo(f"{r.verdict}: Table {r.table}, {r.frequency_hz} Hz: {r.reason}", err=True)
+    typer.echo(f"wrote {out}: {int((rows.verdict == 'pass').sum())} pass, {len(bad)} fail/missing, "
+               f"{int((rows.verdict == 'inconsistent').sum())} inconsistent")
+    if len(bad):
+        raise typer.Exit(1)
 
 
 @app.command()

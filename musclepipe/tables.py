@@ -5,28 +5,46 @@ from __future__ import annotations
 from .claims import CLAIMS, KNOWN_FAILURES
 from .quantities import ending_point, saturation_point
 from .solve import simulate
-from .thesis import reference_tables
+from .thesis import KNOWN_DEVIATIONS, reference_tables
 
 _Q = {"saturation_point": saturation_point, "ending_point": ending_point}
 
 
-def comparison_rows() -> list[dict]:
+def compare_rows(lookup) -> list[dict]:
+    """Every reference cell judged against ``lookup(model, frequency, quantity)`` -> (value, source)
+    or (None, None) when no run provides it (verdict ``missing``)."""
     rows = []
-    cache: dict = {}
     for r in reference_tables().itertuples():
-        key = (int(r.model), int(r.frequency_hz))
-        if key not in cache:
-            cache[key] = simulate(*key)
-        got = _Q[r.quantity](cache[key])
-        dev = got - r.value
-        if r.inconsistent:
-            verdict = "inconsistent"
+        got, source = lookup(int(r.model), int(r.frequency_hz), r.quantity)
+        known = KNOWN_DEVIATIONS.get((r.table, r.frequency_hz))
+        reason = r.note
+        if got is None:
+            verdict, dev, reason = "missing", float("nan"), "no run with the thesis's parameters and protocol"
         else:
-            verdict = "pass" if abs(dev) <= r.tolerance_abs else "fail"
+            dev = got - r.value
+            if r.inconsistent:
+                verdict = "inconsistent"
+            else:
+                verdict = "pass" if abs(dev) <= r.tolerance_abs else "fail"
+                if verdict == "fail" and known is not None:
+                    reason = known["reason"]
         rows.append(dict(table=r.table, model=int(r.model), frequency_hz=int(r.frequency_hz), quantity=r.quantity,
                          unit=r.unit, thesis=r.value, reproduced=got, deviation_pct=100.0 * dev / r.value,
-                         tolerance_pct=100.0 * r.tolerance_abs / abs(r.value), verdict=verdict, note=r.note))
+                         tolerance_pct=100.0 * r.tolerance_abs / abs(r.value), verdict=verdict, reason=reason,
+                         source=source))
     return rows
+
+
+def comparison_rows() -> list[dict]:
+    """The comparison with fresh runs of :func:`simulate` (no dataset needed)."""
+    cache: dict = {}
+
+    def lookup(model, frequency, quantity):
+        if (model, frequency) not in cache:
+            cache[(model, frequency)] = simulate(model, frequency)
+        return _Q[quantity](cache[(model, frequency)]), "simulate"
+
+    return compare_rows(lookup)
 
 
 def tables_markdown() -> str:
@@ -37,6 +55,18 @@ def tables_markdown() -> str:
                      f"| {r['thesis']:g} | {r['reproduced']:.4f} | {r['deviation_pct']:+.3f} % "
                      f"| ±{r['tolerance_pct']:.3f} % | {r['verdict']} |")
     return "\n".join(lines) + "\n"
+
+
+def claims_frame():
+    """The claims ledger: name, source, expected, measured, tolerance, verdict, explanation."""
+    import pandas as pd
+
+    rows = []
+    for c in CLAIMS:
+        v = c.check()
+        rows.append(dict(name=c.name, source=c.source, expected=v.expected, measured=v.measured, tolerance=v.tolerance,
+                         verdict="pass" if v.passed else "fail", explanation=KNOWN_FAILURES.get(c.name, "")))
+    return pd.DataFrame(rows)
 
 
 def claims_markdown() -> str:
