@@ -23,7 +23,7 @@ CONFIG = """
 [sweep]
 name = "killme"
 models = 4
-frequencies = [60, 100]
+frequencies = [20, 40, 60, 80, 100]
 loads = {{start = 0.0, stop = {stop}, step = 0.1}}
 duration = 0.5
 """
@@ -56,9 +56,10 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     seed = random.randrange(10**6)
     rng = random.Random(seed)
     cfg = tmp_path / "kill.toml"
-    cfg.write_text(CONFIG.format(stop=9.9))  # 2 x 100 runs
+    cfg.write_text(CONFIG.format(stop=9.9))  # 5 x 100 runs: enough work that no attempt can finish it
     expected = {r.run_id for r in expand(load_config(cfg))}
-    assert len(expected) == 200
+    total = len(expected)
+    assert total == 500
     data = tmp_path / "data"
     kills = []
     for attempt in range(3):
@@ -80,11 +81,11 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
         kills.append((attempt, len(complete_ids(data))))
         assert p.returncode == -signal.SIGKILL, (seed, kills, p.stderr.read())
         check_readers_see_only_whole_runs(data, expected)
-    assert 0 < len(complete_ids(data)) < 200, (seed, kills)  # the kills interrupted real work
+    assert 0 < len(complete_ids(data)) < total, (seed, kills)  # the kills interrupted real work
     n_before = len(complete_ids(data))
     r = subprocess.run(cli("sweep", cfg, "--data", data, "--jobs", "2"), capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, (seed, r.stderr)
-    assert f"{200 - n_before} computed, {n_before} already complete, 0 failed, 0 missing" in r.stdout, (seed, r.stdout)
+    assert f"{total - n_before} computed, {n_before} already complete, 0 failed, 0 missing" in r.stdout, (seed, r.stdout)
     assert check_readers_see_only_whole_runs(data, expected) == expected
     assert stale_temp_files(data) == []  # the resumed sweep removed what the killed writers left
     for run_id in rng.sample(sorted(expected), 3):  # and what is there is right, to the bit
@@ -94,13 +95,13 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
         assert np.array_equal(df.ce_length_mm.to_numpy(), ref.ce_length_mm.to_numpy()), (seed, run_id)
     st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True)
     line = next(ln for ln in st.stdout.splitlines() if ln.startswith("killme "))
-    assert line.split()[2:6] == ["200", "200", "0", "0"]
+    assert line.split()[2:6] == [str(total), str(total), "0", "0"]
 
 
 def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
-    a.write_text(CONFIG.format(stop=3.9))  # 80 runs
-    b.write_text(CONFIG.format(stop=5.9).replace('"killme"', '"bigger"'))  # 120 runs, 80 shared
+    a.write_text(CONFIG.format(stop=3.9))  # 200 runs
+    b.write_text(CONFIG.format(stop=5.9).replace('"killme"', '"bigger"'))  # 300 runs, 200 shared
     ids_a = {r.run_id for r in expand(load_config(a))}
     ids_b = {r.run_id for r in expand(load_config(b))}
     assert ids_a < ids_b
@@ -113,8 +114,8 @@ def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
         assert "0 failed, 0 missing" in out
     assert check_readers_see_only_whole_runs(data, ids_b) == ids_b
     st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True).stdout
-    assert any(ln.startswith("bigger ") and ln.split()[2:6] == ["120", "120", "0", "0"] for ln in st.splitlines())
-    assert any(ln.startswith("killme ") and ln.split()[2:6] == ["80", "80", "0", "0"] for ln in st.splitlines())
+    assert any(ln.startswith("bigger ") and ln.split()[2:6] == ["300", "300", "0", "0"] for ln in st.splitlines())
+    assert any(ln.startswith("killme ") and ln.split()[2:6] == ["200", "200", "0", "0"] for ln in st.splitlines())
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -132,5 +133,5 @@ def test_ctrl_c_or_sigterm_stops_cleanly_and_says_how_to_resume(tmp_path, sig):
     assert p.returncode == 130, err
     assert "Traceback" not in err and "interrupted:" in err and "run the same command again to resume" in err
     done = check_readers_see_only_whole_runs(data, {r.run_id for r in expand(load_config(cfg))})
-    assert 10 <= len(done) < 200
-    assert f"0 failed, {200 - len(done)} missing" in out
+    assert 10 <= len(done) < 500
+    assert f"0 failed, {500 - len(done)} missing" in out
