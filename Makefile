@@ -21,6 +21,7 @@ reproduce: setup
 	$(BIN)/musclepipe tables --claims --out reports/claims.md --csv reports/claims.csv
 	$(BIN)/musclepipe figures --out reports/figures
 	$(BIN)/python -m musclepipe.quickrelease reports
+	$(BIN)/musclepipe sweep configs/thesis.toml --data data --rrd reports/thesis.rrd
 
 # The thesis sweep -> points -> judged tables (exits 1 while a cell fails; see the README).
 compare: setup
@@ -32,4 +33,4 @@ bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release*
+	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release* reports/thesis.rrd

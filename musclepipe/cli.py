@@ -64,6 +64,7 @@ def run(
     end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
     reflex_phase: PhaseChoice = typer.Option(PhaseChoice.product, "--reflex-phase", help="how f + Ia drives the stimulus (Models 7-8)"),
     substeps: Optional[str] = typer.Option(None, "--substeps", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
+    rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
 ) -> None:
     """Simulate one model and write one row per sample (1e-4 s) to a Parquet file."""
     from .io import write_parquet
@@ -74,12 +75,18 @@ def run(
             raise InputError(f"--out {str(out)!r} must end in .parquet")
         if out.exists() and out.is_dir():
             raise InputError(f"--out {str(out)!r} is a directory")
+        if rrd is not None and rrd.suffix != ".rrd":
+            raise InputError(f"--rrd {str(rrd)!r} must end in .rrd")
         df = simulate(
             model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
             end=None if end is None else End[end.name.upper()],
             reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps,
         )
         write_parquet(df, out, {"command": " ".join(sys.argv)})
+        if rrd is not None:
+            from .recording import write_recording
+
+            write_recording(df, rrd)
     except SimulationDiverged as exc:
         _fail(str(exc), 1)
     except MusclepipeError as exc:
@@ -178,6 +185,21 @@ def compare(
                f"{int((rows.verdict == 'inconsistent').sum())} inconsistent")
     if len(bad):
         raise typer.Exit(1)
+
+
+@app.command()
+def view(
+    file: Path = typer.Argument(..., help="a .rrd recording (musclepipe run/sweep --rrd)"),
+    web: bool = typer.Option(False, "--web", help="serve the web viewer on http://127.0.0.1:9090 instead (headless machines)"),
+) -> None:
+    """Open a recording in the rerun viewer."""
+    from .recording import view as _view
+
+    try:
+        code = _view(file, web=web)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    raise typer.Exit(int(code or 0))
 
 
 @app.command()

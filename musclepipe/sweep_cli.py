@@ -45,6 +45,7 @@ def sweep(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"),
     dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
     chunk_size: Optional[str] = typer.Option(None, "--chunk-size", metavar="N", help="runs per simulate_batch call (default: automatic)"),
+    rrd: Optional[Path] = typer.Option(None, "--rrd", metavar="FILE", help="also write the sweep's complete runs to a rerun recording (every 10th sample)"),
 ) -> None:
     from .errors import InputError
     from .sweep import expand, load_config
@@ -70,7 +71,22 @@ def sweep(
     if dry_run:
         _dry_run(cfg, runs, data)
         return
-    _run(cfg, runs, data, n_jobs, force, scheduler, n_dask, n_chunk)
+    if rrd is not None and rrd.suffix != ".rrd":
+        _fail(f"--rrd {str(rrd)!r} must end in .rrd")
+    _run(cfg, runs, data, n_jobs, force, scheduler, n_dask, n_chunk, rrd)
+
+
+def _record(runs, data, rrd: Path) -> None:
+    """The runs of this sweep that are complete, as one recording (1 ms resolution keeps the
+    thesis sweep at ~56 MB instead of ~510 MB)."""
+    from .recording import write_recording
+    from .sweep.store import complete_ids, load_run
+
+    done = complete_ids(Path(data))
+    ids = [r.run_id for r in runs if r.run_id in done]
+    if ids:
+        write_recording((load_run(Path(data), i) for i in ids), rrd, every=10, recording_name=f"sweep {len(ids)} runs")
+        typer.echo(f"wrote {rrd} ({len(ids)} runs)")
 
 
 def _dry_run(cfg, runs, data) -> None:
@@ -92,7 +108,7 @@ def _dry_run(cfg, runs, data) -> None:
             typer.echo(f"{r.run_id}  {r.describe()}{labels}")
 
 
-def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size) -> None:
+def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=None) -> None:
     from .errors import InputError
     from .sweep import run_sweep
     from .sweep.progress import SweepProgress
@@ -119,6 +135,11 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size) -> Non
     if s.interrupted:
         typer.echo(f"interrupted: {s.missing} runs missing; run the same command again to resume", err=True)
         raise typer.Exit(130)
+    if rrd is not None:
+        try:
+            _record(runs, data, rrd)
+        except InputError as exc:
+            _fail(str(exc))
     if not s.ok:
         raise typer.Exit(1)
 

@@ -101,3 +101,26 @@ def test_api_bad_input():
         mp.simulate(1, 100, overrides={"kse": 1})
     with pytest.raises(mp.InputError, match="finite"):
         mp.simulate(2, 100, float("inf"))
+
+
+def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
+    from musclepipe.recording import read_back
+
+    rrd = tmp_path / "m4.rrd"
+    r = _run("run", "-m", "4", "-f", "100", "-l", "5", "-d", "0.2", "-o", str(tmp_path / "m4.parquet"), "--rrd", str(rrd))
+    assert r.returncode == 0, r.stderr
+    df = pq.read_table(tmp_path / "m4.parquet").to_pandas()
+    got = read_back(rrd)
+    lengths = next(v for k, v in got.items() if k.endswith("/lengths"))
+    assert lengths.shape[0] == len(df)
+    assert (lengths[:, 0] == df.total_length_mm.to_numpy()).all()  # float64, bit for bit
+    sw = tmp_path / "sweep.rrd"
+    r = subprocess.run([*CLI, "sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"),
+                        "--rrd", str(sw)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert sw.stat().st_size > 10_000 and "wrote" in r.stdout
+
+
+def test_view_refuses_a_missing_file_in_one_line(tmp_path):
+    r = _run("view", str(tmp_path / "none.rrd"))
+    assert r.returncode == 2 and r.stderr.strip().startswith("error: no recording")
