@@ -299,7 +299,7 @@ def _energy(S, j, P, c, has_spindle, has_stop):
 #: for Model 4 here).  Parameters are validated before the kernel runs.
 #: Compile-time flags: numba specialises on argument types, and the length of a tuple is part of
 #: its type, so ``()`` / ``(1,)`` make a part absent / present in the machine code itself.  Each
-#: model thus gets a kernel without the branches of the parts it lacks (measured 1.5-2x faster
+#: model thus gets a kernel without the branches of the parts it lacks (measured 1.4-1.7x faster
 #: than testing run-time booleans in the RK4 stages).
 ON = (1,)
 OFF = ()
