@@ -139,4 +139,85 @@ def render(fig: Figure, out_dir: Path) -> Path:
 
 
 def render_all(out_dir: str | Path) -> list[Path]:
-    return [render(fig, Path(out_dir)) for fig in FIGURES]
+    """Every figure: the catalogue above and the quick-release Figs 5.56-5.62."""
+    return [render(fig, Path(out_dir)) for fig in FIGURES] + render_quick_release(out_dir)
+
+
+#: Drawn by :func:`render_quick_release` rather than from the catalogue.
+QUICK_RELEASE_FIGURES = tuple(f"5.{n}" for n in range(56, 63))
+
+
+def render_quick_release(out_dir: str | Path) -> list[Path]:
+    """Figs 5.56-5.62: the quick-release force-velocity points of the thesis's methods (upper /
+    middle points with their fits, the derivative method) against the implemented fv, with our
+    inversion (:mod:`musclepipe.quickrelease`) for comparison."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from . import quickrelease as qr
+    from .relations import VMAX_CM_S, fv
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = qr.thesis_runs()
+    pts = qr.thesis_points(runs)
+    ours = qr.ours_samples(runs)
+    x = np.linspace(0.0, 1.0, 200)
+    paths = []
+
+    def implemented(ax, f):
+        ax.plot(x, fv(f, VMAX_CM_S * x) / fv(f, 0.0), "k-", lw=1.2, label="implemented fv (normalised)")
+
+    for number, f in zip(("5.56", "5.57", "5.58", "5.59", "5.60"), (100, 80, 60, 40, 20)):
+        fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
+        implemented(ax, f)
+        sel = pts[(pts.frequency_hz == f) & pts.method.str.match("upper|middle")]
+        for method, g in sel.groupby("method"):
+            ax.plot(g.v_norm, g.f_norm, "o-" if method.startswith("middle") else "s--", ms=3, lw=0.7, label=method)
+        o = ours[ours.frequency_hz == f]
+        ax.plot(o.vf_cm_s / VMAX_CM_S, o.fv_estimate / fv(f, 0.0), ".", ms=1, color="0.5", label="ours (inversion)")
+        ax.set_xlim(-0.05, 1.05)
+        ax.set_ylim(-0.05, 1.1)
+        ax.set_xlabel("V / Vmax")
+        ax.set_ylabel("F / Fmax")
+        ax.set_title(f"Fig. {number} (reproduced): quick release after curve fitting, {f} Hz", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=2)
+        fig.tight_layout()
+        paths.append(out_dir / f"fig_{number.replace('.', '_')}.png")
+        fig.savefig(paths[-1])
+        plt.close(fig)
+    # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt
+    fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
+    for r in [r for r in runs if r.frequency == 100][::2]:
+        df = r.frame
+        post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
+        ax.plot(post.time_s, np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0, lw=0.8,
+                label=f"ef = {r.load:.2f} N")
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("d(total length)/dt (cm/s)")
+    ax.set_title("Fig. 5.61 (reproduced as its output): derivative of the total length, 100 Hz", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out_dir / "fig_5_61.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
+    implemented(ax, 100)
+    d = pts[pts.method == "derivative"]
+    for f, g in d.groupby("frequency_hz"):
+        ax.plot(g.v_norm, g.f_norm, "o-", ms=3, lw=0.8, label=f"derivative method, {f} Hz")
+    ax.set_xlabel("V / Vmax")
+    ax.set_ylabel("F / Fmax")
+    ax.set_title("Fig. 5.62 (reproduced): force-velocity from the maximum negative derivative", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out_dir / "fig_5_62.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+    return paths
