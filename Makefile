@@ -22,6 +22,7 @@ reproduce: setup
 	$(BIN)/musclepipe figures --out reports/figures
 	$(BIN)/python -m musclepipe.quickrelease reports
 	$(BIN)/musclepipe sweep configs/thesis.toml --data data --rrd reports/thesis.rrd
+	$(BIN)/musclepipe report --out reports
 
 # The thesis sweep -> points -> judged tables (exits 1 while a cell fails; see the README).
 compare: setup
@@ -33,4 +34,4 @@ bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release* reports/thesis.rrd
+	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.*

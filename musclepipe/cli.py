@@ -188,6 +188,16 @@ def compare(
 
 
 @app.command()
+def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
+           figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)")) -> None:
+    """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
+    from .report import write_report
+
+    r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]))
+    typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
+
+
+@app.command()
 def view(
     file: Path = typer.Argument(..., help="a .rrd recording (musclepipe run/sweep --rrd)"),
     web: bool = typer.Option(False, "--web", help="serve the web viewer on http://127.0.0.1:9090 instead (headless machines)"),
