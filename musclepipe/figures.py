@@ -171,6 +171,17 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
     def implemented(ax, f):
         ax.plot(x, fv(f, VMAX_CM_S * x) / fv(f, 0.0), "k-", lw=1.2, label="implemented fv (normalised)")
 
+    def finish(fig, ax, number, title, xlabel="V / Vmax", ylabel="F / Fmax", **legend):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"Fig. {number} (reproduced{title}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(**({"fontsize": 7} | legend))
+        fig.tight_layout()
+        paths.append(out_dir / f"fig_{number.replace('.', '_')}.png")
+        fig.savefig(paths[-1])
+        plt.close(fig)
+
     for number, f in zip(("5.56", "5.57", "5.58", "5.59", "5.60"), (100, 80, 60, 40, 20)):
         fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
         implemented(ax, f)
@@ -181,15 +192,7 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
         ax.plot(o.vf_cm_s / VMAX_CM_S, o.fv_estimate / fv(f, 0.0), ".", ms=1, color="0.5", label="ours (inversion)")
         ax.set_xlim(-0.05, 1.05)
         ax.set_ylim(-0.05, 1.1)
-        ax.set_xlabel("V / Vmax")
-        ax.set_ylabel("F / Fmax")
-        ax.set_title(f"Fig. {number} (reproduced): quick release after curve fitting, {f} Hz", fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
-        fig.tight_layout()
-        paths.append(out_dir / f"fig_{number.replace('.', '_')}.png")
-        fig.savefig(paths[-1])
-        plt.close(fig)
+        finish(fig, ax, number, f"): quick release after curve fitting, {f} Hz", fontsize=6, ncol=2)
     # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt
     fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
     for r in [r for r in runs if r.frequency == 100][::2]:
@@ -197,27 +200,11 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
         post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
         ax.plot(post.time_s, np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0, lw=0.8,
                 label=f"ef = {r.load:.2f} N")
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("d(total length)/dt (cm/s)")
-    ax.set_title("Fig. 5.61 (reproduced as its output): derivative of the total length, 100 Hz", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out_dir / "fig_5_61.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    finish(fig, ax, "5.61", " as its output): derivative of the total length, 100 Hz", "Time (s)",
+           "d(total length)/dt (cm/s)")
     fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
     implemented(ax, 100)
-    d = pts[pts.method == "derivative"]
-    for f, g in d.groupby("frequency_hz"):
+    for f, g in pts[pts.method == "derivative"].groupby("frequency_hz"):
         ax.plot(g.v_norm, g.f_norm, "o-", ms=3, lw=0.8, label=f"derivative method, {f} Hz")
-    ax.set_xlabel("V / Vmax")
-    ax.set_ylabel("F / Fmax")
-    ax.set_title("Fig. 5.62 (reproduced): force-velocity from the maximum negative derivative", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out_dir / "fig_5_62.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    finish(fig, ax, "5.62", "): force-velocity from the maximum negative derivative")
     return paths
