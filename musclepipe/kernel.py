@@ -319,7 +319,7 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     tables (R, nodes) with node counts fvn; fl tables (R, 9); per run (R,) int arrays:
     n_sub_all RK4 steps per interval, n_fine_all steps in the first ``fine_all`` intervals
     after a stimulus (the CE force jumps
-    there and excites the fast damper mode, see :func:`musclepipe.solve.step_plan`);
+    there and excites the fast damper mode, see :func:`musclepipe.solve.fine_window`);
     fv_t .. stop_t: :data:`ON` / :data:`OFF` for the model's parts.
     Writes out (R, NCOL, n_samples); status[j] = 1 and fail_time[j] when run j diverged.
     Runs are simulated one after the other (interleaving them in the sample loop measured
