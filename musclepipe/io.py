@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import uuid
 from pathlib import Path
 
@@ -28,16 +29,33 @@ def to_table(df: pd.DataFrame, extra: dict | None = None) -> pa.Table:
     return table.replace_schema_metadata(schema_meta)
 
 
-def write_parquet(df: pd.DataFrame, path: str | os.PathLike, extra: dict | None = None) -> Path:
-    path = Path(path)
+#: Host name in temporary file names, so a sweep can tell its own dead writers' leftovers.
+HOST = socket.gethostname()
+
+
+def temp_name(path: Path) -> Path:
+    """A temporary name beside ``path`` that readers skip (leading dot) and that names its
+    writer (host, pid), for :func:`musclepipe.sweep.store.stale_temp_files`."""
+    return path.parent / f".{path.name}.{HOST}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp"
+
+
+def write_atomic(path: Path, write) -> None:
+    """``write(tmp_path)`` then rename onto ``path``; the temporary file never survives an error."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
+    tmp = temp_name(path)
     try:
-        pq.write_table(to_table(df, extra), tmp, compression="zstd")
+        write(tmp)
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
+        try:
             tmp.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def write_parquet(df: pd.DataFrame, path: str | os.PathLike, extra: dict | None = None) -> Path:
+    path = Path(path)
+    write_atomic(path, lambda tmp: pq.write_table(to_table(df, extra), tmp, compression="zstd"))
     return path
 
 

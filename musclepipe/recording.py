@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import uuid
@@ -51,6 +50,7 @@ import pandas as pd
 
 from .catalogue import get_model
 from .errors import InputError
+from .io import temp_name
 
 TIMELINE = "sim_time"
 ROOT = "/runs"
@@ -179,11 +179,6 @@ def _shade(rgb: tuple[int, int, int], j: int, n: int) -> list[int]:
 # ----------------------------------------------------------------------------- writing
 
 
-def _tmp_name(path: Path) -> Path:
-    """Same convention as the sweep store: ``.<name>.<host>.<pid>.<uuid>.tmp`` beside the target."""
-    return path.parent / f".{path.name}.{socket.gethostname()}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp"
-
-
 def _time_column(df: pd.DataFrame, rows: slice):
     import rerun as rr
 
@@ -226,7 +221,7 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
-    tmp = _tmp_name(path)
+    tmp = temp_name(path)
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
     if not rr.is_enabled(recording=rec):
         raise RecordingError(f"cannot write {str(path)!r}: rerun logging is turned off "

@@ -15,19 +15,16 @@ from __future__ import annotations
 
 import json
 import os
-import socket
-import uuid
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..io import METADATA_KEY
+from ..io import HOST, METADATA_KEY, write_atomic
 from .expand import Run, canonical_json
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
-HOST = socket.gethostname()
 
 #: Parquet settings: zstd (level 1) on byte-stream-split floats, dictionary only for run_id.
 #: Measured on a Model-4 2-s run: 1.4-1.6 MB in ~8 ms, against 2.3-2.5 MB in ~27 ms with
@@ -51,24 +48,6 @@ def failure_path(data: Path, run_id: str) -> Path:
 
 
 # ----------------------------------------------------------------------------- atomic writes
-
-
-def _tmp_name(path: Path) -> Path:
-    return path.parent / f".{path.name}.{HOST}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp"
-
-
-def write_atomic(path: Path, write) -> None:
-    """``write(tmp_path)`` then rename onto ``path``; the temporary file never survives an error."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
 
 
 def write_json_atomic(path: Path, obj) -> None:
