@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test reproduce compare bench clean
+.PHONY: setup test reproduce claims figures quick-release compare bench clean
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,17 +16,26 @@ setup: $(BIN)/musclepipe
 test: setup
 	$(BIN)/python -m pytest -q
 
+# sweep -> analyze -> compare -> report, with the independent parts two at a time (2 cores);
+# `compile` first so that the parallel steps load numba's cache instead of compiling twice.
 reproduce: setup
-	$(BIN)/musclepipe tables --out reports/tables.md
-	$(BIN)/musclepipe tables --claims --out reports/claims.md --csv reports/claims.csv
-	$(BIN)/musclepipe figures --out reports/figures
-	$(BIN)/python -m musclepipe.quickrelease reports
-	$(BIN)/musclepipe sweep configs/thesis.toml --data data --rrd reports/thesis.rrd
-	$(BIN)/musclepipe report --out reports
+	$(BIN)/musclepipe compile
+	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare
+	$(BIN)/musclepipe report --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
+		--quick-release reports
 
-# The thesis sweep -> points -> judged tables (exits 1 while a cell fails; see the README).
+claims: setup
+	$(BIN)/musclepipe tables --claims --out reports/claims.md --csv reports/claims.csv
+
+figures: setup
+	$(BIN)/musclepipe figures --out reports/figures
+
+quick-release: setup
+	$(BIN)/python -m musclepipe.quickrelease reports
+
+# The thesis sweep (with its rerun recording) -> points -> judged Tables 5.1-5.5 (exits 1 if a cell fails).
 compare: setup
-	$(BIN)/musclepipe sweep configs/thesis.toml --data data
+	$(BIN)/musclepipe sweep configs/thesis.toml --data data --rrd reports/thesis.rrd
 	$(BIN)/musclepipe analyze --data data
 	$(BIN)/musclepipe compare --data data --out reports/comparison.csv
 
@@ -34,4 +43,4 @@ bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.md reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.*
+	rm -rf $(VENV) reports/tables.md reports/claims.* reports/comparison.csv reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.*

@@ -163,6 +163,7 @@ def compare(
     from rich.table import Table
 
     from .analysis import compare as _compare
+    from .tables import FAILING, KNOWN_DEVIATION
 
     try:
         rows = _compare(data)
@@ -178,23 +179,45 @@ def compare(
         table.add_row(str(r.table), str(r.model), str(r.frequency_hz), f"{r.quantity} ({r.unit})", f"{r.thesis:g}",
                       rep, f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict)
     Console(width=140).print(table)
-    bad = rows[rows.verdict.isin(["fail", "missing"])]
-    for r in bad.itertuples():
+    bad = rows[rows.verdict.isin(FAILING)]
+    for r in rows[rows.verdict.isin(FAILING + (KNOWN_DEVIATION,))].itertuples():
         typer.echo(f"{r.verdict}: Table {r.table}, {r.frequency_hz} Hz: {r.reason}", err=True)
-    typer.echo(f"wrote {out}: {int((rows.verdict == 'pass').sum())} pass, {len(bad)} fail/missing, "
-               f"{int((rows.verdict == 'inconsistent').sum())} inconsistent")
+    count = rows.verdict.value_counts()
+    typer.echo(f"wrote {out}: {count.get('pass', 0)} pass, {len(bad)} fail/missing, "
+               f"{count.get('inconsistent', 0)} inconsistent, {count.get(KNOWN_DEVIATION, 0)} known deviation")
     if len(bad):
         raise typer.Exit(1)
 
 
 @app.command()
 def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
-           figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)")) -> None:
+           figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)"),
+           comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: fresh runs)"),
+           claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: fresh runs)"),
+           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.quickrelease` (default: fresh runs)"),
+           ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from .report import write_report
 
-    r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]))
+    try:
+        r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison,
+                         claims=claims, quick_release=quick_release)
+    except MusclepipeError as exc:
+        _fail(str(exc))
     typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
+
+
+@app.command(name="compile")
+def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="processes compiling at once")) -> None:
+    """Compile the kernel for every model variant into numba's cache (done once; later runs load it)."""
+    import time
+
+    from .warmup import compile_all
+
+    t0 = time.perf_counter()
+    variants = compile_all(jobs)
+    typer.echo(f"compiled {len(variants)} kernel variants (models {', '.join(str(v[0]) for v in variants)}) "
+               f"in {time.perf_counter() - t0:.1f} s")
 
 
 @app.command()

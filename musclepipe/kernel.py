@@ -223,7 +223,7 @@ def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_f
             w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _advance(S, j, t0, t1, n_steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop):
     """Integrate run j over [t0, t1] (no event inside) with n_steps equal RK4 steps; E[0:2, j]
     are the twitch exponentials exp(-(t - t_stim)/tau) at t0 and are advanced to t1."""

@@ -844,16 +844,24 @@ def diagnosis_paragraph(table: pd.DataFrame | None = None, diag: pd.DataFrame | 
     )
 
 
+#: What :func:`write_report` writes (``musclepipe report --quick-release DIR`` reads the CSVs).
+TABLE_CSV = "quick_release.csv"
+DIAGNOSIS_CSV = "quick_release_diagnosis.csv"
+NOTES_MD = "quick_release_notes.md"
+
+
 def write_report(directory: str | Path = "reports") -> dict[str, Path]:
-    """Write ``quick_release.csv`` and ``quick_release_notes.md`` into ``directory``."""
+    """Write the method table, the diagnosis and the notes into ``directory``."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     table = quick_release_table()
-    csv = d / "quick_release.csv"
-    table.to_csv(csv, index=False, float_format="%.6g")
-    md = d / "quick_release_notes.md"
+    csv = d / TABLE_CSV
+    table.to_csv(csv, index=False, float_format="%.10g")
+    diag = d / DIAGNOSIS_CSV
+    diagnosis().to_csv(diag, index=False, float_format="%.10g")
+    md = d / NOTES_MD
     md.write_text(notes_markdown(table))
-    return {"csv": csv, "notes": md}
+    return {"csv": csv, "diagnosis": diag, "notes": md}
 
 
 if __name__ == "__main__":  # pragma: no cover

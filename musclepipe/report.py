@@ -14,10 +14,11 @@ from pathlib import Path
 
 import pandas as pd
 
+from .errors import InputError
 from .quantities import ending_point, saturation_point
 from .solve import SIMULATOR_VERSION, simulate
 from .protocols import ReflexPhase
-from .tables import claims_frame, comparison_rows
+from .tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 
 PACKAGES = ("musclepipe", "numpy", "scipy", "pandas", "pyarrow", "numba", "dask", "matplotlib", "rerun-sdk", "typer")
 
@@ -68,8 +69,19 @@ def _md_table(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def _comparison_frame() -> pd.DataFrame:
-    rows = pd.DataFrame(comparison_rows())
+def _read_csv(path: Path, what: str, made_by: str) -> pd.DataFrame:
+    if not Path(path).is_file():
+        raise InputError(f"{what} {str(path)!r} not found; `{made_by}` writes it")
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
+def _comparison_frame(path: Path | None = None) -> pd.DataFrame:
+    """From ``musclepipe compare``'s CSV when given (the dataset's runs), else from fresh runs."""
+    if path is None:
+        rows = pd.DataFrame(comparison_rows())
+    else:
+        rows = _read_csv(path, "comparison", "musclepipe compare --data DIR --out FILE")
+        rows["reason"] = rows["reason"].fillna("")
     return pd.DataFrame({
         "table": rows.table, "model": rows.model, "f (Hz)": rows.frequency_hz,
         "quantity": rows.quantity.str.replace("_", " ") + " (" + rows.unit + ")", "thesis": rows.thesis.map("{:g}".format),
@@ -78,15 +90,32 @@ def _comparison_frame() -> pd.DataFrame:
     }), rows
 
 
-def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "") -> dict:
+def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,
+                 comparison: str | Path | None = None, claims: str | Path | None = None,
+                 quick_release: str | Path | None = None) -> dict:
+    """Write REPORT.md and REPORT.html into ``out``.
+
+    comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
+    quick_release: the folder where ``python -m musclepipe.quickrelease`` wrote its CSVs.  What is
+    not given is computed afresh (slower, same numbers).
+    """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
-    comp, rows = _comparison_frame()
-    claims = claims_frame()
     from . import quickrelease as qr
 
-    qr_para = qr.diagnosis_paragraph()
+    comp, rows = _comparison_frame(None if comparison is None else Path(comparison))
+    if claims is None:
+        claims = claims_frame()
+    else:
+        claims = _read_csv(Path(claims), "claims ledger", "musclepipe tables --claims --csv FILE")
+        claims["explanation"] = claims["explanation"].fillna("")
+    if quick_release is None:
+        qr_para = qr.diagnosis_paragraph()
+    else:
+        d = Path(quick_release)
+        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "python -m musclepipe.quickrelease DIR"),
+                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.quickrelease DIR"))
+    out.mkdir(parents=True, exist_ok=True)
+    figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
     versions = {}
     for p in PACKAGES:
         try:
@@ -95,7 +124,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
             versions[p] = "not installed"
     figs = sorted(figures_dir.glob("fig_5_*.png"), key=lambda p: [int(x) for x in p.stem.split("_")[1:]])
     notes = [f"- **{r.verdict}** Table {r.table}, {r.frequency_hz} Hz: {r.reason}" for r in rows.itertuples()
-             if r.verdict in ("fail", "inconsistent")]
+             if r.verdict in ("fail", "inconsistent", KNOWN_DEVIATION)]
     fails = claims[claims.verdict == "fail"]
     md = [
         "# musclepipe report: Zeren (2007) reproduced",
@@ -109,7 +138,9 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         *notes,
         "",
         f"{int((rows.verdict == 'pass').sum())} of {len(rows)} cells pass, "
-        f"{int((rows.verdict == 'fail').sum())} fail, {int((rows.verdict == 'inconsistent').sum())} inconsistent.",
+        f"{int((rows.verdict == 'fail').sum())} fail, {int((rows.verdict == 'inconsistent').sum())} inconsistent "
+        f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
+        "pinned: it fails as soon as it drifts).",
         "",
         "## Claims ledger (SPEC §9)",
         "",
@@ -131,8 +162,9 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"- commit: {_git()}; simulator version {SIMULATOR_VERSION}",
         f"- Python {platform.python_version()} on {platform.platform()}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        "- commands: `make reproduce` (= `musclepipe tables`, `tables --claims`, `figures`, "
-        "`python -m musclepipe.quickrelease reports`, `sweep configs/thesis.toml --rrd`, `report`)",
+        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `tables --claims --csv`, "
+        "`figures`, `python -m musclepipe.quickrelease reports`, and `sweep configs/thesis.toml --rrd` -> `analyze` "
+        "-> `compare`; then `report --comparison --claims --quick-release`)",
         "",
     ]
     md_text = "\n".join(md)

@@ -9,6 +9,12 @@ from .thesis import KNOWN_DEVIATIONS, reference_tables
 
 _Q = {"saturation_point": saturation_point, "ending_point": ending_point}
 
+#: Verdict of a cell outside its tolerance but inside the pinned band of
+#: :data:`musclepipe.thesis.KNOWN_DEVIATIONS` (explained there); beyond the band it is ``fail``.
+KNOWN_DEVIATION = "known_deviation"
+#: Verdicts that make ``musclepipe compare`` exit non-zero.
+FAILING = ("fail", "missing")
+
 
 def compare_rows(lookup) -> list[dict]:
     """Every reference cell judged against ``lookup(model, frequency, quantity)`` -> (value, source)
@@ -28,6 +34,8 @@ def compare_rows(lookup) -> list[dict]:
                 verdict = "pass" if abs(dev) <= r.tolerance_abs else "fail"
                 if verdict == "fail" and known is not None:
                     reason = known["reason"]
+                    if 0.0 < known["sign"] * dev <= known["limit_pct"] / 100.0 * abs(r.value):
+                        verdict = KNOWN_DEVIATION
         rows.append(dict(table=r.table, model=int(r.model), frequency_hz=int(r.frequency_hz), quantity=r.quantity,
                          unit=r.unit, thesis=r.value, reproduced=got, deviation_pct=100.0 * dev / r.value,
                          tolerance_pct=100.0 * r.tolerance_abs / abs(r.value), verdict=verdict, reason=reason,

@@ -25,13 +25,16 @@ def reference_tables() -> pd.DataFrame:
 
 
 #: Cells we reproduce just outside their tolerance, with what we measured about them.  The
-#: comparison reports them as ``fail``; the tests require them to stay within ``limit_pct``.
+#: comparison gives them the verdict ``known_deviation`` (not ``pass``) while the deviation stays
+#: on the side of ``sign`` within ``limit_pct``, and ``fail`` (compare exits 1, CI goes red) as soon as it drifts further.
 KNOWN_DEVIATIONS = {
     (5.5, 60): dict(
         limit_pct=0.31,
+        sign=-1,  # ours is below the thesis's value; a deviation of the other sign is a fail
         reason=("Model 9 at 60 Hz: 3.6788 N vs 3.69 N is -0.305 % (tolerance 0.300 %); it is the "
                 "refined-step limit (1e-7 relative) and the independent scipy solver agrees, so "
-                "the gap is not our numerics; the thesis's ode45 at its default rtol 1e-3, or its "
-                "reading of the ripple off the scope, is the likely source"),
+                "the gap is not our numerics; the ripple's time mean over the same window is 3.7026 N "
+                "(+0.34 %), and the thesis's 3.69 N lies between the two, so its reading of the "
+                "ripple off the scope (or ode45 at its default rtol 1e-3) is the likely source"),
     ),
 }

@@ -124,3 +124,13 @@ def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
 def test_view_refuses_a_missing_file_in_one_line(tmp_path):
     r = _run("view", str(tmp_path / "none.rrd"))
     assert r.returncode == 2 and r.stderr.strip().startswith("error: no recording")
+
+
+def test_compile_warms_every_kernel_variant():
+    """One kernel per set of parts: models 7 and 9 share 6's and 4's (reflex, end are run-time)."""
+    from musclepipe.warmup import variants
+
+    assert [m for m, _ in variants()] == [1, 2, 3, 4, 5, 6, 8]
+    r = _run("compile", "--jobs", "2")
+    assert r.returncode == 0, r.stderr
+    assert "compiled 7 kernel variants (models 1, 2, 3, 4, 5, 6, 8)" in r.stdout

@@ -24,3 +24,30 @@ def test_report_holds_tables_claims_findings_figures_provenance(tmp_path):
     assert "![fig_5_1]" in md and "commit:" in md and "numba" in md
     page = r["html"].read_text()
     assert page.count("<img") == 1 and "data:image/png;base64," in page and page.count("<table") == 2
+
+
+def test_report_from_the_pipeline_csvs_says_what_fresh_runs_say(tmp_path):
+    """`make reproduce` hands the report the CSVs of compare, tables --claims and quickrelease."""
+    import pandas as pd
+
+    from musclepipe import quickrelease as qr
+    from musclepipe.tables import claims_frame, comparison_rows
+
+    pd.DataFrame(comparison_rows()).to_csv(tmp_path / "comparison.csv", index=False)
+    claims_frame().to_csv(tmp_path / "claims.csv", index=False)
+    qr.write_report(tmp_path)
+    fresh = write_report(tmp_path / "fresh", tmp_path / "none", command="pytest")["md"].read_text()
+    piped = write_report(tmp_path / "piped", tmp_path / "none", command="pytest", comparison=tmp_path / "comparison.csv",
+                         claims=tmp_path / "claims.csv", quick_release=tmp_path)["md"].read_text()
+    body = lambda md: md.split("## Provenance")[0].split("\n", 3)[3]  # noqa: E731 (drop the time stamp)
+    assert body(piped) == body(fresh)
+
+
+def test_report_with_a_missing_csv_is_a_one_line_error(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "musclepipe.cli", "report", "--out", str(tmp_path),
+                        "--comparison", str(tmp_path / "nope.csv")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe compare" in r.stderr
+    assert not (tmp_path / "REPORT.md").exists()

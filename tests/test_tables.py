@@ -25,7 +25,7 @@ def test_table_cell(run, row):
     if known is None:
         assert abs(got - row.value) <= row.tolerance_abs, (row.table, row.frequency_hz, got, row.value)
     else:  # reported as a fail in the comparison; must not drift further
-        assert row.tolerance_abs < abs(got - row.value) <= known["limit_pct"] / 100 * abs(row.value)
+        assert row.tolerance_abs < known["sign"] * (got - row.value) <= known["limit_pct"] / 100 * abs(row.value)
 
 
 def test_table_5_4_80hz_is_inconsistent_not_fitted(run):

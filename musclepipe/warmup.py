@@ -1,0 +1,43 @@
+"""Compile every kernel variant into numba's on-disk cache up front (``musclepipe compile``).
+
+numba compiles the kernel once per set of model parts (the parts are compile-time flags, see
+:mod:`musclepipe.kernel`), 2-7 s each, on first use, and caches the machine code next to the
+module.  A pipeline that starts several processes at once (``make reproduce`` runs two) would
+otherwise compile the same variants in each of them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
+from .catalogue import MODELS
+
+
+def variants() -> list[tuple[int, tuple[bool, bool, bool, bool]]]:
+    """(first model with these parts, (fv, fl, spindle, hard_stop)) for each distinct kernel."""
+    seen: dict[tuple[bool, bool, bool, bool], int] = {}
+    for m in MODELS.values():
+        seen.setdefault((m.fv, m.fl, m.spindle, m.hard_stop), m.number)
+    return [(n, parts) for parts, n in seen.items()]
+
+
+def compile_model(model: int) -> int:
+    """Run the model for a few samples through both entry points (compiles or loads the cache)."""
+    from .solve import RunSpec, simulate, simulate_batch
+
+    simulate(model, 100, 0.0, duration=0.001)
+    simulate_batch(model, [RunSpec(100, 0.0), RunSpec(100, 1.0)], duration=0.001)
+    return model
+
+
+def compile_all(jobs: int = 2) -> list[tuple[int, tuple[bool, bool, bool, bool]]]:
+    """Compile every variant, ``jobs`` processes at a time; returns the variants."""
+    todo = variants()
+    if jobs <= 1:
+        for model, _ in todo:
+            compile_model(model)
+        return todo
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(compile_model, [m for m, _ in todo]))
+    return todo
