@@ -1,9 +1,11 @@
 """Benchmark of the simulation core (not a test): `python benchmarks/bench_kernel.py`.
 
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
-after compile; the batch entry point on 100 loads; the naive scipy baseline (solve_ivp RK45 at
-its default tolerance, one call per 1e-4 s interval) in the same run; and the cold-cache compile
-time measured in a fresh interpreter with an empty NUMBA_CACHE_DIR.  Prints a Markdown table.
+after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
+entry point with all, the required, two and no sample columns (DataFrames included); the naive
+scipy baseline (solve_ivp RK45 at its default tolerance, one call per 1e-4 s interval) in the
+same run; and the cold-cache compile time measured in a fresh interpreter with an empty
+NUMBA_CACHE_DIR.  Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -46,25 +48,39 @@ def naive_scipy_rate(duration: float = 0.1) -> float:
     return duration / (time.perf_counter() - t0)
 
 
+#: The columns the issue requires of every run (time_s comes with every frame).
+REQUIRED = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "ce_velocity_filtered_cm_s", "se_force_N",
+            "spindle_se_length_mm", "ia_rate_hz", "stimulus_frequency_hz")
+#: What the saturation and ending points need.
+POINTS = ("se_force_N", "ce_length_mm")
+
+
 def main() -> None:
     mp.simulate(4, 100, 5.0, 2.0)  # compile (or load the cache)
     single = _best_rate(lambda: mp.simulate(4, 100, 5.0, 2.0), 2.0, 30)
-    specs = [mp.RunSpec(100, load) for load in np.linspace(0.0, 10.0, 100)]
+    specs = [mp.RunSpec(100, load) for load in np.linspace(0.0, 10.0, 96)]
+    sim_s = 2.0 * len(specs)
     mp.simulate_batch(4, specs[:2], 2.0)
-    batch = _best_rate(lambda: mp.simulate_batch(4, specs, 2.0), 2.0 * len(specs), 3)
+    one_by_one = _best_rate(lambda: [mp.simulate(4, s.frequency, s.load, 2.0) for s in specs], sim_s, 3)
+    batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, 3)
+             for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
+                                ("2 columns (saturation/ending points)", POINTS), ("no columns (kernel only)", ()))}
     naive = naive_scipy_rate()
     cold = cold_compile_s()
     rows = {
         "simulate (Model 4, 100 Hz, 5 N, 2 s), simulated s per wall s": single,
-        "simulate_batch (100 loads), simulated s per wall s": batch,
+        "96 loads through simulate one by one (baseline), simulated s per wall s": one_by_one,
+        **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
+        "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
         "naive scipy solve_ivp per interval, simulated s per wall s": naive,
         "speed-up of simulate over the naive baseline": single / naive,
         "cold-cache compile + first run, s": cold,
     }
-    print("| measure | value |\n|---|---|")
+    print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
         print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "batch": batch, "naive": naive, "cold_s": cold}), file=sys.stderr)
+    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "naive": naive, "cold_s": cold}),
+          file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,6 @@
-"""The compiled hybrid integrator (numba, ``cache=True``).
+"""The compiled hybrid integrator's parts (numba, ``cache=True``): right-hand side, RK4 step,
+spindle chain, fl, energy, initial state.  The loop that drives them over the samples of a
+batch of runs is :func:`musclepipe.lanes.run_lanes`.
 
 What it integrates (SPEC §1-§7): Body1 and Body2 (half the muscle mass each) joined by the CE in
 parallel with the PE spring and damper (and, in Models 5-8, the spindle chain); tendons to
@@ -72,25 +74,13 @@ _SNAP = 1e-9
 ND = 11
 
 
-@njit(cache=True, error_model="numpy")
-def _fv(v, fvx, fvy, n, j):
-    """Force-velocity factor, linear interpolation and extrapolation (Simulink Interp-Extrap)."""
-    i = 0
-    if v >= fvx[j, n - 2]:
-        i = n - 2
-    else:
-        while i < n - 2 and v >= fvx[j, i + 1]:
-            i += 1
-    return fvy[j, i] + (v - fvx[j, i]) * (fvy[j, i + 1] - fvy[j, i]) / (fvx[j, i + 1] - fvx[j, i])
-
-
 #: Positions in the constants tuple of :func:`_consts` (scalars only, so the step loop holds
 #: them in registers and touches no array).
 (C_GAIN, C_KPE, C_PE0, C_B, C_KSE, C_SE0, C_IM, C_IML, C_ILO, C_A1, C_A2, C_BP, C_KT2, C_CSP,
  C_KSS, C_KP, C_LP0, C_LS0, C_LSTOP, C_LT0, C_FL) = range(21)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _consts(P, D, fly, j):
     """Run j's constants as one tuple of scalars; the nine fl nodes come last."""
     return (P[GAIN, j], P[KPE, j], P[PE0, j], P[BPE, j], P[KSE, j], P[SE0, j], D[D_INV_M, j],
@@ -100,7 +90,7 @@ def _consts(P, D, fly, j):
             fly[j, 8])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _fl(r, c):
     """Force-length factor: linear in the nine nodes 0.6..1.4, zero outside (Fig. 4.29).
     The node pair is picked by a chain of selects on constant tuple positions (no memory)."""
@@ -127,7 +117,7 @@ def _fl(r, c):
     return lo + w * (hi - lo)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _spindle(L, Ldot, lp, c, has_stop):
     """Massless spindle chain between Body1 and Body2 (SPEC §6).
 
@@ -165,7 +155,7 @@ def _spindle(L, Ldot, lp, c, has_stop):
     return T, 0.0, lpa, lpv, ls, kp * lpv / kss
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, has_stop):
     """Accelerations and power terms (SPEC §1): CE, PE, damper (and spindle) between Body1 and
     Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  c: :func:`_consts`."""
@@ -191,7 +181,7 @@ def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, 
             -fce * Ldot, ef * dx3, b * Ldot * Ldot, ppole)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle,
          has_stop):
     """One RK4 step of length hs for run j; returns the increments of the 11 states.  The
@@ -223,44 +213,12 @@ def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_f
             w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]))
 
 
-@njit(cache=True, error_model="numpy")
-def _advance(S, j, t0, t1, n_steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop):
-    """Integrate run j over [t0, t1] (no event inside) with n_steps equal RK4 steps; E[0:2, j]
-    are the twitch exponentials exp(-(t - t_stim)/tau) at t0 and are advanced to t1."""
-    hs = (t1 - t0) / n_steps
-    if hs == D[D_HS, j]:
-        q1 = D[D_Q1, j]
-        q2 = D[D_Q2, j]
-    elif hs == D[D_HSF, j]:
-        q1 = D[D_Q1F, j]
-        q2 = D[D_Q2F, j]
-    else:
-        q1 = math.exp(-0.5 * hs / P[T1, j])
-        q2 = math.exp(-0.5 * hs / P[T2, j])
-    e1 = E[0, j]
-    e2 = E[1, j]
-    x1, v1, x2, v2, x3, v3, lp = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j]
-    w1, w2, w3, w4 = S[7, j], S[8, j], S[9, j], S[10, j]
-    for _ in range(n_steps):
-        d = _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl,
-                 has_spindle, has_stop)
-        x1 += d[0]
-        v1 += d[1]
-        x2 += d[2]
-        v2 += d[3]
-        x3 += d[4]
-        v3 += d[5]
-        lp += d[6]
-        w1 += d[7]
-        w2 += d[8]
-        w3 += d[9]
-        w4 += d[10]
-        e1 *= q1 * q1
-        e2 *= q2 * q2
-    S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j] = x1, v1, x2, v2, x3, v3, lp
-    S[7, j], S[8, j], S[9, j], S[10, j] = w1, w2, w3, w4
-    E[0, j] = e1
-    E[1, j] = e2
+@njit(cache=True, error_model="numpy", forceinline=True)
+def rk4_step(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop):
+    """:func:`_rk4` typed once per model variant and inlined by LLVM (``forceinline``) into its
+    callers: numba's own inlining re-types the four stages in every caller, which made compiling
+    several times slower for the same machine code."""
+    return _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop)
 
 
 @njit(cache=True, error_model="numpy")
@@ -277,74 +235,36 @@ def _negative(p):
     return p - math.floor(p) > 0.5
 
 
-@njit(cache=True, error_model="numpy")
-def _energy(S, j, P, c, has_spindle, has_stop):
-    """Kinetic + elastic energy of run j (J)."""
-    x1, v1, x2, v2, x3, v3, lp = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j]
-    kse = P[KSE, j]
-    s0 = P[SE0, j]
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _energy_of(x1, v1, x2, v2, x3, v3, lp, mm, ml, kse, s0, kpe, pe0, kss, ls0, kp, lp0, c, has_spindle, has_stop):
+    """Kinetic + elastic energy (J) of one state (shared by both kernels, so they agree bit for bit)."""
     L = x2 - x1
-    e = 0.25 * P[MM, j] * (v1 * v1 + v2 * v2) + 0.5 * P[ML, j] * v3 * v3
-    e += 0.5 * kse * ((x1 - s0) ** 2 + (x3 - x2 - s0) ** 2) + 0.5 * P[KPE, j] * (L - P[PE0, j]) ** 2
+    e = 0.25 * mm * (v1 * v1 + v2 * v2) + 0.5 * ml * v3 * v3
+    e += 0.5 * kse * ((x1 - s0) ** 2 + (x3 - x2 - s0) ** 2) + 0.5 * kpe * (L - pe0) ** 2
     if has_spindle:
         ts, _, lpa, _, ls, _ = _spindle(L, v2 - v1, lp, c, has_stop)
-        e += ts * ts / (2.0 * c[C_KT2]) + 0.5 * P[KSS, j] * (ls - P[LS0, j]) ** 2
-        e += 0.5 * P[KP, j] * (lpa - P[LP0, j]) ** 2
+        e += ts * ts / (2.0 * c[C_KT2]) + 0.5 * kss * (ls - ls0) ** 2
+        e += 0.5 * kp * (lpa - lp0) ** 2
     return e
 
 
-#: Every function compiles with error_model="numpy": a float division by zero gives inf/nan
-#: (caught by the divergence check) instead of a Python exception, which removes a branch from
-#: every division (1.9x on the step loop of an experimental run-interleaved kernel; within noise
-#: for Model 4 here).  Parameters are validated before the kernel runs.
-#: Compile-time flags: numba specialises on argument types, and the length of a tuple is part of
-#: its type, so ``()`` / ``(1,)`` make a part absent / present in the machine code itself.  Each
-#: model thus gets a kernel without the branches of the parts it lacks (measured 1.4-1.7x faster
-#: than testing run-time booleans in the RK4 stages).
-ON = (1,)
-OFF = ()
-
-
-def flag(value: bool):
-    return ON if value else OFF
+@njit(cache=True, error_model="numpy")
+def _energy(S, j, P, c, has_spindle, has_stop):
+    """Kinetic + elastic energy of run j (J)."""
+    return _energy_of(S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j], P[MM, j], P[ML, j], P[KSE, j],
+                      P[SE0, j], P[KPE, j], P[PE0, j], P[KSS, j], P[LS0, j], P[KP, j], P[LP0, j], c, has_spindle,
+                      has_stop)
 
 
 @njit(cache=True, error_model="numpy")
-def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_all, n_samples, fv_t,
-              fl_t, spindle_t, stop_t, has_reflex, end_mode, single_twitch, integrated_phase, out,
-              status, fail_time):
-    """Simulate R runs of one model for n_samples sample hits each (t = k * filter_period).
-
-    P (len(LAYOUT), R) parameters; ef_all, f_all (R,) load (N) and base frequency (Hz); fv
-    tables (R, nodes) with node counts fvn; fl tables (R, 9); per run (R,) int arrays:
-    n_sub_all RK4 steps per interval, n_fine_all steps in the first ``fine_all`` intervals
-    after a stimulus (the CE force jumps
-    there and excites the fast damper mode, see :func:`musclepipe.solve.fine_window`);
-    fv_t .. stop_t: :data:`ON` / :data:`OFF` for the model's parts.
-    Writes out (R, NCOL, n_samples); status[j] = 1 and fail_time[j] when run j diverged.
-    Runs are simulated one after the other (interleaving them in the sample loop measured
-    slower: the per-run state no longer stays in registers).
-    """
-    has_fv = len(fv_t) > 0
-    has_fl = len(fl_t) > 0
+def prologue(P, fly, n_sub_all, n_fine_all, spindle_t, has_stop):
+    """Initial states S (NSTATE, R), derived constants D (ND, R), twitch exponentials E (2, R)
+    and initial energies e0 (R,) of R runs."""
     has_spindle = len(spindle_t) > 0
-    has_stop = len(stop_t) > 0
     R = P.shape[1]
     S = np.zeros((NSTATE, R))
     D = np.zeros((ND, R))
     E = np.ones((2, R))
-    maxtaps = 1
-    for j in range(R):
-        maxtaps = max(maxtaps, int(P[TAPS, j]))
-    buf_v = np.zeros((R, maxtaps))
-    buf_s = np.zeros((R, maxtaps))
-    sum_v = np.zeros(R)
-    sum_s = np.zeros(R)
-    slot = np.zeros(R, dtype=np.int64)
-    phi_prev = np.zeros(R)  # phase at the end of the previous interval (0: stimulus at t = 0)
-    nstim = np.zeros(R)
-    since = np.zeros(R, dtype=np.int64)  # intervals since the last stimulus
-    released = np.zeros(R, dtype=np.bool_)
     e0 = np.zeros(R)
     for j in range(R):
         dt = P[DT, j]
@@ -365,131 +285,22 @@ def run_batch(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         S[4, j] = 2.0 * P[SE0, j] + P[CE0, j]
         S[6, j] = P[LPI, j]
         e0[j] = _energy(S, j, P, _consts(P, D, fly, j), has_spindle, has_stop)
-        status[j] = STATUS_OK
-        fail_time[j] = np.nan
-    for j in range(R):
-        c = _consts(P, D, fly, j)
-        for k in range(n_samples):
-            dt = P[DT, j]
-            t = k * dt
-            ef = ef_all[j]
-            if end_mode == END_HELD and not released[j] and t >= P[TREL, j] - _SNAP * dt:
-                released[j] = True
-            free = 1.0 if end_mode == END_FREE or released[j] else 0.0
-            # --- sample hit: ZOH + moving average of the CE velocity (and spindle SE velocity)
-            L = S[2, j] - S[0, j]
-            Ldot = S[3, j] - S[1, j]
-            vce = -Ldot
-            taps = int(P[TAPS, j])
-            sl = slot[j]
-            sum_v[j] += vce - buf_v[j, sl]
-            buf_v[j, sl] = vce
-            vf = sum_v[j] / taps
-            fvh = _fv(vf * 100.0, fvx, fvy, fvn[j], j) if has_fv else 1.0
-            ts = 0.0
-            ls = np.nan
-            vsf = 0.0
-            ia = 0.0
-            if has_spindle:
-                ts, _, _, _, ls, lsd = _spindle(L, Ldot, S[6, j], c, has_stop)
-                sum_s[j] += lsd - buf_s[j, sl]
-                buf_s[j, sl] = lsd
-                vsf = sum_s[j] / taps
-                if has_reflex:
-                    d_mm = (ls - P[RREF, j]) * 1000.0
-                    v_mms = vsf * 1000.0
-                    if d_mm > 0.0 and v_mms > 0.0:
-                        ia = P[RVG, j] * v_mms ** P[RVE, j] + P[RLG, j] * d_mm + P[RMR, j]
-                    elif d_mm > 0.0 and v_mms < 0.0:
-                        ia = P[RLG, j] * d_mm
-            slot[j] = sl + 1 if sl + 1 < taps else 0
-            F = f_all[j] + ia
-            # --- stimulus at the hit: the phase arrives at an integer, or (product form) jumps
-            # so that the sine turns from negative to non-negative
-            phi_a = phi_prev[j] if integrated_phase else _snap(F * t)
-            pe = phi_prev[j]
-            if k == 0:
-                stim = True
-            elif single_twitch:
-                stim = False
-            else:
-                stim = pe == math.floor(pe) or (_negative(pe) and not _negative(phi_a))
-            if stim:
-                since[j] = 0
-                nstim[j] += 1.0
-                E[0, j] = 1.0
-                E[1, j] = 1.0
-            # --- record the sample: state at t and the inputs held over the interval from t
-            hv = P[A1, j] * E[0, j] - P[A2, j] * E[1, j]
-            flv = _fl(L * c[C_ILO], c) if has_fl else 1.0
-            out[j, 0, k] = S[4, j]
-            out[j, 1, k] = L
-            out[j, 2, k] = vce
-            out[j, 3, k] = vf
-            out[j, 4, k] = P[KSE, j] * (S[4, j] - S[2, j] - P[SE0, j])
-            out[j, 5, k] = P[KSE, j] * (S[0, j] - P[SE0, j])
-            out[j, 6, k] = P[GAIN, j] * hv * fvh * flv
-            out[j, 7, k] = fvh
-            out[j, 8, k] = flv
-            out[j, 9, k] = ls
-            out[j, 10, k] = ts
-            out[j, 11, k] = vsf
-            out[j, 12, k] = ia
-            out[j, 13, k] = F
-            out[j, 14, k] = S[7, j]
-            out[j, 15, k] = S[8, j]
-            out[j, 16, k] = S[9, j] + S[10, j]
-            out[j, 17, k] = _energy(S, j, P, c, has_spindle, has_stop) - e0[j]
-            out[j, 18, k] = nstim[j]
-            check = 0.0
-            for i in range(NSTATE):
-                check += S[i, j]
-            if not math.isfinite(check):
-                status[j] = STATUS_DIVERGED
-                fail_time[j] = t
-                for c in range(NCOL):
-                    out[j, c, k:] = np.nan
-                break
-            if k == n_samples - 1:
-                break
-            # --- continuous mechanics over [t, t + dt], split at stimuli and at the release
-            t_end = (k + 1) * dt
-            phi_e = _snap(phi_a + F * dt) if integrated_phase else _snap(F * t_end)
-            ta = t
-            nsk = n_fine_all[j] if since[j] < fine_all[j] else n_sub_all[j]
-            n = math.floor(phi_a) + 1.0
-            trel = P[TREL, j]
-            while True:
-                tn = t_end
-                is_stim = False
-                if not single_twitch and n < phi_e:
-                    tn = t + (n - phi_a) / F if integrated_phase else n / F
-                    is_stim = True
-                is_rel = False
-                if end_mode == END_HELD and not released[j] and ta + _SNAP * dt < trel < tn - _SNAP * dt:
-                    tn = trel
-                    is_stim = False
-                    is_rel = True
-                if tn >= t_end:
-                    break
-                steps = max(1, int(math.ceil(nsk * (tn - ta) / dt - 1e-9)))
-                _advance(S, j, ta, tn, steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
-                ta = tn
-                if is_stim:
-                    since[j] = 0
-                    nsk = n_fine_all[j]
-                    nstim[j] += 1.0
-                    n += 1.0
-                    E[0, j] = 1.0
-                    E[1, j] = 1.0
-                # a release at (or within rounding of) the instant just reached
-                if is_rel or (end_mode == END_HELD and not released[j] and trel <= ta + _SNAP * dt):
-                    released[j] = True
-                    free = 1.0
-            if ta == t:
-                _advance(S, j, t, t_end, nsk, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
-            else:
-                steps = max(1, int(math.ceil(nsk * (t_end - ta) / dt - 1e-9)))
-                _advance(S, j, ta, t_end, steps, E, fvh, free, ef, P, D, c, has_fl, has_spindle, has_stop)
-            phi_prev[j] = phi_e
-            since[j] += 1
+    return S, D, E, e0
+
+
+#: Every function compiles with error_model="numpy": a float division by zero gives inf/nan
+#: (caught by the divergence check) instead of a Python exception, which removes a branch from
+#: every division (1.9x on the step loop of an experimental run-interleaved kernel; within noise
+#: for Model 4 here).  Parameters are validated before the kernel runs.
+#: Compile-time flags: numba specialises on argument types, and the length of a tuple is part of
+#: its type, so ``()`` / ``(1,)`` make a part absent / present in the machine code itself.  The
+#: parts evaluated in every RK4 stage (fl, spindle) are such flags, so a model's kernel has no
+#: branches for parts it lacks (measured 1.4-1.7x faster than run-time booleans in the stages);
+#: fv (evaluated once per sample) and the hard stop (one select in the spindle) are run-time
+#: booleans, which leaves four kernels to compile for the nine models.
+ON = (1,)
+OFF = ()
+
+
+def flag(value: bool):
+    return ON if value else OFF

@@ -7,6 +7,7 @@ row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -14,14 +15,14 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from . import kernel
+from . import kernel, lanes
 from .catalogue import End, Model, get_model
 from .errors import InputError, SimulationDiverged
 from .parameters import THESIS, check_number, resolve
 from .protocols import Protocol, ReflexPhase, Stimulation, default_protocol
 from .relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
 
-SIMULATOR_VERSION = "1"  # bump when a change alters any simulated number
+SIMULATOR_VERSION = "2"  # bump when a change alters any simulated number
 
 #: DataFrame columns: (name, kernel column, scale from SI).
 _FRAME_COLUMNS = (
@@ -45,8 +46,25 @@ _FRAME_COLUMNS = (
     ("stored_energy_change_J", "stored_energy_change_J", 1.0),
     ("stimulus_count", "stimulus_count", 1.0),
 )
-_SPINDLE_ONLY = {"spindle_se_length_mm", "spindle_force_N", "spindle_se_velocity_filtered_mm_s"}
 _KCOL = {name: i for i, name in enumerate(kernel.COLUMNS)}
+#: Every sample column but ``time_s`` (always present), in DataFrame order.
+COLUMNS = tuple(name for name, _, _ in _FRAME_COLUMNS)
+_FRAME = {name: (_KCOL[kname], scale) for name, kname, scale in _FRAME_COLUMNS}
+
+
+def check_columns(columns: object) -> tuple[str, ...]:
+    """The sample columns to compute and keep (None: all of :data:`COLUMNS`), in frame order."""
+    if columns is None:
+        return COLUMNS
+    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):  # type: ignore[union-attr]
+        raise InputError(f"columns {columns!r} is not a list of column names")
+    wanted = set(columns) - {"time_s"}  # type: ignore[arg-type]
+    for name in sorted(wanted):
+        if name not in _FRAME:
+            close = difflib.get_close_matches(name, COLUMNS, n=3, cutoff=0.5)
+            hint = f"did you mean {', '.join(close)}?" if close else f"columns are time_s, {', '.join(COLUMNS)}"
+            raise InputError(f"unknown column {name!r}; {hint}")
+    return tuple(c for c in COLUMNS if c in wanted)
 
 
 @dataclass(frozen=True)
@@ -148,7 +166,8 @@ def _n_samples(duration: float, dt: float) -> int:
     return n
 
 
-def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples):
+def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
+                 columns: tuple[str, ...]):
     R = len(specs)
     prm = np.array([[p[name] for p in params] for name in kernel.LAYOUT], dtype=np.float64)
     freqs = [check_frequency(s.frequency) for s in specs]
@@ -160,31 +179,29 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
     nfine = nsub * FINE_FACTOR
     fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
-    out = np.empty((R, kernel.NCOL, n_samples))
+    cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
+    scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
+    out = np.empty((R, len(columns), n_samples))
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
     m, pr = setup.model, setup.protocol
-    kernel.run_batch(
+    lanes.run_lanes(
         prm, np.array([s.load for s in specs], dtype=np.float64), np.array(freqs, dtype=np.float64),
-        fvx, fvy, fvn, fly, nsub, nfine, fine_intervals, n_samples, kernel.flag(m.fv), kernel.flag(m.fl),
-        kernel.flag(m.spindle), kernel.flag(m.hard_stop), m.reflex,
-        int(pr.end), pr.stimulation is Stimulation.SINGLE_TWITCH,
-        pr.reflex_phase is ReflexPhase.INTEGRATED, out, status, fail,
+        fvx, fvy, fvn, fly, nsub, nfine, fine_intervals, n_samples, m.fv, kernel.flag(m.fl),
+        kernel.flag(m.spindle), m.hard_stop, m.reflex, int(pr.end), pr.stimulation is Stimulation.SINGLE_TWITCH,
+        pr.reflex_phase is ReflexPhase.INTEGRATED, cols, scale, out, status, fail,
     )
     return out, status, fail, nsub
 
 
-def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int) -> pd.DataFrame:
-    n = out_j.shape[1]
-    cols = {"time_s": np.arange(n) * p["filter_period"]}
-    for name, kname, scale in _FRAME_COLUMNS:
-        col = out_j[_KCOL[kname]]
-        if name in _SPINDLE_ONLY and not setup.model.spindle:
-            col = np.full(n, np.nan)
-        elif scale != 1.0:
-            col = col * scale
-        cols[name] = col
-    cols["stimulus_count"] = cols["stimulus_count"].astype(np.int64)
+def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int, columns: tuple[str, ...],
+           time_s: np.ndarray) -> pd.DataFrame:
+    """The run's samples as a DataFrame over the kernel's output rows (no copy but stimulus_count)."""
+    cols = {"time_s": time_s}
+    for i, name in enumerate(columns):
+        cols[name] = out_j[i]
+    if "stimulus_count" in cols:
+        cols["stimulus_count"] = cols["stimulus_count"].astype(np.int64)
     df = pd.DataFrame(cols, copy=False)
     df.attrs["musclepipe"] = {
         "model": setup.model.number,
@@ -214,7 +231,7 @@ def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str
 def simulate(model: int, frequency: float, load: float = 0.0, duration: float | None = None,
              overrides: Mapping[str, object] | None = None, *, twitch: bool = False,
              end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-             substeps: int | None = None) -> pd.DataFrame:
+             substeps: int | None = None, columns: Sequence[str] | None = None) -> pd.DataFrame:
     """Simulate one thesis model and return its samples.
 
     model: 1-9 (SPEC §5); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
@@ -222,7 +239,8 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     for the model; overrides: parameter name -> value (``musclepipe params``); twitch: a single
     stimulus at t = 0 (Figs 5.7-5.10); end: replace the model's end condition; reflex_phase:
     thesis product form or integrated phase (Models 7-8); substeps: RK4 steps per sample
-    interval (default from :func:`auto_substeps`).
+    interval (default from :func:`auto_substeps`); columns: the sample columns to keep
+    (default all of :data:`COLUMNS`; ``time_s`` is always there).
 
     Raises :class:`InputError` for bad input and :class:`SimulationDiverged` if the state
     becomes NaN/inf.  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
@@ -231,45 +249,62 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     spec = RunSpec(check_frequency(frequency), check_number("load", load, "N"), dict(overrides or {}))
     p = resolve(spec.overrides)
     substeps = check_substeps(substeps)
+    columns = check_columns(columns)
     n = _n_samples(setup.duration, p["filter_period"])
-    out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n)
+    out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n, columns)
     if status[0] != kernel.STATUS_OK:
         raise SimulationDiverged(_diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
-    return _frame(setup, spec, p, out[0], int(nsub[0]))
+    return _frame(setup, spec, p, out[0], int(nsub[0]), columns, np.arange(n) * p["filter_period"])
 
 
-#: Runs per kernel call in :func:`simulate_batch` (bounds the output buffer: 3 MB per 2-s run).
-BATCH_CHUNK = 16
+#: Output bytes per kernel call in :func:`simulate_batch`: chunks of whole LANES blocks up to
+#: this size.  Below glibc's largest mmap threshold (32 MB) the buffers of one call are reused
+#: by the next instead of being mapped (and page-faulted) afresh, which costs more here than
+#: simulating the samples.
+CHUNK_BYTES = 24 << 20
+
+
+def _chunk_runs(n_samples: int, n_columns: int) -> int:
+    blocks = CHUNK_BYTES // max(1, lanes.LANES * max(1, n_columns) * n_samples * 8)
+    return lanes.LANES * max(1, blocks)
 
 
 def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
                    twitch: bool = False, end: End | None = None,
                    reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-                   substeps: int | None = None) -> list[BatchResult]:
-    """Simulate many loads/parameter sets/frequencies of one model in one kernel call.
+                   substeps: int | None = None, columns: Sequence[str] | None = None) -> list[BatchResult]:
+    """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
 
-    One kernel call per chunk of BATCH_CHUNK runs (the runs are simulated one after the other
-    inside it: advancing them together measured 2.7x slower, see the README).  A run that
-    diverges comes back with ``frame=None`` and its error; the others are unaffected.  Bad input
-    in any spec raises :class:`InputError` before anything runs.
+    Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
+    kernel call's runs share the sample clock) and advanced together by
+    :func:`musclepipe.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
+    tests compare every run with the same run alone, bit for bit).  A run that diverges comes
+    back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
+    raises :class:`InputError` before anything runs.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase)
     substeps = check_substeps(substeps)
+    columns = check_columns(columns)
     specs = [RunSpec(check_frequency(s.frequency), check_number("load", s.load, "N"), dict(s.overrides))
              for s in specs]
     params = [resolve(s.overrides) for s in specs]
     results: list[BatchResult | None] = [None] * len(specs)
-    groups: dict[float, list[int]] = {}
-    for i, p in enumerate(params):  # runs of one kernel call share the sample grid
-        groups.setdefault(p["filter_period"], []).append(i)
-    chunks = [(dt, idx[a:a + BATCH_CHUNK]) for dt, idx in groups.items() for a in range(0, len(idx), BATCH_CHUNK)]
-    for dt, idx in chunks:
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i, p in enumerate(params):
+        groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
+    for (dt, _), idx in groups.items():
         n = _n_samples(setup.duration, dt)
-        out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in idx], [params[i] for i in idx], substeps, n)
-        for j, i in enumerate(idx):
-            if status[j] == kernel.STATUS_OK:
-                results[i] = BatchResult(specs[i], _frame(setup, specs[i], params[i], out[j], int(nsub[j])))
-            else:
-                msg = _diverged_message(setup, specs[i], float(fail[j]), int(nsub[j]))
-                results[i] = BatchResult(specs[i], None, msg)
+        time_s = np.arange(n) * dt
+        size = _chunk_runs(n, len(columns))
+        for a in range(0, len(idx), size):
+            part = idx[a:a + size]
+            out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
+                                                   substeps, n, columns)
+            for j, i in enumerate(part):
+                if status[j] == kernel.STATUS_OK:
+                    frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns, time_s)
+                    results[i] = BatchResult(specs[i], frame)
+                else:
+                    msg = _diverged_message(setup, specs[i], float(fail[j]), int(nsub[j]))
+                    results[i] = BatchResult(specs[i], None, msg)
     return results  # type: ignore[return-value]

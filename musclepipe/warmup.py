@@ -14,11 +14,12 @@ from concurrent.futures import ProcessPoolExecutor
 from .catalogue import MODELS
 
 
-def variants() -> list[tuple[int, tuple[bool, bool, bool, bool]]]:
-    """(first model with these parts, (fv, fl, spindle, hard_stop)) for each distinct kernel."""
-    seen: dict[tuple[bool, bool, bool, bool], int] = {}
+def variants() -> list[tuple[int, tuple[bool, bool]]]:
+    """(first model with these parts, (fl, spindle)) for each distinct kernel (fv and the hard stop
+    are run-time switches, see :mod:`musclepipe.kernel`)."""
+    seen: dict[tuple[bool, bool], int] = {}
     for m in MODELS.values():
-        seen.setdefault((m.fv, m.fl, m.spindle, m.hard_stop), m.number)
+        seen.setdefault((m.fl, m.spindle), m.number)
     return [(n, parts) for parts, n in seen.items()]
 
 
@@ -31,7 +32,7 @@ def compile_model(model: int) -> int:
     return model
 
 
-def compile_all(jobs: int = 2) -> list[tuple[int, tuple[bool, bool, bool, bool]]]:
+def compile_all(jobs: int = 2) -> list[tuple[int, tuple[bool, bool]]]:
     """Compile every variant, ``jobs`` processes at a time; returns the variants."""
     todo = variants()
     if jobs <= 1:

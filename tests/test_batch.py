@@ -4,21 +4,56 @@ import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe import solve
+from musclepipe import lanes, solve
+
+
+def _same_as_alone(model, specs, duration, **kw):
+    results = mp.simulate_batch(model, specs, duration=duration, **kw)
+    for spec, res in zip(specs, results):
+        assert res.error is None
+        ref = mp.simulate(model, spec.frequency, spec.load, duration, spec.overrides, **kw)
+        assert res.frame.attrs["musclepipe"] == ref.attrs["musclepipe"]
+        assert list(res.frame.columns) == list(ref.columns)
+        for col in ref.columns:
+            np.testing.assert_array_equal(res.frame[col].to_numpy(), ref[col].to_numpy(), err_msg=f"{spec} {col}")
 
 
 def test_batch_equals_single_runs_bit_for_bit(monkeypatch):
-    monkeypatch.setattr(solve, "BATCH_CHUNK", 2)  # exercise several kernel calls
+    """Eleven runs: a full block of LANES and a short one, per-lane step counts (pe_damping 500
+    takes 10 substeps beside 1), a 60 Hz train off the sample grid, and a second sample clock
+    and filter length (their own kernel calls)."""
+    monkeypatch.setattr(solve, "CHUNK_BYTES", 1)  # one LANES block per kernel call
     specs = [mp.RunSpec(100, 5.0), mp.RunSpec(60, 1.0, {"se_stiffness": 3000}),
              mp.RunSpec(20, 0.0, {"muscle_mass": 0.2}), mp.RunSpec(60, 2.0, {"filter_period": 2e-4}),
-             mp.RunSpec(80, 1.0, {"pe_damping": 500.0})]  # 10 substeps, its chunk-mate 1
-    results = mp.simulate_batch(4, specs, duration=0.3)
-    for spec, res in zip(specs, results):
-        assert res.error is None
-        ref = mp.simulate(4, spec.frequency, spec.load, 0.3, spec.overrides)
-        assert res.frame.attrs["musclepipe"] == ref.attrs["musclepipe"]
-        for col in ref.columns:
-            np.testing.assert_array_equal(res.frame[col].to_numpy(), ref[col].to_numpy())
+             mp.RunSpec(80, 1.0, {"pe_damping": 500.0}), mp.RunSpec(40, 3.0, {"filter_taps": 250}),
+             *[mp.RunSpec(f, load) for f in (100, 60, 40) for load in (0.5, 7.0)], mp.RunSpec(60, 9.0)]
+    assert len(specs) > lanes.LANES
+    _same_as_alone(4, specs, 0.3)
+
+
+@pytest.mark.parametrize("model, duration, kw", [
+    (7, 0.6, {}),  # Ia changes each lane's stimulus train differently
+    (7, 0.6, {"reflex_phase": mp.ReflexPhase.INTEGRATED}),
+    (8, 0.4, {}),
+    (9, 1.1, {}),  # the release, inside a sample interval for release_time=0.50005
+    (1, 0.3, {"twitch": True}),
+])
+def test_lanes_do_not_depend_on_their_neighbours(model, duration, kw):
+    specs = [mp.RunSpec(f, load, o) for f, load, o in [
+        (60, 5.0, {}), (40, 25.0, {}), (100, 0.0, {}), (20, 5.0, {}), (60, 10.0, {"release_time": 0.50005}),
+        (80, 2.0, {"spindle_pe_damping": 0.0}), (40, 10.0, {}), (100, 3.0, {"reflex_length_gain": 20.0}),
+        (60, 1.0, {})]]
+    _same_as_alone(model, specs, duration, **kw)
+
+
+def test_columns_keeps_what_is_asked_bit_for_bit():
+    full = mp.simulate(6, 60, 5.0, 0.2)
+    part = mp.simulate_batch(6, [mp.RunSpec(60, 5.0)], 0.2, columns=["se_force_N", "ce_length_mm"])[0].frame
+    assert list(part.columns) == ["time_s", "ce_length_mm", "se_force_N"]  # frame order, time always
+    for col in part.columns:
+        np.testing.assert_array_equal(part[col].to_numpy(), full[col].to_numpy())
+    with pytest.raises(mp.InputError, match="unknown column 'se_force'; did you mean se_force_N"):
+        mp.simulate(6, 60, 5.0, 0.2, columns=["se_force"])
 
 
 def test_batch_isolates_a_diverging_run():

@@ -127,10 +127,10 @@ def test_view_refuses_a_missing_file_in_one_line(tmp_path):
 
 
 def test_compile_warms_every_kernel_variant():
-    """One kernel per set of parts: models 7 and 9 share 6's and 4's (reflex, end are run-time)."""
+    """One kernel per (fl, spindle): fv, the hard stop, the reflex and the end are run-time switches."""
     from musclepipe.warmup import variants
 
-    assert [m for m, _ in variants()] == [1, 2, 3, 4, 5, 6, 8]
+    assert [m for m, _ in variants()] == [1, 3, 5, 6]
     r = _run("compile", "--jobs", "2")
     assert r.returncode == 0, r.stderr
-    assert "compiled 7 kernel variants (models 1, 2, 3, 4, 5, 6, 8)" in r.stdout
+    assert "compiled 4 kernel variants (models 1, 3, 5, 6)" in r.stdout
