@@ -65,6 +65,17 @@ def main() -> None:
     batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, 3)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
                                 ("2 columns (saturation/ending points)", POINTS), ("no columns (kernel only)", ()))}
+    # what the output alone costs: the first write of a fresh buffer of all 19 columns (page
+    # faults included), against the same writes into memory already touched
+    n = 20001
+    t0 = time.perf_counter()
+    buf = np.empty((len(specs), 19, n))
+    buf.fill(0.0)
+    fresh_ns = (time.perf_counter() - t0) / (len(specs) * n) * 1e9
+    t0 = time.perf_counter()
+    buf.fill(1.0)
+    touched_ns = (time.perf_counter() - t0) / (len(specs) * n) * 1e9
+    del buf
     naive = naive_scipy_rate()
     cold = cold_compile_s()
     rows = {
@@ -72,6 +83,9 @@ def main() -> None:
         "96 loads through simulate one by one (baseline), simulated s per wall s": one_by_one,
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
         "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
+        "kernel only, ns per run and sample": 1e9 / (batch["no columns (kernel only)"] / 2.0 * 20001),
+        "first write of a fresh 19-column buffer, ns per run and sample": fresh_ns,
+        "the same writes into touched memory, ns per run and sample": touched_ns,
         "naive scipy solve_ivp per interval, simulated s per wall s": naive,
         "speed-up of simulate over the naive baseline": single / naive,
         "cold-cache compile + first run, s": cold,
@@ -79,7 +93,8 @@ def main() -> None:
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
         print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "naive": naive, "cold_s": cold}),
+    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "naive": naive, "cold_s": cold,
+                      "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)
 
 

@@ -145,8 +145,9 @@ def _simulate(runs: list[Run]):
     from ..solve import simulate_batch
 
     first = runs[0]
+    cols = first.output.columns  # the kernel then computes and keeps only these
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
-              substeps=first.substeps)
+              substeps=first.substeps, columns=None if cols is None else [c for c in cols if c != "time_s"])
 
     def call(rs):
         from ..solve import RunSpec
