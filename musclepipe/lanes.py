@@ -38,10 +38,10 @@ import numpy as np
 from numba import njit
 
 from .kernel import (
-    _SNAP, A1, A2, C_A1, C_A2, C_GAIN, C_ILO, C_KSE, C_SE0, CE0, D_HS, D_HSF, D_Q1, D_Q1F, D_Q2,
-    D_Q2F, DT, END_FREE, END_HELD, KP, KPE, KSE, KSS, LP0, LS0, ML, MM, NCOL, PE0, RLG, RMR, RREF,
-    RVE, RVG, SE0, STATUS_DIVERGED, STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl,
-    _negative, _snap, rk4_step, _spindle, prologue,
+    _SNAP, C_A1, C_A2, C_GAIN, C_ILO, D_HS, D_HSF, D_Q1, D_Q1F, D_Q2, D_Q2F, DT, END_FREE, END_HELD,
+    KP, KPE, KSE, KSS, LP0, LS0, ML, MM, NCOL, PE0, RLG, RMR, RREF, RVE, RVG, SE0, STATUS_DIVERGED,
+    STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _negative, _snap, _spindle, prologue,
+    rk4_step,
 )
 from .relations import FV_MAX_NODES
 
