@@ -378,9 +378,14 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # its rows off a single cache set), flushed every KB samples
             kk = k - k0
             base = OUTB + kk * NCOL
-            for i in range(NCOL):
+            if nl == LANES:  # a full block: the lanes of a column together (vector moves)
+                for i in range(NCOL):
+                    for j in range(LANES):
+                        W[base + i, j] = W[OUT0 + i, j]
+            else:  # lanes outside: a loop per column pays a run-time overlap check (45 ns for a run alone)
                 for j in range(nl):
-                    W[base + i, j] = W[OUT0 + i, j]
+                    for i in range(NCOL):
+                        W[base + i, j] = W[OUT0 + i, j]
             if kk == KB - 1 or k == n_samples - 1:
                 for j in range(lanes):
                     for ci in range(ncols):
