@@ -179,6 +179,65 @@ def _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mod
 
 
 @njit(cache=True, error_model="numpy")
+def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all, n_fine_all, fine_all,
+               n_samples):
+    """Lane j of W := run r's initial state, constants and tables."""
+    c = _consts(P, D, fly, r)
+    for i in range(7):
+        W[X1 + i, j] = S[i, r]
+    W[E1, j] = E[0, r]
+    W[E2, j] = E[1, r]
+    for i in range(NC):
+        W[C0 + i, j] = c[i]
+    W[MMr, j] = P[MM, r]
+    W[MLr, j] = P[ML, r]
+    W[KSEr, j] = P[KSE, r]
+    W[SE0r, j] = P[SE0, r]
+    W[KPEr, j] = P[KPE, r]
+    W[PE0r, j] = P[PE0, r]
+    W[KSSr, j] = P[KSS, r]
+    W[LS0r, j] = P[LS0, r]
+    W[KPr, j] = P[KP, r]
+    W[LP0r, j] = P[LP0, r]
+    W[TRELr, j] = P[TREL, r]
+    W[T1r, j] = P[T1, r]
+    W[T2r, j] = P[T2, r]
+    W[HSr, j] = D[D_HS, r]
+    W[Q1r, j] = D[D_Q1, r]
+    W[Q2r, j] = D[D_Q2, r]
+    W[HSFr, j] = D[D_HSF, r]
+    W[Q1Fr, j] = D[D_Q1F, r]
+    W[Q2Fr, j] = D[D_Q2F, r]
+    W[NSUBr, j] = n_sub_all[r]
+    W[NFINEr, j] = n_fine_all[r]
+    W[FINEr, j] = fine_all[r]
+    W[F0r, j] = f_all[r]
+    W[EFr, j] = ef_all[r]
+    W[RVGr, j] = P[RVG, r]
+    W[RVEr, j] = P[RVE, r]
+    W[RLGr, j] = P[RLG, r]
+    W[RMRr, j] = P[RMR, r]
+    W[RREFr, j] = P[RREF, r]
+    W[E0r, j] = e0[r]
+    W[FVNr, j] = fvn[r]
+    for i in range(FV_MAX_NODES):
+        W[FVX0 + i, j] = fvx[r, i]
+        W[FVY0 + i, j] = fvy[r, i]
+    W[FAILKr, j] = n_samples
+
+
+@njit(cache=True, error_model="numpy")
+def _flush(W, OUTB, n, out, b, lanes, k0, cols, scale):
+    """The block's first n samples of the kept columns, scaled, to out[b + lane, :, k0:k0 + n]."""
+    for j in range(lanes):
+        for ci in range(cols.shape[0]):
+            row = OUTB + cols[ci]
+            sc = scale[ci]
+            for q in range(n):
+                out[b + j, ci, k0 + q] = W[row + q * NCOL, j] * sc
+
+
+@njit(cache=True, error_model="numpy")
 def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_all, n_samples, has_fv, fl_t,
               spindle_t, has_stop, has_reflex, end_mode, single_twitch, integrated_phase, cols, scale, out,
               status, fail_time):
@@ -217,49 +276,9 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     for b in range(0, R, LANES):
         W[:, :] = 0.0
         for j in range(LANES):
-            r = min(b + j, R - 1)  # a short last block repeats its last run; those lanes are not written
-            c = _consts(P, D, fly, r)
-            for i in range(7):
-                W[X1 + i, j] = S[i, r]
-            W[E1, j] = E[0, r]
-            W[E2, j] = E[1, r]
-            for i in range(NC):
-                W[C0 + i, j] = c[i]
-            W[MMr, j] = P[MM, r]
-            W[MLr, j] = P[ML, r]
-            W[KSEr, j] = P[KSE, r]
-            W[SE0r, j] = P[SE0, r]
-            W[KPEr, j] = P[KPE, r]
-            W[PE0r, j] = P[PE0, r]
-            W[KSSr, j] = P[KSS, r]
-            W[LS0r, j] = P[LS0, r]
-            W[KPr, j] = P[KP, r]
-            W[LP0r, j] = P[LP0, r]
-            W[TRELr, j] = P[TREL, r]
-            W[T1r, j] = P[T1, r]
-            W[T2r, j] = P[T2, r]
-            W[HSr, j] = D[D_HS, r]
-            W[Q1r, j] = D[D_Q1, r]
-            W[Q2r, j] = D[D_Q2, r]
-            W[HSFr, j] = D[D_HSF, r]
-            W[Q1Fr, j] = D[D_Q1F, r]
-            W[Q2Fr, j] = D[D_Q2F, r]
-            W[NSUBr, j] = n_sub_all[r]
-            W[NFINEr, j] = n_fine_all[r]
-            W[FINEr, j] = fine_all[r]
-            W[F0r, j] = f_all[r]
-            W[EFr, j] = ef_all[r]
-            W[RVGr, j] = P[RVG, r]
-            W[RVEr, j] = P[RVE, r]
-            W[RLGr, j] = P[RLG, r]
-            W[RMRr, j] = P[RMR, r]
-            W[RREFr, j] = P[RREF, r]
-            W[E0r, j] = e0[r]
-            W[FVNr, j] = fvn[r]
-            for i in range(FV_MAX_NODES):
-                W[FVX0 + i, j] = fvx[r, i]
-                W[FVY0 + i, j] = fvy[r, i]
-            W[FAILKr, j] = n_samples
+            # a short last block repeats its last run in the spare lanes; those are not written
+            _load_lane(W, j, min(b + j, R - 1), P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all,
+                       n_fine_all, fine_all, n_samples)
         lanes = min(LANES, R - b)
         nl = lanes
         sl = 0
@@ -387,12 +406,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     for i in range(NCOL):
                         W[base + i, j] = W[OUT0 + i, j]
             if kk == KB - 1 or k == n_samples - 1:
-                for j in range(lanes):
-                    for ci in range(ncols):
-                        row = OUTB + cols[ci]
-                        sc = scale[ci]
-                        for q in range(kk + 1):
-                            out[b + j, ci, k0 + q] = W[row + q * NCOL, j] * sc
+                _flush(W, OUTB, kk + 1, out, b, lanes, k0, cols, scale)
                 k0 = k + 1
             if k == n_samples - 1:
                 break
