@@ -178,6 +178,14 @@ def _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mod
         _advance_lane(W, j, (t_end - ta) / steps, steps, has_fl, has_spindle, has_stop)
 
 
+#: (row of W, row of the parameter matrix P / of the derived constants D) copied into each lane.
+_FROM_P = np.array([(MMr, MM), (MLr, ML), (KSEr, KSE), (SE0r, SE0), (KPEr, KPE), (PE0r, PE0), (KSSr, KSS),
+                    (LS0r, LS0), (KPr, KP), (LP0r, LP0), (TRELr, TREL), (T1r, T1), (T2r, T2), (RVGr, RVG),
+                    (RVEr, RVE), (RLGr, RLG), (RMRr, RMR), (RREFr, RREF)], dtype=np.int64)
+_FROM_D = np.array([(HSr, D_HS), (Q1r, D_Q1), (Q2r, D_Q2), (HSFr, D_HSF), (Q1Fr, D_Q1F), (Q2Fr, D_Q2F)],
+                   dtype=np.int64)
+
+
 @njit(cache=True, error_model="numpy")
 def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all, n_fine_all, fine_all,
                n_samples):
@@ -189,35 +197,15 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
     W[E2, j] = E[1, r]
     for i in range(NC):
         W[C0 + i, j] = c[i]
-    W[MMr, j] = P[MM, r]
-    W[MLr, j] = P[ML, r]
-    W[KSEr, j] = P[KSE, r]
-    W[SE0r, j] = P[SE0, r]
-    W[KPEr, j] = P[KPE, r]
-    W[PE0r, j] = P[PE0, r]
-    W[KSSr, j] = P[KSS, r]
-    W[LS0r, j] = P[LS0, r]
-    W[KPr, j] = P[KP, r]
-    W[LP0r, j] = P[LP0, r]
-    W[TRELr, j] = P[TREL, r]
-    W[T1r, j] = P[T1, r]
-    W[T2r, j] = P[T2, r]
-    W[HSr, j] = D[D_HS, r]
-    W[Q1r, j] = D[D_Q1, r]
-    W[Q2r, j] = D[D_Q2, r]
-    W[HSFr, j] = D[D_HSF, r]
-    W[Q1Fr, j] = D[D_Q1F, r]
-    W[Q2Fr, j] = D[D_Q2F, r]
+    for i in range(_FROM_P.shape[0]):
+        W[_FROM_P[i, 0], j] = P[_FROM_P[i, 1], r]
+    for i in range(_FROM_D.shape[0]):
+        W[_FROM_D[i, 0], j] = D[_FROM_D[i, 1], r]
     W[NSUBr, j] = n_sub_all[r]
     W[NFINEr, j] = n_fine_all[r]
     W[FINEr, j] = fine_all[r]
     W[F0r, j] = f_all[r]
     W[EFr, j] = ef_all[r]
-    W[RVGr, j] = P[RVG, r]
-    W[RVEr, j] = P[RVE, r]
-    W[RLGr, j] = P[RLG, r]
-    W[RMRr, j] = P[RMR, r]
-    W[RREFr, j] = P[RREF, r]
     W[E0r, j] = e0[r]
     W[FVNr, j] = fvn[r]
     for i in range(FV_MAX_NODES):
