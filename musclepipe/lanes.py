@@ -267,8 +267,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # a short last block repeats its last run in the spare lanes; those are not written
             _load_lane(W, j, min(b + j, R - 1), P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all,
                        n_fine_all, fine_all, n_samples)
-        lanes = min(LANES, R - b)
-        nl = lanes
+        nl = min(LANES, R - b)  # lanes holding a run of this block
         sl = 0
         k0 = 0
         for k in range(n_samples):
@@ -389,12 +388,12 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 for i in range(NCOL):
                     for j in range(LANES):
                         W[base + i, j] = W[OUT0 + i, j]
-            else:  # lanes outside: a loop per column pays a run-time overlap check (45 ns for a run alone)
+            else:  # lanes outside: a loop per column would pay a run-time overlap check per column
                 for j in range(nl):
                     for i in range(NCOL):
                         W[base + i, j] = W[OUT0 + i, j]
             if kk == KB - 1 or k == n_samples - 1:
-                _flush(W, OUTB, kk + 1, out, b, lanes, k0, cols, scale)
+                _flush(W, OUTB, kk + 1, out, b, nl, k0, cols, scale)
                 k0 = k + 1
             if k == n_samples - 1:
                 break
@@ -449,7 +448,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             for j in range(nl):
                 W[PHIPr, j] = W[PHIEr, j]
                 W[SINCEr, j] += 1.0
-        for j in range(lanes):
+        for j in range(nl):
             if W[STATr, j] != 0.0:
                 status[b + j] = STATUS_DIVERGED
                 fail_time[b + j] = W[FAILr, j]

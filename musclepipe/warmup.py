@@ -24,11 +24,11 @@ def variants() -> list[tuple[int, tuple[bool, bool]]]:
 
 
 def compile_model(model: int) -> int:
-    """Run the model for a few samples through both entry points (compiles or loads the cache)."""
-    from .solve import RunSpec, simulate, simulate_batch
+    """Run the model for a few samples (compiles its kernel or loads it from the cache; simulate
+    and simulate_batch share it)."""
+    from .solve import RunSpec, simulate_batch
 
-    simulate(model, 100, 0.0, duration=0.001)
-    simulate_batch(model, [RunSpec(100, 0.0), RunSpec(100, 1.0)], duration=0.001)
+    simulate_batch(model, [RunSpec(100)], duration=3e-4)
     return model
 
 

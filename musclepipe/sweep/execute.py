@@ -243,10 +243,10 @@ def run_chunk(chunk: Chunk) -> list[dict]:
 
 def warm_up(models) -> None:
     """Load (or compile) the kernel of each model in this process: forked workers inherit it."""
-    from ..solve import RunSpec, simulate_batch
+    from ..warmup import compile_model
 
     for m in sorted(set(models)):
-        simulate_batch(m, [RunSpec(100)], 3e-4)
+        compile_model(m)
 
 
 # ----------------------------------------------------------------------------- executors
