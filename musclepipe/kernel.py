@@ -118,6 +118,32 @@ def _fl(r, c):
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
+def fl_segment(r, c):
+    """The node pair of _fl at ratio r, for the lanes' step loop: (i, lo, hi - lo, end), where
+    [i, end) is the range of s = (r - 0.6) * 10 over which _fl uses that pair (end = 7.999999999
+    on the last pair, where _fl clamps s).  Selects on float compares only (vectorisable)."""
+    i = math.floor(min(max((r - 0.6) * 10.0, 0.0), 7.999999999))
+    lo, hi = c[C_FL], c[C_FL + 1]
+    for k in range(1, 8):
+        on = i == k
+        lo = c[C_FL + k] if on else lo
+        hi = c[C_FL + k + 1] if on else hi
+    return i, lo, hi - lo, min(i + 1.0, 7.999999999)
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _fl_held(r, seg):
+    """_fl on the node pair seg = fl_segment(...) chosen at the interval's start: bit for bit the
+    same number as _fl while s stays in [i, end).  Returns (fl, 1.0 if s left that range else 0.0);
+    the caller redoes such an interval with _fl (:func:`musclepipe.lanes.run_lanes`)."""
+    i, lo, dl, end = seg
+    s = (r - 0.6) * 10.0
+    inside = (r >= 0.6) & (r <= 1.4)
+    left = inside & ((s < i) | (s >= end))
+    return (lo + (s - i) * dl if inside else 0.0), (1.0 if left else 0.0)
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _spindle(L, Ldot, lp, c, has_stop):
     """Massless spindle chain between Body1 and Body2 (SPEC §6).
 
@@ -156,14 +182,21 @@ def _spindle(L, Ldot, lp, c, has_stop):
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, has_stop):
+def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, has_stop, seg):
     """Accelerations and power terms (SPEC §1): CE, PE, damper (and spindle) between Body1 and
-    Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  c: :func:`_consts`."""
+    Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  c: :func:`_consts`; seg: ``()``
+    (fl by :func:`_fl`) or a held node pair (:func:`_fl_held`).  The last element is 1.0 when
+    the held pair did not apply."""
     L = x2 - x1
     Ldot = v2 - v1
     fce = c[C_GAIN] * hv * fvh
+    left = 0.0
     if has_fl:
-        fce *= _fl(L * c[C_ILO], c)
+        if len(seg) > 0:
+            flv, left = _fl_held(L * c[C_ILO], seg)
+            fce *= flv
+        else:
+            fce *= _fl(L * c[C_ILO], c)
     b = c[C_B]
     tm = fce + c[C_KPE] * (L - c[C_PE0]) + b * Ldot
     lpd = 0.0
@@ -178,27 +211,28 @@ def _rhs(x1, v1, x2, v2, x3, v3, lp, hv, fvh, free, ef, c, has_fl, has_spindle, 
     a3 = (ef - tr) * c[C_IML] * free
     dx3 = v3 * free
     return (v1, (tm - tl) * im, v2, (tr - tm) * im, dx3, a3, lpd,
-            -fce * Ldot, ef * dx3, b * Ldot * Ldot, ppole)
+            -fce * Ldot, ef * dx3, b * Ldot * Ldot, ppole, left)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle,
-         has_stop):
-    """One RK4 step of length hs for run j; returns the increments of the 11 states.  The
-    twitch exponentials at the stage times are e * q**(0, 1, 1, 2) with q = exp(-hs/(2 tau))."""
+         has_stop, seg):
+    """One RK4 step of length hs for run j; returns the increments of the 11 states and, last,
+    whether a stage left the held fl node pair seg (see :func:`_rhs`).  The twitch exponentials
+    at the stage times are e * q**(0, 1, 1, 2) with q = exp(-hs/(2 tau))."""
     a1 = c[C_A1]
     a2 = c[C_A2]
     h0 = a1 * e1 - a2 * e2
     hm = a1 * e1 * q1 - a2 * e2 * q2
     h1 = a1 * e1 * q1 * q1 - a2 * e2 * q2 * q2
     hh = 0.5 * hs
-    k1 = _rhs(x1, v1, x2, v2, x3, v3, lp, h0, fvh, free, ef, c, has_fl, has_spindle, has_stop)
+    k1 = _rhs(x1, v1, x2, v2, x3, v3, lp, h0, fvh, free, ef, c, has_fl, has_spindle, has_stop, seg)
     k2 = _rhs(x1 + hh * k1[0], v1 + hh * k1[1], x2 + hh * k1[2], v2 + hh * k1[3], x3 + hh * k1[4],
-              v3 + hh * k1[5], lp + hh * k1[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop)
+              v3 + hh * k1[5], lp + hh * k1[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop, seg)
     k3 = _rhs(x1 + hh * k2[0], v1 + hh * k2[1], x2 + hh * k2[2], v2 + hh * k2[3], x3 + hh * k2[4],
-              v3 + hh * k2[5], lp + hh * k2[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop)
+              v3 + hh * k2[5], lp + hh * k2[6], hm, fvh, free, ef, c, has_fl, has_spindle, has_stop, seg)
     k4 = _rhs(x1 + hs * k3[0], v1 + hs * k3[1], x2 + hs * k3[2], v2 + hs * k3[3], x3 + hs * k3[4],
-              v3 + hs * k3[5], lp + hs * k3[6], h1, fvh, free, ef, c, has_fl, has_spindle, has_stop)
+              v3 + hs * k3[5], lp + hs * k3[6], h1, fvh, free, ef, c, has_fl, has_spindle, has_stop, seg)
     w = hs / 6.0
     return (w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
             w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
@@ -210,15 +244,18 @@ def _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_f
             w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
             w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
             w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-            w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]))
+            w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            max(max(k1[11], k2[11]), max(k3[11], k4[11])))
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def rk4_step(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop):
+def rk4_step(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop,
+             seg=()):
     """:func:`_rk4` typed once per model variant and inlined by LLVM (``forceinline``) into its
     callers: numba's own inlining re-types the four stages in every caller, which made compiling
     several times slower for the same machine code."""
-    return _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop)
+    return _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop,
+                seg)
 
 
 @njit(cache=True, error_model="numpy")

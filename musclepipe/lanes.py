@@ -7,24 +7,31 @@ spindle SE velocity) enters its moving-average filter, fv and the Ia rate are ev
 held, a stimulus on the hit resets the twitch, the sample is recorded; then the mechanics is
 integrated over the interval with RK4, split exactly at a stimulus or the release inside it.
 
-Layout, and why:
+Layout, and why (each point measured with ``perf`` on the compiled code; see the README):
 
-* Everything a run needs in the step loop (state, twitch exponentials, the constants tuple of
-  :func:`musclepipe.kernel._consts`, held inputs) lives in one local array ``W`` of shape
-  (rows, LANES), one column per run.  Its row stride is then a compile-time constant, so LLVM
-  proves that the rows do not overlap and vectorises the loops over the lanes; over argument
-  arrays it gave up ("too many memory checks needed").
-* The RK4 step loop is a loop over lanes with no branch the vectoriser cannot turn into a
-  select.  A lane that takes fewer steps in an interval (each lane takes the finer steps of
-  :func:`musclepipe.solve.fine_window` after its own stimuli) runs the extra steps with h = 0,
-  which changes no state (every increment is 0 * finite).
+* Everything a run needs in the loops (state, twitch exponentials, the constants tuple of
+  :func:`musclepipe.kernel._consts`, held inputs, the sample's outputs) lives in one local
+  1-D array ``W``, row-major with LANES entries per row: ``W[at(row, j)]`` is lane j's entry of
+  a row.  Every access is then the same base pointer plus a constant row offset plus j, so
+  LLVM sees that rows never overlap and vectorises the loops over the lanes without run-time
+  alias checks.  The index is unsigned, which drops numba's negative-index wrap-around code
+  (with it LLVM left most of the per-sample loops scalar).
+* Every loop over the lanes is a loop with no branch the vectoriser cannot turn into a select:
+  conditional values are computed from values loaded unconditionally (a load inside only one
+  arm of a conditional cannot be speculated and kept the loop scalar).
+* The RK4 step loop: a lane that takes fewer steps in an interval (each lane takes the finer
+  steps of :func:`musclepipe.solve.fine_window` after its own stimuli) runs the extra steps
+  with h = 0, which changes no state (every increment is 0 * finite).  fl uses the node pair
+  chosen at the sample hit (:func:`musclepipe.kernel.fl_segment`), which gives the same number
+  as the full lookup while the CE length stays between those nodes; a lane whose CE length
+  left them during the interval is put back and redone with the full lookup
+  (:func:`_exact_interval`).  The full lookup, a chain of selects, was 60 % of a step.
 * An interval in which a lane has a stimulus or its release *inside* it (not on a sample hit)
   is done for that lane alone by the scalar event loop :func:`_event_interval`.
 * So every lane performs exactly the operations of a run alone, in the same order: a run's
   numbers do not depend on its neighbours (tested bit for bit).
-* Samples go to a block buffer in ``W`` (sample-major, so one sample's outputs share cache
-  lines instead of one cache set) and are flushed every KB samples to the caller's rows,
-  already in the caller's units and only for the requested columns.
+* Samples go to a block buffer in ``W`` (sample-major) and are flushed every KB samples to the
+  caller's rows, already in the caller's units and only for the requested columns.
 
 The runs of one call share ``filter_period`` and ``filter_taps`` (one sample clock, one filter
 slot); :func:`musclepipe.solve.simulate_batch` groups them so.
@@ -40,77 +47,125 @@ from numba import njit
 from .kernel import (
     _SNAP, C_A1, C_A2, C_GAIN, C_ILO, D_HS, D_HSF, D_Q1, D_Q1F, D_Q2, D_Q2F, DT, END_FREE, END_HELD,
     KP, KPE, KSE, KSS, LP0, LS0, ML, MM, NCOL, PE0, RLG, RMR, RREF, RVE, RVG, SE0, STATUS_DIVERGED,
-    STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _negative, _snap, _spindle, prologue,
-    rk4_step,
+    STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _spindle, fl_segment, prologue, rk4_step,
 )
 from .relations import FV_MAX_NODES
 
-#: Runs advanced together (two AVX2 vectors of doubles; 16 and 32 measured no faster).
+#: Runs advanced together: two AVX2 vectors of doubles per row.
 LANES = 8
 #: Samples buffered per lane before a flush to the output rows.
 KB = 64
 
 NC = 29  # length of the constants tuple of kernel._consts
 # --- rows of W -----------------------------------------------------------------------------
-(X1, V1, X2, V2, X3, V3, LP, WCE, WLD, DPE, DPO, E1, E2) = range(13)
+(X1, V1, X2, V2, X3, V3, LP, WCE, WLD, DPE, DPO, E1, E2) = range(13)  # the integrated state
 C0 = 13  # the constants tuple, NC rows
 (MMr, MLr, KSEr, SE0r, KPEr, PE0r, KSSr, LS0r, KPr, LP0r, TRELr, T1r, T2r, HSr, Q1r, Q2r, HSFr, Q1Fr,
  Q2Fr, NSUBr, NFINEr, FINEr, F0r, EFr, RVGr, RVEr, RLGr, RMRr, RREFr, E0r, FVNr,
  RELr, SINCEr, NSTIMr, PHIPr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
- OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, Lr, VFr, VSFr, HAr, QAr, QBr, FVIr) = range(C0 + NC, C0 + NC + 61)
-FVX0 = C0 + NC + 61
-FVY0 = FVX0 + FV_MAX_NODES
-OUT0 = FVY0 + FV_MAX_NODES  # this sample's NCOL outputs
+ OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, Lr, VFr, VSFr, HAr, QAr, QBr,
+ FLIr, FLLOr, FLDr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 72)
+SAVE0 = C0 + NC + 72  # a copy of the 13 state rows, taken before the vector steps
+FVX0 = SAVE0 + 13  # fv nodes (cm/s)
+FVY0 = FVX0 + FV_MAX_NODES  # fv values
+FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
+OUT0 = FVT0 + FV_MAX_NODES  # this sample's NCOL outputs
 NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each) and the output block (KB * NCOL)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _c(W, j):
-    return (W[C0, j], W[C0 + 1, j], W[C0 + 2, j], W[C0 + 3, j], W[C0 + 4, j], W[C0 + 5, j], W[C0 + 6, j],
-            W[C0 + 7, j], W[C0 + 8, j], W[C0 + 9, j], W[C0 + 10, j], W[C0 + 11, j], W[C0 + 12, j],
-            W[C0 + 13, j], W[C0 + 14, j], W[C0 + 15, j], W[C0 + 16, j], W[C0 + 17, j], W[C0 + 18, j],
-            W[C0 + 19, j], W[C0 + 20, j], W[C0 + 21, j], W[C0 + 22, j], W[C0 + 23, j], W[C0 + 24, j],
-            W[C0 + 25, j], W[C0 + 26, j], W[C0 + 27, j], W[C0 + 28, j])
+def at(row, j):
+    """Index of lane j's entry of a row of W (unsigned: no wrap-around code)."""
+    return np.uint64(row * LANES + j)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _fv_lane(v, W, j):
-    """fv(v) on lane j's table: linear interpolation and extrapolation (Simulink Interp-Extrap).
-    The search starts from the lane's previous node pair (the velocity moves little per sample)."""
-    n = int(W[FVNr, j])
-    i = int(W[FVIr, j])
-    while i > 0 and v < W[FVX0 + i, j]:
-        i -= 1
-    while i < n - 2 and v >= W[FVX0 + i + 1, j]:
-        i += 1
-    W[FVIr, j] = i
-    x0 = W[FVX0 + i, j]
-    y0 = W[FVY0 + i, j]
-    return y0 + (v - x0) * (W[FVY0 + i + 1, j] - y0) / (W[FVX0 + i + 1, j] - x0)
+def _c(W, j):
+    return (W[at(C0, j)], W[at(C0 + 1, j)], W[at(C0 + 2, j)], W[at(C0 + 3, j)], W[at(C0 + 4, j)],
+            W[at(C0 + 5, j)], W[at(C0 + 6, j)], W[at(C0 + 7, j)], W[at(C0 + 8, j)], W[at(C0 + 9, j)],
+            W[at(C0 + 10, j)], W[at(C0 + 11, j)], W[at(C0 + 12, j)], W[at(C0 + 13, j)], W[at(C0 + 14, j)],
+            W[at(C0 + 15, j)], W[at(C0 + 16, j)], W[at(C0 + 17, j)], W[at(C0 + 18, j)], W[at(C0 + 19, j)],
+            W[at(C0 + 20, j)], W[at(C0 + 21, j)], W[at(C0 + 22, j)], W[at(C0 + 23, j)], W[at(C0 + 24, j)],
+            W[at(C0 + 25, j)], W[at(C0 + 26, j)], W[at(C0 + 27, j)], W[at(C0 + 28, j)])
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _snap(p):
+    """kernel._snap, inlined (a call keeps the loop around it scalar)."""
+    r = math.floor(p + 0.5)
+    return r if abs(p - r) <= _SNAP * max(1.0, abs(p)) else p
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _negative(p):
+    """Is sin(2 pi p) < 0 (p already snapped)?"""
+    return p - math.floor(p) > 0.5
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _fv_held(v, W, j):
+    """fv(v) on lane j's table (Simulink Interp-Extrap: linear inter- and extrapolation),
+    y0 + (v - x0) (y1 - y0) / (x1 - x0), on the node pair held from the last sample (the
+    filtered velocity crosses a node rarely).  Returns (fv, v outside that pair's range)."""
+    x0 = W[at(FVX0h, j)]
+    y0 = W[at(FVY0h, j)]
+    x1 = W[at(FVX1h, j)]
+    y1 = W[at(FVY1h, j)]
+    inside = (v >= W[at(FVLOh, j)]) & (v < W[at(FVHIh, j)])
+    return y0 + (v - x0) * (y1 - y0) / (x1 - x0), not inside
+
+
+@njit(cache=True, error_model="numpy")
+def _fv_pick(v, W, j):
+    """Hold the node pair i of lane j's fv table whose range [FVT_i, FVT_i+1) holds v: the last
+    pair with FVT_i <= v (pair 0 if none, as for NaN); returns fv(v) on it."""
+    i = 0
+    for q in range(1, FV_MAX_NODES - 1):
+        if v >= W[at(FVT0 + q, j)]:
+            i = q
+    W[at(FVX0h, j)] = W[at(FVX0 + i, j)]
+    W[at(FVY0h, j)] = W[at(FVY0 + i, j)]
+    W[at(FVX1h, j)] = W[at(FVX0 + i + 1, j)]
+    W[at(FVY1h, j)] = W[at(FVY0 + i + 1, j)]
+    W[at(FVLOh, j)] = W[at(FVT0 + i, j)]
+    W[at(FVHIh, j)] = W[at(FVT0 + i + 1, j)]
+    return _fv_held(v, W, j)[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _fl_pick(W, j):
+    """Hold the fl node pair of lane j's present CE length (for the next vector steps)."""
+    c = _c(W, j)
+    fi, lo, dl, end = fl_segment((W[at(X2, j)] - W[at(X1, j)]) * c[C_ILO], c)
+    W[at(FLIr, j)] = fi
+    W[at(FLLOr, j)] = lo
+    W[at(FLDr, j)] = dl
+    W[at(FLENDr, j)] = end
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _q(W, j, hs):
     """The twitch decay exp(-hs / (2 tau)) per half step: precomputed for the two usual steps."""
-    if hs == W[HSr, j]:
-        return W[Q1r, j], W[Q2r, j]
-    if hs == W[HSFr, j]:
-        return W[Q1Fr, j], W[Q2Fr, j]
-    return math.exp(-0.5 * hs / W[T1r, j]), math.exp(-0.5 * hs / W[T2r, j])
+    if hs == W[at(HSr, j)]:
+        return W[at(Q1r, j)], W[at(Q2r, j)]
+    if hs == W[at(HSFr, j)]:
+        return W[at(Q1Fr, j)], W[at(Q2Fr, j)]
+    return math.exp(-0.5 * hs / W[at(T1r, j)]), math.exp(-0.5 * hs / W[at(T2r, j)])
 
 
 @njit(cache=True, error_model="numpy")
 def _advance_lane(W, j, hs, n_steps, has_fl, has_spindle, has_stop):
-    """n_steps RK4 steps of length hs for lane j alone (the pieces of an interval with an event)."""
+    """n_steps RK4 steps of length hs for lane j alone, fl by the full lookup."""
     q1, q2 = _q(W, j, hs)
     c = _c(W, j)
-    fvh = W[FVHr, j]
-    free = W[FREEr, j]
-    ef = W[EFr, j]
-    e1 = W[E1, j]
-    e2 = W[E2, j]
-    x1, v1, x2, v2, x3, v3, lp = W[X1, j], W[V1, j], W[X2, j], W[V2, j], W[X3, j], W[V3, j], W[LP, j]
-    w1, w2, w3, w4 = W[WCE, j], W[WLD, j], W[DPE, j], W[DPO, j]
+    fvh = W[at(FVHr, j)]
+    free = W[at(FREEr, j)]
+    ef = W[at(EFr, j)]
+    e1 = W[at(E1, j)]
+    e2 = W[at(E2, j)]
+    x1, v1, x2, v2 = W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)]
+    x3, v3, lp = W[at(X3, j)], W[at(V3, j)], W[at(LP, j)]
+    w1, w2, w3, w4 = W[at(WCE, j)], W[at(WLD, j)], W[at(DPE, j)], W[at(DPO, j)]
     for _ in range(n_steps):
         d = rk4_step(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop)
         x1 += d[0]
@@ -126,24 +181,37 @@ def _advance_lane(W, j, hs, n_steps, has_fl, has_spindle, has_stop):
         w4 += d[10]
         e1 *= q1 * q1
         e2 *= q2 * q2
-    W[X1, j], W[V1, j], W[X2, j], W[V2, j], W[X3, j], W[V3, j], W[LP, j] = x1, v1, x2, v2, x3, v3, lp
-    W[WCE, j], W[WLD, j], W[DPE, j], W[DPO, j] = w1, w2, w3, w4
-    W[E1, j] = e1
-    W[E2, j] = e2
+    W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)] = x1, v1, x2, v2
+    W[at(X3, j)], W[at(V3, j)], W[at(LP, j)] = x3, v3, lp
+    W[at(WCE, j)], W[at(WLD, j)], W[at(DPE, j)], W[at(DPO, j)] = w1, w2, w3, w4
+    W[at(E1, j)] = e1
+    W[at(E2, j)] = e2
+
+
+@njit(cache=True, error_model="numpy")
+def _exact_interval(W, j, has_spindle, has_stop):
+    """Lane j's interval again from its saved state, fl by the full lookup (its CE length left
+    the node pair held for the vector steps)."""
+    for i in range(13):
+        W[at(X1 + i, j)] = W[at(SAVE0 + i, j)]
+    nsk = W[at(NSKr, j)]
+    _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), True, has_spindle,
+                  has_stop)
+    _fl_pick(W, j)
 
 
 @njit(cache=True, error_model="numpy")
 def _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mode, has_fl, has_spindle, has_stop):
     """Lane j over [t, t_end] with a stimulus or the release inside: the interval is cut there
     (each piece gets the steps of its share of the interval), the event applied, and so on."""
-    phi_a = W[PHIAr, j]
-    phi_e = W[PHIEr, j]
-    F = W[Fr, j]
+    phi_a = W[at(PHIAr, j)]
+    phi_e = W[at(PHIEr, j)]
+    F = W[at(Fr, j)]
     ta = t
-    nsk = W[NSKr, j]
+    nsk = W[at(NSKr, j)]
     n = math.floor(phi_a) + 1.0
-    trel = W[TRELr, j]
-    released = W[RELr, j] != 0.0
+    trel = W[at(TRELr, j)]
+    released = W[at(RELr, j)] != 0.0
     while True:
         tn = t_end
         is_stim = False
@@ -161,18 +229,19 @@ def _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mod
         _advance_lane(W, j, (tn - ta) / steps, steps, has_fl, has_spindle, has_stop)
         ta = tn
         if is_stim:
-            W[SINCEr, j] = 0.0
-            nsk = W[NFINEr, j]
-            W[NSTIMr, j] += 1.0
+            W[at(SINCEr, j)] = 0.0
+            nsk = W[at(NFINEr, j)]
+            W[at(NSTIMr, j)] += 1.0
             n += 1.0
-            W[E1, j] = 1.0
-            W[E2, j] = 1.0
+            W[at(E1, j)] = 1.0
+            W[at(E2, j)] = 1.0
         if is_rel or (end_mode == END_HELD and not released and trel <= ta + _SNAP * dt):
             released = True
-            W[RELr, j] = 1.0
-            W[FREEr, j] = 1.0
+            W[at(RELr, j)] = 1.0
+            W[at(FREEr, j)] = 1.0
     if ta == t:
-        _advance_lane(W, j, W[HSr, j] if nsk == W[NSUBr, j] else W[HSFr, j], int(nsk), has_fl, has_spindle, has_stop)
+        _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), has_fl,
+                      has_spindle, has_stop)
     else:
         steps = max(1, int(math.ceil(nsk * (t_end - ta) / dt - 1e-9)))
         _advance_lane(W, j, (t_end - ta) / steps, steps, has_fl, has_spindle, has_stop)
@@ -192,26 +261,32 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
     """Lane j of W := run r's initial state, constants and tables."""
     c = _consts(P, D, fly, r)
     for i in range(7):
-        W[X1 + i, j] = S[i, r]
-    W[E1, j] = E[0, r]
-    W[E2, j] = E[1, r]
+        W[at(X1 + i, j)] = S[i, r]
+    W[at(E1, j)] = E[0, r]
+    W[at(E2, j)] = E[1, r]
     for i in range(NC):
-        W[C0 + i, j] = c[i]
+        W[at(C0 + i, j)] = c[i]
     for i in range(_FROM_P.shape[0]):
-        W[_FROM_P[i, 0], j] = P[_FROM_P[i, 1], r]
+        W[at(_FROM_P[i, 0], j)] = P[_FROM_P[i, 1], r]
     for i in range(_FROM_D.shape[0]):
-        W[_FROM_D[i, 0], j] = D[_FROM_D[i, 1], r]
-    W[NSUBr, j] = n_sub_all[r]
-    W[NFINEr, j] = n_fine_all[r]
-    W[FINEr, j] = fine_all[r]
-    W[F0r, j] = f_all[r]
-    W[EFr, j] = ef_all[r]
-    W[E0r, j] = e0[r]
-    W[FVNr, j] = fvn[r]
+        W[at(_FROM_D[i, 0], j)] = D[_FROM_D[i, 1], r]
+    W[at(NSUBr, j)] = n_sub_all[r]
+    W[at(NFINEr, j)] = n_fine_all[r]
+    W[at(FINEr, j)] = fine_all[r]
+    W[at(F0r, j)] = f_all[r]
+    W[at(EFr, j)] = ef_all[r]
+    W[at(E0r, j)] = e0[r]
+    W[at(FVNr, j)] = fvn[r]
+    last = fvn[r] - 2  # the last node pair
     for i in range(FV_MAX_NODES):
-        W[FVX0 + i, j] = fvx[r, i]
-        W[FVY0 + i, j] = fvy[r, i]
-    W[FAILKr, j] = n_samples
+        # nodes past the table's end repeat its last node, never picked (their FVT is inf)
+        W[at(FVX0 + i, j)] = fvx[r, min(i, fvn[r] - 1)]
+        W[at(FVY0 + i, j)] = fvy[r, min(i, fvn[r] - 1)]
+        W[at(FVT0 + i, j)] = -np.inf if i == 0 else (fvx[r, i] if i <= last else np.inf)
+    W[at(FVLOh, j)] = np.inf  # no fv node pair held yet: the first sample picks one
+    W[at(FVHIh, j)] = -np.inf
+    _fl_pick(W, j)
+    W[at(FAILKr, j)] = n_samples
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,7 +297,44 @@ def _flush(W, OUTB, n, out, b, lanes, k0, cols, scale):
             row = OUTB + cols[ci]
             sc = scale[ci]
             for q in range(n):
-                out[b + j, ci, k0 + q] = W[row + q * NCOL, j] * sc
+                out[b + j, ci, k0 + q] = W[at(row + q * NCOL, j)] * sc
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _vector_steps(W, nmax, has_fl, has_spindle, has_stop, energy):
+    """nmax RK4 steps of every lane without an inner event (h = 0 past a lane's own count).  fl
+    on the node pair held in the FL rows; LEFT records a lane whose CE length left it.  The work
+    and dissipation states are integrated only if ``energy`` (a constant after inlining, so the
+    code for them is gone otherwise)."""
+    for s in range(nmax):
+        for j in range(LANES):
+            on = s < W[at(NSKr, j)]
+            ha, qa, qb = W[at(HAr, j)], W[at(QAr, j)], W[at(QBr, j)]
+            hs = ha if on else 0.0
+            q1 = qa if on else 1.0
+            q2 = qb if on else 1.0
+            seg = (W[at(FLIr, j)], W[at(FLLOr, j)], W[at(FLDr, j)], W[at(FLENDr, j)])
+            d = rk4_step(W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
+                         W[at(LP, j)], hs, W[at(E1, j)], W[at(E2, j)], q1, q2, W[at(FVHr, j)], W[at(FREEr, j)],
+                         W[at(EFr, j)], _c(W, j), has_fl, has_spindle, has_stop, seg)
+            W[at(X1, j)] += d[0]
+            W[at(V1, j)] += d[1]
+            W[at(X2, j)] += d[2]
+            W[at(V2, j)] += d[3]
+            W[at(X3, j)] += d[4]
+            W[at(V3, j)] += d[5]
+            if has_spindle:
+                W[at(LP, j)] += d[6]
+            if energy:
+                W[at(WCE, j)] += d[7]
+                W[at(WLD, j)] += d[8]
+                W[at(DPE, j)] += d[9]
+                if has_spindle:
+                    W[at(DPO, j)] += d[10]
+            W[at(E1, j)] *= q1 * q1
+            W[at(E2, j)] *= q2 * q2
+            if has_fl:
+                W[at(LEFTr, j)] = max(W[at(LEFTr, j)], d[11])
 
 
 @njit(cache=True, error_model="numpy")
@@ -252,17 +364,17 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     BUFS = NFIX + taps
     OUTB = NFIX + 2 * taps
     ncols = cols.shape[0]
-    need_energy = False
+    need_energy = False  # the work, dissipation and energy columns need the energy states
     need_fl = False
     for ci in range(ncols):
-        need_energy = need_energy or cols[ci] == 17
+        need_energy = need_energy or 14 <= cols[ci] <= 17
         need_fl = need_fl or cols[ci] == 6 or cols[ci] == 8
-    W = np.zeros((OUTB + NCOL * KB, LANES))
+    W = np.zeros((OUTB + NCOL * KB) * LANES)
     for r in range(R):
         status[r] = STATUS_OK
         fail_time[r] = np.nan
     for b in range(0, R, LANES):
-        W[:, :] = 0.0
+        W[:] = 0.0
         for j in range(LANES):
             # a short last block repeats its last run in the spare lanes; those are not written
             _load_lane(W, j, min(b + j, R - 1), P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all,
@@ -270,186 +382,203 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         nl = min(LANES, R - b)  # lanes holding a run of this block
         sl = 0
         k0 = 0
+        held = end_mode == END_HELD
         for k in range(n_samples):
             t = k * dt
-            # --- sample hit, part 1: end condition, CE (and spindle SE) velocity
-            for j in range(nl):
-                rel = W[RELr, j]
-                if end_mode == END_HELD and rel == 0.0 and t >= W[TRELr, j] - _SNAP * dt:
-                    rel = 1.0
-                W[RELr, j] = rel
-                W[FREEr, j] = 1.0 if end_mode == END_FREE or rel != 0.0 else 0.0
-                L = W[X2, j] - W[X1, j]
-                Ldot = W[V2, j] - W[V1, j]
-                W[Lr, j] = L
-                W[VCEr, j] = -Ldot
-                if has_spindle:
-                    ts, _, _, _, ls, lsd = _spindle(L, Ldot, W[LP, j], _c(W, j), has_stop)
-                    W[TSr, j] = ts
-                    W[LSr, j] = ls
-                    W[LSDr, j] = lsd
-            # --- part 2: the filter rings (one slot for all lanes)
-            for j in range(nl):
-                W[OLDVr, j] = W[BUFV + sl, j]
-                W[BUFV + sl, j] = W[VCEr, j]
-            if has_spindle:
-                for j in range(nl):
-                    W[OLDSr, j] = W[BUFS + sl, j]
-                    W[BUFS + sl, j] = W[LSDr, j]
-            sl = sl + 1 if sl + 1 < taps else 0
-            # --- part 3: moving averages and the held fv
-            for j in range(nl):
-                sv = W[SUMVr, j] + (W[VCEr, j] - W[OLDVr, j])
-                W[SUMVr, j] = sv
-                vf = sv / taps
-                W[VFr, j] = vf
-                W[FVHr, j] = _fv_lane(vf * 100.0, W, j) if has_fv else 1.0
-                if has_spindle:
-                    ss = W[SUMSr, j] + (W[LSDr, j] - W[OLDSr, j])
-                    W[SUMSr, j] = ss
-                    W[VSFr, j] = ss / taps
-            # --- part 4: the Ia rate (a pow: scalar)
-            if has_reflex:
-                for j in range(nl):
-                    ia = 0.0
-                    d_mm = (W[LSr, j] - W[RREFr, j]) * 1000.0
-                    v_mms = W[VSFr, j] * 1000.0
-                    if d_mm > 0.0 and v_mms > 0.0:
-                        ia = W[RVGr, j] * v_mms ** W[RVEr, j] + W[RLGr, j] * d_mm + W[RMRr, j]
-                    elif d_mm > 0.0 and v_mms < 0.0:
-                        ia = W[RLGr, j] * d_mm
-                    W[IAr, j] = ia
-            # --- part 5: stimulus at the hit, the sample's outputs, the plan of the interval
             t_end = (k + 1) * dt
-            for j in range(nl):
-                F = W[F0r, j] + W[IAr, j]
-                W[Fr, j] = F
-                pe = W[PHIPr, j]
+            first = k == 0
+            # --- sample hit, part 1: the spindle chain (its own loop: it has branches)
+            if has_spindle:
+                for j in range(LANES):
+                    L = W[at(X2, j)] - W[at(X1, j)]
+                    Ldot = W[at(V2, j)] - W[at(V1, j)]
+                    ts, _, _, _, ls, lsd = _spindle(L, Ldot, W[at(LP, j)], _c(W, j), has_stop)
+                    W[at(TSr, j)] = ts
+                    W[at(LSr, j)] = ls
+                    W[at(LSDr, j)] = lsd
+                for j in range(LANES):
+                    W[at(OLDSr, j)] = W[at(BUFS + sl, j)]
+                    W[at(BUFS + sl, j)] = W[at(LSDr, j)]
+                    ss = W[at(SUMSr, j)] + (W[at(LSDr, j)] - W[at(OLDSr, j)])
+                    W[at(SUMSr, j)] = ss
+                    W[at(VSFr, j)] = ss / taps
+            # --- part 2: the CE velocity into its filter ring (one slot for all lanes)
+            for j in range(LANES):
+                W[at(VCEr, j)] = -(W[at(V2, j)] - W[at(V1, j)])
+            ring = at(BUFV + sl, 0)  # a run-time row: flat loops, one overlap check each
+            for j in range(np.uint64(LANES)):
+                W[at(OLDVr, 0) + j] = W[ring + j]
+            for j in range(np.uint64(LANES)):
+                W[ring + j] = W[at(VCEr, 0) + j]
+            sl = sl + 1 if sl + 1 < taps else 0
+            # --- part 3: the Ia rate (a pow: scalar)
+            if has_reflex:
+                for j in range(LANES):
+                    ia = 0.0
+                    d_mm = (W[at(LSr, j)] - W[at(RREFr, j)]) * 1000.0
+                    v_mms = W[at(VSFr, j)] * 1000.0
+                    if d_mm > 0.0 and v_mms > 0.0:
+                        ia = W[at(RVGr, j)] * v_mms ** W[at(RVEr, j)] + W[at(RLGr, j)] * d_mm + W[at(RMRr, j)]
+                    elif d_mm > 0.0 and v_mms < 0.0:
+                        ia = W[at(RLGr, j)] * d_mm
+                    W[at(IAr, j)] = ia
+            # --- part 4, one loop of selects (vectorised): end condition, moving average, held fv,
+            # stimulus at the hit, the sample's outputs, divergence, the plan of the interval
+            for j in range(LANES):
+                rel = W[at(RELr, j)]
+                trel = W[at(TRELr, j)]
+                rel = 1.0 if held & (rel == 0.0) & (t >= trel - _SNAP * dt) else rel
+                W[at(RELr, j)] = rel
+                free = 1.0 if (end_mode == END_FREE) | (rel != 0.0) else 0.0
+                W[at(FREEr, j)] = free
+                x1, v1, x2, v2 = W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)]
+                x3, v3, lp = W[at(X3, j)], W[at(V3, j)], W[at(LP, j)]
+                L = x2 - x1
+                vce = W[at(VCEr, j)]
+                sv = W[at(SUMVr, j)] + (vce - W[at(OLDVr, j)])
+                W[at(SUMVr, j)] = sv
+                vf = sv / taps
+                fvh = 1.0
+                if has_fv:
+                    fvh, bad = _fv_held(vf * 100.0, W, j)
+                    W[at(FVBADr, j)] = 1.0 if bad else 0.0
+                W[at(VFr, j)] = vf
+                W[at(FVHr, j)] = fvh
+                F = W[at(F0r, j)] + W[at(IAr, j)]
+                W[at(Fr, j)] = F
+                pe = W[at(PHIPr, j)]
                 phi_a = pe if integrated_phase else _snap(F * t)
-                if k == 0:
-                    stim = True
-                elif single_twitch:
-                    stim = False
-                else:
-                    stim = pe == math.floor(pe) or (_negative(pe) and not _negative(phi_a))
-                if stim:
-                    W[SINCEr, j] = 0.0
-                    W[NSTIMr, j] += 1.0
-                    W[E1, j] = 1.0
-                    W[E2, j] = 1.0
+                stim = first | ((not single_twitch) & ((pe == math.floor(pe)) | (_negative(pe) & (not _negative(phi_a)))))
+                since, nst, e1, e2 = W[at(SINCEr, j)], W[at(NSTIMr, j)], W[at(E1, j)], W[at(E2, j)]
+                since = 0.0 if stim else since
+                nst = nst + 1.0 if stim else nst
+                e1 = 1.0 if stim else e1
+                e2 = 1.0 if stim else e2
+                W[at(SINCEr, j)] = since
+                W[at(NSTIMr, j)] = nst
+                W[at(E1, j)] = e1
+                W[at(E2, j)] = e2
                 c = _c(W, j)
-                L = W[Lr, j]
-                fvh = W[FVHr, j]
-                hv = c[C_A1] * W[E1, j] - c[C_A2] * W[E2, j]
-                flv = _fl(L * c[C_ILO], c) if has_fl and need_fl else 1.0
-                x1, v1, x2, v2, x3, v3, lp = W[X1, j], W[V1, j], W[X2, j], W[V2, j], W[X3, j], W[V3, j], W[LP, j]
-                W[OUT0, j] = x3
-                W[OUT0 + 1, j] = L
-                W[OUT0 + 2, j] = W[VCEr, j]
-                W[OUT0 + 3, j] = W[VFr, j]
-                W[OUT0 + 4, j] = W[KSEr, j] * (x3 - x2 - W[SE0r, j])
-                W[OUT0 + 5, j] = W[KSEr, j] * (x1 - W[SE0r, j])
-                W[OUT0 + 6, j] = c[C_GAIN] * hv * fvh * flv
-                W[OUT0 + 7, j] = fvh
-                W[OUT0 + 8, j] = flv
-                W[OUT0 + 9, j] = W[LSr, j] if has_spindle else np.nan
-                W[OUT0 + 10, j] = W[TSr, j] if has_spindle else np.nan
-                W[OUT0 + 11, j] = W[VSFr, j] if has_spindle else np.nan
-                W[OUT0 + 12, j] = W[IAr, j]
-                W[OUT0 + 13, j] = F
-                W[OUT0 + 14, j] = W[WCE, j]
-                W[OUT0 + 15, j] = W[WLD, j]
-                W[OUT0 + 16, j] = W[DPE, j] + W[DPO, j]
-                W[OUT0 + 17, j] = 0.0 if not need_energy else _energy_of(x1, v1, x2, v2, x3, v3, lp, W[MMr, j], W[MLr, j], W[KSEr, j], W[SE0r, j],
-                                             W[KPEr, j], W[PE0r, j], W[KSSr, j], W[LS0r, j], W[KPr, j], W[LP0r, j], c,
-                                             has_spindle, has_stop) - W[E0r, j]
-                W[OUT0 + 18, j] = W[NSTIMr, j]
-                check = (((((((((x1 + v1) + x2) + v2) + x3) + v3) + lp) + W[WCE, j]) + W[WLD, j]) + W[DPE, j]) + W[DPO, j]
-                if not math.isfinite(check) and W[STATr, j] == 0.0:
-                    W[STATr, j] = 1.0
-                    W[FAILr, j] = t
-                    W[FAILKr, j] = k
+                hv = c[C_A1] * e1 - c[C_A2] * e2
+                if has_fl:
+                    W[at(LEFTr, j)] = 0.0
+                kse, se0 = W[at(KSEr, j)], W[at(SE0r, j)]
+                wce, wld, dpe, dpo = W[at(WCE, j)], W[at(WLD, j)], W[at(DPE, j)], W[at(DPO, j)]
+                W[at(OUT0, j)] = x3
+                W[at(OUT0 + 1, j)] = L
+                W[at(OUT0 + 2, j)] = vce
+                W[at(OUT0 + 3, j)] = vf
+                W[at(OUT0 + 4, j)] = kse * (x3 - x2 - se0)
+                W[at(OUT0 + 5, j)] = kse * (x1 - se0)
+                W[at(OUT0 + 6, j)] = c[C_GAIN] * hv * fvh  # times fl below, if kept
+                W[at(OUT0 + 7, j)] = fvh
+                W[at(OUT0 + 8, j)] = 1.0
+                W[at(OUT0 + 9, j)] = W[at(LSr, j)] if has_spindle else np.nan
+                W[at(OUT0 + 10, j)] = W[at(TSr, j)] if has_spindle else np.nan
+                W[at(OUT0 + 11, j)] = W[at(VSFr, j)] if has_spindle else np.nan
+                W[at(OUT0 + 12, j)] = W[at(IAr, j)]
+                W[at(OUT0 + 13, j)] = F
+                W[at(OUT0 + 14, j)] = wce
+                W[at(OUT0 + 15, j)] = wld
+                W[at(OUT0 + 16, j)] = dpe + dpo
+                W[at(OUT0 + 17, j)] = 0.0
+                W[at(OUT0 + 18, j)] = nst
+                check = (((((((((x1 + v1) + x2) + v2) + x3) + v3) + lp) + wce) + wld) + dpe) + dpo
+                stat, failt, failk = W[at(STATr, j)], W[at(FAILr, j)], W[at(FAILKr, j)]
+                bad = (not math.isfinite(check)) & (stat == 0.0)
+                W[at(STATr, j)] = 1.0 if bad else stat
+                W[at(FAILr, j)] = t if bad else failt
+                W[at(FAILKr, j)] = k if bad else failk
                 phi_e = _snap(phi_a + F * dt) if integrated_phase else _snap(F * t_end)
-                W[PHIAr, j] = phi_a
-                W[PHIEr, j] = phi_e
-                nsk = W[NFINEr, j] if W[SINCEr, j] < W[FINEr, j] else W[NSUBr, j]
-                W[NSKr, j] = nsk
+                W[at(PHIAr, j)] = phi_a
+                W[at(PHIEr, j)] = phi_e
+                nfine, nsub, fine = W[at(NFINEr, j)], W[at(NSUBr, j)], W[at(FINEr, j)]
+                nsk = nfine if since < fine else nsub
+                W[at(NSKr, j)] = nsk
                 n = math.floor(phi_a) + 1.0
-                ev = (not single_twitch) and n < phi_e
-                trel = W[TRELr, j]
-                if end_mode == END_HELD and W[RELr, j] == 0.0 and t + _SNAP * dt < trel < t_end - _SNAP * dt:
-                    ev = True
-                W[HASEVr, j] = 1.0 if ev else 0.0
-            # --- the block buffer (sample-major: one sample's outputs are contiguous, which keeps
-            # its rows off a single cache set), flushed every KB samples
-            kk = k - k0
-            base = OUTB + kk * NCOL
-            if nl == LANES:  # a full block: the lanes of a column together (vector moves)
-                for i in range(NCOL):
+                ev = ((not single_twitch) & (n < phi_e)) | (held & (rel == 0.0) & (t + _SNAP * dt < trel)
+                                                            & (trel < t_end - _SNAP * dt))
+                W[at(HASEVr, j)] = 1.0 if ev else 0.0
+                # the twitch decay factors of the lane's step (precomputed for its two usual steps)
+                usual = nsk == nsub
+                hs, hsf, q1, q1f, q2, q2f = (W[at(HSr, j)], W[at(HSFr, j)], W[at(Q1r, j)], W[at(Q1Fr, j)],
+                                             W[at(Q2r, j)], W[at(Q2Fr, j)])
+                W[at(HAr, j)] = 0.0 if ev else (hs if usual else hsf)
+                W[at(QAr, j)] = 1.0 if ev else (q1 if usual else q1f)
+                W[at(QBr, j)] = 1.0 if ev else (q2 if usual else q2f)
+            # --- lanes whose filtered velocity left the held fv node pair: pick the pair again
+            if has_fv:
+                anybad = False
+                for j in range(LANES):
+                    anybad |= W[at(FVBADr, j)] != 0.0
+                if anybad:
                     for j in range(LANES):
-                        W[base + i, j] = W[OUT0 + i, j]
-            else:  # lanes outside: a loop per column would pay a run-time overlap check per column
-                for j in range(nl):
-                    for i in range(NCOL):
-                        W[base + i, j] = W[OUT0 + i, j]
+                        if W[at(FVBADr, j)] != 0.0:
+                            fvh = _fv_pick(W[at(VFr, j)] * 100.0, W, j)
+                            hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
+                            W[at(FVHr, j)] = fvh
+                            W[at(OUT0 + 6, j)] = W[at(C0 + C_GAIN, j)] * hv * fvh
+                            W[at(OUT0 + 7, j)] = fvh
+            # --- the outputs with branches or loops in them, when kept
+            if has_fl and need_fl:
+                for j in range(LANES):
+                    flv = _fl(W[at(OUT0 + 1, j)] * W[at(C0 + C_ILO, j)], _c(W, j))
+                    W[at(OUT0 + 6, j)] *= flv
+                    W[at(OUT0 + 8, j)] = flv
+            if need_energy:
+                for j in range(LANES):
+                    W[at(OUT0 + 17, j)] = _energy_of(
+                        W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
+                        W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
+                        W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
+                        has_spindle, has_stop) - W[at(E0r, j)]
+            # integer and boolean reductions: LLVM vectorises those (a float sum it must not reorder)
+            nmax = 0  # the most steps a lane without an inner event takes in this interval
+            anyev = False  # a lane with one
+            for j in range(LANES):
+                ev = W[at(HASEVr, j)] != 0.0
+                nmax = max(nmax, 0 if ev else int(W[at(NSKr, j)]))
+                anyev |= ev
+            # --- the block buffer (sample-major), flushed every KB samples
+            kk = k - k0
+            base = np.uint64((OUTB + kk * NCOL) * LANES)
+            for i in range(np.uint64(NCOL * LANES)):  # one flat copy: one overlap check, then vector moves
+                W[base + i] = W[np.uint64(OUT0 * LANES) + i]
             if kk == KB - 1 or k == n_samples - 1:
                 _flush(W, OUTB, kk + 1, out, b, nl, k0, cols, scale)
                 k0 = k + 1
             if k == n_samples - 1:
                 break
-            # --- the interval: twitch decay factors of each lane's step (exp only off the usual steps)
-            nmax = 0.0
-            anyev = False
-            for j in range(nl):
-                if W[HASEVr, j] != 0.0:
-                    anyev = True
-                    W[HAr, j] = 0.0
-                    W[QAr, j] = 1.0
-                    W[QBr, j] = 1.0
-                elif W[NSKr, j] == W[NSUBr, j]:
-                    W[HAr, j] = W[HSr, j]
-                    W[QAr, j] = W[Q1r, j]
-                    W[QBr, j] = W[Q2r, j]
-                    nmax = max(nmax, W[NSKr, j])
-                else:
-                    W[HAr, j] = W[HSFr, j]
-                    W[QAr, j] = W[Q1Fr, j]
-                    W[QBr, j] = W[Q2Fr, j]
-                    nmax = max(nmax, W[NSKr, j])
             # --- the vector path: every lane without an inner event, its own step count
-            for s in range(int(nmax)):
-                for j in range(nl):
-                    on = s < W[NSKr, j]
-                    hs = W[HAr, j] if on else 0.0
-                    q1 = W[QAr, j] if on else 1.0
-                    q2 = W[QBr, j] if on else 1.0
-                    d = rk4_step(W[X1, j], W[V1, j], W[X2, j], W[V2, j], W[X3, j], W[V3, j], W[LP, j], hs, W[E1, j],
-                             W[E2, j], q1, q2, W[FVHr, j], W[FREEr, j], W[EFr, j], _c(W, j), has_fl, has_spindle,
-                             has_stop)
-                    W[X1, j] += d[0]
-                    W[V1, j] += d[1]
-                    W[X2, j] += d[2]
-                    W[V2, j] += d[3]
-                    W[X3, j] += d[4]
-                    W[V3, j] += d[5]
-                    W[LP, j] += d[6]
-                    W[WCE, j] += d[7]
-                    W[WLD, j] += d[8]
-                    W[DPE, j] += d[9]
-                    W[DPO, j] += d[10]
-                    W[E1, j] *= q1 * q1
-                    W[E2, j] *= q2 * q2
-            # --- the scalar path: lanes with a stimulus or the release inside the interval
+            if has_fl:
+                for i in range(np.uint64(13 * LANES)):
+                    W[at(SAVE0, 0) + i] = W[at(X1, 0) + i]
+            if need_energy:
+                _vector_steps(W, nmax, has_fl, has_spindle, has_stop, True)
+            else:
+                _vector_steps(W, nmax, has_fl, has_spindle, has_stop, False)
+            # --- the scalar paths: lanes whose CE length left the held fl node pair, and lanes
+            # with a stimulus or the release inside the interval
+            if has_fl:
+                left = False
+                for j in range(LANES):
+                    left |= (W[at(LEFTr, j)] != 0.0) & (W[at(HASEVr, j)] == 0.0)
+                if left:
+                    for j in range(LANES):
+                        if W[at(LEFTr, j)] != 0.0 and W[at(HASEVr, j)] == 0.0:
+                            _exact_interval(W, j, has_spindle, has_stop)
             if anyev:
-                for j in range(nl):
-                    if W[HASEVr, j] != 0.0:
+                for j in range(LANES):
+                    if W[at(HASEVr, j)] != 0.0:
                         _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mode, has_fl,
                                         has_spindle, has_stop)
-            for j in range(nl):
-                W[PHIPr, j] = W[PHIEr, j]
-                W[SINCEr, j] += 1.0
+                        if has_fl:
+                            _fl_pick(W, j)
+            for j in range(LANES):
+                W[at(PHIPr, j)] = W[at(PHIEr, j)]
+                W[at(SINCEr, j)] += 1.0
         for j in range(nl):
-            if W[STATr, j] != 0.0:
+            if W[at(STATr, j)] != 0.0:
                 status[b + j] = STATUS_DIVERGED
-                fail_time[b + j] = W[FAILr, j]
-                out[b + j, :, int(W[FAILKr, j]):] = np.nan
+                fail_time[b + j] = W[at(FAILr, j)]
+                out[b + j, :, int(W[at(FAILKr, j)]):] = np.nan
