@@ -70,7 +70,7 @@ FVX0 = SAVE0 + 13  # fv nodes (cm/s)
 FVY0 = FVX0 + FV_MAX_NODES  # fv values
 FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
 OUT0 = FVT0 + FV_MAX_NODES  # this sample's NCOL outputs
-NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each) and the output block (KB * NCOL)
+NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -290,14 +290,22 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
 
 
 @njit(cache=True, error_model="numpy")
-def _flush(W, OUTB, n, out, b, lanes, k0, cols, scale):
-    """The block's first n samples of the kept columns, scaled, to out[b + lane, :, k0:k0 + n]."""
+def _flush(B, n, out, b, lanes, k0, scale, dt):
+    """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n]: time, then the kept
+    columns.  B holds sample q's column ci of lane j at (q * ncols + ci) * LANES + j, a few
+    kB that stay in the L1 cache while each lane's rows are written in order."""
+    ncols = scale.shape[0]
+    flat = out.reshape(-1)  # unsigned flat indices: unit-stride vector stores, not scatters
+    n_samples = out.shape[2]
     for j in range(lanes):
-        for ci in range(cols.shape[0]):
-            row = OUTB + cols[ci]
+        row = np.uint64(((b + j) * (ncols + 1)) * n_samples + k0)
+        for q in range(np.uint64(n)):
+            flat[row + q] = (k0 + q) * dt
+        for ci in range(ncols):
             sc = scale[ci]
-            for q in range(n):
-                out[b + j, ci, k0 + q] = W[at(row + q * NCOL, j)] * sc
+            row = np.uint64(((b + j) * (ncols + 1) + ci + 1) * n_samples + k0)
+            for q in range(np.uint64(n)):
+                flat[row + q] = B[at(q * ncols + ci, j)] * sc
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -351,8 +359,9 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     ``OFF`` (compile-time parts); has_fv, has_stop, has_reflex, single_twitch,
     integrated_phase: booleans; end_mode: ``END_*``.  cols: the kernel columns to keep
     (:data:`musclepipe.kernel.COLUMNS`), scale: their unit factors.  Writes
-    out (R, len(cols), n_samples) = column * scale; status[r] = 1 and fail_time[r] when run r
-    diverged (its samples from then on are NaN).  All runs share filter_period and filter_taps.
+    out (R, 1 + len(cols), n_samples) = time (s), then each column * scale;
+    status[r] = 1 and fail_time[r] when run r diverged (its samples from then on are NaN).  All
+    runs share filter_period and filter_taps.
     """
     has_fl = len(fl_t) > 0
     has_spindle = len(spindle_t) > 0
@@ -362,14 +371,14 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     dt = P[DT, 0]
     BUFV = NFIX
     BUFS = NFIX + taps
-    OUTB = NFIX + 2 * taps
     ncols = cols.shape[0]
     need_energy = False  # the work, dissipation and energy columns need the energy states
     need_fl = False
     for ci in range(ncols):
         need_energy = need_energy or 14 <= cols[ci] <= 17
         need_fl = need_fl or cols[ci] == 6 or cols[ci] == 8
-    W = np.zeros((OUTB + NCOL * KB) * LANES)
+    W = np.zeros((NFIX + 2 * taps) * LANES)
+    B = np.zeros(KB * max(1, ncols) * LANES)  # the output block: the kept columns of KB samples
     for r in range(R):
         status[r] = STATUS_OK
         fail_time[r] = np.nan
@@ -539,13 +548,15 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 ev = W[at(HASEVr, j)] != 0.0
                 nmax = max(nmax, 0 if ev else int(W[at(NSKr, j)]))
                 anyev |= ev
-            # --- the block buffer (sample-major), flushed every KB samples
+            # --- the kept columns to the output block, flushed every KB samples
             kk = k - k0
-            base = np.uint64((OUTB + kk * NCOL) * LANES)
-            for i in range(np.uint64(NCOL * LANES)):  # one flat copy: one overlap check, then vector moves
-                W[base + i] = W[np.uint64(OUT0 * LANES) + i]
+            for ci in range(ncols):
+                src = at(OUT0 + cols[ci], 0)
+                dst = at(kk * ncols + ci, 0)
+                for j in range(np.uint64(LANES)):
+                    B[dst + j] = W[src + j]
             if kk == KB - 1 or k == n_samples - 1:
-                _flush(W, OUTB, kk + 1, out, b, nl, k0, cols, scale)
+                _flush(B, kk + 1, out, b, nl, k0, scale, dt)
                 k0 = k + 1
             if k == n_samples - 1:
                 break
@@ -581,4 +592,4 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             if W[at(STATr, j)] != 0.0:
                 status[b + j] = STATUS_DIVERGED
                 fail_time[b + j] = W[at(FAILr, j)]
-                out[b + j, :, int(W[at(FAILKr, j)]):] = np.nan
+                out[b + j, 1:, int(W[at(FAILKr, j)]):] = np.nan

@@ -8,6 +8,7 @@ row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -181,7 +182,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
     cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
     scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
-    out = np.empty((R, len(columns), n_samples))
+    out = np.empty((R, 1 + len(columns), n_samples))  # row 0: time_s
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
     m, pr = setup.model, setup.protocol
@@ -194,15 +195,19 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     return out, status, fail, nsub
 
 
-def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int, columns: tuple[str, ...],
-           time_s: np.ndarray) -> pd.DataFrame:
-    """The run's samples as a DataFrame over the kernel's output rows (no copy but stimulus_count)."""
-    cols = {"time_s": time_s}
-    for i, name in enumerate(columns):
-        cols[name] = out_j[i]
-    if "stimulus_count" in cols:
-        cols["stimulus_count"] = cols["stimulus_count"].astype(np.int64)
-    df = pd.DataFrame(cols, copy=False)
+@functools.lru_cache(maxsize=64)
+def _column_index(columns: tuple[str, ...]) -> pd.Index:
+    return pd.Index(("time_s",) + columns)
+
+
+def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
+           columns: tuple[str, ...]) -> pd.DataFrame:
+    """The run's samples as a DataFrame over the kernel's output rows out_j (time_s first): one
+    block, no copy (but stimulus_count, an integer column).  Building it from a dict of columns
+    took 60 us a run, as much as simulating 3,000 samples; this takes 8 us."""
+    df = pd.DataFrame(out_j.T, columns=_column_index(columns), copy=False)
+    if "stimulus_count" in columns:
+        df["stimulus_count"] = df["stimulus_count"].astype(np.int64)
     df.attrs["musclepipe"] = {
         "model": setup.model.number,
         "model_name": setup.model.name,
@@ -254,7 +259,7 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n, columns)
     if status[0] != kernel.STATUS_OK:
         raise SimulationDiverged(_diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
-    return _frame(setup, spec, p, out[0], int(nsub[0]), columns, np.arange(n) * p["filter_period"])
+    return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
 
 
 #: Output bytes per kernel call in :func:`simulate_batch`: chunks of whole LANES blocks up to
@@ -265,7 +270,7 @@ CHUNK_BYTES = 24 << 20
 
 
 def _chunk_runs(n_samples: int, n_columns: int) -> int:
-    blocks = CHUNK_BYTES // max(1, lanes.LANES * max(1, n_columns) * n_samples * 8)
+    blocks = CHUNK_BYTES // max(1, lanes.LANES * n_columns * n_samples * 8)
     return lanes.LANES * max(1, blocks)
 
 
@@ -294,15 +299,14 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
     for (dt, _), idx in groups.items():
         n = _n_samples(setup.duration, dt)
-        time_s = np.arange(n) * dt
-        size = _chunk_runs(n, len(columns))
+        size = _chunk_runs(n, 1 + len(columns))
         for a in range(0, len(idx), size):
             part = idx[a:a + size]
             out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
                                                    substeps, n, columns)
             for j, i in enumerate(part):
                 if status[j] == kernel.STATUS_OK:
-                    frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns, time_s)
+                    frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
                     results[i] = BatchResult(specs[i], frame)
                 else:
                     msg = _diverged_message(setup, specs[i], float(fail[j]), int(nsub[j]))
