@@ -309,13 +309,13 @@ def _flush(B, n, out, b, lanes, k0, scale, dt):
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _vector_steps(W, nmax, has_fl, has_spindle, has_stop, energy):
+def _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, energy):
     """nmax RK4 steps of every lane without an inner event (h = 0 past a lane's own count).  fl
     on the node pair held in the FL rows; LEFT records a lane whose CE length left it.  The work
     and dissipation states are integrated only if ``energy`` (a constant after inlining, so the
     code for them is gone otherwise)."""
     for s in range(nmax):
-        for j in range(LANES):
+        for j in range(nl):
             on = s < W[at(NSKr, j)]
             ha, qa, qb = W[at(HAr, j)], W[at(QAr, j)], W[at(QBr, j)]
             hs = ha if on else 0.0
@@ -379,6 +379,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         need_fl = need_fl or cols[ci] == 6 or cols[ci] == 8
     W = np.zeros((NFIX + 2 * taps) * LANES)
     B = np.zeros(KB * max(1, ncols) * LANES)  # the output block: the kept columns of KB samples
+    flat = out.reshape(-1)
     for r in range(R):
         status[r] = STATUS_OK
         fail_time[r] = np.nan
@@ -388,7 +389,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # a short last block repeats its last run in the spare lanes; those are not written
             _load_lane(W, j, min(b + j, R - 1), P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all,
                        n_fine_all, fine_all, n_samples)
-        nl = min(LANES, R - b)  # lanes holding a run of this block
+        nl = min(LANES, R - b)  # lanes holding a run of this block (the loops run over these)
         sl = 0
         k0 = 0
         held = end_mode == END_HELD
@@ -398,31 +399,31 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             first = k == 0
             # --- sample hit, part 1: the spindle chain (its own loop: it has branches)
             if has_spindle:
-                for j in range(LANES):
+                for j in range(nl):
                     L = W[at(X2, j)] - W[at(X1, j)]
                     Ldot = W[at(V2, j)] - W[at(V1, j)]
                     ts, _, _, _, ls, lsd = _spindle(L, Ldot, W[at(LP, j)], _c(W, j), has_stop)
                     W[at(TSr, j)] = ts
                     W[at(LSr, j)] = ls
                     W[at(LSDr, j)] = lsd
-                for j in range(LANES):
+                for j in range(nl):
                     W[at(OLDSr, j)] = W[at(BUFS + sl, j)]
                     W[at(BUFS + sl, j)] = W[at(LSDr, j)]
                     ss = W[at(SUMSr, j)] + (W[at(LSDr, j)] - W[at(OLDSr, j)])
                     W[at(SUMSr, j)] = ss
                     W[at(VSFr, j)] = ss / taps
             # --- part 2: the CE velocity into its filter ring (one slot for all lanes)
-            for j in range(LANES):
+            for j in range(nl):
                 W[at(VCEr, j)] = -(W[at(V2, j)] - W[at(V1, j)])
             ring = at(BUFV + sl, 0)  # a run-time row: flat loops, one overlap check each
-            for j in range(np.uint64(LANES)):
+            for j in range(np.uint64(nl)):
                 W[at(OLDVr, 0) + j] = W[ring + j]
-            for j in range(np.uint64(LANES)):
+            for j in range(np.uint64(nl)):
                 W[ring + j] = W[at(VCEr, 0) + j]
             sl = sl + 1 if sl + 1 < taps else 0
             # --- part 3: the Ia rate (a pow: scalar)
             if has_reflex:
-                for j in range(LANES):
+                for j in range(nl):
                     ia = 0.0
                     d_mm = (W[at(LSr, j)] - W[at(RREFr, j)]) * 1000.0
                     v_mms = W[at(VSFr, j)] * 1000.0
@@ -433,7 +434,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     W[at(IAr, j)] = ia
             # --- part 4, one loop of selects (vectorised): end condition, moving average, held fv,
             # stimulus at the hit, the sample's outputs, divergence, the plan of the interval
-            for j in range(LANES):
+            for j in range(nl):
                 rel = W[at(RELr, j)]
                 trel = W[at(TRELr, j)]
                 rel = 1.0 if held & (rel == 0.0) & (t >= trel - _SNAP * dt) else rel
@@ -518,10 +519,10 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # --- lanes whose filtered velocity left the held fv node pair: pick the pair again
             if has_fv:
                 anybad = False
-                for j in range(LANES):
+                for j in range(nl):
                     anybad |= W[at(FVBADr, j)] != 0.0
                 if anybad:
-                    for j in range(LANES):
+                    for j in range(nl):
                         if W[at(FVBADr, j)] != 0.0:
                             fvh = _fv_pick(W[at(VFr, j)] * 100.0, W, j)
                             hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
@@ -530,12 +531,12 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                             W[at(OUT0 + 7, j)] = fvh
             # --- the outputs with branches or loops in them, when kept
             if has_fl and need_fl:
-                for j in range(LANES):
+                for j in range(nl):
                     flv = _fl(W[at(OUT0 + 1, j)] * W[at(C0 + C_ILO, j)], _c(W, j))
                     W[at(OUT0 + 6, j)] *= flv
                     W[at(OUT0 + 8, j)] = flv
             if need_energy:
-                for j in range(LANES):
+                for j in range(nl):
                     W[at(OUT0 + 17, j)] = _energy_of(
                         W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
                         W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
@@ -544,20 +545,28 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # integer and boolean reductions: LLVM vectorises those (a float sum it must not reorder)
             nmax = 0  # the most steps a lane without an inner event takes in this interval
             anyev = False  # a lane with one
-            for j in range(LANES):
+            for j in range(nl):
                 ev = W[at(HASEVr, j)] != 0.0
                 nmax = max(nmax, 0 if ev else int(W[at(NSKr, j)]))
                 anyev |= ev
-            # --- the kept columns to the output block, flushed every KB samples
-            kk = k - k0
-            for ci in range(ncols):
-                src = at(OUT0 + cols[ci], 0)
-                dst = at(kk * ncols + ci, 0)
-                for j in range(np.uint64(LANES)):
-                    B[dst + j] = W[src + j]
-            if kk == KB - 1 or k == n_samples - 1:
-                _flush(B, kk + 1, out, b, nl, k0, scale, dt)
-                k0 = k + 1
+            # --- the sample's kept columns: a run alone straight to its rows; a block through the
+            # output block, flushed every KB samples (the transposition to each lane's rows is
+            # then done in the L1 cache)
+            if nl == 1:
+                row = np.uint64(b * (ncols + 1) * n_samples + k)
+                flat[row] = t
+                for ci in range(ncols):
+                    flat[row + np.uint64((ci + 1) * n_samples)] = W[at(OUT0 + cols[ci], 0)] * scale[ci]
+            else:
+                kk = k - k0
+                for ci in range(ncols):
+                    src = at(OUT0 + cols[ci], 0)
+                    dst = at(kk * ncols + ci, 0)
+                    for j in range(np.uint64(nl)):
+                        B[dst + j] = W[src + j]
+                if kk == KB - 1 or k == n_samples - 1:
+                    _flush(B, kk + 1, out, b, nl, k0, scale, dt)
+                    k0 = k + 1
             if k == n_samples - 1:
                 break
             # --- the vector path: every lane without an inner event, its own step count
@@ -565,27 +574,27 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 for i in range(np.uint64(13 * LANES)):
                     W[at(SAVE0, 0) + i] = W[at(X1, 0) + i]
             if need_energy:
-                _vector_steps(W, nmax, has_fl, has_spindle, has_stop, True)
+                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, True)
             else:
-                _vector_steps(W, nmax, has_fl, has_spindle, has_stop, False)
+                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, False)
             # --- the scalar paths: lanes whose CE length left the held fl node pair, and lanes
             # with a stimulus or the release inside the interval
             if has_fl:
                 left = False
-                for j in range(LANES):
+                for j in range(nl):
                     left |= (W[at(LEFTr, j)] != 0.0) & (W[at(HASEVr, j)] == 0.0)
                 if left:
-                    for j in range(LANES):
+                    for j in range(nl):
                         if W[at(LEFTr, j)] != 0.0 and W[at(HASEVr, j)] == 0.0:
                             _exact_interval(W, j, has_spindle, has_stop)
             if anyev:
-                for j in range(LANES):
+                for j in range(nl):
                     if W[at(HASEVr, j)] != 0.0:
                         _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mode, has_fl,
                                         has_spindle, has_stop)
                         if has_fl:
                             _fl_pick(W, j)
-            for j in range(LANES):
+            for j in range(nl):
                 W[at(PHIPr, j)] = W[at(PHIEr, j)]
                 W[at(SINCEr, j)] += 1.0
         for j in range(nl):
