@@ -2,7 +2,8 @@
 
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
 after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
-entry point with all, the required, two and no sample columns (DataFrames included); the naive
+entry point with all, the required, two and no sample columns (DataFrames included); the
+thesis grid (the five frequencies x 20 loads) through the batch entry point; the naive
 scipy baseline (solve_ivp RK45 at its default tolerance, one call per 1e-4 s interval) in the
 same run; and the cold-cache compile time measured in a fresh interpreter with an empty
 NUMBA_CACHE_DIR.  Prints a Markdown table.
@@ -64,7 +65,11 @@ def main() -> None:
     one_by_one = _best_rate(lambda: [mp.simulate(4, s.frequency, s.load, 2.0) for s in specs], sim_s, 3)
     batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, 3)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
-                                ("2 columns (saturation/ending points)", POINTS), ("no columns (kernel only)", ()))}
+                                ("2 columns (saturation/ending points)", POINTS), ("no sample columns (time_s only)", ()))}
+    grid = [mp.RunSpec(f, load) for f in mp.FREQUENCIES_HZ for load in np.linspace(0.0, 10.0, 20)]
+    grid_s = 2.0 * len(grid)
+    on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, 3)
+               for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}
     # what the output alone costs: the first write of a fresh buffer of all 19 columns (page
     # faults included), against the same writes into memory already touched
     n = 20001
@@ -82,8 +87,10 @@ def main() -> None:
         "simulate (Model 4, 100 Hz, 5 N, 2 s), simulated s per wall s": single,
         "96 loads through simulate one by one (baseline), simulated s per wall s": one_by_one,
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
+        **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
+           for k, v in on_grid.items()},
         "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
-        "kernel only, ns per run and sample": 1e9 / (batch["no columns (kernel only)"] / 2.0 * 20001),
+        "simulate_batch, no sample columns, ns per run and sample": 1e9 / (batch["no sample columns (time_s only)"] / 2.0 * 20001),
         "first write of a fresh 19-column buffer, ns per run and sample": fresh_ns,
         "the same writes into touched memory, ns per run and sample": touched_ns,
         "naive scipy solve_ivp per interval, simulated s per wall s": naive,
@@ -93,7 +100,7 @@ def main() -> None:
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
         print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "naive": naive, "cold_s": cold,
+    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "naive": naive, "cold_s": cold,
                       "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)
 

@@ -7,7 +7,8 @@ spindle SE velocity) enters its moving-average filter, fv and the Ia rate are ev
 held, a stimulus on the hit resets the twitch, the sample is recorded; then the mechanics is
 integrated over the interval with RK4, split exactly at a stimulus or the release inside it.
 
-Layout, and why (each point measured with ``perf`` on the compiled code; see the README):
+Layout, and why (each point found with ``perf`` and LLVM's vectoriser remarks on the compiled
+code; see the README's Speed section):
 
 * Everything a run needs in the loops (state, twitch exponentials, the constants tuple of
   :func:`musclepipe.kernel._consts`, held inputs, the sample's outputs) lives in one local
@@ -21,17 +22,18 @@ Layout, and why (each point measured with ``perf`` on the compiled code; see the
   arm of a conditional cannot be speculated and kept the loop scalar).
 * The RK4 step loop: a lane that takes fewer steps in an interval (each lane takes the finer
   steps of :func:`musclepipe.solve.fine_window` after its own stimuli) runs the extra steps
-  with h = 0, which changes no state (every increment is 0 * finite).  fl uses the node pair
-  chosen at the sample hit (:func:`musclepipe.kernel.fl_segment`), which gives the same number
-  as the full lookup while the CE length stays between those nodes; a lane whose CE length
-  left them during the interval is put back and redone with the full lookup
-  (:func:`_exact_interval`).  The full lookup, a chain of selects, was 60 % of a step.
+  with h = 0, which changes no state (every increment is 0 * finite).  fl uses a held node
+  pair (:func:`musclepipe.kernel.fl_segment`), which gives the same number as the full lookup
+  while the CE length stays between those nodes; a lane whose CE length left them during the
+  interval is put back, redone with the full lookup and given the pair of its new length
+  (:func:`_exact_interval`).  The full lookup is a chain of selects in each of the four
+  stages, dearer than the rest of a stage.  fv is held the same way across samples (:func:`_fv_held`, :func:`_fv_pick`).
+* The sample's outputs go, for a run alone, straight to its rows; for a block, through a small
+  output block (KB samples of the kept columns) that is flushed to each run's rows.
 * An interval in which a lane has a stimulus or its release *inside* it (not on a sample hit)
   is done for that lane alone by the scalar event loop :func:`_event_interval`.
 * So every lane performs exactly the operations of a run alone, in the same order: a run's
   numbers do not depend on its neighbours (tested bit for bit).
-* Samples go to a block buffer in ``W`` (sample-major) and are flushed every KB samples to the
-  caller's rows, already in the caller's units and only for the requested columns.
 
 The runs of one call share ``filter_period`` and ``filter_taps`` (one sample clock, one filter
 slot); :func:`musclepipe.solve.simulate_batch` groups them so.

@@ -281,7 +281,8 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
 
     Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
-    kernel call's runs share the sample clock) and advanced together by
+    kernel call's runs share the sample clock), ordered by frequency and step counts within a
+    group (results come back in the order of ``specs``) and advanced together by
     :func:`musclepipe.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
     tests compare every run with the same run alone, bit for bit).  A run that diverges comes
     back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
@@ -298,6 +299,10 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     for i, p in enumerate(params):
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
     for (dt, _), idx in groups.items():
+        # runs with the same stimulus train and step counts side by side: their fine windows
+        # coincide, so no lane waits through another's finer steps (measured on a grid of the five
+        # frequencies x 20 loads, frequencies innermost: 22.9 -> 19.4 ns per run and sample)
+        idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
         n = _n_samples(setup.duration, dt)
         size = _chunk_runs(n, 1 + len(columns))
         for a in range(0, len(idx), size):
