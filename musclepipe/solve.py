@@ -205,9 +205,15 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
     """The run's samples as a DataFrame over the kernel's output rows out_j (time_s first): one
     block, no copy (but stimulus_count, an integer column).  Building it from a dict of columns
     took 60 us a run, as much as simulating 3,000 samples; this takes 8 us."""
-    df = pd.DataFrame(out_j.T, columns=_column_index(columns), copy=False)
-    if "stimulus_count" in columns:
-        df["stimulus_count"] = df["stimulus_count"].astype(np.int64)
+    if "stimulus_count" in columns:  # the integer column joins the float block (replacing it in
+        # the block made pandas split and copy the block: 200 us a run; this is 75 us)
+        pos = columns.index("stimulus_count")
+        rest = columns[:pos] + columns[pos + 1:]
+        rows = out_j[:-1] if pos == len(columns) - 1 else np.delete(out_j, pos + 1, axis=0)
+        df = pd.DataFrame(rows.T, columns=_column_index(rest), copy=False)
+        df.insert(pos + 1, "stimulus_count", out_j[pos + 1].astype(np.int64))
+    else:
+        df = pd.DataFrame(out_j.T, columns=_column_index(columns), copy=False)
     df.attrs["musclepipe"] = {
         "model": setup.model.number,
         "model_name": setup.model.name,
