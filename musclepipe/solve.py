@@ -23,7 +23,7 @@ from .parameters import THESIS, check_number, resolve
 from .protocols import Protocol, ReflexPhase, Stimulation, default_protocol
 from .relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
 
-SIMULATOR_VERSION = "2"  # bump when a change alters any simulated number
+SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
 
 #: DataFrame columns: (name, kernel column, scale from SI).
 _FRAME_COLUMNS = (
@@ -120,22 +120,25 @@ def auto_substeps(p: Mapping[str, float]) -> int:
     return max(1, math.ceil(p["filter_period"] * max(rates) / 1.0 - 1e-12))
 
 
-#: RK4 steps are FINE_FACTOR times shorter right after each stimulus (see :func:`fine_window`).
+#: RK4 steps are FINE_FACTOR times shorter right after each stimulus, for FINE_WINDOW_TAUS time
+#: constants of the fast mode (see :func:`fine_window`).
 FINE_FACTOR = 4
+FINE_WINDOW_TAUS = 5.0
 
 
 def fine_window(p: Mapping[str, float]) -> int:
     """Sample intervals after each stimulus that get FINE_FACTOR x shorter RK4 steps.
 
     The CE force jumps by ~23 N at every stimulus and excites the Body1-Body2 damper mode
-    (time constant M / (4 b) = 1e-4 s with thesis values).  Resolving its first ten time
-    constants finely is what keeps saturation and ending points within 1e-6 of the refined
-    limit at one step per interval elsewhere (measured: 3e-5 without it, Model 9 at 60 Hz).
+    (time constant M / (4 b) = 1e-4 s with thesis values).  Resolving its first five time
+    constants finely keeps saturation and ending points as close to the refined limit as ten
+    did (worst 3.3e-6 over 13 cases, `python benchmarks/fine_window.py`; 1.2e-5 with three,
+    3.4e-4 with none) and takes 1.18 RK4 steps per interval at 100 Hz instead of 1.33.
     """
     if p["pe_damping"] <= 0:
         return 1
     tau_fast = p["muscle_mass"] / (4.0 * p["pe_damping"])
-    return max(1, math.ceil(10.0 * tau_fast / p["filter_period"]))
+    return max(1, math.ceil(FINE_WINDOW_TAUS * tau_fast / p["filter_period"]))
 
 
 @dataclass(frozen=True)

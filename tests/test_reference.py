@@ -18,8 +18,9 @@ on every model of SPEC §5:
 * the massless spindle reduction (SPEC §6) against the full chain with three 0.002 g nodes
   solved by Radau: saturation point within 1e-4 relative.
 
-Measured with the thesis parameters (kernel at its default step): trajectories agree to
-<= 2e-5 of range, points to <= 1e-6 relative, stimulus counts exactly; refining the kernel's
+Measured with the thesis parameters (kernel at its default step, `python
+benchmarks/reference_agreement.py`): trajectories agree to
+<= 2.3e-5 of range, points to <= 1e-6 relative, stimulus counts exactly; refining the kernel's
 step shrinks the gap toward the reference, so the residual is the kernel's discretisation
 error.
 """
