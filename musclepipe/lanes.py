@@ -53,8 +53,9 @@ from .kernel import (
 )
 from .relations import FV_MAX_NODES
 
-#: Runs advanced together: two AVX2 vectors of doubles per row.
-LANES = 8
+#: Runs advanced together: four AVX2 vectors of doubles per row, whose RK4 steps overlap in the
+#: CPU's pipeline (a run alone, or the last runs of a batch, take only the lanes they fill).
+LANES = 16
 #: Samples buffered per lane before a flush to the output rows.
 KB = 64
 

@@ -19,15 +19,15 @@ def _same_as_alone(model, specs, duration, **kw):
 
 
 def test_batch_equals_single_runs_bit_for_bit(monkeypatch):
-    """Eleven runs: a full block of LANES and a short one, per-lane step counts (pe_damping 500
-    takes 10 substeps beside 1), a 60 Hz train off the sample grid, and a second sample clock
-    and filter length (their own kernel calls)."""
+    """Twenty-one runs: a full block of LANES and a short one, per-lane step counts (pe_damping
+    500 takes 10 substeps beside 1), a 60 Hz train off the sample grid, and a second sample
+    clock and filter length (their own kernel calls)."""
     monkeypatch.setattr(solve, "CHUNK_BYTES", 1)  # one LANES block per kernel call
     specs = [mp.RunSpec(100, 5.0), mp.RunSpec(60, 1.0, {"se_stiffness": 3000}),
              mp.RunSpec(20, 0.0, {"muscle_mass": 0.2}), mp.RunSpec(60, 2.0, {"filter_period": 2e-4}),
              mp.RunSpec(80, 1.0, {"pe_damping": 500.0}), mp.RunSpec(40, 3.0, {"filter_taps": 250}),
-             *[mp.RunSpec(f, load) for f in (100, 60, 40) for load in (0.5, 7.0)], mp.RunSpec(60, 9.0)]
-    assert len(specs) > lanes.LANES
+             *[mp.RunSpec(f, load) for f in (100, 60, 40, 80, 20) for load in (0.5, 7.0, 12.0)]]
+    assert len(specs) > lanes.LANES + 2
     _same_as_alone(4, specs, 0.3)
 
 
