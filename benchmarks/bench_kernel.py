@@ -66,7 +66,8 @@ def main() -> None:
     batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, 3)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
                                 ("2 columns (saturation/ending points)", POINTS), ("no sample columns (time_s only)", ()))}
-    grid = [mp.RunSpec(f, load) for f in mp.FREQUENCIES_HZ for load in np.linspace(0.0, 10.0, 20)]
+    # frequencies innermost, as a sweep expands them (simulate_batch puts equal ones side by side)
+    grid = [mp.RunSpec(f, load) for load in np.linspace(0.0, 10.0, 20) for f in mp.FREQUENCIES_HZ]
     grid_s = 2.0 * len(grid)
     on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, 3)
                for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}

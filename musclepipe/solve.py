@@ -207,9 +207,9 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
            columns: tuple[str, ...]) -> pd.DataFrame:
     """The run's samples as a DataFrame over the kernel's output rows out_j (time_s first): one
     block, no copy (but stimulus_count, an integer column).  Building it from a dict of columns
-    took 60 us a run, as much as simulating 3,000 samples; this takes 8 us."""
-    if "stimulus_count" in columns:  # the integer column joins the float block (replacing it in
-        # the block made pandas split and copy the block: 200 us a run; this is 75 us)
+    cost as much as simulating thousands of samples (pandas checks and consolidates each column)."""
+    if "stimulus_count" in columns:  # the integer column joins the float block (replacing it
+        # inside the block made pandas split and copy the block)
         pos = columns.index("stimulus_count")
         rest = columns[:pos] + columns[pos + 1:]
         rows = out_j[:-1] if pos == len(columns) - 1 else np.delete(out_j, pos + 1, axis=0)
@@ -309,8 +309,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
     for (dt, _), idx in groups.items():
         # runs with the same stimulus train and step counts side by side: their fine windows
-        # coincide, so no lane waits through another's finer steps (measured on a grid of the five
-        # frequencies x 20 loads, frequencies innermost: 22.9 -> 19.4 ns per run and sample)
+        # coincide, so no lane waits through another's finer steps
         idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
         n = _n_samples(setup.duration, dt)
         size = _chunk_runs(n, 1 + len(columns))
