@@ -56,8 +56,9 @@ from .relations import FV_MAX_NODES
 #: Runs advanced together: four AVX2 vectors of doubles per row, whose RK4 steps overlap in the
 #: CPU's pipeline (a run alone, or the last runs of a batch, take only the lanes they fill).
 LANES = 16
-#: Samples buffered per lane before a flush to the output rows.
-KB = 64
+#: Samples buffered per lane before a flush to the output rows (the block of a few columns then
+#: stays in the L1 cache beside the lanes' rows).
+KB = 32
 
 NC = 29  # length of the constants tuple of kernel._consts
 # --- rows of W -----------------------------------------------------------------------------
