@@ -133,7 +133,7 @@ def fl_segment(r, c):
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _fl_held(r, seg):
-    """_fl on the node pair seg = fl_segment(...) chosen at the interval's start: bit for bit the
+    """_fl on a held node pair seg = fl_segment(...) (of an earlier CE length): bit for bit the
     same number as _fl while s stays in [i, end).  Returns (fl, 1.0 if s left that range else 0.0);
     the caller redoes such an interval with _fl (:func:`musclepipe.lanes.run_lanes`)."""
     i, lo, dl, end = seg
@@ -256,20 +256,6 @@ def rk4_step(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, h
     several times slower for the same machine code."""
     return _rk4(x1, v1, x2, v2, x3, v3, lp, hs, e1, e2, q1, q2, fvh, free, ef, c, has_fl, has_spindle, has_stop,
                 seg)
-
-
-@njit(cache=True, error_model="numpy")
-def _snap(p):
-    r = math.floor(p + 0.5)
-    if abs(p - r) <= _SNAP * max(1.0, abs(p)):
-        return r
-    return p
-
-
-@njit(cache=True, error_model="numpy")
-def _negative(p):
-    """Is sin(2 pi p) < 0 (p already snapped)?"""
-    return p - math.floor(p) > 0.5
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)

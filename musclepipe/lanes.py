@@ -65,11 +65,11 @@ NC = 29  # length of the constants tuple of kernel._consts
 (X1, V1, X2, V2, X3, V3, LP, WCE, WLD, DPE, DPO, E1, E2) = range(13)  # the integrated state
 C0 = 13  # the constants tuple, NC rows
 (MMr, MLr, KSEr, SE0r, KPEr, PE0r, KSSr, LS0r, KPr, LP0r, TRELr, T1r, T2r, HSr, Q1r, Q2r, HSFr, Q1Fr,
- Q2Fr, NSUBr, NFINEr, FINEr, F0r, EFr, RVGr, RVEr, RLGr, RMRr, RREFr, E0r, FVNr,
+ Q2Fr, NSUBr, NFINEr, FINEr, F0r, EFr, RVGr, RVEr, RLGr, RMRr, RREFr, E0r,
  RELr, SINCEr, NSTIMr, PHIPr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
- OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, Lr, VFr, VSFr, HAr, QAr, QBr,
- FLIr, FLLOr, FLDr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 72)
-SAVE0 = C0 + NC + 72  # a copy of the 13 state rows, taken before the vector steps
+ OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, VFr, VSFr, HAr, QAr, QBr,
+ FLIr, FLLOr, FLDr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 70)
+SAVE0 = C0 + NC + 70  # a copy of the 13 state rows, taken before the vector steps
 FVX0 = SAVE0 + 13  # fv nodes (cm/s)
 FVY0 = FVX0 + FV_MAX_NODES  # fv values
 FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
@@ -95,7 +95,9 @@ def _c(W, j):
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _snap(p):
-    """kernel._snap, inlined (a call keeps the loop around it scalar)."""
+    """p rounded to the nearest integer when within 1e-9 (relative) of it: a stimulus phase F t
+    that is an integer up to rounding counts as one (60 Hz x 0.05 s = 3.0000000000000004).
+    Inlined: a call keeps the loop around it scalar."""
     r = math.floor(p + 0.5)
     return r if abs(p - r) <= _SNAP * max(1.0, abs(p)) else p
 
@@ -280,7 +282,6 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
     W[at(F0r, j)] = f_all[r]
     W[at(EFr, j)] = ef_all[r]
     W[at(E0r, j)] = e0[r]
-    W[at(FVNr, j)] = fvn[r]
     last = fvn[r] - 2  # the last node pair
     for i in range(FV_MAX_NODES):
         # nodes past the table's end repeat its last node, never picked (their FVT is inf)
@@ -389,11 +390,10 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         fail_time[r] = np.nan
     for b in range(0, R, LANES):
         W[:] = 0.0
-        for j in range(LANES):
-            # a short last block repeats its last run in the spare lanes; those are not written
-            _load_lane(W, j, min(b + j, R - 1), P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all,
-                       n_fine_all, fine_all, n_samples)
         nl = min(LANES, R - b)  # lanes holding a run of this block (the loops run over these)
+        for j in range(nl):
+            _load_lane(W, j, b + j, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub_all, n_fine_all,
+                       fine_all, n_samples)
         sl = 0
         k0 = 0
         held = end_mode == END_HELD

@@ -208,13 +208,10 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
     """The run's samples as a DataFrame over the kernel's output rows out_j (time_s first): one
     block, no copy (but stimulus_count, an integer column).  Building it from a dict of columns
     cost as much as simulating thousands of samples (pandas checks and consolidates each column)."""
-    if "stimulus_count" in columns:  # the integer column joins the float block (replacing it
-        # inside the block made pandas split and copy the block)
-        pos = columns.index("stimulus_count")
-        rest = columns[:pos] + columns[pos + 1:]
-        rows = out_j[:-1] if pos == len(columns) - 1 else np.delete(out_j, pos + 1, axis=0)
-        df = pd.DataFrame(rows.T, columns=_column_index(rest), copy=False)
-        df.insert(pos + 1, "stimulus_count", out_j[pos + 1].astype(np.int64))
+    if "stimulus_count" in columns:  # the last column in frame order (check_columns); the integer
+        # column joins the float block (replacing it inside the block made pandas split and copy it)
+        df = pd.DataFrame(out_j[:-1].T, columns=_column_index(columns[:-1]), copy=False)
+        df["stimulus_count"] = out_j[-1].astype(np.int64)
     else:
         df = pd.DataFrame(out_j.T, columns=_column_index(columns), copy=False)
     df.attrs["musclepipe"] = {
