@@ -71,6 +71,11 @@ def main() -> None:
     grid_s = 2.0 * len(grid)
     on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, 3)
                for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}
+    # the same 2-column batch with every output buffer fresh (the pool off): a first call
+    from musclepipe import buffers
+    pool, buffers.MAX_BYTES = buffers.MAX_BYTES, 0
+    fresh_2 = _best_rate(lambda: mp.simulate_batch(4, specs, 2.0, columns=POINTS), sim_s, 3)
+    buffers.MAX_BYTES = pool
     # what the output alone costs: the first write of a fresh buffer of all 19 columns (page
     # faults included), against the same writes into memory already touched
     n = 20001
@@ -90,6 +95,7 @@ def main() -> None:
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
         **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
            for k, v in on_grid.items()},
+        "simulate_batch (96 loads), 2 columns, fresh output buffers (no pool), simulated s per wall s": fresh_2,
         "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
         "simulate_batch, no sample columns, ns per run and sample": 1e9 / (batch["no sample columns (time_s only)"] / 2.0 * 20001),
         "first write of a fresh 19-column buffer, ns per run and sample": fresh_ns,
@@ -101,7 +107,8 @@ def main() -> None:
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
         print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "naive": naive, "cold_s": cold,
+    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2,
+                      "naive": naive, "cold_s": cold,
                       "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)
 

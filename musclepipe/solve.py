@@ -16,7 +16,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from . import kernel, lanes
+from . import buffers, kernel, lanes
 from .catalogue import End, Model, get_model
 from .errors import InputError, SimulationDiverged
 from .parameters import THESIS, check_number, resolve
@@ -185,7 +185,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
     cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
     scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
-    out = np.empty((R, 1 + len(columns), n_samples))  # row 0: time_s
+    out = buffers.take((R, 1 + len(columns), n_samples))  # row 0: time_s
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
     m, pr = setup.model, setup.protocol
