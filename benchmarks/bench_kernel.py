@@ -2,8 +2,10 @@
 
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
 after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
-entry point with all, the required, two and no sample columns (DataFrames included); the
-thesis grid (the five frequencies x 20 loads) through the batch entry point; the naive
+entry point with all, the required, two and no sample columns (DataFrames included, best of
+three calls, so that the later ones reuse output buffers: :mod:`musclepipe.buffers`); the
+thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
+batch as the first call of a fresh process (best of three processes); the naive
 scipy baseline (solve_ivp RK45 at its default tolerance, one call per 1e-4 s interval) in the
 same run; and the cold-cache compile time measured in a fresh interpreter with an empty
 NUMBA_CACHE_DIR.  Prints a Markdown table.
@@ -41,6 +43,18 @@ def cold_compile_s() -> float:
     return float(out.stdout.strip())
 
 
+def first_batch_rate(columns) -> float:
+    """The 96-load batch once, in a fresh interpreter (kernels from the cache, compiled by a
+    two-run batch first): every output buffer is new memory, none comes from the pool."""
+    code = ("import time, numpy as np, musclepipe as mp; "
+            "specs = [mp.RunSpec(100, x) for x in np.linspace(0.0, 10.0, 96)]; "
+            f"mp.simulate_batch(4, specs[:2], 0.01, columns={tuple(columns)!r}); "
+            f"t0 = time.perf_counter(); mp.simulate_batch(4, specs, 2.0, columns={tuple(columns)!r}); "
+            "print(192.0 / (time.perf_counter() - t0))")
+    return max(float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+               for _ in range(3))
+
+
 def naive_scipy_rate(duration: float = 0.1) -> float:
     from musclepipe.reference import simulate_reference
 
@@ -71,11 +85,7 @@ def main() -> None:
     grid_s = 2.0 * len(grid)
     on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, 3)
                for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}
-    # the same 2-column batch with every output buffer fresh (the pool off): a first call
-    from musclepipe import buffers
-    pool, buffers.MAX_BYTES = buffers.MAX_BYTES, 0
-    fresh_2 = _best_rate(lambda: mp.simulate_batch(4, specs, 2.0, columns=POINTS), sim_s, 3)
-    buffers.MAX_BYTES = pool
+    fresh_2 = first_batch_rate(POINTS)
     # what the output alone costs: the first write of a fresh buffer of all 19 columns (page
     # faults included), against the same writes into memory already touched
     n = 20001
@@ -95,7 +105,7 @@ def main() -> None:
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
         **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
            for k, v in on_grid.items()},
-        "simulate_batch (96 loads), 2 columns, fresh output buffers (no pool), simulated s per wall s": fresh_2,
+        "simulate_batch (96 loads), 2 columns, first call in a fresh process, simulated s per wall s": fresh_2,
         "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
         "simulate_batch, no sample columns, ns per run and sample": 1e9 / (batch["no sample columns (time_s only)"] / 2.0 * 20001),
         "first write of a fresh 19-column buffer, ns per run and sample": fresh_ns,
