@@ -77,9 +77,10 @@ OUT0 = FVT0 + FV_MAX_NODES  # this sample's NCOL outputs
 NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each)
 
 
-@njit(cache=True, error_model="numpy", forceinline=True)
+@njit("uint64(int64, int64)", cache=True, error_model="numpy", forceinline=True)
 def at(row, j):
-    """Index of lane j's entry of a row of W (unsigned: no wrap-around code)."""
+    """Index of lane j's entry of a row of W (unsigned: no wrap-around code).  One signature:
+    numba would otherwise compile it once per constant row (a literal type each), 87 times."""
     return np.uint64(row * LANES + j)
 
 
@@ -195,13 +196,14 @@ def _advance_lane(W, j, hs, n_steps, has_fl, has_spindle, has_stop):
 
 
 @njit(cache=True, error_model="numpy")
-def _exact_interval(W, j, has_spindle, has_stop):
+def _exact_interval(W, j, has_fl, has_spindle, has_stop):
     """Lane j's interval again from its saved state, fl by the full lookup (its CE length left
     the node pair held for the vector steps)."""
     for i in range(13):
         W[at(X1 + i, j)] = W[at(SAVE0 + i, j)]
     nsk = W[at(NSKr, j)]
-    _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), True, has_spindle,
+    # has_fl (true here) passed on, not a literal True: one typing of _advance_lane, not two
+    _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), has_fl, has_spindle,
                   has_stop)
     _fl_pick(W, j)
 
@@ -590,7 +592,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 if left:
                     for j in range(nl):
                         if W[at(LEFTr, j)] != 0.0 and W[at(HASEVr, j)] == 0.0:
-                            _exact_interval(W, j, has_spindle, has_stop)
+                            _exact_interval(W, j, has_fl, has_spindle, has_stop)
             if anyev:
                 for j in range(nl):
                     if W[at(HASEVr, j)] != 0.0:
