@@ -119,28 +119,39 @@ def _fl(r, c):
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def fl_segment(r, c):
-    """The node pair of _fl at ratio r, for the lanes' step loop: (i, lo, hi - lo, end), where
-    [i, end) is the range of s = (r - 0.6) * 10 over which _fl uses that pair (end = 7.999999999
-    on the last pair, where _fl clamps s).  Selects on float compares only (vectorisable)."""
-    i = math.floor(min(max((r - 0.6) * 10.0, 0.0), 7.999999999))
+    """The piece of _fl that holds at ratio r, for the lanes' step loop: (i, lo, hi - lo, start,
+    end), on which _fl(r') = lo + (s' - i) (hi - lo) for every s' = (r' - 0.6) * 10 in
+    [start, end).  Inside [0.6, 1.4] the piece is a node pair: start = i and end = i + 1, or
+    7.999999999 on the last pair, where _fl clamps s.  Outside it is the zero piece below 0.6
+    (s < 0) or above 1.4 (s > 8; both bounds are exact in floating point, the rounding of s
+    being monotonic).  Selects on float compares only (vectorisable)."""
+    s = (r - 0.6) * 10.0
+    i = math.floor(min(max(s, 0.0), 7.999999999))
     lo, hi = c[C_FL], c[C_FL + 1]
     for k in range(1, 8):
         on = i == k
         lo = c[C_FL + k] if on else lo
         hi = c[C_FL + k + 1] if on else hi
-    return i, lo, hi - lo, min(i + 1.0, 7.999999999)
+    if r < 0.6:
+        return 0.0, 0.0, 0.0, -math.inf, 0.0
+    if r > 1.4:
+        return 0.0, 0.0, 0.0, _ABOVE_8, math.inf
+    return i, lo, hi - lo, i, min(i + 1.0, 7.999999999)
+
+
+#: The smallest double above 8: s > 8 exactly when r > 1.4.
+_ABOVE_8 = float(np.nextafter(8.0, np.inf))
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _fl_held(r, seg):
-    """_fl on a held node pair seg = fl_segment(...) (of an earlier CE length): bit for bit the
-    same number as _fl while s stays in [i, end).  Returns (fl, 1.0 if s left that range else 0.0);
-    the caller redoes such an interval with _fl (:func:`musclepipe.lanes.run_lanes`)."""
-    i, lo, dl, end = seg
+    """_fl on a held piece seg = fl_segment(...) (of an earlier CE length): bit for bit the same
+    number as _fl while s stays in [start, end).  Returns (fl, 1.0 if s left that range else
+    0.0); the caller redoes such an interval with _fl (:func:`musclepipe.lanes.run_lanes`)."""
+    i, lo, dl, start, end = seg
     s = (r - 0.6) * 10.0
-    inside = (r >= 0.6) & (r <= 1.4)
-    left = inside & ((s < i) | (s >= end))
-    return (lo + (s - i) * dl if inside else 0.0), (1.0 if left else 0.0)
+    left = (s < start) | (s >= end)
+    return lo + (s - i) * dl, (1.0 if left else 0.0)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)

@@ -68,8 +68,8 @@ C0 = 13  # the constants tuple, NC rows
  Q2Fr, NSUBr, NFINEr, FINEr, F0r, EFr, RVGr, RVEr, RLGr, RMRr, RREFr, E0r,
  RELr, SINCEr, NSTIMr, PHIPr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
  OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, VFr, VSFr, HAr, QAr, QBr,
- FLIr, FLLOr, FLDr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 70)
-SAVE0 = C0 + NC + 70  # a copy of the 13 state rows, taken before the vector steps
+ FLIr, FLLOr, FLDr, FLSTARTr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 71)
+SAVE0 = C0 + NC + 71  # a copy of the 13 state rows, taken before the vector steps
 FVX0 = SAVE0 + 13  # fv nodes (cm/s)
 FVY0 = FVX0 + FV_MAX_NODES  # fv values
 FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
@@ -143,7 +143,8 @@ def _fv_pick(v, W, j):
 def _fl_pick(W, j):
     """Hold the fl node pair of lane j's present CE length (for the next vector steps)."""
     c = _c(W, j)
-    fi, lo, dl, end = fl_segment((W[at(X2, j)] - W[at(X1, j)]) * c[C_ILO], c)
+    fi, lo, dl, start, end = fl_segment((W[at(X2, j)] - W[at(X1, j)]) * c[C_ILO], c)
+    W[at(FLSTARTr, j)] = start
     W[at(FLIr, j)] = fi
     W[at(FLLOr, j)] = lo
     W[at(FLDr, j)] = dl
@@ -328,7 +329,7 @@ def _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, energy):
             hs = ha if on else 0.0
             q1 = qa if on else 1.0
             q2 = qb if on else 1.0
-            seg = (W[at(FLIr, j)], W[at(FLLOr, j)], W[at(FLDr, j)], W[at(FLENDr, j)])
+            seg = (W[at(FLIr, j)], W[at(FLLOr, j)], W[at(FLDr, j)], W[at(FLSTARTr, j)], W[at(FLENDr, j)])
             d = rk4_step(W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
                          W[at(LP, j)], hs, W[at(E1, j)], W[at(E2, j)], q1, q2, W[at(FVHr, j)], W[at(FREEr, j)],
                          W[at(EFr, j)], _c(W, j), has_fl, has_spindle, has_stop, seg)

@@ -42,24 +42,28 @@ def _consts(frequency):
 
 
 @pytest.mark.parametrize("frequency", [100, 60, 20])
-def test_held_fl_pair_is_the_full_lookup_while_inside_and_flags_leaving(frequency):
+def test_held_fl_piece_is_the_full_lookup_while_inside_and_flags_leaving(frequency):
+    """For ratios r0 inside, at and outside [0.6, 1.4], and r near and far from r0: _fl_held on
+    fl_segment(r0) gives _fl(r) bit for bit unless it flags r as outside the piece, and it flags
+    exactly the r outside the piece's range."""
     c = _consts(frequency)
-    r0s = np.concatenate([np.linspace(0.5, 1.5, 401), [0.6, 0.7, 1.0, 1.3999999999, 1.4]])
-    inside_checked = left_checked = 0
+    r0s = np.concatenate([np.linspace(0.5, 1.5, 401), [0.6, 0.7, 1.0, 1.3999999999, 1.4, np.nextafter(1.4, 2.0)]])
+    kept = {"node pair": 0, "zero": 0}
+    flagged = 0
     for r0 in r0s:
         seg = kernel.fl_segment(r0, c)
         for d in (0.0, 1e-9, -1e-9, 1e-4, -1e-4, 0.013, -0.013, 0.07, -0.07, 0.2, -0.2):
             r = r0 + d
             value, left = kernel._fl_held(r, seg)
-            full = kernel._fl(r, c)
-            in_range = 0.6 <= r <= 1.4
-            same_pair = in_range and kernel.fl_segment(r, c)[0] == seg[0] and (r - 0.6) * 10.0 < seg[3]
+            s = (r - 0.6) * 10.0
+            assert left == (0.0 if seg[3] <= s < seg[4] else 1.0), (r0, r)
             if left == 0.0:
-                assert value == full, (r0, r)  # bit for bit
-                inside_checked += 1
+                assert value == kernel._fl(r, c), (r0, r)  # bit for bit
+                kept["node pair" if 0.6 <= r <= 1.4 else "zero"] += 1
             else:
-                assert in_range and not same_pair, (r0, r)
-                left_checked += 1
-            if in_range and not same_pair:
-                assert left == 1.0, (r0, r)
-    assert inside_checked > 2000 and left_checked > 500
+                flagged += 1
+    assert kept["node pair"] > 2000 and kept["zero"] > 200 and flagged > 500, (kept, flagged)
+    # the zero pieces end exactly where _fl's range begins and ends
+    assert kernel._fl_held(0.6, kernel.fl_segment(0.5, c))[1] == 1.0
+    assert kernel._fl_held(1.4, kernel.fl_segment(1.5, c))[1] == 1.0
+    assert kernel._fl_held(np.nextafter(1.4, 2.0), kernel.fl_segment(1.5, c)) == (0.0, 0.0)
