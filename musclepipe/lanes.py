@@ -49,7 +49,7 @@ from numba import njit
 from .kernel import (
     _SNAP, C_A1, C_A2, C_GAIN, C_ILO, D_HS, D_HSF, D_Q1, D_Q1F, D_Q2, D_Q2F, DT, END_FREE, END_HELD,
     KP, KPE, KSE, KSS, LP0, LS0, ML, MM, NCOL, PE0, RLG, RMR, RREF, RVE, RVG, SE0, STATUS_DIVERGED,
-    STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _spindle, fl_segment, prologue, rk4_step,
+    OFF, ON, STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _spindle, fl_segment, prologue, rk4_step,
 )
 from .relations import FV_MAX_NODES
 
@@ -317,11 +317,11 @@ def _flush(B, n, out, b, lanes, k0, scale, dt):
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, energy):
+def _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, energy_t):
     """nmax RK4 steps of every lane without an inner event (h = 0 past a lane's own count).  fl
     on the node pair held in the FL rows; LEFT records a lane whose CE length left it.  The work
-    and dissipation states are integrated only if ``energy`` (a constant after inlining, so the
-    code for them is gone otherwise)."""
+    and dissipation states are integrated only if ``energy_t`` is :data:`musclepipe.kernel.ON`
+    (a compile-time part, like fl and the spindle: without it their code is not there)."""
     for s in range(nmax):
         for j in range(nl):
             on = s < W[at(NSKr, j)]
@@ -341,7 +341,7 @@ def _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, energy):
             W[at(V3, j)] += d[5]
             if has_spindle:
                 W[at(LP, j)] += d[6]
-            if energy:
+            if len(energy_t) > 0:
                 W[at(WCE, j)] += d[7]
                 W[at(WLD, j)] += d[8]
                 W[at(DPE, j)] += d[9]
@@ -581,9 +581,9 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 for i in range(np.uint64(13 * LANES)):
                     W[at(SAVE0, 0) + i] = W[at(X1, 0) + i]
             if need_energy:
-                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, True)
+                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, ON)
             else:
-                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, False)
+                _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, OFF)
             # --- the scalar paths: lanes whose CE length left the held fl node pair, and lanes
             # with a stimulus or the release inside the interval
             if has_fl:
