@@ -2,8 +2,9 @@
 
 The frames :func:`musclepipe.simulate` and :func:`musclepipe.simulate_batch` return are views
 of the kernel's output buffer (no copy).  On this VM the first write of freshly allocated memory
-costs about twice the write itself (page faults; `make bench`, rows "first write of a fresh
-19-column buffer" and "the same writes into touched memory"), and glibc gives freed buffers of
+costs more, often many times more, than writing memory touched before (page faults; `make
+bench`, rows "first write of a fresh 19-column buffer" and "the same writes into touched
+memory"), and glibc gives freed buffers of
 this size back to the system.  So buffers are taken from a pool: one whose results have all been
 dropped is handed to the next kernel call that fits in it, and a loop over batches (a sweep, a
 parameter scan in a notebook) writes memory it has touched before.

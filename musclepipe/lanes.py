@@ -80,7 +80,7 @@ NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each)
 @njit("uint64(int64, int64)", cache=True, error_model="numpy", forceinline=True)
 def at(row, j):
     """Index of lane j's entry of a row of W (unsigned: no wrap-around code).  One signature:
-    numba would otherwise compile it once per constant row (a literal type each), 87 times."""
+    numba would otherwise compile it once per constant row (a literal type each)."""
     return np.uint64(row * LANES + j)
 
 
@@ -141,7 +141,7 @@ def _fv_pick(v, W, j):
 
 @njit(cache=True, error_model="numpy")
 def _fl_pick(W, j):
-    """Hold the fl node pair of lane j's present CE length (for the next vector steps)."""
+    """Hold the fl piece of lane j's present CE length (for the next vector steps)."""
     c = _c(W, j)
     fi, lo, dl, start, end = fl_segment((W[at(X2, j)] - W[at(X1, j)]) * c[C_ILO], c)
     W[at(FLSTARTr, j)] = start
@@ -159,6 +159,12 @@ def _q(W, j, hs):
     if hs == W[at(HSFr, j)]:
         return W[at(Q1Fr, j)], W[at(Q2Fr, j)]
     return math.exp(-0.5 * hs / W[at(T1r, j)]), math.exp(-0.5 * hs / W[at(T2r, j)])
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _usual_step(W, j, nsk):
+    """The RK4 step of a whole interval in nsk steps: the usual one or the finer one."""
+    return W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)]
 
 
 @njit(cache=True, error_model="numpy")
@@ -199,13 +205,12 @@ def _advance_lane(W, j, hs, n_steps, has_fl, has_spindle, has_stop):
 @njit(cache=True, error_model="numpy")
 def _exact_interval(W, j, has_fl, has_spindle, has_stop):
     """Lane j's interval again from its saved state, fl by the full lookup (its CE length left
-    the node pair held for the vector steps)."""
+    the piece held for the vector steps); then the piece of its new length is held."""
     for i in range(13):
         W[at(X1 + i, j)] = W[at(SAVE0 + i, j)]
     nsk = W[at(NSKr, j)]
     # has_fl (true here) passed on, not a literal True: one typing of _advance_lane, not two
-    _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), has_fl, has_spindle,
-                  has_stop)
+    _advance_lane(W, j, _usual_step(W, j, nsk), int(nsk), has_fl, has_spindle, has_stop)
     _fl_pick(W, j)
 
 
@@ -249,8 +254,7 @@ def _event_interval(W, j, t, t_end, dt, single_twitch, integrated_phase, end_mod
             W[at(RELr, j)] = 1.0
             W[at(FREEr, j)] = 1.0
     if ta == t:
-        _advance_lane(W, j, W[at(HSr, j)] if nsk == W[at(NSUBr, j)] else W[at(HSFr, j)], int(nsk), has_fl,
-                      has_spindle, has_stop)
+        _advance_lane(W, j, _usual_step(W, j, nsk), int(nsk), has_fl, has_spindle, has_stop)
     else:
         steps = max(1, int(math.ceil(nsk * (t_end - ta) / dt - 1e-9)))
         _advance_lane(W, j, (t_end - ta) / steps, steps, has_fl, has_spindle, has_stop)
@@ -298,13 +302,11 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
 
 
 @njit(cache=True, error_model="numpy")
-def _flush(B, n, out, b, lanes, k0, scale, dt):
-    """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n]: time, then the kept
-    columns.  B holds sample q's column ci of lane j at (q * ncols + ci) * LANES + j, a few
+def _flush(B, n, flat, n_samples, b, lanes, k0, scale, dt):
+    """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n] (flat: out as one
+    row, n_samples per out row): time, then the kept columns.  B holds sample q's column ci of lane j at (q * ncols + ci) * LANES + j, a few
     kB that stay in the L1 cache while each lane's rows are written in order."""
     ncols = scale.shape[0]
-    flat = out.reshape(-1)  # unsigned flat indices: unit-stride vector stores, not scatters
-    n_samples = out.shape[2]
     for j in range(lanes):
         row = np.uint64(((b + j) * (ncols + 1)) * n_samples + k0)
         for q in range(np.uint64(n)):
@@ -387,7 +389,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
         need_fl = need_fl or cols[ci] == 6 or cols[ci] == 8
     W = np.zeros((NFIX + 2 * taps) * LANES)
     B = np.zeros(KB * max(1, ncols) * LANES)  # the output block: the kept columns of KB samples
-    flat = out.reshape(-1)
+    flat = out.reshape(-1)  # flat unsigned indices: unit-stride stores, not scatters
     for r in range(R):
         status[r] = STATUS_OK
         fail_time[r] = np.nan
@@ -572,7 +574,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                     for j in range(np.uint64(nl)):
                         B[dst + j] = W[src + j]
                 if kk == KB - 1 or k == n_samples - 1:
-                    _flush(B, kk + 1, out, b, nl, k0, scale, dt)
+                    _flush(B, kk + 1, flat, n_samples, b, nl, k0, scale, dt)
                     k0 = k + 1
             if k == n_samples - 1:
                 break
