@@ -36,11 +36,28 @@ def _is_free(i: int) -> bool:
     return sys.getrefcount(_owners[i]) <= 2
 
 
+def _drop_free(limit: int) -> int:
+    """Drop free buffers, the largest first, until the tracked bytes are within limit (or none
+    is free); returns the tracked bytes (caller holds the lock)."""
+    tracked = sum(a.nbytes for a in _owners)
+    for i in sorted((i for i in range(len(_owners)) if _is_free(i)), key=lambda i: -_owners[i].size):
+        if tracked <= limit:
+            break
+        tracked -= _owners[i].nbytes
+        _owners[i] = None  # type: ignore[call-overload]
+    _owners[:] = [a for a in _owners if a is not None]
+    return tracked
+
+
 def take(shape: tuple[int, ...]) -> np.ndarray:
     """An uninitialised float64 array of this shape: on a free buffer of the pool that holds it
     (and is at most twice its size), else newly allocated (and tracked while the pool has room)."""
     n = math.prod(shape)
+    if n == 0:
+        return np.empty(shape)
     with _lock:
+        if sum(a.nbytes for a in _owners) > MAX_BYTES:  # MAX_BYTES was lowered: give free ones back
+            _drop_free(MAX_BYTES)
         pick = -1
         for i in range(len(_owners)):
             size = _owners[i].size
@@ -49,13 +66,8 @@ def take(shape: tuple[int, ...]) -> np.ndarray:
         if pick >= 0:
             return _owners[pick][:n].reshape(shape)
         tracked = sum(a.nbytes for a in _owners)
-        if tracked + 8 * n > MAX_BYTES:  # make room: drop free buffers, the largest first
-            for i in sorted((i for i in range(len(_owners)) if _is_free(i)), key=lambda i: -_owners[i].size):
-                if tracked + 8 * n <= MAX_BYTES:
-                    break
-                tracked -= _owners[i].nbytes
-                _owners[i] = None  # type: ignore[call-overload]
-            _owners[:] = [a for a in _owners if a is not None]
+        if tracked + 8 * n > MAX_BYTES:  # make room
+            tracked = _drop_free(MAX_BYTES - 8 * n)
         owner = np.empty(n)
         if tracked + owner.nbytes <= MAX_BYTES:
             _owners.append(owner)

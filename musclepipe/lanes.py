@@ -66,15 +66,14 @@ NC = 29  # length of the constants tuple of kernel._consts
 C0 = 13  # the constants tuple, NC rows
 (MMr, MLr, KSEr, SE0r, KPEr, PE0r, KSSr, LS0r, KPr, LP0r, TRELr, T1r, T2r, HSr, Q1r, Q2r, HSFr, Q1Fr,
  Q2Fr, NSUBr, NFINEr, FINEr, F0r, EFr, RVGr, RVEr, RLGr, RMRr, RREFr, E0r,
- RELr, SINCEr, NSTIMr, PHIPr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
+ RELr, SINCEr, NSTIMr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
  OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, VFr, VSFr, HAr, QAr, QBr,
- FLIr, FLLOr, FLDr, FLSTARTr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 71)
-SAVE0 = C0 + NC + 71  # a copy of the 13 state rows, taken before the vector steps
+ FLIr, FLLOr, FLDr, FLSTARTr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 70)
+SAVE0 = C0 + NC + 70  # a copy of the 13 state rows (those the vector steps change), taken before them
 FVX0 = SAVE0 + 13  # fv nodes (cm/s)
 FVY0 = FVX0 + FV_MAX_NODES  # fv values
 FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
-OUT0 = FVT0 + FV_MAX_NODES  # this sample's NCOL outputs
-NFIX = OUT0 + NCOL  # then the two filter rings (taps rows each)
+NFIX = FVT0 + FV_MAX_NODES  # then the two filter rings (taps rows each)
 
 
 @njit("uint64(int64, int64)", cache=True, error_model="numpy", forceinline=True)
@@ -203,11 +202,14 @@ def _advance_lane(W, j, hs, n_steps, has_fl, has_spindle, has_stop):
 
 
 @njit(cache=True, error_model="numpy")
-def _exact_interval(W, j, has_fl, has_spindle, has_stop):
-    """Lane j's interval again from its saved state, fl by the full lookup (its CE length left
-    the piece held for the vector steps); then the piece of its new length is held."""
-    for i in range(13):
+def _exact_interval(W, j, saved, has_fl, has_spindle, has_stop):
+    """Lane j's interval again from its saved state (the first ``saved`` state rows and the
+    twitch exponentials: what the vector steps change), fl by the full lookup (its CE length
+    left the piece held for the vector steps); then the piece of its new length is held."""
+    for i in range(saved):
         W[at(X1 + i, j)] = W[at(SAVE0 + i, j)]
+    W[at(E1, j)] = W[at(SAVE0 + E1, j)]
+    W[at(E2, j)] = W[at(SAVE0 + E2, j)]
     nsk = W[at(NSKr, j)]
     # has_fl (true here) passed on, not a literal True: one typing of _advance_lane, not two
     _advance_lane(W, j, _usual_step(W, j, nsk), int(nsk), has_fl, has_spindle, has_stop)
@@ -302,20 +304,133 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
 
 
 @njit(cache=True, error_model="numpy")
-def _flush(B, n, flat, n_samples, b, lanes, k0, scale, dt):
+def _flush(B, n, flat, n_samples, b, lanes, k0, scale):
     """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n] (flat: out as one
-    row, n_samples per out row): time, then the kept columns.  B holds sample q's column ci of lane j at (q * ncols + ci) * LANES + j, a few
-    kB that stay in the L1 cache while each lane's rows are written in order."""
+    row, n_samples per out row).  B holds sample q's column ci of lane j at
+    (q * ncols + ci) * LANES + j, a few kB that stay in the L1 cache while each lane's rows are
+    written in order."""
     ncols = scale.shape[0]
     for j in range(lanes):
-        row = np.uint64(((b + j) * (ncols + 1)) * n_samples + k0)
-        for q in range(np.uint64(n)):
-            flat[row + q] = (k0 + q) * dt
         for ci in range(ncols):
             sc = scale[ci]
-            row = np.uint64(((b + j) * (ncols + 1) + ci + 1) * n_samples + k0)
+            row = np.uint64(((b + j) * ncols + ci) * n_samples + k0)
             for q in range(np.uint64(n)):
                 flat[row + q] = B[at(q * ncols + ci, j)] * sc
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _value(W, j, col, has_fl, has_spindle, has_stop):
+    """Kernel column col (:data:`musclepipe.kernel.COLUMNS`, SI units) of lane j at this sample
+    hit (state and held inputs as the sample left them, before the interval's steps)."""
+    if col == 0:
+        return W[at(X3, j)]
+    if col == 1:
+        return W[at(X2, j)] - W[at(X1, j)]
+    if col == 2:
+        return W[at(VCEr, j)]
+    if col == 3:
+        return W[at(VFr, j)]
+    if col == 4:
+        return W[at(KSEr, j)] * (W[at(X3, j)] - W[at(X2, j)] - W[at(SE0r, j)])
+    if col == 5:
+        return W[at(KSEr, j)] * (W[at(X1, j)] - W[at(SE0r, j)])
+    if col == 6 or col == 8:
+        hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
+        fce = W[at(C0 + C_GAIN, j)] * hv * W[at(FVHr, j)]
+        flv = 1.0
+        if has_fl:
+            flv = _fl((W[at(X2, j)] - W[at(X1, j)]) * W[at(C0 + C_ILO, j)], _c(W, j))
+            fce *= flv
+        return fce if col == 6 else flv
+    if col == 7:
+        return W[at(FVHr, j)]
+    if col == 9:
+        return W[at(LSr, j)] if has_spindle else np.nan
+    if col == 10:
+        return W[at(TSr, j)] if has_spindle else np.nan
+    if col == 11:
+        return W[at(VSFr, j)] if has_spindle else np.nan
+    if col == 12:
+        return W[at(IAr, j)]
+    if col == 13:
+        return W[at(Fr, j)]
+    if col == 14:
+        return W[at(WCE, j)]
+    if col == 15:
+        return W[at(WLD, j)]
+    if col == 16:
+        return W[at(DPE, j)] + W[at(DPO, j)]
+    if col == 17:
+        return _energy_of(
+            W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
+            W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
+            W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
+            has_spindle, has_stop) - W[at(E0r, j)]
+    return W[at(NSTIMr, j)]
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _gather(W, nl, col, B, row, has_fl, has_spindle, has_stop):
+    """:func:`_value` of column col for the nl lanes to row ``row`` of the output block B.  The
+    branch on col is taken once, outside a loop over the lanes with col a constant in it (which
+    LLVM folds: the loop is the column's formula alone, vectorised)."""
+    if col == 0:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 0, has_fl, has_spindle, has_stop)
+    elif col == 1:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 1, has_fl, has_spindle, has_stop)
+    elif col == 2:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 2, has_fl, has_spindle, has_stop)
+    elif col == 3:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 3, has_fl, has_spindle, has_stop)
+    elif col == 4:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 4, has_fl, has_spindle, has_stop)
+    elif col == 5:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 5, has_fl, has_spindle, has_stop)
+    elif col == 6:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 6, has_fl, has_spindle, has_stop)
+    elif col == 7:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 7, has_fl, has_spindle, has_stop)
+    elif col == 8:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 8, has_fl, has_spindle, has_stop)
+    elif col == 9:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 9, has_fl, has_spindle, has_stop)
+    elif col == 10:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 10, has_fl, has_spindle, has_stop)
+    elif col == 11:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 11, has_fl, has_spindle, has_stop)
+    elif col == 12:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 12, has_fl, has_spindle, has_stop)
+    elif col == 13:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 13, has_fl, has_spindle, has_stop)
+    elif col == 14:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 14, has_fl, has_spindle, has_stop)
+    elif col == 15:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 15, has_fl, has_spindle, has_stop)
+    elif col == 16:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 16, has_fl, has_spindle, has_stop)
+    elif col == 17:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 17, has_fl, has_spindle, has_stop)
+    else:
+        for j in range(nl):
+            B[at(row, j)] = _value(W, j, 18, has_fl, has_spindle, has_stop)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -383,10 +498,10 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     BUFS = NFIX + taps
     ncols = cols.shape[0]
     need_energy = False  # the work, dissipation and energy columns need the energy states
-    need_fl = False
     for ci in range(ncols):
         need_energy = need_energy or 14 <= cols[ci] <= 17
-        need_fl = need_fl or cols[ci] == 6 or cols[ci] == 8
+    # the leading state rows the vector steps change (x1 .. v3, the pole, the work terms)
+    saved = 11 if need_energy else (7 if has_spindle else 6)
     W = np.zeros((NFIX + 2 * taps) * LANES)
     B = np.zeros(KB * max(1, ncols) * LANES)  # the output block: the kept columns of KB samples
     flat = out.reshape(-1)  # flat unsigned indices: unit-stride stores, not scatters
@@ -465,11 +580,11 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 W[at(FVHr, j)] = fvh
                 F = W[at(F0r, j)] + W[at(IAr, j)]
                 W[at(Fr, j)] = F
-                pe = W[at(PHIPr, j)]
+                pe = W[at(PHIEr, j)]  # the phase at the end of the last interval
                 phi_a = pe if integrated_phase else _snap(F * t)
                 stim = first | ((not single_twitch) & ((pe == math.floor(pe)) | (_negative(pe) & (not _negative(phi_a)))))
                 since, nst, e1, e2 = W[at(SINCEr, j)], W[at(NSTIMr, j)], W[at(E1, j)], W[at(E2, j)]
-                since = 0.0 if stim else since
+                since = 0.0 if stim else since + 1.0  # intervals since the last stimulus
                 nst = nst + 1.0 if stim else nst
                 e1 = 1.0 if stim else e1
                 e2 = 1.0 if stim else e2
@@ -477,31 +592,9 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 W[at(NSTIMr, j)] = nst
                 W[at(E1, j)] = e1
                 W[at(E2, j)] = e2
-                c = _c(W, j)
-                hv = c[C_A1] * e1 - c[C_A2] * e2
                 if has_fl:
                     W[at(LEFTr, j)] = 0.0
-                kse, se0 = W[at(KSEr, j)], W[at(SE0r, j)]
                 wce, wld, dpe, dpo = W[at(WCE, j)], W[at(WLD, j)], W[at(DPE, j)], W[at(DPO, j)]
-                W[at(OUT0, j)] = x3
-                W[at(OUT0 + 1, j)] = L
-                W[at(OUT0 + 2, j)] = vce
-                W[at(OUT0 + 3, j)] = vf
-                W[at(OUT0 + 4, j)] = kse * (x3 - x2 - se0)
-                W[at(OUT0 + 5, j)] = kse * (x1 - se0)
-                W[at(OUT0 + 6, j)] = c[C_GAIN] * hv * fvh  # times fl below, if kept
-                W[at(OUT0 + 7, j)] = fvh
-                W[at(OUT0 + 8, j)] = 1.0
-                W[at(OUT0 + 9, j)] = W[at(LSr, j)] if has_spindle else np.nan
-                W[at(OUT0 + 10, j)] = W[at(TSr, j)] if has_spindle else np.nan
-                W[at(OUT0 + 11, j)] = W[at(VSFr, j)] if has_spindle else np.nan
-                W[at(OUT0 + 12, j)] = W[at(IAr, j)]
-                W[at(OUT0 + 13, j)] = F
-                W[at(OUT0 + 14, j)] = wce
-                W[at(OUT0 + 15, j)] = wld
-                W[at(OUT0 + 16, j)] = dpe + dpo
-                W[at(OUT0 + 17, j)] = 0.0
-                W[at(OUT0 + 18, j)] = nst
                 check = (((((((((x1 + v1) + x2) + v2) + x3) + v3) + lp) + wce) + wld) + dpe) + dpo
                 stat, failt, failk = W[at(STATr, j)], W[at(FAILr, j)], W[at(FAILKr, j)]
                 bad = (not math.isfinite(check)) & (stat == 0.0)
@@ -533,24 +626,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 if anybad:
                     for j in range(nl):
                         if W[at(FVBADr, j)] != 0.0:
-                            fvh = _fv_pick(W[at(VFr, j)] * 100.0, W, j)
-                            hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
-                            W[at(FVHr, j)] = fvh
-                            W[at(OUT0 + 6, j)] = W[at(C0 + C_GAIN, j)] * hv * fvh
-                            W[at(OUT0 + 7, j)] = fvh
-            # --- the outputs with branches or loops in them, when kept
-            if has_fl and need_fl:
-                for j in range(nl):
-                    flv = _fl(W[at(OUT0 + 1, j)] * W[at(C0 + C_ILO, j)], _c(W, j))
-                    W[at(OUT0 + 6, j)] *= flv
-                    W[at(OUT0 + 8, j)] = flv
-            if need_energy:
-                for j in range(nl):
-                    W[at(OUT0 + 17, j)] = _energy_of(
-                        W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
-                        W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
-                        W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
-                        has_spindle, has_stop) - W[at(E0r, j)]
+                            W[at(FVHr, j)] = _fv_pick(W[at(VFr, j)] * 100.0, W, j)
             # integer and boolean reductions: LLVM vectorises those (a float sum it must not reorder)
             nmax = 0  # the most steps a lane without an inner event takes in this interval
             anyev = False  # a lane with one
@@ -558,30 +634,28 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 ev = W[at(HASEVr, j)] != 0.0
                 nmax = max(nmax, 0 if ev else int(W[at(NSKr, j)]))
                 anyev |= ev
-            # --- the sample's kept columns: a run alone straight to its rows; a block through the
-            # output block, flushed every KB samples (the transposition to each lane's rows is
-            # then done in the L1 cache)
+            # --- the sample's kept columns (only those are computed) into the output block,
+            # flushed every KB samples (the transposition to each lane's rows is then done in
+            # the L1 cache)
             if nl == 1:
-                row = np.uint64(b * (ncols + 1) * n_samples + k)
-                flat[row] = t
                 for ci in range(ncols):
-                    flat[row + np.uint64((ci + 1) * n_samples)] = W[at(OUT0 + cols[ci], 0)] * scale[ci]
-            else:
+                    flat[np.uint64((b * ncols + ci) * n_samples + k)] = _value(W, 0, cols[ci], has_fl, has_spindle,
+                                                                               has_stop) * scale[ci]
+            elif ncols > 0:
                 kk = k - k0
                 for ci in range(ncols):
-                    src = at(OUT0 + cols[ci], 0)
-                    dst = at(kk * ncols + ci, 0)
-                    for j in range(np.uint64(nl)):
-                        B[dst + j] = W[src + j]
+                    _gather(W, nl, cols[ci], B, kk * ncols + ci, has_fl, has_spindle, has_stop)
                 if kk == KB - 1 or k == n_samples - 1:
-                    _flush(B, kk + 1, flat, n_samples, b, nl, k0, scale, dt)
+                    _flush(B, kk + 1, flat, n_samples, b, nl, k0, scale)
                     k0 = k + 1
             if k == n_samples - 1:
                 break
             # --- the vector path: every lane without an inner event, its own step count
             if has_fl:
-                for i in range(np.uint64(13 * LANES)):
+                for i in range(np.uint64(saved * LANES)):
                     W[at(SAVE0, 0) + i] = W[at(X1, 0) + i]
+                for i in range(np.uint64(2 * LANES)):
+                    W[at(SAVE0 + E1, 0) + i] = W[at(E1, 0) + i]
             if need_energy:
                 _vector_steps(W, nl, nmax, has_fl, has_spindle, has_stop, ON)
             else:
@@ -595,7 +669,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 if left:
                     for j in range(nl):
                         if W[at(LEFTr, j)] != 0.0 and W[at(HASEVr, j)] == 0.0:
-                            _exact_interval(W, j, has_fl, has_spindle, has_stop)
+                            _exact_interval(W, j, saved, has_fl, has_spindle, has_stop)
             if anyev:
                 for j in range(nl):
                     if W[at(HASEVr, j)] != 0.0:
@@ -603,11 +677,8 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                                         has_spindle, has_stop)
                         if has_fl:
                             _fl_pick(W, j)
-            for j in range(nl):
-                W[at(PHIPr, j)] = W[at(PHIEr, j)]
-                W[at(SINCEr, j)] += 1.0
         for j in range(nl):
             if W[at(STATr, j)] != 0.0:
                 status[b + j] = STATUS_DIVERGED
                 fail_time[b + j] = W[at(FAILr, j)]
-                out[b + j, 1:, int(W[at(FAILKr, j)]):] = np.nan
+                out[b + j, :, int(W[at(FAILKr, j)]):] = np.nan

@@ -8,7 +8,6 @@ row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's
 from __future__ import annotations
 
 import difflib
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -16,7 +15,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from . import buffers, kernel, lanes
+from . import buffers, frames, kernel, lanes
 from .catalogue import End, Model, get_model
 from .errors import InputError, SimulationDiverged
 from .parameters import THESIS, check_number, resolve
@@ -185,7 +184,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
     cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
     scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
-    out = buffers.take((R, 1 + len(columns), n_samples))  # row 0: time_s
+    out = buffers.take((R, len(columns), n_samples))
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
     m, pr = setup.model, setup.protocol
@@ -198,22 +197,14 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     return out, status, fail, nsub
 
 
-@functools.lru_cache(maxsize=64)
-def _column_index(columns: tuple[str, ...]) -> pd.Index:
-    return pd.Index(("time_s",) + columns)
+_PARAMETER_NAMES = tuple(q.name for q in THESIS)
 
 
 def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
            columns: tuple[str, ...]) -> pd.DataFrame:
-    """The run's samples as a DataFrame over the kernel's output rows out_j (time_s first): one
-    block, no copy (but stimulus_count, an integer column).  Building it from a dict of columns
-    cost as much as simulating thousands of samples (pandas checks and consolidates each column)."""
-    if "stimulus_count" in columns:  # the last column in frame order (check_columns); the integer
-        # column joins the float block (replacing it inside the block made pandas split and copy it)
-        df = pd.DataFrame(out_j[:-1].T, columns=_column_index(columns[:-1]), copy=False)
-        df["stimulus_count"] = out_j[-1].astype(np.int64)
-    else:
-        df = pd.DataFrame(out_j.T, columns=_column_index(columns), copy=False)
+    """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.frames`)
+    with the run's model, protocol and parameters in ``attrs``."""
+    df = frames.build(columns, out_j, p["filter_period"])
     df.attrs["musclepipe"] = {
         "model": setup.model.number,
         "model_name": setup.model.name,
@@ -226,7 +217,7 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "duration_s": setup.duration,
         "substeps": int(n_sub),
         "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
-        "parameters": {name: p[name] for name in (q.name for q in THESIS)},
+        "parameters": {name: p[name] for name in _PARAMETER_NAMES},
         "simulator_version": SIMULATOR_VERSION,
     }
     return df

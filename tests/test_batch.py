@@ -56,6 +56,24 @@ def test_columns_keeps_what_is_asked_bit_for_bit():
         mp.simulate(6, 60, 5.0, 0.2, columns=["se_force"])
 
 
+@pytest.mark.parametrize("model", [4, 8, 9])
+def test_each_column_alone_in_a_block_equals_the_full_run(model):
+    """Only the kept columns are computed (musclepipe.lanes._gather): each column kept alone by a
+    block of runs gives the full single run's numbers, bit for bit, for every column (the energy
+    columns switch the energy states on; the fl, spindle and release paths are all there)."""
+    specs = [mp.RunSpec(100, 5.0, {"release_time": 0.05}), mp.RunSpec(60, 1.0, {"release_time": 0.05005}),
+             mp.RunSpec(40, 8.0)]
+    full = [mp.simulate(model, s.frequency, s.load, 0.1, s.overrides) for s in specs]
+    for col in solve.COLUMNS:
+        part = mp.simulate_batch(model, specs, 0.1, columns=[col])
+        for ref, res in zip(full, part):
+            assert list(res.frame.columns) == ["time_s", col]
+            np.testing.assert_array_equal(res.frame[col].to_numpy(), ref[col].to_numpy(), err_msg=f"{res.spec} {col}")
+    none = mp.simulate_batch(model, specs, 0.1, columns=[])
+    assert [list(r.frame.columns) for r in none] == [["time_s"]] * 3
+    np.testing.assert_array_equal(none[0].frame.time_s.to_numpy(), full[0].time_s.to_numpy())
+
+
 def test_batch_isolates_a_diverging_run():
     specs = [mp.RunSpec(100, 0.0), mp.RunSpec(100, 0.0, {"pe_damping": 500.0}), mp.RunSpec(40, 0.0)]
     res = mp.simulate_batch(1, specs, duration=0.2, substeps=1)

@@ -1,0 +1,76 @@
+"""The DataFrames of :func:`musclepipe.simulate` and :func:`musclepipe.simulate_batch`, built
+over the kernel's output rows without a copy.
+
+Every frame of a given length and ``filter_period`` has the same ``time_s`` (k * dt, the
+kernel's sample clock), so the frames share one read-only array for it instead of the kernel
+writing a time row per run (writing memory is most of what a column costs, see the README's
+Speed section).  Sharing is safe because pandas (>= 3) copies on write: each frame's time block
+is registered as a view of an anchor block this module keeps alive, so pandas sees another
+reference and copies the block before any in-place write (``df.loc[0, "time_s"] = ...``).
+
+That registration needs pandas's block internals (``new_block`` with ``refs``).  Where they
+are missing (another pandas), frames get a private copy of the times through the public
+``create_dataframe_from_blocks``: the same frames, a little slower.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pandas as pd
+from pandas.api.internals import create_dataframe_from_blocks
+
+try:
+    from pandas._libs.internals import BlockPlacement
+    from pandas.core.internals.blocks import new_block
+    from pandas.core.internals.managers import BlockManager
+
+    SHARED_TIMES = True
+except ImportError:  # pragma: no cover - depends on the pandas build
+    SHARED_TIMES = False
+
+
+@functools.lru_cache(maxsize=16)
+def _times(n_samples: int, dt: float):
+    """(read-only times (1, n), the anchor block on them or None)."""
+    t = (np.arange(n_samples, dtype=np.float64) * dt)[None, :]
+    t.flags.writeable = False
+    anchor = new_block(t, BlockPlacement(slice(0, 1)), ndim=2) if SHARED_TIMES else None
+    return t, anchor
+
+
+def sample_times(n_samples: int, dt: float) -> np.ndarray:
+    """time_s of a run with n_samples sample hits dt apart (read-only)."""
+    return _times(n_samples, dt)[0][0]
+
+
+@functools.lru_cache(maxsize=64)
+def _columns(columns: tuple[str, ...]) -> pd.Index:
+    return pd.Index(("time_s",) + columns)
+
+
+@functools.lru_cache(maxsize=16)
+def _index(n_samples: int) -> pd.RangeIndex:
+    return pd.RangeIndex(n_samples)
+
+
+def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame:
+    """The frame time_s + columns over rows (len(columns), n): the float columns as one block
+    of rows without a copy; stimulus_count, if kept (always the last in frame order), as an
+    integer block."""
+    n = rows.shape[1]
+    has_count = bool(columns) and columns[-1] == "stimulus_count"
+    n_float = len(columns) - has_count
+    times, anchor = _times(n, dt)
+    parts = [(times if SHARED_TIMES else times.copy(), slice(0, 1), anchor)]
+    if n_float:
+        parts.append((rows[:n_float], slice(1, 1 + n_float), None))
+    if has_count:
+        parts.append((rows[n_float:].astype(np.int64), slice(1 + n_float, 2 + n_float), None))
+    if not SHARED_TIMES:
+        return create_dataframe_from_blocks([(v, np.arange(s.start, s.stop)) for v, s, _ in parts],
+                                            index=_index(n), columns=_columns(columns))
+    blocks = tuple(new_block(v, BlockPlacement(s), ndim=2, refs=None if a is None else a.refs) for v, s, a in parts)
+    mgr = BlockManager(blocks, [_columns(columns), _index(n)], verify_integrity=False)
+    return pd.DataFrame._from_mgr(mgr, axes=mgr.axes)
