@@ -29,7 +29,7 @@ code; see the README's Speed section):
   (:func:`_exact_interval`).  The full lookup is a chain of selects in each of the four
   stages, dearer than the rest of a stage.  fv is held the same way across samples (:func:`_fv_held`, :func:`_fv_pick`).
 * The sample's outputs go, for a run alone, straight to its rows; for a block, through a small
-  output block (KB samples of the kept columns) that is flushed to each run's rows.
+  output block (some samples of the kept columns) that is flushed to each run's rows.
 * An interval in which a lane has a stimulus or its release *inside* it (not on a sample hit)
   is done for that lane alone by the scalar event loop :func:`_event_interval`.
 * So every lane performs exactly the operations of a run alone, in the same order: a run's
@@ -56,9 +56,14 @@ from .relations import FV_MAX_NODES
 #: Runs advanced together: four AVX2 vectors of doubles per row, whose RK4 steps overlap in the
 #: CPU's pipeline (a run alone, or the last runs of a batch, take only the lanes they fill).
 LANES = 16
-#: Samples buffered per lane before a flush to the output rows (the block of a few columns then
-#: stays in the L1 cache beside the lanes' rows).
-KB = 32
+#: The output block: samples of the kept columns buffered before a flush to each lane's rows.
+#: A flush writes one segment of every lane's row of every kept column, and each segment costs
+#: a fixed overhead beside its bytes, so the segments grow with the number of rows (KB_PER_COLUMN
+#: samples per kept column, at least 32), while the block stays within KB_BYTES (in the L2
+#: cache).  A/B runs of the 96-load Model-4 batch against 32 samples per flush: 8 columns
+#: 1.18-1.30x faster, all 19 1.44-1.47x, 2 columns unchanged.
+KB_PER_COLUMN = 32
+KB_BYTES = 512 << 10
 
 NC = 29  # length of the constants tuple of kernel._consts
 # --- rows of W -----------------------------------------------------------------------------
@@ -503,7 +508,8 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     # the leading state rows the vector steps change (x1 .. v3, the pole, the work terms)
     saved = 11 if need_energy else (7 if has_spindle else 6)
     W = np.zeros((NFIX + 2 * taps) * LANES)
-    B = np.zeros(KB * max(1, ncols) * LANES)  # the output block: the kept columns of KB samples
+    kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
+    B = np.zeros(kb * max(1, ncols) * LANES)  # the output block: the kept columns of kb samples
     flat = out.reshape(-1)  # flat unsigned indices: unit-stride stores, not scatters
     for r in range(R):
         status[r] = STATUS_OK
@@ -635,7 +641,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 nmax = max(nmax, 0 if ev else int(W[at(NSKr, j)]))
                 anyev |= ev
             # --- the sample's kept columns (only those are computed) into the output block,
-            # flushed every KB samples (the transposition to each lane's rows is then done in
+            # flushed every kb samples (the transposition to each lane's rows is then done in
             # the L1 cache)
             if nl == 1:
                 for ci in range(ncols):
@@ -645,7 +651,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 kk = k - k0
                 for ci in range(ncols):
                     _gather(W, nl, cols[ci], B, kk * ncols + ci, has_fl, has_spindle, has_stop)
-                if kk == KB - 1 or k == n_samples - 1:
+                if kk == kb - 1 or k == n_samples - 1:
                     _flush(B, kk + 1, flat, n_samples, b, nl, k0, scale)
                     k0 = k + 1
             if k == n_samples - 1:
