@@ -324,118 +324,75 @@ def _flush(B, n, flat, n_samples, b, lanes, k0, scale):
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def _value(W, j, col, has_fl, has_spindle, has_stop):
-    """Kernel column col (:data:`musclepipe.kernel.COLUMNS`, SI units) of lane j at this sample
-    hit (state and held inputs as the sample left them, before the interval's steps)."""
-    if col == 0:
-        return W[at(X3, j)]
-    if col == 1:
-        return W[at(X2, j)] - W[at(X1, j)]
-    if col == 2:
-        return W[at(VCEr, j)]
-    if col == 3:
-        return W[at(VFr, j)]
-    if col == 4:
-        return W[at(KSEr, j)] * (W[at(X3, j)] - W[at(X2, j)] - W[at(SE0r, j)])
-    if col == 5:
-        return W[at(KSEr, j)] * (W[at(X1, j)] - W[at(SE0r, j)])
-    if col == 6 or col == 8:
-        hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
-        fce = W[at(C0 + C_GAIN, j)] * hv * W[at(FVHr, j)]
-        flv = 1.0
-        if has_fl:
-            flv = _fl((W[at(X2, j)] - W[at(X1, j)]) * W[at(C0 + C_ILO, j)], _c(W, j))
-            fce *= flv
-        return fce if col == 6 else flv
-    if col == 7:
-        return W[at(FVHr, j)]
-    if col == 9:
-        return W[at(LSr, j)] if has_spindle else np.nan
-    if col == 10:
-        return W[at(TSr, j)] if has_spindle else np.nan
-    if col == 11:
-        return W[at(VSFr, j)] if has_spindle else np.nan
-    if col == 12:
-        return W[at(IAr, j)]
-    if col == 13:
-        return W[at(Fr, j)]
-    if col == 14:
-        return W[at(WCE, j)]
-    if col == 15:
-        return W[at(WLD, j)]
-    if col == 16:
-        return W[at(DPE, j)] + W[at(DPO, j)]
-    if col == 17:
-        return _energy_of(
-            W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
-            W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
-            W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
-            has_spindle, has_stop) - W[at(E0r, j)]
-    return W[at(NSTIMr, j)]
-
-
-@njit(cache=True, error_model="numpy", forceinline=True)
 def _gather(W, nl, col, B, row, has_fl, has_spindle, has_stop):
-    """:func:`_value` of column col for the nl lanes to row ``row`` of the output block B.  The
-    branch on col is taken once, outside a loop over the lanes with col a constant in it (which
-    LLVM folds: the loop is the column's formula alone, vectorised)."""
+    """Kernel column col (:data:`musclepipe.kernel.COLUMNS`, SI units) of the nl lanes at this
+    sample hit (state and held inputs as the sample left them, before the interval's steps) to
+    row ``row`` of the output block B.  Only the kept columns are computed, each in its own loop
+    over the lanes (nl = 1 as a constant for a run alone: the loop disappears)."""
     if col == 0:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 0, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(X3, j)]
     elif col == 1:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 1, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(X2, j)] - W[at(X1, j)]
     elif col == 2:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 2, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(VCEr, j)]
     elif col == 3:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 3, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(VFr, j)]
     elif col == 4:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 4, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(KSEr, j)] * (W[at(X3, j)] - W[at(X2, j)] - W[at(SE0r, j)])
     elif col == 5:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 5, has_fl, has_spindle, has_stop)
-    elif col == 6:
+            B[at(row, j)] = W[at(KSEr, j)] * (W[at(X1, j)] - W[at(SE0r, j)])
+    elif col == 6 or col == 8:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 6, has_fl, has_spindle, has_stop)
+            hv = W[at(C0 + C_A1, j)] * W[at(E1, j)] - W[at(C0 + C_A2, j)] * W[at(E2, j)]
+            fce = W[at(C0 + C_GAIN, j)] * hv * W[at(FVHr, j)]
+            flv = 1.0
+            if has_fl:
+                flv = _fl((W[at(X2, j)] - W[at(X1, j)]) * W[at(C0 + C_ILO, j)], _c(W, j))
+                fce *= flv
+            B[at(row, j)] = fce if col == 6 else flv
     elif col == 7:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 7, has_fl, has_spindle, has_stop)
-    elif col == 8:
-        for j in range(nl):
-            B[at(row, j)] = _value(W, j, 8, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(FVHr, j)]
     elif col == 9:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 9, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(LSr, j)] if has_spindle else np.nan
     elif col == 10:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 10, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(TSr, j)] if has_spindle else np.nan
     elif col == 11:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 11, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(VSFr, j)] if has_spindle else np.nan
     elif col == 12:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 12, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(IAr, j)]
     elif col == 13:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 13, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(Fr, j)]
     elif col == 14:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 14, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(WCE, j)]
     elif col == 15:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 15, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(WLD, j)]
     elif col == 16:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 16, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(DPE, j)] + W[at(DPO, j)]
     elif col == 17:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 17, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = _energy_of(
+                W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
+                W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
+                W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
+                has_spindle, has_stop) - W[at(E0r, j)]
     else:
         for j in range(nl):
-            B[at(row, j)] = _value(W, j, 18, has_fl, has_spindle, has_stop)
+            B[at(row, j)] = W[at(NSTIMr, j)]
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -643,10 +600,10 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
             # --- the sample's kept columns (only those are computed) into the output block,
             # flushed every kb samples (the transposition to each lane's rows is then done in
             # the L1 cache)
-            if nl == 1:
+            if nl == 1:  # straight to the run's rows
                 for ci in range(ncols):
-                    flat[np.uint64((b * ncols + ci) * n_samples + k)] = _value(W, 0, cols[ci], has_fl, has_spindle,
-                                                                               has_stop) * scale[ci]
+                    _gather(W, 1, cols[ci], B, ci, has_fl, has_spindle, has_stop)
+                    flat[np.uint64((b * ncols + ci) * n_samples + k)] = B[at(ci, 0)] * scale[ci]
             elif ncols > 0:
                 kk = k - k0
                 for ci in range(ncols):
