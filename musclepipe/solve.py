@@ -300,7 +300,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
         # coincide, so no lane waits through another's finer steps
         idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
         n = _n_samples(setup.duration, dt)
-        size = _chunk_runs(n, 1 + len(columns))
+        size = _chunk_runs(n, len(columns))
         for a in range(0, len(idx), size):
             part = idx[a:a + size]
             out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
