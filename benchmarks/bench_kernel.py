@@ -3,7 +3,7 @@
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
 after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
 entry point with all, the required, two and no sample columns (DataFrames included, best of
-three calls, so that the later ones reuse output buffers: :mod:`musclepipe.buffers`); the
+seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.buffers`); the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
 batch as the first call of a fresh process (best of three processes); the naive
 scipy baseline (solve_ivp RK45 at its default tolerance, one call per 1e-4 s interval) in the
@@ -63,6 +63,8 @@ def naive_scipy_rate(duration: float = 0.1) -> float:
     return duration / (time.perf_counter() - t0)
 
 
+#: Calls per batch row (best of them): a call lasts 30-140 ms, shorter than this VM's slow spells.
+BATCH_REPEATS = 7
 #: The columns the issue requires of every run (time_s comes with every frame).
 REQUIRED = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "ce_velocity_filtered_cm_s", "se_force_N",
             "spindle_se_length_mm", "ia_rate_hz", "stimulus_frequency_hz")
@@ -77,13 +79,13 @@ def main() -> None:
     sim_s = 2.0 * len(specs)
     mp.simulate_batch(4, specs[:2], 2.0)
     one_by_one = _best_rate(lambda: [mp.simulate(4, s.frequency, s.load, 2.0) for s in specs], sim_s, 3)
-    batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, 3)
+    batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, BATCH_REPEATS)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
                                 ("2 columns (saturation/ending points)", POINTS), ("no sample columns (time_s only)", ()))}
     # frequencies innermost, as a sweep expands them (simulate_batch puts equal ones side by side)
     grid = [mp.RunSpec(f, load) for load in np.linspace(0.0, 10.0, 20) for f in mp.FREQUENCIES_HZ]
     grid_s = 2.0 * len(grid)
-    on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, 3)
+    on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, BATCH_REPEATS)
                for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}
     fresh_2 = first_batch_rate(POINTS)
     # what the output alone costs: the first write of a fresh buffer of all 19 columns (page

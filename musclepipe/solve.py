@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import operator
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -18,7 +19,7 @@ import pandas as pd
 from . import buffers, frames, kernel, lanes
 from .catalogue import End, Model, get_model
 from .errors import InputError, SimulationDiverged
-from .parameters import THESIS, check_number, resolve
+from .parameters import check_number, resolve
 from .protocols import Protocol, ReflexPhase, Stimulation, default_protocol
 from .relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
 
@@ -169,10 +170,13 @@ def _n_samples(duration: float, dt: float) -> int:
     return n
 
 
+_BY_LAYOUT = operator.itemgetter(*kernel.LAYOUT)  # a run's parameters in the kernel's order
+
+
 def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
                  columns: tuple[str, ...]):
     R = len(specs)
-    prm = np.array([[p[name] for p in params] for name in kernel.LAYOUT], dtype=np.float64)
+    prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
     freqs = [check_frequency(s.frequency) for s in specs]
     fv = [fv_arrays(f) for f in freqs]
     fvx = np.array([a[0] for a in fv])
@@ -197,7 +201,6 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     return out, status, fail, nsub
 
 
-_PARAMETER_NAMES = tuple(q.name for q in THESIS)
 
 
 def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
@@ -212,12 +215,12 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "end": setup.protocol.end.name.lower(),
         "stimulation": setup.protocol.stimulation.name.lower(),
         "reflex_phase": setup.protocol.reflex_phase.name.lower(),
-        "frequency_hz": check_frequency(spec.frequency),
+        "frequency_hz": spec.frequency,  # already checked: an int
         "load_N": float(spec.load),
         "duration_s": setup.duration,
         "substeps": int(n_sub),
         "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
-        "parameters": {name: p[name] for name in _PARAMETER_NAMES},
+        "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
         "simulator_version": SIMULATOR_VERSION,
     }
     return df
