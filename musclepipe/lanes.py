@@ -446,7 +446,8 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
     ``OFF`` (compile-time parts); has_fv, has_stop, has_reflex, single_twitch,
     integrated_phase: booleans; end_mode: ``END_*``.  cols: the kernel columns to keep
     (:data:`musclepipe.kernel.COLUMNS`), scale: their unit factors.  Writes
-    out (R, 1 + len(cols), n_samples) = time (s), then each column * scale;
+    out (R, len(cols), n_samples) = each kept column * scale (the sample times, k *
+    filter_period, are not written: :mod:`musclepipe.frames` shares one array of them);
     status[r] = 1 and fail_time[r] when run r diverged (its samples from then on are NaN).  All
     runs share filter_period and filter_taps.
     """
