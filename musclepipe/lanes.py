@@ -323,24 +323,28 @@ def _flush(B, n, flat, n_samples, b, lanes, k0, scale):
                 flat[row + q] = B[at(q * ncols + ci, j)] * sc
 
 
+#: The kernel columns (:data:`musclepipe.kernel.COLUMNS`) that are a row of W as the sample hit
+#: leaves it (-1: computed by :func:`_gather`).
+_ROW_OF = np.array([X3, -1, VCEr, VFr, -1, -1, -1, FVHr, -1, LSr, TSr, VSFr, IAr, Fr, WCE, WLD, -1, -1, NSTIMr],
+                   dtype=np.int64)
+
+
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _gather(W, nl, col, B, row, has_fl, has_spindle, has_stop):
     """Kernel column col (:data:`musclepipe.kernel.COLUMNS`, SI units) of the nl lanes at this
     sample hit (state and held inputs as the sample left them, before the interval's steps) to
     row ``row`` of the output block B.  Only the kept columns are computed, each in its own loop
     over the lanes (nl = 1 as a constant for a run alone: the loop disappears)."""
-    if col == 0:
+    src = _ROW_OF[col]
+    if 9 <= col <= 11 and not has_spindle:
         for j in range(nl):
-            B[at(row, j)] = W[at(X3, j)]
+            B[at(row, j)] = np.nan
+    elif src >= 0:
+        for j in range(nl):
+            B[at(row, j)] = W[at(src, j)]
     elif col == 1:
         for j in range(nl):
             B[at(row, j)] = W[at(X2, j)] - W[at(X1, j)]
-    elif col == 2:
-        for j in range(nl):
-            B[at(row, j)] = W[at(VCEr, j)]
-    elif col == 3:
-        for j in range(nl):
-            B[at(row, j)] = W[at(VFr, j)]
     elif col == 4:
         for j in range(nl):
             B[at(row, j)] = W[at(KSEr, j)] * (W[at(X3, j)] - W[at(X2, j)] - W[at(SE0r, j)])
@@ -356,43 +360,16 @@ def _gather(W, nl, col, B, row, has_fl, has_spindle, has_stop):
                 flv = _fl((W[at(X2, j)] - W[at(X1, j)]) * W[at(C0 + C_ILO, j)], _c(W, j))
                 fce *= flv
             B[at(row, j)] = fce if col == 6 else flv
-    elif col == 7:
-        for j in range(nl):
-            B[at(row, j)] = W[at(FVHr, j)]
-    elif col == 9:
-        for j in range(nl):
-            B[at(row, j)] = W[at(LSr, j)] if has_spindle else np.nan
-    elif col == 10:
-        for j in range(nl):
-            B[at(row, j)] = W[at(TSr, j)] if has_spindle else np.nan
-    elif col == 11:
-        for j in range(nl):
-            B[at(row, j)] = W[at(VSFr, j)] if has_spindle else np.nan
-    elif col == 12:
-        for j in range(nl):
-            B[at(row, j)] = W[at(IAr, j)]
-    elif col == 13:
-        for j in range(nl):
-            B[at(row, j)] = W[at(Fr, j)]
-    elif col == 14:
-        for j in range(nl):
-            B[at(row, j)] = W[at(WCE, j)]
-    elif col == 15:
-        for j in range(nl):
-            B[at(row, j)] = W[at(WLD, j)]
     elif col == 16:
         for j in range(nl):
             B[at(row, j)] = W[at(DPE, j)] + W[at(DPO, j)]
-    elif col == 17:
+    else:  # 17
         for j in range(nl):
             B[at(row, j)] = _energy_of(
                 W[at(X1, j)], W[at(V1, j)], W[at(X2, j)], W[at(V2, j)], W[at(X3, j)], W[at(V3, j)],
                 W[at(LP, j)], W[at(MMr, j)], W[at(MLr, j)], W[at(KSEr, j)], W[at(SE0r, j)], W[at(KPEr, j)],
                 W[at(PE0r, j)], W[at(KSSr, j)], W[at(LS0r, j)], W[at(KPr, j)], W[at(LP0r, j)], _c(W, j),
                 has_spindle, has_stop) - W[at(E0r, j)]
-    else:
-        for j in range(nl):
-            B[at(row, j)] = W[at(NSTIMr, j)]
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
