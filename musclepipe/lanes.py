@@ -312,8 +312,8 @@ def _load_lane(W, j, r, P, D, S, E, e0, fly, fvx, fvy, fvn, ef_all, f_all, n_sub
 def _flush(B, n, flat, n_samples, b, lanes, k0, scale):
     """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n] (flat: out as one
     row, n_samples per out row).  B holds sample q's column ci of lane j at
-    (q * ncols + ci) * LANES + j, a few kB that stay in the L1 cache while each lane's rows are
-    written in order."""
+    (q * ncols + ci) * LANES + j (at most KB_BYTES, in the cache while each lane's rows are
+    written in order)."""
     ncols = scale.shape[0]
     for j in range(lanes):
         for ci in range(ncols):
@@ -577,7 +577,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                 anyev |= ev
             # --- the sample's kept columns (only those are computed) into the output block,
             # flushed every kb samples (the transposition to each lane's rows is then done in
-            # the L1 cache)
+            # the cache)
             if nl == 1:  # straight to the run's rows
                 for ci in range(ncols):
                     _gather(W, 1, cols[ci], B, ci, has_fl, has_spindle, has_stop)
