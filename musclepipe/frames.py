@@ -16,6 +16,7 @@ are missing (another pandas), frames get a private copy of the times through the
 from __future__ import annotations
 
 import functools
+import threading
 
 import numpy as np
 import pandas as pd
@@ -31,13 +32,30 @@ except ImportError:  # pragma: no cover - depends on the pandas build
     SHARED_TIMES = False
 
 
-@functools.lru_cache(maxsize=16)
+#: Clocks kept beyond those a live frame uses (:func:`_times`).
+SPARE_CLOCKS = 16
+_clocks: dict[tuple[int, float], tuple[np.ndarray, object]] = {}
+_lock = threading.Lock()
+
+
 def _times(n_samples: int, dt: float):
-    """(read-only times (1, n), the anchor block on them or None)."""
-    t = (np.arange(n_samples, dtype=np.float64) * dt)[None, :]
-    t.flags.writeable = False
-    anchor = new_block(t, BlockPlacement(slice(0, 1)), ndim=2) if SHARED_TIMES else None
-    return t, anchor
+    """(read-only times (1, n), the anchor block on them or None) of a sample clock.  A clock
+    is forgotten only once no frame uses its times (its anchor has no other reference), so a
+    live frame's time block always has a sibling and pandas copies it before writing."""
+    key = (n_samples, dt)
+    with _lock:
+        hit = _clocks.get(key)
+        if hit is not None:
+            return hit
+        if len(_clocks) >= SPARE_CLOCKS:
+            for k in [k for k, (_, a) in _clocks.items() if a is None or not a.refs.has_reference()]:
+                del _clocks[k]
+        t = np.arange(n_samples, dtype=np.float64) * dt
+        t.flags.writeable = False  # on the owner, so no view can be made writeable again
+        t = t[None, :]
+        anchor = new_block(t, BlockPlacement(slice(0, 1)), ndim=2) if SHARED_TIMES else None
+        _clocks[key] = (t, anchor)
+        return t, anchor
 
 
 def sample_times(n_samples: int, dt: float) -> np.ndarray:
@@ -46,11 +64,15 @@ def sample_times(n_samples: int, dt: float) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _columns(columns: tuple[str, ...]) -> pd.Index:
+def _column_index(columns: tuple[str, ...]) -> pd.Index:
     return pd.Index(("time_s",) + columns)
 
 
-@functools.lru_cache(maxsize=16)
+def _columns(columns: tuple[str, ...]) -> pd.Index:
+    """A frame's own column Index (a view: renaming it leaves the other frames' alone)."""
+    return _column_index(columns).view()
+
+
 def _index(n_samples: int) -> pd.RangeIndex:
     return pd.RangeIndex(n_samples)
 

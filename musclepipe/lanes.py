@@ -11,7 +11,7 @@ Layout, and why (each point found with ``perf`` and LLVM's vectoriser remarks on
 code; see the README's Speed section):
 
 * Everything a run needs in the loops (state, twitch exponentials, the constants tuple of
-  :func:`musclepipe.kernel._consts`, held inputs, the sample's outputs) lives in one local
+  :func:`musclepipe.kernel._consts`, held inputs, the filter rings) lives in one local
   1-D array ``W``, row-major with LANES entries per row: ``W[at(row, j)]`` is lane j's entry of
   a row.  Every access is then the same base pointer plus a constant row offset plus j, so
   LLVM sees that rows never overlap and vectorises the loops over the lanes without run-time
@@ -74,7 +74,7 @@ C0 = 13  # the constants tuple, NC rows
  RELr, SINCEr, NSTIMr, SUMVr, SUMSr, STATr, FAILr, FAILKr, FVHr, FREEr, NSKr, HASEVr, VCEr,
  OLDVr, LSDr, OLDSr, LSr, TSr, IAr, Fr, PHIAr, PHIEr, VFr, VSFr, HAr, QAr, QBr,
  FLIr, FLLOr, FLDr, FLSTARTr, FLENDr, LEFTr, FVX0h, FVY0h, FVX1h, FVY1h, FVLOh, FVHIh, FVBADr) = range(C0 + NC, C0 + NC + 70)
-SAVE0 = C0 + NC + 70  # a copy of the 13 state rows (those the vector steps change), taken before them
+SAVE0 = C0 + NC + 70  # room for the 13 state rows: a copy of those the vector steps change, taken before them
 FVX0 = SAVE0 + 13  # fv nodes (cm/s)
 FVY0 = FVX0 + FV_MAX_NODES  # fv values
 FVT0 = FVY0 + FV_MAX_NODES  # where each node pair starts to apply: x, but -inf / inf at the ends
