@@ -5,7 +5,8 @@ after compile; 96 loads through ``simulate`` one by one (the baseline) and throu
 entry point with all, the required, two and no sample columns (DataFrames included, best of
 seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.buffers`); the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
-batch as the first call of a fresh process (best of three processes); the naive
+batch as the first call of a fresh process (best of three processes) and in two processes at
+once (one per core); the naive
 scipy baseline (solve_ivp RK45 at its default tolerance, one call per 1e-4 s interval) in the
 same run; and the cold-cache compile time measured in a fresh interpreter with an empty
 NUMBA_CACHE_DIR.  Prints a Markdown table.
@@ -55,6 +56,22 @@ def first_batch_rate(columns) -> float:
                for _ in range(3))
 
 
+def concurrent_batch_rates(columns, processes: int = 2) -> list[float]:
+    """The 96-load batch in `processes` interpreters at once (one per core on this machine), each
+    the best of seven calls after a short warm-up: what one core gives while the others work too
+    (they share the memory bandwidth)."""
+    code = ("import time, numpy as np, musclepipe as mp; "
+            "specs = [mp.RunSpec(100, x) for x in np.linspace(0.0, 10.0, 96)]; "
+            f"mp.simulate_batch(4, specs[:2], 0.01, columns={tuple(columns)!r}); "
+            "t = time.time() + 1.0\nwhile time.time() < t: pass\n"  # start together
+            "best = 1e9\nfor _ in range(7):\n"
+            f"    t0 = time.perf_counter(); r = mp.simulate_batch(4, specs, 2.0, columns={tuple(columns)!r}); "
+            "best = min(best, time.perf_counter() - t0); del r\n"
+            "print(192.0 / best)")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(processes)]
+    return [float(p.communicate()[0]) for p in procs]
+
+
 def naive_scipy_rate(duration: float = 0.1) -> float:
     from musclepipe.reference import simulate_reference
 
@@ -88,6 +105,7 @@ def main() -> None:
     on_grid = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, grid, 2.0, columns=c), grid_s, BATCH_REPEATS)
                for name, cols in (("2 columns", POINTS), ("no sample columns", ()))}
     fresh_2 = first_batch_rate(POINTS)
+    both = concurrent_batch_rates(POINTS)
     # what the output alone costs: the first write of a fresh buffer of all 19 columns (page
     # faults included), against the same writes into memory already touched
     n = 20001
@@ -108,6 +126,7 @@ def main() -> None:
         **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
            for k, v in on_grid.items()},
         "simulate_batch (96 loads), 2 columns, first call in a fresh process, simulated s per wall s": fresh_2,
+        "simulate_batch (96 loads), 2 columns, two processes at once, the slower one, simulated s per wall s": min(both),
         "simulate_batch, all columns, vs one by one": batch["all 19 columns"] / one_by_one,
         "simulate_batch, no sample columns, ns per run and sample": 1e9 / (batch["no sample columns (time_s only)"] / 2.0 * 20001),
         "first write of a fresh 19-column buffer, ns per run and sample": fresh_ns,
@@ -119,7 +138,7 @@ def main() -> None:
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
         print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2,
+    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2, "concurrent_2": both,
                       "naive": naive, "cold_s": cold,
                       "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)
