@@ -58,11 +58,6 @@ def _times(n_samples: int, dt: float):
         return t, anchor
 
 
-def sample_times(n_samples: int, dt: float) -> np.ndarray:
-    """time_s of a run with n_samples sample hits dt apart (read-only)."""
-    return _times(n_samples, dt)[0][0]
-
-
 @functools.lru_cache(maxsize=64)
 def _column_index(columns: tuple[str, ...]) -> pd.Index:
     return pd.Index(("time_s",) + columns)
@@ -71,10 +66,6 @@ def _column_index(columns: tuple[str, ...]) -> pd.Index:
 def _columns(columns: tuple[str, ...]) -> pd.Index:
     """A frame's own column Index (a view: renaming it leaves the other frames' alone)."""
     return _column_index(columns).view()
-
-
-def _index(n_samples: int) -> pd.RangeIndex:
-    return pd.RangeIndex(n_samples)
 
 
 def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame:
@@ -92,7 +83,7 @@ def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame
         parts.append((rows[n_float:].astype(np.int64), slice(1 + n_float, 2 + n_float), None))
     if not SHARED_TIMES:
         return create_dataframe_from_blocks([(v, np.arange(s.start, s.stop)) for v, s, _ in parts],
-                                            index=_index(n), columns=_columns(columns))
+                                            index=pd.RangeIndex(n), columns=_columns(columns))
     blocks = tuple(new_block(v, BlockPlacement(s), ndim=2, refs=None if a is None else a.refs) for v, s, a in parts)
-    mgr = BlockManager(blocks, [_columns(columns), _index(n)], verify_integrity=False)
+    mgr = BlockManager(blocks, [_columns(columns), pd.RangeIndex(n)], verify_integrity=False)
     return pd.DataFrame._from_mgr(mgr, axes=mgr.axes)

@@ -48,7 +48,7 @@ from numba import njit
 
 from .kernel import (
     _SNAP, C_A1, C_A2, C_GAIN, C_ILO, D_HS, D_HSF, D_Q1, D_Q1F, D_Q2, D_Q2F, DT, END_FREE, END_HELD,
-    KP, KPE, KSE, KSS, LP0, LS0, ML, MM, NCOL, PE0, RLG, RMR, RREF, RVE, RVG, SE0, STATUS_DIVERGED,
+    KP, KPE, KSE, KSS, LP0, LS0, ML, MM, PE0, RLG, RMR, RREF, RVE, RVG, SE0, STATUS_DIVERGED,
     OFF, ON, STATUS_OK, T1, T2, TAPS, TREL, _consts, _energy_of, _fl, _spindle, fl_segment, prologue, rk4_step,
 )
 from .relations import FV_MAX_NODES
@@ -60,8 +60,8 @@ LANES = 16
 #: A flush writes one segment of every lane's row of every kept column, and each segment costs
 #: a fixed overhead beside its bytes, so the segments grow with the number of rows (KB_PER_COLUMN
 #: samples per kept column, at least 32), while the block stays within KB_BYTES (in the L2
-#: cache).  A/B runs of the 96-load Model-4 batch against 32 samples per flush: 8 columns
-#: 1.18-1.30x faster, all 19 1.44-1.47x, 2 columns unchanged.
+#: cache).  A/B runs of the 96-load Model-4 batch against 32 samples per flush
+#: (benchmarks/ab_revisions.py): 8 columns 1.18-1.30x faster, all 19 1.39-1.47x, 2 unchanged.
 KB_PER_COLUMN = 32
 KB_BYTES = 512 << 10
 
@@ -498,7 +498,7 @@ def run_lanes(P, ef_all, f_all, fvx, fvy, fvn, fly, n_sub_all, n_fine_all, fine_
                         ia = W[at(RLGr, j)] * d_mm
                     W[at(IAr, j)] = ia
             # --- part 4, one loop of selects (vectorised): end condition, moving average, held fv,
-            # stimulus at the hit, the sample's outputs, divergence, the plan of the interval
+            # stimulus at the hit, divergence, the plan of the interval
             for j in range(nl):
                 rel = W[at(RELr, j)]
                 trel = W[at(TRELr, j)]

@@ -201,8 +201,6 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     return out, status, fail, nsub
 
 
-
-
 def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
            columns: tuple[str, ...]) -> pd.DataFrame:
     """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.frames`)

@@ -21,7 +21,6 @@ def test_time_is_the_sample_clock_and_writes_stay_in_their_frame():
     assert a.time_s.iloc[:3].tolist() == [99.0, 7.0, 2e-4]
     assert b.time_s.iloc[0] == 1.0
     np.testing.assert_array_equal(c.time_s.to_numpy(), np.arange(501) * 1e-4)
-    np.testing.assert_array_equal(frames.sample_times(501, 1e-4), np.arange(501) * 1e-4)
 
 
 def test_another_clock_gets_its_own_times():
