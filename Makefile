@@ -31,7 +31,7 @@ figures: setup
 	$(BIN)/musclepipe figures --out reports/figures
 
 quick-release: setup
-	$(BIN)/python -m musclepipe.quickrelease reports
+	$(BIN)/python -m musclepipe.analysis.quickrelease reports
 
 # The thesis sweep (with its rerun recording) -> points -> judged Tables 5.1-5.5 (exits 1 if a cell fails).
 compare: setup

@@ -3,7 +3,7 @@
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
 after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
 entry point with all, the required, two and no sample columns (DataFrames included, best of
-seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.buffers`); the
+seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.numerics.buffers`); the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
 batch as the first call of a fresh process (best of three processes) and in two processes at
 once (one per core); the naive
@@ -73,7 +73,7 @@ def concurrent_batch_rates(columns, processes: int = 2) -> list[float]:
 
 
 def naive_scipy_rate(duration: float = 0.1) -> float:
-    from musclepipe.reference import simulate_reference
+    from musclepipe.numerics.reference import simulate_reference
 
     t0 = time.perf_counter()
     simulate_reference(4, 100, 5.0, duration, rtol=1e-3, atol=1e-6, method="RK45")

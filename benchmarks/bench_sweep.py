@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "musclepipe.cli"]
+CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
 
 def _children_cpu() -> float:
@@ -65,9 +65,9 @@ def fmt(ws) -> str:
 
 
 def overhead(root: Path) -> dict:
-    from musclepipe.solve import RunSpec, simulate_batch
-    from musclepipe.sweep import expand, load_config, run_sweep
-    from musclepipe.sweep.execute import _end, _phase, plan_chunks, warm_up
+    from musclepipe.numerics.solve import RunSpec, simulate_batch
+    from musclepipe.pipeline import expand, load_config, run_sweep
+    from musclepipe.pipeline.execute import _end, _phase, plan_chunks, warm_up
 
     cfg = load_config(ROOT / "configs" / "model4-1000.toml")
     runs = expand(cfg)
@@ -120,7 +120,7 @@ def main() -> None:
     print(f"cores: {os.cpu_count()}, load average at start: {os.getloadavg()[0]:.2f}, data under {root}\n")
 
     t0 = time.perf_counter()
-    subprocess.run([*sys.executable.split(), "-c", "from musclepipe.sweep.execute import warm_up; warm_up(range(1, 10))"],
+    subprocess.run([*sys.executable.split(), "-c", "from musclepipe.pipeline.execute import warm_up; warm_up(range(1, 10))"],
                    check=True)
     warm = time.perf_counter() - t0
 

@@ -2,7 +2,7 @@
 `python benchmarks/fine_window.py`.
 
 For each window (in time constants of the fast Body1-Body2 damper mode, see
-:func:`musclepipe.solve.fine_window`) and step ratio, the worst relative difference of the
+:func:`musclepipe.numerics.solve.fine_window`) and step ratio, the worst relative difference of the
 saturation and ending points from the refined limit (16 RK4 steps per interval) over 13
 model/frequency/load cases, and the RK4 steps per sample interval that costs at 100 Hz.
 Prints a Markdown table.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import musclepipe as mp
-from musclepipe import solve
+from musclepipe.numerics import solve
 
 CASES = [(1, 60, 0.0), (4, 100, 5.0), (5, 40, 0.0), (9, 60, 2.0), (7, 40, 10.0), (1, 100, 0.0), (3, 100, 2.0),
          (6, 80, 3.0), (8, 100, 4.0), (9, 100, 6.0), (2, 60, 1.0), (4, 20, 0.0), (5, 100, 0.0)]

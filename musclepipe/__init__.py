@@ -1,12 +1,19 @@
 """musclepipe: Zeren (2007)'s nine Simulink muscle models as a verified, fast simulator."""
 
-from .catalogue import MODELS, End, Model, get_model
-from .errors import InputError, MusclepipeError, SimulationDiverged
-from .parameters import THESIS, Parameter, resolve
-from .protocols import Protocol, ReflexPhase, Stimulation
-from .quantities import ending_point, saturation_point
-from .relations import FREQUENCIES_HZ
-from .solve import SIMULATOR_VERSION, BatchResult, RunSpec, auto_substeps, simulate, simulate_batch
+from musclepipe.errors import InputError, MusclepipeError, SimulationDiverged
+from musclepipe.model.catalogue import MODELS, End, Model, get_model
+from musclepipe.model.parameters import THESIS, Parameter, resolve
+from musclepipe.model.protocols import Protocol, ReflexPhase, Stimulation
+from musclepipe.model.relations import FREQUENCIES_HZ
+from musclepipe.numerics.quantities import ending_point, saturation_point
+from musclepipe.numerics.solve import (
+    SIMULATOR_VERSION,
+    BatchResult,
+    RunSpec,
+    auto_substeps,
+    simulate,
+    simulate_batch,
+)
 
 __all__ = [
     "MODELS", "End", "Model", "get_model", "InputError", "MusclepipeError", "SimulationDiverged",

@@ -6,9 +6,9 @@ import sys
 import pandas as pd
 import pytest
 
-from musclepipe.tables import comparison_rows
+from musclepipe.analysis.tables import comparison_rows
 
-CLI = [sys.executable, "-m", "musclepipe.cli"]
+CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
 
 def _cli(*args):
@@ -43,7 +43,7 @@ def test_compare_judges_every_cell_and_pins_the_known_deviation(data, tmp_path):
 
 
 def test_dataset_path_agrees_with_fresh_runs(data):
-    from musclepipe.analysis import compare
+    from musclepipe.analysis.points import compare
 
     via_data = compare(data)
     direct = pd.DataFrame(comparison_rows())
@@ -69,8 +69,8 @@ def test_compare_before_analyze_is_a_one_line_error(tmp_path):
                                             (3.7012, "fail")])
 def test_known_deviation_band_turns_into_fail_when_the_number_drifts(value, verdict):
     """Table 5.5 at 60 Hz: pinned at -0.305 % (band -0.31 %); drift beyond it, or to the other side, fails."""
-    from musclepipe.tables import compare_rows
-    from musclepipe.thesis import reference_tables
+    from musclepipe.analysis.tables import compare_rows
+    from musclepipe.model.thesis import reference_tables
 
     ref = reference_tables().set_index(["table", "frequency_hz"])
 

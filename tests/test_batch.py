@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe import lanes, solve
+from musclepipe.numerics import lanes, solve
 
 
 def _same_as_alone(model, specs, duration, **kw):
@@ -58,7 +58,7 @@ def test_columns_keeps_what_is_asked_bit_for_bit():
 
 @pytest.mark.parametrize("model", [4, 8, 9])
 def test_each_column_alone_in_a_block_equals_the_full_run(model):
-    """Only the kept columns are computed (musclepipe.lanes._gather): each column kept alone by a
+    """Only the kept columns are computed (musclepipe.numerics.lanes._gather): each column kept alone by a
     block of runs gives the full single run's numbers, bit for bit, for every column (the energy
     columns switch the energy states on; the fl, spindle and release paths are all there)."""
     specs = [mp.RunSpec(100, 5.0, {"release_time": 0.05}), mp.RunSpec(60, 1.0, {"release_time": 0.05005}),

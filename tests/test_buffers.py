@@ -1,11 +1,11 @@
-"""The output buffer pool (musclepipe.buffers): a buffer is reused only once nothing refers to it."""
+"""The output buffer pool (musclepipe.numerics.buffers): a buffer is reused only once nothing refers to it."""
 
 import gc
 
 import numpy as np
 
 import musclepipe as mp
-from musclepipe import buffers
+from musclepipe.numerics import buffers
 
 COLS = ["se_force_N", "ce_length_mm"]
 

@@ -1,4 +1,4 @@
-"""SPEC §9's quantitative statements, each a named check (musclepipe.claims) with a tolerance.
+"""SPEC §9's quantitative statements, each a named check (musclepipe.analysis.claims) with a tolerance.
 
 Every claim must pass except the ones in KNOWN_FAILURES, which must still fail for the stated
 reason: if one starts passing, the ledger (and the README) are out of date.
@@ -6,7 +6,7 @@ reason: if one starts passing, the ledger (and the README) are out of date.
 
 import pytest
 
-from musclepipe.claims import CLAIMS, KNOWN_FAILURES
+from musclepipe.analysis.claims import CLAIMS, KNOWN_FAILURES
 
 
 @pytest.mark.parametrize("claim", CLAIMS, ids=lambda c: c.name)

@@ -7,9 +7,9 @@ import pyarrow.parquet as pq
 import pytest
 
 import musclepipe as mp
-from musclepipe.io import read_metadata
+from musclepipe.pipeline.io import read_metadata
 
-CLI = [sys.executable, "-m", "musclepipe.cli"]
+CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
 
 def _run(*args):
@@ -104,7 +104,7 @@ def test_api_bad_input():
 
 
 def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
-    from musclepipe.recording import read_back
+    from musclepipe.analysis.recording import read_back
 
     rrd = tmp_path / "m4.rrd"
     r = _run("run", "-m", "4", "-f", "100", "-l", "5", "-d", "0.2", "-o", str(tmp_path / "m4.parquet"), "--rrd", str(rrd))
@@ -128,7 +128,7 @@ def test_view_refuses_a_missing_file_in_one_line(tmp_path):
 
 def test_compile_warms_every_kernel_variant():
     """One kernel per (fl, spindle): fv, the hard stop, the reflex and the end are run-time switches."""
-    from musclepipe.warmup import variants
+    from musclepipe.numerics.warmup import variants
 
     assert [m for m, _ in variants()] == [1, 3, 5, 6]
     r = _run("compile", "--jobs", "2")

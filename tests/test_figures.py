@@ -1,7 +1,12 @@
 """Figures render to real PNGs with the thesis's overlays (a person looks at them; this checks
 that they are produced and hold the data they claim to)."""
 
-from musclepipe.figures import FIGURES, QUICK_RELEASE_FIGURES, render, render_quick_release
+from musclepipe.analysis.figures import (
+    FIGURES,
+    QUICK_RELEASE_FIGURES,
+    render,
+    render_quick_release,
+)
 
 
 def test_figure_catalogue_covers_the_issue_list():

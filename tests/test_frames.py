@@ -1,11 +1,11 @@
-"""The frames over the kernel's output (musclepipe.frames): time_s shared by every frame of the
+"""The frames over the kernel's output (musclepipe.numerics.frames): time_s shared by every frame of the
 same clock, and still each frame's own under pandas's copy-on-write."""
 
 import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe import frames
+from musclepipe.numerics import frames
 
 
 def test_time_is_the_sample_clock_and_writes_stay_in_their_frame():

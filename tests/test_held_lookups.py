@@ -1,9 +1,9 @@
-"""The kernel's held fv and fl node pairs (musclepipe.lanes) give the full lookups' numbers.
+"""The kernel's held fv and fl node pairs (musclepipe.numerics.lanes) give the full lookups' numbers.
 
 fv is evaluated once per sample on the node pair held from the last sample and picked again
 when the filtered velocity leaves it; fl in the RK4 stages uses the pair held for the interval,
 and a lane whose CE length left it is redone with the full lookup.  These tests compare both
-with independent references: the numpy lookup of :mod:`musclepipe.relations` at every sample,
+with independent references: the numpy lookup of :mod:`musclepipe.model.relations` at every sample,
 and the kernel's own full fl lookup on values inside and outside the held pair.
 """
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe import kernel
-from musclepipe.relations import FL_FACTOR, FV_VELOCITY_CM_S, fv
+from musclepipe.model.relations import FL_FACTOR, FV_VELOCITY_CM_S, fv
+from musclepipe.numerics import kernel
 
 
 @pytest.mark.parametrize("model,frequency,load", [(4, 100, 0.5), (4, 60, 0.0), (4, 80, 0.0), (2, 100, 0.0), (4, 100, 30.0)])

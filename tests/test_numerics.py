@@ -93,7 +93,7 @@ def test_filter_is_a_500_tap_moving_average_of_the_sampled_velocity():
 
 
 def test_fv_lookup_extrapolates_linearly():
-    from musclepipe.relations import fv, fl
+    from musclepipe.model.relations import fl, fv
     assert fv(100, 50.0) == pytest.approx(-0.0357 / 5.5 * 6.0)
     assert fv(100, -60.0) == pytest.approx(1.3)
     assert fv(80, 40.0) < 0

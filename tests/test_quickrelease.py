@@ -1,4 +1,4 @@
-"""Quick-release analysis (Model 9, §2.3, §4.3.9, §5.9; SPEC §8): :mod:`musclepipe.quickrelease`.
+"""Quick-release analysis (Model 9, §2.3, §4.3.9, §5.9; SPEC §8): :mod:`musclepipe.analysis.quickrelease`.
 
 What must hold:
 
@@ -23,9 +23,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from musclepipe import quickrelease as qr
-from musclepipe.quantities import ending_point
-from musclepipe.relations import fv
+from musclepipe.analysis import quickrelease as qr
+from musclepipe.model.relations import fv
+from musclepipe.numerics.quantities import ending_point
 
 TARGET = 0.05
 FREQS = qr.THESIS_FREQUENCIES_HZ

@@ -9,12 +9,26 @@ import time
 
 import numpy as np
 import pytest
-from rerun.chunk import RrdReader  # rerun-sdk is a dependency; its wheel brings the CLI: nothing is skipped
+from rerun.chunk import (
+    RrdReader,  # rerun-sdk is a dependency; its wheel brings the CLI: nothing is skipped
+)
 
 import musclepipe as mp
-from musclepipe import recording
-from musclepipe.recording import RecordingError, read_back, view, viewer_command, write_recording
-from musclepipe.sweep import config_from_dict, expand, load_run, run_sweep, runs_index
+from musclepipe.analysis import recording
+from musclepipe.analysis.recording import (
+    RecordingError,
+    read_back,
+    view,
+    viewer_command,
+    write_recording,
+)
+from musclepipe.pipeline import (
+    config_from_dict,
+    expand,
+    load_run,
+    run_sweep,
+    runs_index,
+)
 
 # CI=1 turns the rerun CLI's analytics off (no first-run banner, no config written, nothing sent)
 RERUN_ENV = {**os.environ, "CI": "1"}

@@ -1,9 +1,9 @@
-"""The compiled kernel against the independent reference solver (:mod:`musclepipe.reference`).
+"""The compiled kernel against the independent reference solver (:mod:`musclepipe.numerics.reference`).
 
 Two computations that share only data (parameters, fv/fl tables, catalogue): the kernel's
 fixed-step RK4 in numba (:func:`musclepipe.simulate`) and a plain-Python right-hand side
 integrated by scipy's error-controlled DOP853 (rtol 1e-10), restarted at every sample hit,
-stimulus and release instant (:func:`musclepipe.reference.simulate_reference`).  They must agree
+stimulus and release instant (:func:`musclepipe.numerics.reference.simulate_reference`).  They must agree
 on every model of SPEC §5:
 
 * saturation and ending points (SPEC §9, §5.1 of the thesis) within 1e-5 relative, at steady
@@ -33,8 +33,8 @@ import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe.protocols import ReflexPhase
-from musclepipe.reference import simulate_reference
+from musclepipe.model.protocols import ReflexPhase
+from musclepipe.numerics.reference import simulate_reference
 
 POINT_RTOL = 1e-5  # saturation / ending points, relative
 TRAJ_TOL = 1e-3  # trajectories, fraction of the signal's range

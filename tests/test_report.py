@@ -3,9 +3,9 @@ the figures (embedded in the HTML) and provenance."""
 
 import re
 
-from musclepipe.claims import CLAIMS
-from musclepipe.figures import FIGURES, render
-from musclepipe.report import write_report
+from musclepipe.analysis.claims import CLAIMS
+from musclepipe.analysis.figures import FIGURES, render
+from musclepipe.analysis.report import write_report
 
 
 def test_report_holds_tables_claims_findings_figures_provenance(tmp_path):
@@ -30,8 +30,8 @@ def test_report_from_the_pipeline_csvs_says_what_fresh_runs_say(tmp_path):
     """`make reproduce` hands the report the CSVs of compare, tables --claims and quickrelease."""
     import pandas as pd
 
-    from musclepipe import quickrelease as qr
-    from musclepipe.tables import claims_frame, comparison_rows
+    from musclepipe.analysis import quickrelease as qr
+    from musclepipe.analysis.tables import claims_frame, comparison_rows
 
     pd.DataFrame(comparison_rows()).to_csv(tmp_path / "comparison.csv", index=False)
     claims_frame().to_csv(tmp_path / "claims.csv", index=False)
@@ -47,7 +47,7 @@ def test_report_with_a_missing_csv_is_a_one_line_error(tmp_path):
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli", "report", "--out", str(tmp_path),
+    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "report", "--out", str(tmp_path),
                         "--comparison", str(tmp_path / "nope.csv")], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe compare" in r.stderr
     assert not (tmp_path / "REPORT.md").exists()

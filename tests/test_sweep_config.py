@@ -17,12 +17,18 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from musclepipe.cli import app
-from musclepipe.relations import FREQUENCIES_HZ
-from musclepipe.sweep import ConfigError, config_from_dict, expand, load_config, parse_override
+from musclepipe.cli.main import app
+from musclepipe.model.relations import FREQUENCIES_HZ
+from musclepipe.pipeline import (
+    ConfigError,
+    config_from_dict,
+    expand,
+    load_config,
+    parse_override,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
-expand_mod = importlib.import_module("musclepipe.sweep.expand")
+expand_mod = importlib.import_module("musclepipe.pipeline.expand")
 
 
 def cfg(**sweep):
@@ -271,7 +277,7 @@ def test_expansion_size_uniqueness_and_key_order(d, rng):
 
 _IDS_SCRIPT = textwrap.dedent("""
     import json, sys, tempfile, pathlib
-    from musclepipe.sweep import expand, load_config
+    from musclepipe.pipeline import expand, load_config
     out = []
     for text in json.load(sys.stdin):
         p = pathlib.Path(tempfile.mkdtemp()) / "c.toml"
@@ -393,7 +399,7 @@ def test_bad_config_in_a_real_process_prints_no_traceback(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text("[sweep]\nmodels = [4]\nfrequencies = [100]\nloads = [nan]\n")
     for args in ([str(p)], [str(tmp_path / "missing.toml")], [str(p), "loads=1,,2"]):
-        r = subprocess.run([sys.executable, "-m", "musclepipe.cli", "sweep", *args, "--data", str(tmp_path / "d")],
+        r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", *args, "--data", str(tmp_path / "d")],
                            capture_output=True, text=True)
         assert r.returncode == 2 and r.stdout == ""
         assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error: "), r.stderr
@@ -414,6 +420,6 @@ def test_dry_run_lists_runs_and_writes_nothing(tmp_path):
 
 def test_output_column_names_match_what_simulate_returns():
     import musclepipe as mp
-    from musclepipe.sweep.config import FRAME_COLUMNS
+    from musclepipe.pipeline.config import FRAME_COLUMNS
 
     assert tuple(mp.simulate(4, 100, 0.0, 0.001).columns) == FRAME_COLUMNS

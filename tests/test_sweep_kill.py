@@ -16,8 +16,8 @@ import pyarrow.parquet as pq
 import pytest
 
 import musclepipe as mp
-from musclepipe.sweep import complete_ids, expand, load_config, load_run
-from musclepipe.sweep.store import stale_temp_files
+from musclepipe.pipeline import complete_ids, expand, load_config, load_run
+from musclepipe.pipeline.store import stale_temp_files
 
 CONFIG = """
 [sweep]
@@ -31,7 +31,7 @@ ROWS = 5001
 
 
 def cli(*args):
-    return [sys.executable, "-m", "musclepipe.cli", *map(str, args)]
+    return [sys.executable, "-m", "musclepipe.cli.main", *map(str, args)]
 
 
 def check_readers_see_only_whole_runs(data: Path, expected_ids: set[str]) -> set[str]:

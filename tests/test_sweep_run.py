@@ -16,10 +16,18 @@ import pytest
 from typer.testing import CliRunner
 
 import musclepipe as mp
-from musclepipe.cli import app
-from musclepipe.sweep import complete_ids, config_from_dict, dataset, expand, load_run, run_sweep, runs_index
-from musclepipe.sweep.execute import plan_chunks
-from musclepipe.sweep.progress import SweepProgress
+from musclepipe.cli.main import app
+from musclepipe.cli.progress import SweepProgress
+from musclepipe.pipeline import (
+    complete_ids,
+    config_from_dict,
+    dataset,
+    expand,
+    load_run,
+    run_sweep,
+    runs_index,
+)
+from musclepipe.pipeline.execute import plan_chunks
 
 SMALL = """
 [sweep]
@@ -170,7 +178,7 @@ pe_damping = [49.0, 500.0]
 
 
 def test_an_input_error_inside_a_chunk_fails_only_its_run(tmp_path, monkeypatch):
-    import musclepipe.solve as solve
+    import musclepipe.numerics.solve as solve
 
     real = solve.simulate_batch
 
@@ -275,19 +283,19 @@ def test_dask_local_cluster_and_scheduler_from_the_command_line(tmp_path):
 
     cfg = write_config(tmp_path)
     sweep(cfg, "--data", tmp_path / "local", "--jobs", "1")
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli", "sweep", str(cfg), "--data", str(tmp_path / "dl"),
+    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", str(cfg), "--data", str(tmp_path / "dl"),
                         "--dask-local", "2"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "dask tcp://127.0.0.1:" in r.stdout and "(2 workers)" in r.stdout
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1",
                       dashboard_address=None) as cluster:
-        r2 = subprocess.run([sys.executable, "-m", "musclepipe.cli", "sweep", str(cfg), "--data", str(tmp_path / "ds"),
+        r2 = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", str(cfg), "--data", str(tmp_path / "ds"),
                              "--scheduler", cluster.scheduler_address], capture_output=True, text=True, timeout=300)
     assert r2.returncode == 0, r2.stderr
     assert f"dask {cluster.scheduler_address} (1 workers)" in r2.stdout
     ref = data_bits(tmp_path / "local")
     assert data_bits(tmp_path / "dl") == ref and data_bits(tmp_path / "ds") == ref
-    bad = subprocess.run([sys.executable, "-m", "musclepipe.cli", "sweep", str(cfg), "--data", str(tmp_path / "x"),
+    bad = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", str(cfg), "--data", str(tmp_path / "x"),
                           "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("error: cannot connect to the Dask scheduler")
     assert len(bad.stderr.strip().splitlines()) == 1

@@ -1,4 +1,4 @@
-"""Tables 5.1-5.5 of the thesis (SPEC §9), within the tolerances of data/reference/thesis_tables.csv.
+"""Tables 5.1-5.5 of the thesis (SPEC §9), within the tolerances of musclepipe/model/data/thesis_tables.csv.
 
 Tables 5.1, 5.2, 5.5: 0.3 %; 5.3, 5.4: 1.5 % (or half a unit of the last printed digit where
 that is larger).  The 80 Hz cell of Table 5.4 is asserted to contradict the isometric identity.
@@ -7,7 +7,7 @@ that is larger).  The 80 Hz cell of Table 5.4 is asserted to contradict the isom
 import pytest
 
 import musclepipe as mp
-from musclepipe.thesis import KNOWN_DEVIATIONS, reference_tables
+from musclepipe.model.thesis import KNOWN_DEVIATIONS, reference_tables
 
 REF = reference_tables()
 QUANTITY = {"saturation_point": mp.saturation_point, "ending_point": mp.ending_point}

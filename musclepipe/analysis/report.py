@@ -1,0 +1,202 @@
+"""reports/REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures,
+provenance.  Every number in it is computed when the report is written."""
+
+from __future__ import annotations
+
+import base64
+import html
+import platform
+import sys
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
+from musclepipe.errors import InputError
+from musclepipe.model.protocols import ReflexPhase
+from musclepipe.numerics.quantities import ending_point, saturation_point
+from musclepipe.numerics.solve import SIMULATOR_VERSION, simulate
+from musclepipe.pipeline.provenance import git_state
+
+PACKAGES = ("musclepipe", "numpy", "scipy", "pandas", "pyarrow", "numba", "dask", "matplotlib", "rerun-sdk", "typer")
+
+
+def _git() -> str:
+    g = git_state()
+    if g["commit"] is None:
+        return "unknown"
+    return g["commit"] + (" (dirty)" if g["dirty"] else "")
+
+
+def findings() -> list[tuple[str, str]]:
+    """The thesis's findings we report, each with numbers from fresh runs."""
+    s1 = saturation_point(simulate(1, 100))
+    s1g = saturation_point(simulate(1, 100, overrides={"newtons_per_gram": 9.81e-3}))
+    e80 = ending_point(simulate(5, 80))
+    prod = simulate(7, 60, 5.0)
+    integ = simulate(7, 60, 5.0, reflex_phase=ReflexPhase.INTEGRATED)
+    s5 = saturation_point(simulate(5, 100))
+    s5n = saturation_point(simulate(5, 100, overrides={"spindle_pe_rest_length": 0.008, "spindle_se_rest_length": 0.002}))
+    return [
+        ("Gain", f"The thesis never prints its grams-to-newtons gain. With 9.81e-3 N/g Model 1 at 100 Hz saturates at "
+                 f"{s1g:.4f} N ({100 * (s1g / 13.78 - 1):+.2f} % from Table 5.1's 13.78 N), with 0.01 N/g at {s1:.4f} N "
+                 f"({100 * (s1 / 13.78 - 1):+.3f} %): the thesis used 0.01."),
+        ("Typo in Table 5.4", f"Both ends fixed forces end = 40 - 2 sat / 1.5 mm. The thesis's 80 Hz cell (22.09 mm) is 0.86 mm "
+                              f"off the 22.95 mm its own 12.79 N implies; we reproduce {e80:.3f} mm, consistent with the "
+                              f"identity. Reported as inconsistent, not fitted."),
+        ("Reflex-frequency artefact", f"The thesis drives the stimulus with sin(2 pi (f + Ia) t): a changing frequency times t, "
+                                      f"whose phase jumps when Ia changes. Model 7 at 60 Hz, 5 N, 2 s: "
+                                      f"{int(prod.stimulus_count.iloc[-1])} stimuli with that form against "
+                                      f"{int(integ.stimulus_count.iloc[-1])} with the integrated phase "
+                                      f"(`--reflex-phase integrated`)."),
+        ("Model-5 ambiguity", f"The spindle blocks list natural lengths 8 mm and 2 mm while the text calls them slack lengths "
+                              f"of 1 mm and 0.25 mm. Table 5.3 at 100 Hz: {s5:.4f} N with the slack reading (default), "
+                              f"{s5n:.4f} N with the natural one; the thesis's 13.73 N is within 1.5 % of both."),
+    ]
+
+
+def _md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(str(v) for v in row) + " |")
+    return "\n".join(lines)
+
+
+def _read_csv(path: Path, what: str, made_by: str) -> pd.DataFrame:
+    if not Path(path).is_file():
+        raise InputError(f"{what} {str(path)!r} not found; `{made_by}` writes it")
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
+def _comparison_frame(path: Path | None = None) -> pd.DataFrame:
+    """From ``musclepipe compare``'s CSV when given (the dataset's runs), else from fresh runs."""
+    if path is None:
+        rows = pd.DataFrame(comparison_rows())
+    else:
+        rows = _read_csv(path, "comparison", "musclepipe compare --data DIR --out FILE")
+        rows["reason"] = rows["reason"].fillna("")
+    return pd.DataFrame({
+        "table": rows.table, "model": rows.model, "f (Hz)": rows.frequency_hz,
+        "quantity": rows.quantity.str.replace("_", " ") + " (" + rows.unit + ")", "thesis": rows.thesis.map("{:g}".format),
+        "reproduced": rows.reproduced.map("{:.4f}".format), "deviation": rows.deviation_pct.map("{:+.3f} %".format),
+        "tolerance": rows.tolerance_pct.map("±{:.3f} %".format), "verdict": rows.verdict,
+    }), rows
+
+
+def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,
+                 comparison: str | Path | None = None, claims: str | Path | None = None,
+                 quick_release: str | Path | None = None) -> dict:
+    """Write REPORT.md and REPORT.html into ``out``.
+
+    comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
+    quick_release: the folder where ``python -m musclepipe.analysis.quickrelease`` wrote its CSVs.  What is
+    not given is computed afresh (slower, same numbers).
+    """
+    out = Path(out)
+    from musclepipe.analysis import quickrelease as qr
+
+    comp, rows = _comparison_frame(None if comparison is None else Path(comparison))
+    if claims is None:
+        claims = claims_frame()
+    else:
+        claims = _read_csv(Path(claims), "claims ledger", "musclepipe tables --claims --csv FILE")
+        claims["explanation"] = claims["explanation"].fillna("")
+    if quick_release is None:
+        qr_para = qr.diagnosis_paragraph()
+    else:
+        d = Path(quick_release)
+        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "python -m musclepipe.analysis.quickrelease DIR"),
+                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.analysis.quickrelease DIR"))
+    out.mkdir(parents=True, exist_ok=True)
+    figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
+    versions = {}
+    for p in PACKAGES:
+        try:
+            versions[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            versions[p] = "not installed"
+    figs = sorted(figures_dir.glob("fig_5_*.png"), key=lambda p: [int(x) for x in p.stem.split("_")[1:]])
+    notes = [f"- **{r.verdict}** Table {r.table}, {r.frequency_hz} Hz: {r.reason}" for r in rows.itertuples()
+             if r.verdict in ("fail", "inconsistent", KNOWN_DEVIATION)]
+    fails = claims[claims.verdict == "fail"]
+    md = [
+        "# musclepipe report: Zeren (2007) reproduced",
+        "",
+        f"Written {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by `{command or 'musclepipe report'}`.",
+        "",
+        "## Tables 5.1-5.5: thesis vs reproduced",
+        "",
+        _md_table(comp),
+        "",
+        *notes,
+        "",
+        f"{int((rows.verdict == 'pass').sum())} of {len(rows)} cells pass, "
+        f"{int((rows.verdict == 'fail').sum())} fail, {int((rows.verdict == 'inconsistent').sum())} inconsistent "
+        f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
+        "pinned: it fails as soon as it drifts).",
+        "",
+        "## Claims ledger (SPEC §9)",
+        "",
+        _md_table(claims.drop(columns=["explanation"])),
+        "",
+        *[f"- `{r.name}` fails: {r.explanation}" for r in fails.itertuples()],
+        "",
+        "## Findings",
+        "",
+        *[f"- **{title}.** {text}" for title, text in findings()],
+        f"- **Quick release.** {qr_para}",
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}]({p.relative_to(out) if p.is_relative_to(out) else p})" for p in figs],
+        "",
+        "## Provenance",
+        "",
+        f"- commit: {_git()}; simulator version {SIMULATOR_VERSION}",
+        f"- Python {platform.python_version()} on {platform.platform()}",
+        "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `tables --claims --csv`, "
+        "`figures`, `python -m musclepipe.analysis.quickrelease reports`, and `sweep configs/thesis.toml --rrd` -> `analyze` "
+        "-> `compare`; then `report --comparison --claims --quick-release`)",
+        "",
+    ]
+    md_text = "\n".join(md)
+    (out / "REPORT.md").write_text(md_text)
+    (out / "REPORT.html").write_text(_html(md, comp, claims, figs))
+    return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": len(figs),
+            "fails": int((rows.verdict == "fail").sum())}
+
+
+def _html(md: list[str], comp: pd.DataFrame, claims: pd.DataFrame, figs: list[Path]) -> str:
+    """Self-contained: tables as HTML, figures embedded as base64 PNGs."""
+    body = []
+    tables = [comp.to_html(index=False), claims.drop(columns=["explanation"]).to_html(index=False)]
+    in_table = False
+    for line in md:
+        if line.startswith("|"):  # the Markdown tables, in order: comparison, claims
+            if not in_table:
+                in_table = True
+                body.append(tables.pop(0))
+            continue
+        in_table = False
+        if line.startswith("!["):
+            continue
+        if line.startswith("# "):
+            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+            if line == "## Figures":
+                for p in figs:
+                    b64 = base64.b64encode(p.read_bytes()).decode()
+                    body.append(f'<p><img alt="{p.stem}" src="data:image/png;base64,{b64}" style="max-width:100%"></p>')
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    style = "body{font-family:sans-serif;max-width:960px;margin:auto} table{border-collapse:collapse;font-size:12px} td,th{border:1px solid #ccc;padding:2px 6px}"
+    return f"<!doctype html><html><head><meta charset='utf-8'><title>musclepipe report</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(write_report(sys.argv[1] if len(sys.argv) > 1 else "reports"))

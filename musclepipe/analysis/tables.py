@@ -1,0 +1,89 @@
+"""Reproduced Tables 5.1-5.5 beside the thesis's, and the claims ledger, as Markdown."""
+
+from __future__ import annotations
+
+from musclepipe.analysis.claims import CLAIMS, KNOWN_FAILURES
+from musclepipe.model.thesis import KNOWN_DEVIATIONS, reference_tables
+from musclepipe.numerics.quantities import ending_point, saturation_point
+from musclepipe.numerics.solve import simulate
+
+_Q = {"saturation_point": saturation_point, "ending_point": ending_point}
+
+#: Verdict of a cell outside its tolerance but inside the pinned band of
+#: :data:`musclepipe.model.thesis.KNOWN_DEVIATIONS` (explained there); beyond the band it is ``fail``.
+KNOWN_DEVIATION = "known_deviation"
+#: Verdicts that make ``musclepipe compare`` exit non-zero.
+FAILING = ("fail", "missing")
+
+
+def compare_rows(lookup) -> list[dict]:
+    """Every reference cell judged against ``lookup(model, frequency, quantity)`` -> (value, source)
+    or (None, None) when no run provides it (verdict ``missing``)."""
+    rows = []
+    for r in reference_tables().itertuples():
+        got, source = lookup(int(r.model), int(r.frequency_hz), r.quantity)
+        known = KNOWN_DEVIATIONS.get((r.table, r.frequency_hz))
+        reason = r.note
+        if got is None:
+            verdict, dev, reason = "missing", float("nan"), "no run with the thesis's parameters and protocol"
+        else:
+            dev = got - r.value
+            if r.inconsistent:
+                verdict = "inconsistent"
+            else:
+                verdict = "pass" if abs(dev) <= r.tolerance_abs else "fail"
+                if verdict == "fail" and known is not None:
+                    reason = known["reason"]
+                    if 0.0 < known["sign"] * dev <= known["limit_pct"] / 100.0 * abs(r.value):
+                        verdict = KNOWN_DEVIATION
+        rows.append(dict(table=r.table, model=int(r.model), frequency_hz=int(r.frequency_hz), quantity=r.quantity,
+                         unit=r.unit, thesis=r.value, reproduced=got, deviation_pct=100.0 * dev / r.value,
+                         tolerance_pct=100.0 * r.tolerance_abs / abs(r.value), verdict=verdict, reason=reason,
+                         source=source))
+    return rows
+
+
+def comparison_rows() -> list[dict]:
+    """The comparison with fresh runs of :func:`simulate` (no dataset needed)."""
+    cache: dict = {}
+
+    def lookup(model, frequency, quantity):
+        if (model, frequency) not in cache:
+            cache[(model, frequency)] = simulate(model, frequency)
+        return _Q[quantity](cache[(model, frequency)]), "simulate"
+
+    return compare_rows(lookup)
+
+
+def tables_markdown() -> str:
+    lines = ["| table | model | f (Hz) | quantity | thesis | reproduced | deviation | tolerance | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in comparison_rows():
+        lines.append(f"| {r['table']} | {r['model']} | {r['frequency_hz']} | {r['quantity'].replace('_', ' ')} ({r['unit']}) "
+                     f"| {r['thesis']:g} | {r['reproduced']:.4f} | {r['deviation_pct']:+.3f} % "
+                     f"| ±{r['tolerance_pct']:.3f} % | {r['verdict']} |")
+    return "\n".join(lines) + "\n"
+
+
+def claims_frame():
+    """The claims ledger: name, source, expected, measured, tolerance, verdict, explanation."""
+    import pandas as pd
+
+    rows = []
+    for c in CLAIMS:
+        v = c.check()
+        rows.append(dict(name=c.name, source=c.source, expected=v.expected, measured=v.measured, tolerance=v.tolerance,
+                         verdict="pass" if v.passed else "fail", explanation=KNOWN_FAILURES.get(c.name, "")))
+    return pd.DataFrame(rows)
+
+
+def claims_markdown() -> str:
+    lines = ["| claim | source | expected | measured | tolerance | verdict |", "|---|---|---|---|---|---|"]
+    notes = []
+    for c in CLAIMS:
+        v = c.check()
+        verdict = "pass" if v.passed else "fail"
+        lines.append(f"| {c.name} | {c.source} | {v.expected} | {v.measured} | {v.tolerance} | {verdict} |")
+        if c.name in KNOWN_FAILURES:
+            notes.append(f"- `{c.name}` fails: {KNOWN_FAILURES[c.name]}.")
+    return "\n".join(lines + [""] + notes) + "\n"

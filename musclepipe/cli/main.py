@@ -1,0 +1,271 @@
+"""The ``musclepipe`` command: a thin layer over :mod:`musclepipe.numerics.solve` and friends.
+
+Bad input prints one line (``error: ...``) to stderr and exits with code 2; a diverged run exits
+with code 1.  Nothing is written in either case.
+"""
+
+from __future__ import annotations
+
+import enum
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from musclepipe.errors import InputError, MusclepipeError, SimulationDiverged
+from musclepipe.model.catalogue import MODELS, End
+from musclepipe.model.parameters import THESIS, unknown_name_error
+from musclepipe.model.protocols import ReflexPhase
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
+
+
+class EndChoice(str, enum.Enum):
+    fixed = "fixed"
+    free = "free"
+    held_then_free = "held-then-free"
+
+
+class PhaseChoice(str, enum.Enum):
+    product = "product"
+    integrated = "integrated"
+
+
+def _fail(message: str, code: int = 2) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def parse_sets(items: List[str]) -> dict[str, str]:
+    """``NAME=VALUE`` pairs from ``--set``; values are checked by :func:`parameters.resolve`."""
+    out: dict[str, str] = {}
+    names = {p.name for p in THESIS}
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--set {item!r} is not NAME=VALUE")
+        name, value = (s.strip() for s in item.split("=", 1))
+        if name not in names:
+            raise unknown_name_error(name)
+        out[name] = value
+    return out
+
+
+@app.command()
+def run(
+    model: str = typer.Option(..., "--model", "-m", help="thesis model, 1-9"),
+    frequency: str = typer.Option(..., "--frequency", "-f", help="stimulation frequency: 20, 40, 60, 80 or 100 Hz"),
+    load: str = typer.Option("0", "--load", "-l", help="external force ef on Body3, N"),
+    out: Path = typer.Option(..., "--out", "-o", help="Parquet file to write"),
+    duration: Optional[str] = typer.Option(None, "--duration", "-d", help="simulated seconds (default: the thesis's for the model)"),
+    sets: List[str] = typer.Option([], "--set", "-s", help="parameter override NAME=VALUE (repeatable; see `musclepipe params`)"),
+    twitch: bool = typer.Option(False, "--twitch", help="single twitch at t = 0 instead of a tetanus"),
+    end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
+    reflex_phase: PhaseChoice = typer.Option(PhaseChoice.product, "--reflex-phase", help="how f + Ia drives the stimulus (Models 7-8)"),
+    substeps: Optional[str] = typer.Option(None, "--substeps", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
+    rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
+) -> None:
+    """Simulate one model and write one row per sample (1e-4 s) to a Parquet file."""
+    from musclepipe.numerics.solve import simulate
+    from musclepipe.pipeline.io import write_parquet
+
+    try:
+        if out.suffix != ".parquet":
+            raise InputError(f"--out {str(out)!r} must end in .parquet")
+        if out.exists() and out.is_dir():
+            raise InputError(f"--out {str(out)!r} is a directory")
+        if rrd is not None and rrd.suffix != ".rrd":
+            raise InputError(f"--rrd {str(rrd)!r} must end in .rrd")
+        df = simulate(
+            model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
+            end=None if end is None else End[end.name.upper()],
+            reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps,
+        )
+        write_parquet(df, out, {"command": " ".join(sys.argv)})
+        if rrd is not None:
+            from musclepipe.analysis.recording import write_recording
+
+            write_recording(df, rrd)
+    except SimulationDiverged as exc:
+        _fail(str(exc), 1)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    except OSError as exc:
+        _fail(f"cannot write {str(out)!r}: {exc.strerror or exc}")
+    from musclepipe.numerics.quantities import ending_point, saturation_point
+
+    typer.echo(f"wrote {out} ({len(df)} samples); saturation point {saturation_point(df):.4f} N, "
+               f"ending point {ending_point(df):.4f} mm")
+
+
+@app.command()
+def params() -> None:
+    """Print the thesis parameter set: name, value, unit, source."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="thesis parameters (Zeren 2007)")
+    for col in ("name", "value", "unit", "source", "description"):
+        table.add_column(col)
+    for p in THESIS:
+        table.add_row(p.name, f"{p.value:g}", p.unit, p.source, p.description)
+    Console(width=160).print(table)
+
+
+@app.command()
+def models() -> None:
+    """List the nine models and their parts."""
+    for m in MODELS.values():
+        parts = [n for n in ("fv", "fl", "spindle", "reflex", "hard_stop") if getattr(m, n)]
+        typer.echo(f"{m.number}  {m.name:<24} end={m.end.name.lower():<15} parts={'+'.join(parts) or '-':<26} "
+                   f"duration={m.duration_s:g} s  ({m.results})")
+
+
+@app.command()
+def tables(
+    claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
+) -> None:
+    """Reproduce Tables 5.1-5.5 (or the claims) and print them beside the thesis's values."""
+    from musclepipe.analysis.tables import (
+        claims_frame,
+        claims_markdown,
+        tables_markdown,
+    )
+
+    if claims and csv is not None:
+        csv.parent.mkdir(parents=True, exist_ok=True)
+        claims_frame().to_csv(csv, index=False)
+    text = claims_markdown() if claims else tables_markdown()
+    typer.echo(text, nl=False)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+
+
+@app.command()
+def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory of `musclepipe sweep`")) -> None:
+    """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
+    from musclepipe.analysis.points import POINTS
+    from musclepipe.analysis.points import analyze as _analyze
+
+    try:
+        points = _analyze(data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
+
+
+@app.command()
+def compare(
+    data: Path = typer.Option(..., "--data", "-d", help="data directory (after `musclepipe analyze`)"),
+    out: Path = typer.Option(Path("reports/comparison.csv"), "--out", "-o", help="CSV to write"),
+) -> None:
+    """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from musclepipe.analysis.points import compare as _compare
+    from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
+
+    try:
+        rows = _compare(data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(out, index=False)
+    table = Table(title="Zeren 2007, Tables 5.1-5.5: thesis vs reproduced")
+    for col in ("table", "model", "f (Hz)", "quantity", "thesis", "reproduced", "deviation", "tolerance", "verdict"):
+        table.add_column(col)
+    for r in rows.itertuples():
+        rep = "-" if r.reproduced is None or r.reproduced != r.reproduced else f"{r.reproduced:.4f}"
+        table.add_row(str(r.table), str(r.model), str(r.frequency_hz), f"{r.quantity} ({r.unit})", f"{r.thesis:g}",
+                      rep, f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict)
+    Console(width=140).print(table)
+    bad = rows[rows.verdict.isin(FAILING)]
+    for r in rows[rows.verdict.isin(FAILING + (KNOWN_DEVIATION,))].itertuples():
+        typer.echo(f"{r.verdict}: Table {r.table}, {r.frequency_hz} Hz: {r.reason}", err=True)
+    count = rows.verdict.value_counts()
+    typer.echo(f"wrote {out}: {count.get('pass', 0)} pass, {len(bad)} fail/missing, "
+               f"{count.get('inconsistent', 0)} inconsistent, {count.get(KNOWN_DEVIATION, 0)} known deviation")
+    if len(bad):
+        raise typer.Exit(1)
+
+
+@app.command()
+def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
+           figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)"),
+           comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: fresh runs)"),
+           claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: fresh runs)"),
+           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.analysis.quickrelease` (default: fresh runs)"),
+           ) -> None:
+    """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
+    from musclepipe.analysis.report import write_report
+
+    try:
+        r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison,
+                         claims=claims, quick_release=quick_release)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
+
+
+@app.command(name="compile")
+def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="processes compiling at once")) -> None:
+    """Compile the kernel for every model variant into numba's cache (done once; later runs load it)."""
+    import time
+
+    from musclepipe.numerics.warmup import compile_all
+
+    t0 = time.perf_counter()
+    variants = compile_all(jobs)
+    typer.echo(f"compiled {len(variants)} kernel variants (models {', '.join(str(v[0]) for v in variants)}) "
+               f"in {time.perf_counter() - t0:.1f} s")
+
+
+@app.command()
+def view(
+    file: Path = typer.Argument(..., help="a .rrd recording (musclepipe run/sweep --rrd)"),
+    web: bool = typer.Option(False, "--web", help="serve the web viewer on http://127.0.0.1:9090 instead (headless machines)"),
+) -> None:
+    """Open a recording in the rerun viewer."""
+    from musclepipe.analysis.recording import view as _view
+
+    try:
+        code = _view(file, web=web)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+    raise typer.Exit(int(code or 0))
+
+
+@app.command()
+def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs")) -> None:
+    """Re-draw the thesis's chapter-5 figures from our runs (PNG, thesis axes and units)."""
+    from musclepipe.analysis.figures import render_all
+
+    paths = render_all(out)
+    typer.echo(f"wrote {len(paths)} figures to {out}")
+
+
+def _register_sweep_commands() -> None:
+    """`musclepipe sweep` and `musclepipe status` live in :mod:`musclepipe.cli.sweep_commands`."""
+    import importlib.util
+
+    if importlib.util.find_spec("musclepipe.cli.sweep_commands") is None:  # not built yet
+        return
+    from musclepipe.cli.sweep_commands import register
+
+    register(app)
+
+
+_register_sweep_commands()
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""A rich progress bar on stderr (done/total, failed, rate, ETA), silent when stderr is not a TTY."""
+
+from __future__ import annotations
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TextColumn,
+    TimeRemainingColumn,
+)
+from rich.text import Text
+
+
+class _Rate(ProgressColumn):
+    def render(self, task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s", style="cyan")
+
+
+class SweepProgress:
+    """``start(total, done)``, ``advance(ok, failed)``, ``note(text)``, ``stop()``."""
+
+    def __init__(self, name: str, enabled: bool | None = None, console: Console | None = None):
+        self.console = console or Console(stderr=True)
+        self.enabled = self.console.is_terminal if enabled is None else enabled
+        self.name = name
+        self.failed = 0
+        self._p: Progress | None = None
+        self._task = None
+
+    def note(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self._p is None:
+            self.console.print(f"[dim]{self.name}: {text}[/dim]")
+        else:
+            self._p.update(self._task, description=f"{self.name} ({text})")
+
+    def start(self, total: int, done: int) -> None:
+        if not self.enabled:
+            return
+        self._p = Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("[red]failed {task.fields[failed]}"), _Rate(), TextColumn("ETA"), TimeRemainingColumn(),
+            console=self.console, transient=False,
+        )
+        self._p.start()
+        self._task = self._p.add_task(self.name, total=total, completed=done, failed=0)
+
+    def advance(self, ok: int, failed: int) -> None:
+        self.failed += failed
+        if self._p is not None:
+            self._p.update(self._task, advance=ok + failed, failed=self.failed)
+
+    def stop(self) -> None:
+        if self._p is not None:
+            self._p.stop()
+            self._p = None

@@ -1,0 +1,197 @@
+"""``musclepipe sweep`` and ``musclepipe status`` (registered on the main typer app by cli.py).
+
+Exit codes: 0 every run complete; 1 some run failed or is missing (the summary says which);
+2 bad config, override or option (one line ``error: ...``, nothing written); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+_SWEEP_HELP = """Run a sweep config into a Parquet dataset under DIR/runs (cached, resumable).
+
+OVERRIDEs use Hydra's grammar: models=1,4  frequencies='range(20,101,20)'  se_stiffness=1500,3000
+loads='{start:0,stop:5,step:0.5}'  ~duration (back to the thesis default).  A re-run does only
+what is missing; --force recomputes everything."""
+
+
+def _fail(message: str, code: int = 2):
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _count(label: str, raw: Optional[str], minimum: int = 1) -> Optional[int]:
+    if raw is None:
+        return None
+    try:
+        v = int(raw)
+    except ValueError:
+        _fail(f"{label} {raw!r} is not a whole number")
+    if v < minimum:
+        _fail(f"{label} {raw!r} must be >= {minimum}")
+    return v
+
+
+def sweep(
+    config: str = typer.Argument(..., metavar="CONFIG", help="sweep config (TOML), e.g. configs/thesis.toml"),
+    overrides: Optional[List[str]] = typer.Argument(None, metavar="OVERRIDE", help="KEY=VALUE in Hydra's grammar (see above)"),
+    data: Optional[str] = typer.Option(None, "--data", "-d", metavar="DIR", help="data directory (results under DIR/runs)"),
+    jobs: Optional[str] = typer.Option(None, "--jobs", "-j", metavar="N", help="local worker processes (default: all cores)"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="list the expanded runs (and, with --data, which are done); write nothing"),
+    force: bool = typer.Option(False, "--force", help="recompute runs that are already complete"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"),
+    dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
+    chunk_size: Optional[str] = typer.Option(None, "--chunk-size", metavar="N", help="runs per simulate_batch call (default: automatic)"),
+    rrd: Optional[Path] = typer.Option(None, "--rrd", metavar="FILE", help="also write the sweep's complete runs to a rerun recording (every 10th sample)"),
+) -> None:
+    from musclepipe.errors import InputError
+    from musclepipe.pipeline import expand, load_config
+
+    try:
+        cfg = load_config(config, overrides or [])
+        runs = expand(cfg)
+    except InputError as exc:
+        _fail(str(exc))
+    n_jobs = _count("--jobs", jobs)
+    n_dask = _count("--dask-local", dask_local)
+    n_chunk = _count("--chunk-size", chunk_size)
+    if scheduler is not None and n_dask is not None:
+        _fail("--scheduler and --dask-local exclude each other")
+    if jobs is not None and (scheduler is not None or n_dask is not None):
+        _fail("--jobs is for the local process pool; a Dask cluster has its own workers")
+    if scheduler is not None and "://" not in scheduler:
+        _fail(f"--scheduler {scheduler!r} is not an address like tcp://127.0.0.1:8786")
+    if data is None and not dry_run:
+        _fail("--data DIR is required (where the runs go)")
+    if data is not None and Path(data).exists() and not Path(data).is_dir():
+        _fail(f"--data {data!r} is not a directory")
+    if dry_run:
+        _dry_run(cfg, runs, data)
+        return
+    if rrd is not None and rrd.suffix != ".rrd":
+        _fail(f"--rrd {str(rrd)!r} must end in .rrd")
+    _run(cfg, runs, data, n_jobs, force, scheduler, n_dask, n_chunk, rrd)
+
+
+def _record(runs, data, rrd: Path) -> None:
+    """The runs of this sweep that are complete, as one recording (1 ms resolution keeps the
+    thesis sweep at ~56 MB instead of ~510 MB)."""
+    from musclepipe.analysis.recording import write_recording
+    from musclepipe.pipeline.store import complete_ids, load_run
+
+    done = complete_ids(Path(data))
+    ids = [r.run_id for r in runs if r.run_id in done]
+    if ids:
+        write_recording((load_run(Path(data), i) for i in ids), rrd, every=10, recording_name=f"sweep {len(ids)} runs")
+        typer.echo(f"wrote {rrd} ({len(ids)} runs)")
+
+
+def _dry_run(cfg, runs, data) -> None:
+    from musclepipe.pipeline.store import complete_ids, failed_ids
+
+    done = complete_ids(Path(data)) if data else {}
+    failed = failed_ids(Path(data)) if data else {}
+    state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
+    typer.echo(f"# sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
+               + (f"; in {data}: {sum(s == 'complete' for s in state.values())} complete, "
+                  f"{sum(s == 'failed' for s in state.values())} failed, {sum(s == 'todo' for s in state.values())} to run"
+                  if data else ""))
+    typer.echo(f"{'run_id':<16}  {'state':<8}  run" if data else f"{'run_id':<16}  run")
+    for r in runs:
+        labels = f"  [{'; '.join(r.labels)}]" if r.labels else ""
+        if data:
+            typer.echo(f"{r.run_id}  {state[r.run_id]:<8}  {r.describe()}{labels}")
+        else:
+            typer.echo(f"{r.run_id}  {r.describe()}{labels}")
+
+
+def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=None) -> None:
+    from musclepipe.cli.progress import SweepProgress
+    from musclepipe.errors import InputError
+    from musclepipe.pipeline import run_sweep
+
+    progress = SweepProgress(cfg.name)
+    try:
+        s = run_sweep(cfg, runs, data, jobs=jobs, force=force, scheduler=scheduler, dask_local=dask_local,
+                      chunk_size=chunk_size, progress=progress)
+    except InputError as exc:
+        _fail(str(exc))
+    rate = f", {s.computed / s.wall_s:.1f} runs/s" if s.computed and s.wall_s > 0 else ""
+    mb = f", {s.bytes / 1e6:.1f} MB written" if s.bytes else ""
+    typer.echo(f"sweep {s.name}: {s.total} runs: {s.computed} computed, {s.cached} already complete, "
+               f"{len(s.failed)} failed, {s.missing} missing ({s.wall_s:.2f} s{rate}{mb}; "
+               f"{s.executor or 'nothing to run'}) -> {Path(data) / 'runs'}")
+    for run, err in s.failed[:10]:
+        typer.echo(f"failed {run.run_id} ({run.describe()}): {err}", err=True)
+    if len(s.failed) > 10:
+        typer.echo(f"... and {len(s.failed) - 10} more failed runs (musclepipe status --data {data} -v)", err=True)
+    for run, err in s.errors[:10]:
+        typer.echo(f"error {'' if run is None else run.run_id + ' '}{err}", err=True)
+    if s.failed:
+        typer.echo(f"failures are recorded in {Path(data) / 'failed'}; they are retried on the next run", err=True)
+    if s.interrupted:
+        typer.echo(f"interrupted: {s.missing} runs missing; run the same command again to resume", err=True)
+        raise typer.Exit(130)
+    if rrd is not None:
+        try:
+            _record(runs, data, rrd)
+        except InputError as exc:
+            _fail(str(exc))
+    if not s.ok:
+        raise typer.Exit(1)
+
+
+def status(
+    data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="also list the failed and missing runs"),
+) -> None:
+    """Per sweep in DIR: runs complete, failed, missing."""
+    from musclepipe.pipeline.store import (
+        complete_ids,
+        failed_ids,
+        read_failure,
+        read_manifests,
+        stale_temp_files,
+    )
+
+    root = Path(data)
+    if not root.is_dir():
+        _fail(f"--data {data!r} is not a directory")
+    done, failed = complete_ids(root), failed_ids(root)
+    manifests = read_manifests(root)
+    if not manifests:
+        typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
+    rows = []
+    for m in manifests:
+        ids = [r["run_id"] for r in m.get("runs", [])]
+        c = sum(i in done for i in ids)
+        f = sum(i not in done and i in failed for i in ids)
+        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f,
+                     " ".join(m.get("overrides") or []) or "-", m))
+    if rows:
+        w = max(5, max(len(r[0]) for r in rows))
+        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  overrides")
+        for name, digest, n, c, f, miss, ov, m in rows:
+            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {ov}")
+            if verbose:
+                for r in m.get("runs", []):
+                    i = r["run_id"]
+                    if i in done:
+                        continue
+                    if i in failed:
+                        typer.echo(f"    failed  {i}  {r.get('describe', '')}: {read_failure(failed[i]).get('error')}")
+                    else:
+                        typer.echo(f"    missing {i}  {r.get('describe', '')}")
+    size = sum(p.stat().st_size for p in done.values() if p.exists())
+    stale = len(stale_temp_files(root))
+    typer.echo(f"{data}: {len(done)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
+               + (f", {stale} temporary files of killed writers (invisible to readers; the next sweep removes them)"
+                  if stale else ""))
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sweep", help=_SWEEP_HELP)(sweep)
+    app.command("status")(status)

@@ -1,0 +1,116 @@
+"""Parameters as plain data: name, value, unit and where the thesis takes it from.
+
+Every parameter of the simulator is one :class:`Parameter` row of the ``THESIS`` set (SI units
+inside the code, the unit is part of the row).  The names are a public contract: they are what
+``musclepipe run --set NAME=VALUE``, the sweep configs and ``simulate(overrides=...)`` accept.
+Section numbers refer to Zeren (2007).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+from musclepipe.errors import InputError
+
+
+@dataclass(frozen=True)
+class Parameter:
+    name: str
+    value: float
+    unit: str
+    source: str
+    description: str
+    positive: bool = False  # must be > 0 (masses, stiffnesses of bodies that divide)
+    nonnegative: bool = False
+    integer: bool = False
+
+
+_P = Parameter
+
+#: The thesis's parameter set (§4.3.1, §4.3.2, SPEC §1-§7).
+THESIS: tuple[Parameter, ...] = (
+    # --- muscle mechanics (§4.3.1, Hill model type B) ---
+    _P("muscle_mass", 0.020, "kg", "§4.3.1 [33]", "total muscle mass, split equally between Body1 and Body2", positive=True),
+    _P("load_mass", 0.030, "kg", "§4.3.2.2 [34]", "Body3 (bone / load) mass", positive=True),
+    _P("se_stiffness", 1500.0, "N/m", "§4.3.1", "stiffness of each tendon (serial elastic element)", nonnegative=True),
+    _P("se_rest_length", 0.005, "m", "§4.3.1", "rest (and initial) length of each tendon", positive=True),
+    _P("pe_stiffness", 196.0, "N/m", "§4.3.1 [33]", "parallel elastic element stiffness", nonnegative=True),
+    _P("pe_damping", 49.0, "N*s/m", "§4.3.1 [33]", "damper in parallel with the CE", nonnegative=True),
+    _P("pe_rest_length", 0.040, "m", "§4.3.1 [34]", "natural length of the PE spring (30 mm in Figs 5.5-5.6)", nonnegative=True),
+    _P("ce_initial_length", 0.040, "m", "§4.3.1", "CE length at t = 0 (distance Body1-Body2)", positive=True),
+    _P("ce_optimal_length", 0.040, "m", "§4.3.2.3 [41]", "Lo: optimal CE length, normaliser of the force-length relation", positive=True),
+    # --- contractile element drive (§4.3.1 eq. 4.1, SPEC §2) ---
+    _P("newtons_per_gram", 0.01, "N/g", "SPEC §2 (finding)", "gain from twitch grams to newtons (9.81e-3 makes Table 5.1 1.9 % low)"),
+    _P("twitch_a1", 48144.0, "g", "eq. 4.1 [13]", "amplitude of the first twitch exponential"),
+    _P("twitch_tau1", 0.0326, "s", "eq. 4.1 [13]", "time constant of the first twitch exponential", positive=True),
+    _P("twitch_a2", 45845.0, "g", "eq. 4.1 [13]", "amplitude of the second (subtracted) twitch exponential"),
+    _P("twitch_tau2", 0.034, "s", "eq. 4.1 [13]", "time constant of the second twitch exponential", positive=True),
+    # --- velocity filter (§4.3.2.2, Appendix A-C) ---
+    _P("filter_taps", 500.0, "1", "Appendix B", "taps of the equal-weight moving average on the CE velocity", positive=True, integer=True),
+    _P("filter_period", 1e-4, "s", "Appendix C", "zero-order-hold sample period (also the output sample period)", positive=True),
+    # --- quick release (§4.3.9) ---
+    _P("release_time", 1.0, "s", "§4.3.9", "Model 9: Body3 is held until this time, then released", nonnegative=True),
+    # --- muscle spindle (§4.3.2.5, SPEC §6) ---
+    _P("spindle_tissue_stiffness", 20000.0, "N/m", "§4.3.2.5", "each connective-tissue spring (Bs, Bs3)", positive=True),
+    _P("spindle_tissue_rest_length", 0.015, "m", "§4.3.2.5", "natural length of each connective-tissue spring", nonnegative=True),
+    _P("spindle_pe_stiffness", 10.0, "N/m", "§4.3.2.5 [13]", "pole region spring (Bs1)", nonnegative=True),
+    _P("spindle_pe_damping", 5.0, "N*s/m", "§4.3.2.5 [13]", "pole region damper (Bs1); 0 makes the chain algebraic", nonnegative=True),
+    _P("spindle_pe_rest_length", 0.001, "m", "§4.3.2.5", "pole spring slack length (1/8 of 8 mm; the other reading is 0.008)", nonnegative=True),
+    _P("spindle_pe_initial_length", 0.008, "m", "§4.3.2.5", "pole region length at t = 0", nonnegative=True),
+    _P("spindle_se_stiffness", 35.0, "N/m", "§4.3.2.5 [13]", "nuclear-bag sensory region spring (Bs2)", positive=True),
+    _P("spindle_se_rest_length", 0.00025, "m", "§4.3.2.5", "sensory spring slack length (1/8 of 2 mm; the other reading is 0.002)", nonnegative=True),
+    _P("spindle_se_stop_length", 0.00025, "m", "§4.3.2.8", "Model 8 hard stop: shortest spindle SE length (2 mm - 1.75 mm)", nonnegative=True),
+    # --- stretch reflex (§4.3.2.7 eq. 4.3, Prochazka & Gorassini 1998) ---
+    _P("reflex_velocity_gain", 4.3, "Hz/(mm/s)^exp", "eq. 4.3 [39]", "Ia gain on the spindle SE stretch velocity (mm/s) to the power below"),
+    _P("reflex_velocity_exponent", 0.6, "1", "eq. 4.3 [39]", "exponent on the stretch velocity", nonnegative=True),
+    _P("reflex_length_gain", 2.0, "Hz/mm", "eq. 4.3 [39]", "Ia gain on the spindle SE displacement d (mm)"),
+    _P("reflex_mean_rate", 0.0, "Hz", "§4.3.2.7", "mean Ia rate (80 in [39], taken as 0 by the thesis)"),
+    _P("reflex_reference_length", 0.002, "m", "§4.3.2.7", "spindle SE length at which d = 0 (its initial length)", nonnegative=True),
+)
+
+BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in THESIS})
+
+
+def check_number(label: str, raw: object, unit: str, positive: bool = False, nonnegative: bool = False,
+                 integer: bool = False) -> float:
+    """A finite float from user input, or an :class:`InputError` naming ``label`` and the value."""
+    head = f"{label}{raw!r}" if label.endswith("=") else f"{label} {raw!r}"
+    try:
+        if isinstance(raw, bool):
+            raise ValueError
+        value = float(raw)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(f"{head} is not a number ({unit})") from None
+    if not math.isfinite(value):
+        raise InputError(f"{head} must be a finite number ({unit})")
+    if positive and value <= 0:
+        raise InputError(f"{head} must be > 0 ({unit})")
+    if nonnegative and value < 0:
+        raise InputError(f"{head} must be >= 0 ({unit})")
+    if integer and value != int(value):
+        raise InputError(f"{head} must be a whole number")
+    return value
+
+
+def _check_value(p: Parameter, raw: object) -> float:
+    return check_number(f"parameter {p.name}=", raw, p.unit, p.positive, p.nonnegative, p.integer)
+
+
+def unknown_name_error(name: str) -> InputError:
+    close = difflib.get_close_matches(name, BY_NAME.keys(), n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else "; `musclepipe params` lists them"
+    return InputError(f"unknown parameter {name!r}{hint}")
+
+
+def resolve(overrides: Mapping[str, object] | None = None) -> dict[str, float]:
+    """Thesis values with ``overrides`` applied and validated (one clear error per bad entry)."""
+    values = {p.name: p.value for p in THESIS}
+    for name, raw in (overrides or {}).items():
+        if name not in BY_NAME:
+            raise unknown_name_error(name)
+        values[name] = _check_value(BY_NAME[name], raw)
+    return values

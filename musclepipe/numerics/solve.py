@@ -1,0 +1,321 @@
+"""One solve entry point (:func:`simulate`) and its batch form (:func:`simulate_batch`).
+
+Both validate their input, resolve the thesis parameters with the overrides, call the compiled
+kernel (:mod:`musclepipe.numerics.kernel`) and return the samples as a :class:`pandas.DataFrame` with one
+row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's units.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import operator
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from musclepipe.errors import InputError, SimulationDiverged
+from musclepipe.model.catalogue import End, Model, get_model
+from musclepipe.model.parameters import check_number, resolve
+from musclepipe.model.protocols import (
+    Protocol,
+    ReflexPhase,
+    Stimulation,
+    default_protocol,
+)
+from musclepipe.model.relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
+from musclepipe.numerics import buffers, frames, kernel, lanes
+
+SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
+
+#: DataFrame columns: (name, kernel column, scale from SI).
+_FRAME_COLUMNS = (
+    ("total_length_mm", "total_length_m", 1e3),
+    ("ce_length_mm", "ce_length_m", 1e3),
+    ("ce_velocity_cm_s", "ce_velocity_m_s", 1e2),
+    ("ce_velocity_filtered_cm_s", "ce_velocity_filtered_m_s", 1e2),
+    ("se_force_N", "se_force_N", 1.0),
+    ("se_left_force_N", "se_left_force_N", 1.0),
+    ("ce_force_N", "ce_force_N", 1.0),
+    ("fv_factor", "fv_factor", 1.0),
+    ("fl_factor", "fl_factor", 1.0),
+    ("spindle_se_length_mm", "spindle_se_length_m", 1e3),
+    ("spindle_force_N", "spindle_force_N", 1.0),
+    ("spindle_se_velocity_filtered_mm_s", "spindle_se_velocity_filtered_m_s", 1e3),
+    ("ia_rate_hz", "ia_rate_hz", 1.0),
+    ("stimulus_frequency_hz", "stimulus_frequency_hz", 1.0),
+    ("work_ce_J", "work_ce_J", 1.0),
+    ("work_load_J", "work_load_J", 1.0),
+    ("dissipated_J", "dissipated_J", 1.0),
+    ("stored_energy_change_J", "stored_energy_change_J", 1.0),
+    ("stimulus_count", "stimulus_count", 1.0),
+)
+_KCOL = {name: i for i, name in enumerate(kernel.COLUMNS)}
+#: Every sample column but ``time_s`` (always present), in DataFrame order.
+COLUMNS = tuple(name for name, _, _ in _FRAME_COLUMNS)
+_FRAME = {name: (_KCOL[kname], scale) for name, kname, scale in _FRAME_COLUMNS}
+
+
+def check_columns(columns: object) -> tuple[str, ...]:
+    """The sample columns to compute and keep (None: all of :data:`COLUMNS`), in frame order."""
+    if columns is None:
+        return COLUMNS
+    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):  # type: ignore[union-attr]
+        raise InputError(f"columns {columns!r} is not a list of column names")
+    wanted = set(columns) - {"time_s"}  # type: ignore[arg-type]
+    for name in sorted(wanted):
+        if name not in _FRAME:
+            close = difflib.get_close_matches(name, COLUMNS, n=3, cutoff=0.5)
+            hint = f"did you mean {', '.join(close)}?" if close else f"columns are time_s, {', '.join(COLUMNS)}"
+            raise InputError(f"unknown column {name!r}; {hint}")
+    return tuple(c for c in COLUMNS if c in wanted)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch: base frequency (Hz), load ef (N) and parameter overrides."""
+
+    frequency: float
+    load: float = 0.0
+    overrides: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    spec: RunSpec
+    frame: pd.DataFrame | None  # None when the run failed
+    error: str | None = None
+
+
+def check_frequency(frequency: object) -> int:
+    try:
+        f = float(frequency)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        f = math.nan
+    if isinstance(frequency, bool) or not math.isfinite(f) or f not in FREQUENCIES_HZ:
+        allowed = ", ".join(str(x) for x in FREQUENCIES_HZ)
+        raise InputError(f"frequency {frequency!r} Hz is not one of {allowed} (the thesis's tables)")
+    return int(f)
+
+
+def check_substeps(substeps: object) -> int | None:
+    if substeps is None:
+        return None
+    return int(check_number("substeps", substeps, "RK4 steps per sample interval", positive=True, integer=True))
+
+
+def auto_substeps(p: Mapping[str, float]) -> int:
+    """RK4 steps per sample interval so that |h * lambda| <= 1 for the fastest mode.
+
+    Rates (1/s): the PE damper on the Body1-Body2 relative mode (reduced mass M/4), the
+    tendon/PE oscillation of one body, Body3 on its tendon, and the spindle pole (free and in
+    contact with the Model 8 stop).  Thesis defaults give one step (h * lambda = 0.98).
+    """
+    M, k = p["muscle_mass"], p["se_stiffness"]
+    kspin = 0.5 * p["spindle_tissue_stiffness"]
+    rates = [
+        4.0 * p["pe_damping"] / M,
+        math.sqrt(2.0 * (k + 2.0 * p["pe_stiffness"]) / M),
+        math.sqrt(k / p["load_mass"]),
+    ]
+    if p["spindle_pe_damping"] > 0:
+        rates.append((p["spindle_pe_stiffness"] + kspin) / p["spindle_pe_damping"])
+    return max(1, math.ceil(p["filter_period"] * max(rates) / 1.0 - 1e-12))
+
+
+#: RK4 steps are FINE_FACTOR times shorter right after each stimulus, for FINE_WINDOW_TAUS time
+#: constants of the fast mode (see :func:`fine_window`).
+FINE_FACTOR = 4
+FINE_WINDOW_TAUS = 5.0
+
+
+def fine_window(p: Mapping[str, float]) -> int:
+    """Sample intervals after each stimulus that get FINE_FACTOR x shorter RK4 steps.
+
+    The CE force jumps by ~23 N at every stimulus and excites the Body1-Body2 damper mode
+    (time constant M / (4 b) = 1e-4 s with thesis values).  Resolving its first five time
+    constants finely keeps saturation and ending points as close to the refined limit as ten
+    did (worst 3.3e-6 over 13 cases, `python benchmarks/fine_window.py`; 1.2e-5 with three,
+    3.4e-4 with none) and takes 1.18 RK4 steps per interval at 100 Hz instead of 1.33.
+    """
+    if p["pe_damping"] <= 0:
+        return 1
+    tau_fast = p["muscle_mass"] / (4.0 * p["pe_damping"])
+    return max(1, math.ceil(FINE_WINDOW_TAUS * tau_fast / p["filter_period"]))
+
+
+@dataclass(frozen=True)
+class _Setup:
+    model: Model
+    protocol: Protocol
+    duration: float
+
+
+def _setup(model, duration, twitch, end, reflex_phase) -> _Setup:
+    m = get_model(model)
+    if end is not None and not isinstance(end, End):
+        raise InputError(f"end {end!r} is not one of {', '.join(e.name.lower() for e in End)}")
+    if not isinstance(reflex_phase, ReflexPhase):
+        raise InputError(f"reflex_phase {reflex_phase!r} is not a ReflexPhase")
+    proto = Protocol(
+        end=end if end is not None else default_protocol(m).end,
+        stimulation=Stimulation.SINGLE_TWITCH if twitch else Stimulation.TETANUS,
+        reflex_phase=reflex_phase,
+    )
+    dur = m.duration_s if duration is None else check_number("duration", duration, "s", positive=True)
+    return _Setup(m, proto, dur)
+
+
+def _n_samples(duration: float, dt: float) -> int:
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    if n < 2:
+        raise InputError(f"duration {duration!r} s is shorter than one filter_period ({dt} s)")
+    return n
+
+
+_BY_LAYOUT = operator.itemgetter(*kernel.LAYOUT)  # a run's parameters in the kernel's order
+
+
+def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
+                 columns: tuple[str, ...]):
+    R = len(specs)
+    prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
+    freqs = [check_frequency(s.frequency) for s in specs]
+    fv = [fv_arrays(f) for f in freqs]
+    fvx = np.array([a[0] for a in fv])
+    fvy = np.array([a[1] for a in fv])
+    fvn = np.array([a[2] for a in fv], dtype=np.int64)
+    fly = np.array([FL_FACTOR[f] for f in freqs], dtype=np.float64)
+    nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
+    nfine = nsub * FINE_FACTOR
+    fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
+    cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
+    scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
+    out = buffers.take((R, len(columns), n_samples))
+    status = np.zeros(R, dtype=np.int64)
+    fail = np.zeros(R)
+    m, pr = setup.model, setup.protocol
+    lanes.run_lanes(
+        prm, np.array([s.load for s in specs], dtype=np.float64), np.array(freqs, dtype=np.float64),
+        fvx, fvy, fvn, fly, nsub, nfine, fine_intervals, n_samples, m.fv, kernel.flag(m.fl),
+        kernel.flag(m.spindle), m.hard_stop, m.reflex, int(pr.end), pr.stimulation is Stimulation.SINGLE_TWITCH,
+        pr.reflex_phase is ReflexPhase.INTEGRATED, cols, scale, out, status, fail,
+    )
+    return out, status, fail, nsub
+
+
+def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
+           columns: tuple[str, ...]) -> pd.DataFrame:
+    """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.numerics.frames`)
+    with the run's model, protocol and parameters in ``attrs``."""
+    df = frames.build(columns, out_j, p["filter_period"])
+    df.attrs["musclepipe"] = {
+        "model": setup.model.number,
+        "model_name": setup.model.name,
+        "protocol": setup.protocol.name,
+        "end": setup.protocol.end.name.lower(),
+        "stimulation": setup.protocol.stimulation.name.lower(),
+        "reflex_phase": setup.protocol.reflex_phase.name.lower(),
+        "frequency_hz": spec.frequency,  # already checked: an int
+        "load_N": float(spec.load),
+        "duration_s": setup.duration,
+        "substeps": int(n_sub),
+        "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
+        "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
+        "simulator_version": SIMULATOR_VERSION,
+    }
+    return df
+
+
+def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:
+    changed = ", ".join(f"{k}={v}" for k, v in dict(spec.overrides).items()) or "thesis parameters"
+    return (f"model {setup.model.number} diverged (NaN/inf state) at t={t:.4f} s "
+            f"with frequency={check_frequency(spec.frequency)} Hz, load={spec.load} N, {changed}, "
+            f"substeps={n_sub}; nothing was written")
+
+
+def simulate(model: int, frequency: float, load: float = 0.0, duration: float | None = None,
+             overrides: Mapping[str, object] | None = None, *, twitch: bool = False,
+             end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
+             substeps: int | None = None, columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """Simulate one thesis model and return its samples.
+
+    model: 1-9 (SPEC §5); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
+    Body3 in N (no effect on the isometric Models 1 and 5); duration: s, default the thesis's
+    for the model; overrides: parameter name -> value (``musclepipe params``); twitch: a single
+    stimulus at t = 0 (Figs 5.7-5.10); end: replace the model's end condition; reflex_phase:
+    thesis product form or integrated phase (Models 7-8); substeps: RK4 steps per sample
+    interval (default from :func:`auto_substeps`); columns: the sample columns to keep
+    (default all of :data:`COLUMNS`; ``time_s`` is always there).
+
+    Raises :class:`InputError` for bad input and :class:`SimulationDiverged` if the state
+    becomes NaN/inf.  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
+    """
+    setup = _setup(model, duration, twitch, end, reflex_phase)
+    spec = RunSpec(check_frequency(frequency), check_number("load", load, "N"), dict(overrides or {}))
+    p = resolve(spec.overrides)
+    substeps = check_substeps(substeps)
+    columns = check_columns(columns)
+    n = _n_samples(setup.duration, p["filter_period"])
+    out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n, columns)
+    if status[0] != kernel.STATUS_OK:
+        raise SimulationDiverged(_diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
+    return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
+
+
+#: Output bytes per kernel call in :func:`simulate_batch`: chunks of whole LANES blocks up to
+#: this size.  Below glibc's largest mmap threshold (32 MB) the buffers of one call are reused
+#: by the next instead of being mapped (and page-faulted) afresh, which costs more here than
+#: simulating the samples.
+CHUNK_BYTES = 24 << 20
+
+
+def _chunk_runs(n_samples: int, n_columns: int) -> int:
+    blocks = CHUNK_BYTES // max(1, lanes.LANES * n_columns * n_samples * 8)
+    return lanes.LANES * max(1, blocks)
+
+
+def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
+                   twitch: bool = False, end: End | None = None,
+                   reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
+                   substeps: int | None = None, columns: Sequence[str] | None = None) -> list[BatchResult]:
+    """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
+
+    Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
+    kernel call's runs share the sample clock), ordered by frequency and step counts within a
+    group (results come back in the order of ``specs``) and advanced together by
+    :func:`musclepipe.numerics.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
+    tests compare every run with the same run alone, bit for bit).  A run that diverges comes
+    back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
+    raises :class:`InputError` before anything runs.
+    """
+    setup = _setup(model, duration, twitch, end, reflex_phase)
+    substeps = check_substeps(substeps)
+    columns = check_columns(columns)
+    specs = [RunSpec(check_frequency(s.frequency), check_number("load", s.load, "N"), dict(s.overrides))
+             for s in specs]
+    params = [resolve(s.overrides) for s in specs]
+    results: list[BatchResult | None] = [None] * len(specs)
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i, p in enumerate(params):
+        groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
+    for (dt, _), idx in groups.items():
+        # runs with the same stimulus train and step counts side by side: their fine windows
+        # coincide, so no lane waits through another's finer steps
+        idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
+        n = _n_samples(setup.duration, dt)
+        size = _chunk_runs(n, len(columns))
+        for a in range(0, len(idx), size):
+            part = idx[a:a + size]
+            out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
+                                                   substeps, n, columns)
+            for j, i in enumerate(part):
+                if status[j] == kernel.STATUS_OK:
+                    frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
+                    results[i] = BatchResult(specs[i], frame)
+                else:
+                    msg = _diverged_message(setup, specs[i], float(fail[j]), int(nsub[j]))
+                    results[i] = BatchResult(specs[i], None, msg)
+    return results  # type: ignore[return-value]

@@ -1,0 +1,130 @@
+"""A :class:`SweepConfig` -> the list of runs it describes, each with its content-addressed id.
+
+A run's id is the SHA-256 (first 16 hex digits) of its canonical resolved config: model,
+frequency, load, duration (the thesis default filled in), protocol (end condition filled in
+from the model, stimulation, reflex-phase form), RK4 substeps (the automatic value filled in),
+every resolved parameter (thesis values with the overrides applied), the output options and
+:data:`musclepipe.SIMULATOR_VERSION`, serialised as JSON with sorted keys.  So two configs
+that mean the same run (an override equal to the thesis value, an explicit default) share an
+id and a cached file, whatever their key order, process or machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass, field
+
+from musclepipe.model.catalogue import End, get_model
+from musclepipe.model.parameters import resolve
+from musclepipe.model.protocols import ReflexPhase
+from musclepipe.numerics.solve import SIMULATOR_VERSION, auto_substeps, fine_window
+from musclepipe.pipeline.config import Output, SweepConfig
+
+
+@dataclass(frozen=True)
+class Run:
+    run_id: str
+    model: int
+    frequency: int
+    load: float
+    duration: float
+    twitch: bool
+    end: str  # End name, lower case
+    reflex_phase: str  # ReflexPhase name, lower case
+    substeps: int
+    overrides: tuple[tuple[str, float], ...]  # the config's parameter settings for this run
+    output: Output
+    fine_window: int
+    filter_period: float
+    config: dict = field(compare=False, repr=False)  # the canonical resolved config (hashed)
+    grids: tuple[int, ...] = ()  # grids of the sweep that name this run
+    labels: tuple[str, ...] = ()
+
+    @property
+    def relpath(self) -> str:
+        return f"model={self.model}/frequency={self.frequency}/{self.run_id}.parquet"
+
+    def group_key(self) -> tuple:
+        """Runs with equal keys can share one kernel call without changing a single bit."""
+        return (self.model, self.duration, self.twitch, self.end, self.reflex_phase, self.substeps,
+                self.fine_window, self.filter_period, self.output)
+
+    def describe(self) -> str:
+        parts = [f"model={self.model}", f"f={self.frequency}Hz", f"load={self.load:g}N", f"T={self.duration:g}s"]
+        if self.twitch:
+            parts.append("twitch")
+        if self.end != get_model(self.model).end.name.lower():
+            parts.append(f"end={self.end}")
+        if self.reflex_phase != "product":
+            parts.append(f"reflex_phase={self.reflex_phase}")
+        parts += [f"{k}={v:g}" for k, v in self.overrides]
+        return " ".join(parts)
+
+
+def canonical_json(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def run_id_of(config: dict) -> str:
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
+
+
+def make_run(model: int, frequency: int, load: float, duration: float | None, twitch: bool,
+             end: str | None, reflex_phase: str, substeps: int | None,
+             overrides: dict[str, float], output: Output) -> Run:
+    m = get_model(model)
+    params = resolve(overrides)
+    dur = float(m.duration_s if duration is None else duration) + 0.0
+    end_name = (m.end if end is None else End[end.upper()]).name.lower()
+    phase = ReflexPhase[reflex_phase.upper()].name.lower()
+    nsub = auto_substeps(params) if substeps is None else int(substeps)
+    config = {
+        "model": m.number,
+        "frequency_hz": int(frequency),
+        "load_N": float(load) + 0.0,
+        "duration_s": dur,
+        "protocol": {"end": end_name, "stimulation": "single_twitch" if twitch else "tetanus",
+                     "reflex_phase": phase},
+        "substeps": nsub,
+        "parameters": {k: float(v) + 0.0 for k, v in params.items()},
+        "output": output.canonical(),
+        "simulator_version": SIMULATOR_VERSION,
+    }
+    return Run(run_id=run_id_of(config), model=m.number, frequency=int(frequency), load=config["load_N"],
+               duration=dur, twitch=bool(twitch), end=end_name, reflex_phase=phase, substeps=nsub,
+               overrides=tuple(sorted((k, float(v)) for k, v in overrides.items())), output=output,
+               fine_window=fine_window(params), filter_period=float(params["filter_period"]), config=config)
+
+
+def expand_grid(grid, output: Output):
+    """The runs of one grid, in product order (models outermost, then frequencies, loads, ...)."""
+    names = [name for name, _ in grid.params]
+    for (model, freq, load, dur, twitch, end, phase, nsub, *pv) in itertools.product(
+            grid.models, grid.frequencies, grid.loads, grid.duration, grid.twitch, grid.end,
+            grid.reflex_phase, grid.substeps, *[vals for _, vals in grid.params]):
+        yield make_run(model, freq, load, dur, twitch, end, phase, nsub, dict(zip(names, pv)), output)
+
+
+def expand(config: SweepConfig) -> list[Run]:
+    """Every run of the sweep, once each (a run named by several grids keeps its first place)."""
+    runs: dict[str, Run] = {}
+    grids: dict[str, list[int]] = {}
+    labels: dict[str, list[str]] = {}
+    for g in config.grids:
+        for r in expand_grid(g, config.output):
+            if r.run_id not in runs:
+                runs[r.run_id] = r
+                grids[r.run_id], labels[r.run_id] = [], []
+            if g.index not in grids[r.run_id]:
+                grids[r.run_id].append(g.index)
+            if g.label and g.label not in labels[r.run_id]:
+                labels[r.run_id].append(g.label)
+    return [_with(r, tuple(grids[i]), tuple(labels[i])) for i, r in runs.items()]
+
+
+def _with(r: Run, grids, labels) -> Run:
+    from dataclasses import replace
+
+    return replace(r, grids=grids, labels=labels)

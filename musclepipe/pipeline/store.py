@@ -1,0 +1,261 @@
+"""The data directory of sweeps, and reading it back.
+
+    DIR/runs/model=M/frequency=F/<run_id>.parquet   one file per complete run (hive partitions)
+    DIR/failed/<run_id>.json                         a run that failed, with its error
+    DIR/sweeps/<name>.<digest>.json                  one manifest per sweep definition (its runs)
+
+Every file is written to a temporary name beginning with ``.`` in its target folder and then
+renamed (``os.replace``), so a reader (and ``pyarrow.dataset``, which skips names starting with
+``.`` or ``_``) sees either the whole file or nothing, whenever the writer is killed.  Temporary
+names carry the writer's host and pid, so a later sweep removes those of dead writers.
+A file under ``runs/`` existing *is* the run being complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from musclepipe.pipeline.expand import Run, canonical_json
+from musclepipe.pipeline.io import HOST, METADATA_KEY, write_atomic
+
+RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
+
+#: Parquet settings: zstd (level 1) on byte-stream-split floats, dictionary only for run_id.
+#: Measured on a Model-4 2-s run: 1.4-1.6 MB in ~8 ms, against 2.3-2.5 MB in ~27 ms with
+#: pyarrow's defaults (dictionary-encoded floats), for the same bits.
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=1, use_dictionary=["run_id"])
+
+#: hive partition schema of DIR/runs (pass it when reading, so the keys come back as integers)
+PARTITIONING_SCHEMA = pa.schema([("model", pa.int32()), ("frequency", pa.int32())])
+
+
+def runs_dir(data: Path) -> Path:
+    return Path(data) / RUNS
+
+
+def run_path(data: Path, run: Run) -> Path:
+    return Path(data) / RUNS / run.relpath
+
+
+def failure_path(data: Path, run_id: str) -> Path:
+    return Path(data) / FAILED / f"{run_id}.json"
+
+
+# ----------------------------------------------------------------------------- atomic writes
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    data = (json.dumps(obj, indent=1, sort_keys=True, default=str) + "\n").encode()
+    write_atomic(path, lambda tmp: tmp.write_bytes(data))
+
+
+def write_table_atomic(path: Path, table: pa.Table) -> int:
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    write_atomic(path, lambda tmp: pq.write_table(table, tmp, use_byte_stream_split=floats, **PARQUET_OPTIONS))
+    return path.stat().st_size
+
+
+def run_table(df, run: Run, metadata: dict) -> pa.Table:
+    """The Arrow table of one run: run_id, load_N, then the simulator's columns (as the output
+    options say: every n-th sample, float32, a column subset), provenance in the schema metadata."""
+    out = run.output
+    n = len(df)
+    sel = slice(None, None, out.every)
+    n_out = len(range(0, n, out.every))
+    names = list(df.columns) if out.columns is None else [c for c in df.columns if c in out.columns]
+    cols = {
+        # dictionary-typed: a reader of many runs gets one small integer per row, not a string
+        "run_id": pa.DictionaryArray.from_arrays(pa.array(np.zeros(n_out, dtype=np.int32)),
+                                                 pa.array([run.run_id])),
+        "load_N": pa.array(np.full(n_out, run.load)),
+    }
+    for c in names:
+        a = df[c].to_numpy()[sel]
+        if out.precision == "float32" and a.dtype == np.float64 and c != "time_s":
+            a = a.astype(np.float32)
+        cols[c] = pa.array(np.ascontiguousarray(a))
+    table = pa.table(cols)
+    return table.replace_schema_metadata({METADATA_KEY: json.dumps(metadata, sort_keys=True, default=str).encode()})
+
+
+# ----------------------------------------------------------------------------- what is there
+
+
+def complete_ids(data: Path) -> dict[str, Path]:
+    """run_id -> file for every complete run (temporary files are not runs)."""
+    out: dict[str, Path] = {}
+    root = runs_dir(data)
+    if not root.is_dir():
+        return out
+    for mdir in os.scandir(root):
+        if not (mdir.is_dir() and mdir.name.startswith("model=")):
+            continue
+        for fdir in os.scandir(mdir.path):
+            if not (fdir.is_dir() and fdir.name.startswith("frequency=")):
+                continue
+            for f in os.scandir(fdir.path):
+                if f.name.endswith(".parquet") and not f.name.startswith((".", "_")):
+                    out[f.name[:-8]] = Path(f.path)
+    return out
+
+
+def failed_ids(data: Path) -> dict[str, Path]:
+    root = Path(data) / FAILED
+    if not root.is_dir():
+        return {}
+    return {f.name[:-5]: Path(f.path) for f in os.scandir(root)
+            if f.name.endswith(".json") and not f.name.startswith(".")}
+
+
+def read_failure(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {"error": "unreadable failure record"}
+
+
+def _temp_files(data: Path):
+    for sub in (RUNS, FAILED, SWEEPS):
+        root = Path(data) / sub
+        if root.is_dir():
+            for dirpath, _, files in os.walk(root):
+                for name in files:
+                    if name.startswith(".") and name.endswith(".tmp"):
+                        yield Path(dirpath) / name
+
+
+def _writer_alive(name: str) -> bool:
+    """From ``.<final>.<host>.<pid>.<uuid>.tmp``: is that writer (on this host) still running?"""
+    try:
+        prefix, pid_s, _, _ = name.rsplit(".", 3)
+        pid = int(pid_s)
+    except ValueError:
+        return True  # not ours: leave it
+    if not prefix.endswith("." + HOST):
+        return True  # another machine's writer (or not ours): cannot tell
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:  # a zombie (killed, not yet reaped) is dead too
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def stale_temp_files(data: Path) -> list[Path]:
+    return [p for p in _temp_files(data) if not _writer_alive(p.name)]
+
+
+def remove_stale_temp_files(data: Path) -> int:
+    n = 0
+    for p in stale_temp_files(data):
+        try:
+            p.unlink()
+            n += 1
+        except FileNotFoundError:
+            pass
+    return n
+
+
+# ----------------------------------------------------------------------------- manifests
+
+
+def manifest_digest(run_ids) -> str:
+    import hashlib
+
+    return hashlib.sha256("\n".join(sorted(run_ids)).encode()).hexdigest()[:12]
+
+
+def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
+    digest = manifest_digest(r.run_id for r in runs)
+    path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
+    if path.exists():
+        return path
+    write_json_atomic(path, {
+        "name": config.name,
+        "description": config.description,
+        "config": None if config.path is None else str(Path(config.path).resolve()),
+        "config_sha256": config.source_sha256,
+        "overrides": list(config.overrides),
+        "created": created,
+        "digest": digest,
+        "runs": [{"run_id": r.run_id, "path": f"{RUNS}/{r.relpath}", "describe": r.describe(),
+                  "labels": list(r.labels)} for r in runs],
+    })
+    return path
+
+
+def read_manifests(data: Path) -> list[dict]:
+    root = Path(data) / SWEEPS
+    out = []
+    if root.is_dir():
+        for f in sorted(root.glob("*.json")):
+            if f.name.startswith("."):
+                continue
+            try:
+                m = json.loads(f.read_text())
+            except (OSError, ValueError):
+                continue
+            m["_file"] = f.name
+            out.append(m)
+    return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def dataset(data: Path):
+    """All complete runs as one ``pyarrow.dataset`` (model and frequency as int32 columns)."""
+    import pyarrow.dataset as ds
+
+    return ds.dataset(runs_dir(data), format="parquet",
+                      partitioning=ds.partitioning(PARTITIONING_SCHEMA, flavor="hive"))
+
+
+def run_metadata(path: Path) -> dict:
+    meta = pq.read_schema(path).metadata or {}
+    return json.loads(meta[METADATA_KEY])
+
+
+def load_run(data: Path, run_id: str):
+    """One run as a DataFrame, with ``df.attrs["musclepipe"]`` as ``simulate`` gives it
+    (so :func:`musclepipe.saturation_point` and friends work on it)."""
+    files = complete_ids(data)
+    if run_id not in files:
+        raise KeyError(f"no complete run {run_id!r} in {data}")
+    table = pq.read_table(files[run_id])
+    df = table.to_pandas()
+    df.attrs["musclepipe"] = json.loads(table.schema.metadata[METADATA_KEY])
+    return df
+
+
+def runs_index(data: Path):
+    """One row per complete run: run_id, model, frequency, load, duration, protocol, the
+    parameter overrides and the file (read from each file's metadata)."""
+    import pandas as pd
+
+    rows = []
+    for run_id, path in sorted(complete_ids(data).items()):
+        m = run_metadata(path)
+        cfg = m["run"]
+        row = {"run_id": run_id, "model": cfg["model"], "frequency_hz": cfg["frequency_hz"],
+               "load_N": cfg["load_N"], "duration_s": cfg["duration_s"], **cfg["protocol"],
+               "substeps": cfg["substeps"]}
+        row.update({f"set.{k}": v for k, v in (m.get("overrides") or {}).items()})
+        row["path"] = str(path)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+__all__ = ["dataset", "load_run", "runs_index", "run_metadata", "complete_ids", "failed_ids",
+           "read_manifests", "canonical_json"]
