@@ -175,7 +175,7 @@ def test_fmax_is_computed_and_matches_table_5_5(table):
 
 def test_wide_protocol_holds_the_ce_at_lo():
     for f in FREQS:
-        df = qr._run(f, 0.0, (("ce_initial_length", round(qr.optimal_hold_length(f), 9)),))
+        df = qr.runs._run(f, 0.0, (("ce_initial_length", round(qr.optimal_hold_length(f), 9)),))
         assert abs(ending_point(df) - 40.0) < 0.01
 
 

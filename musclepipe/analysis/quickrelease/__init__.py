@@ -1,0 +1,86 @@
+"""Quick-release analysis of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8).
+
+Two parts.  **The thesis's methods** (:mod:`.thesis_methods`): upper and middle points of the
+post-release oscillation of the total length, five curve fits each, and the maximum negative
+derivative; each gives one velocity per load, compared with the implemented fv as the thesis
+does.  **Ours** (:mod:`.inversion`): invert the documented model, from the total length and the
+force record alone, to the CE's filtered velocity and fv.
+
+One module per job:
+
+* :mod:`.runs` -- the Model 9 runs of the thesis protocol and of our wide protocol (cached);
+* :mod:`.thesis_methods` -- upper/middle points, the fits, the derivative method;
+* :mod:`.inversion` -- :func:`reconstruct`, the ablations, :func:`sensitivity`;
+* :mod:`.scoring` -- :func:`quick_release_table`, every method's rms fv error per frequency;
+* :mod:`.diagnosis` -- why the thesis's methods fail, in numbers; :func:`damper_cap`;
+* :mod:`.prose` -- the Markdown notes and the diagnosis paragraph the report quotes;
+* :mod:`.outputs` -- :func:`write_report`: ``quick_release.csv``, ``quick_release_diagnosis.csv``
+  and ``quick_release_notes.md``.
+
+Everything here comes from :func:`musclepipe.simulate` runs.  ``python -m
+musclepipe.analysis.quickrelease [DIR]`` writes the files (default DIR: ``reports``).  The names
+below are re-exported so that callers write ``qr.<name>`` (``from musclepipe.analysis import
+quickrelease as qr``).
+"""
+
+from musclepipe.analysis.quickrelease.diagnosis import damper_cap, diagnosis
+from musclepipe.analysis.quickrelease.inversion import (
+    ABLATIONS,
+    DRIVE_FLOOR,
+    MIN_PER_BIN,
+    N_BINS,
+    PERTURBATIONS,
+    SG_ORDER,
+    SG_WINDOW,
+    STIM_GUARD_S,
+    binned_relation,
+    body1_response,
+    observed_signals,
+    ours_samples,
+    reconstruct,
+    reconstruct_run,
+    rms,
+    sensitivity,
+    twitch_g,
+)
+from musclepipe.analysis.quickrelease.outputs import DIAGNOSIS_CSV, NOTES_MD, TABLE_CSV, write_report
+from musclepipe.analysis.quickrelease.prose import diagnosis_paragraph, notes_markdown
+from musclepipe.analysis.quickrelease.runs import (
+    DURATION_S,
+    LOAD_FRACTIONS,
+    MODEL,
+    THESIS_FREQUENCIES_HZ,
+    WIDE_U_M_S,
+    Release,
+    fmax,
+    optimal_hold_length,
+    release_index,
+    thesis_runs,
+    wide_protocol,
+)
+from musclepipe.analysis.quickrelease.scoring import COLUMNS, OURS_METHODS, TARGET_RMS, quick_release_table
+from musclepipe.analysis.quickrelease.thesis_methods import (
+    FIT_FORMS,
+    POINTS,
+    RATE_BOUND,
+    THESIS_METHODS,
+    derivative_velocity,
+    extremes,
+    fit_slope,
+    middle_points,
+    thesis_method_velocities,
+    thesis_points,
+    upper_points,
+)
+from musclepipe.model.relations import FL_FACTOR, VMAX_CM_S
+
+__all__ = [
+    "ABLATIONS", "COLUMNS", "DIAGNOSIS_CSV", "DRIVE_FLOOR", "DURATION_S", "FIT_FORMS", "FL_FACTOR", "LOAD_FRACTIONS",
+    "MIN_PER_BIN", "MODEL", "NOTES_MD", "N_BINS", "OURS_METHODS", "PERTURBATIONS", "POINTS", "RATE_BOUND",
+    "Release", "SG_ORDER", "SG_WINDOW", "STIM_GUARD_S", "TABLE_CSV", "TARGET_RMS", "THESIS_FREQUENCIES_HZ",
+    "THESIS_METHODS", "VMAX_CM_S", "WIDE_U_M_S", "binned_relation", "body1_response", "damper_cap", "derivative_velocity",
+    "diagnosis", "diagnosis_paragraph", "extremes", "fit_slope", "fmax", "middle_points", "notes_markdown",
+    "observed_signals", "optimal_hold_length", "ours_samples", "quick_release_table", "reconstruct",
+    "reconstruct_run", "release_index", "rms", "sensitivity", "thesis_method_velocities", "thesis_points",
+    "thesis_runs", "twitch_g", "upper_points", "wide_protocol", "write_report",
+]

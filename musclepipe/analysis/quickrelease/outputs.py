@@ -1,0 +1,30 @@
+"""The quick-release files: the method table and the diagnosis (CSV, read back by
+``musclepipe report --quick-release DIR``) and the notes (Markdown)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from musclepipe.analysis.quickrelease.diagnosis import diagnosis
+from musclepipe.analysis.quickrelease.prose import notes_markdown
+from musclepipe.analysis.quickrelease.scoring import quick_release_table
+
+
+#: What :func:`write_report` writes (``musclepipe report --quick-release DIR`` reads the CSVs).
+TABLE_CSV = "quick_release.csv"
+DIAGNOSIS_CSV = "quick_release_diagnosis.csv"
+NOTES_MD = "quick_release_notes.md"
+
+
+def write_report(directory: str | Path = "reports") -> dict[str, Path]:
+    """Write the method table, the diagnosis and the notes into ``directory``."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    table = quick_release_table()
+    csv = d / TABLE_CSV
+    table.to_csv(csv, index=False, float_format="%.10g")
+    diag = d / DIAGNOSIS_CSV
+    diagnosis().to_csv(diag, index=False, float_format="%.10g")
+    md = d / NOTES_MD
+    md.write_text(notes_markdown(table))
+    return {"csv": csv, "diagnosis": diag, "notes": md}

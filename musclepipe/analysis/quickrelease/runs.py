@@ -1,0 +1,99 @@
+"""The quick-release runs of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8), cached per process.
+
+Protocols: ``thesis`` (loads 0.05..0.95 Fmax, release at 1 s from the 50 mm hold) and ``wide``
+(:func:`wide_protocol`): the muscle held at the length that puts the CE at Lo during the hold, and
+loads Fiso - b*u for nominal damper velocities u = +-0.05..0.5 m/s (assisting loads below zero
+for fast shortening, loads above Fiso for lengthening), because with the thesis's loads the
+parallel damper caps the filtered CE velocity at a few cm/s.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import pandas as pd
+from scipy.optimize import brentq
+
+from musclepipe.model.parameters import resolve
+from musclepipe.numerics.quantities import ending_point, saturation_point
+from musclepipe.numerics.solve import simulate
+
+MODEL = 9
+THESIS_FREQUENCIES_HZ: tuple[int, ...] = (100, 80, 60, 40, 20)
+#: Thesis protocol: loads as fractions of the saturation point (from small to just below it).
+LOAD_FRACTIONS: tuple[float, ...] = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)
+#: Wide protocol: nominal damper velocities u (m/s); load = Fiso - pe_damping * u.
+WIDE_U_M_S: tuple[float, ...] = (-0.5, -0.4, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+DURATION_S = 2.0
+
+
+@dataclass(frozen=True)
+class Release:
+    """One quick-release run."""
+
+    protocol: str  # "thesis" or "wide"
+    frequency: int
+    load: float  # ef (N)
+    fmax: float  # saturation point of the hold (N)
+    overrides: tuple[tuple[str, float], ...]
+    frame: pd.DataFrame
+
+
+@functools.lru_cache(maxsize=None)
+def _run(frequency: int, load: float, overrides: tuple = (), duration: float = DURATION_S) -> pd.DataFrame:
+    return simulate(MODEL, frequency, load, duration, dict(overrides))
+
+
+def fmax(frequency: int, overrides: tuple = ()) -> float:
+    """Saturation point of the hold (Table 5.5), from a Model 9 run (the hold is load-independent)."""
+    return saturation_point(_run(frequency, 0.0, overrides))
+
+
+@functools.lru_cache(maxsize=None)
+def thesis_runs(frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
+                fractions: tuple[float, ...] = LOAD_FRACTIONS) -> tuple[Release, ...]:
+    """The thesis protocol: at every frequency, loads fraction * Fmax, Fmax computed."""
+    out = []
+    for f in frequencies:
+        fm = fmax(f)
+        for q in fractions:
+            ef = round(q * fm, 6)
+            out.append(Release("thesis", f, ef, fm, (), _run(f, ef)))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=None)
+def optimal_hold_length(frequency: int) -> float:
+    """ce_initial_length (m) at which the CE sits at Lo during the hold (ending point = Lo).
+
+    The classic experimental choice (hold the muscle at the length of maximal isometric force);
+    found by Brent's method on the ending point of hold-only Model 9 runs, to 1 um.
+    """
+    lo = resolve()["ce_optimal_length"]
+
+    def gap(ce0: float) -> float:
+        df = simulate(MODEL, frequency, 0.0, 1.0, {"ce_initial_length": ce0})
+        return ending_point(df) * 1e-3 - lo
+
+    return brentq(gap, lo, lo + 0.04, xtol=1e-6)
+
+
+@functools.lru_cache(maxsize=None)
+def wide_protocol(frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
+                  u_m_s: tuple[float, ...] = WIDE_U_M_S) -> tuple[Release, ...]:
+    """Our protocol: CE at Lo during the hold, loads Fiso - b*u over +-u (see the module doc)."""
+    b = resolve()["pe_damping"]
+    out = []
+    for f in frequencies:
+        ov = (("ce_initial_length", round(optimal_hold_length(f), 9)),)
+        fiso = fmax(f, ov)
+        for u in u_m_s:
+            ef = round(fiso - b * u, 6)
+            out.append(Release("wide", f, ef, fiso, ov, _run(f, ef, ov)))
+    return tuple(out)
+
+
+def release_index(frame: pd.DataFrame) -> int:
+    p = frame.attrs["musclepipe"]["parameters"]
+    return int(round(p["release_time"] / p["filter_period"]))
