@@ -1,10 +1,10 @@
-"""reports/REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures,
+"""reports/REPORT.md and a self-contained REPORT.html (the same Markdown rendered by markdown-it-py,
+figures embedded as data URIs): comparison, claims, findings, figures,
 provenance.  Every number in it is computed when the report is written."""
 
 from __future__ import annotations
 
 import base64
-import html
 import platform
 import sys
 from datetime import datetime, timezone
@@ -20,7 +20,8 @@ from musclepipe.numerics.quantities import ending_point, saturation_point
 from musclepipe.numerics.solve import SIMULATOR_VERSION, simulate
 from musclepipe.pipeline.provenance import git_state
 
-PACKAGES = ("musclepipe", "numpy", "scipy", "pandas", "pyarrow", "numba", "dask", "matplotlib", "rerun-sdk", "typer")
+PACKAGES = ("musclepipe", "numpy", "scipy", "pandas", "pyarrow", "numba", "dask", "matplotlib", "rerun-sdk", "typer",
+            "markdown-it-py")
 
 
 def _git() -> str:
@@ -122,6 +123,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     notes = [f"- **{r.verdict}** Table {r.table}, {r.frequency_hz} Hz: {r.reason}" for r in rows.itertuples()
              if r.verdict in ("fail", "inconsistent", KNOWN_DEVIATION)]
     fails = claims[claims.verdict == "fail"]
+    images = {p: f"![{p.stem}]({p.relative_to(out) if p.is_relative_to(out) else p})" for p in figs}
     md = [
         "# musclepipe report: Zeren (2007) reproduced",
         "",
@@ -151,7 +153,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Figures",
         "",
-        *[f"![{p.stem}]({p.relative_to(out) if p.is_relative_to(out) else p})" for p in figs],
+        *images.values(),
         "",
         "## Provenance",
         "",
@@ -165,37 +167,31 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     ]
     md_text = "\n".join(md)
     (out / "REPORT.md").write_text(md_text)
-    (out / "REPORT.html").write_text(_html(md, comp, claims, figs))
+    # the HTML embeds the figures: the same Markdown with each image's link replaced by its data URI
+    embedded = {line: f"![{p.stem}]({_data_uri(p)})" for p, line in images.items()}
+    (out / "REPORT.html").write_text(_html("\n".join(embedded.get(line, line) for line in md)))
     return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": len(figs),
             "fails": int((rows.verdict == "fail").sum())}
 
 
-def _html(md: list[str], comp: pd.DataFrame, claims: pd.DataFrame, figs: list[Path]) -> str:
-    """Self-contained: tables as HTML, figures embedded as base64 PNGs."""
-    body = []
-    tables = [comp.to_html(index=False), claims.drop(columns=["explanation"]).to_html(index=False)]
-    in_table = False
-    for line in md:
-        if line.startswith("|"):  # the Markdown tables, in order: comparison, claims
-            if not in_table:
-                in_table = True
-                body.append(tables.pop(0))
-            continue
-        in_table = False
-        if line.startswith("!["):
-            continue
-        if line.startswith("# "):
-            body.append(f"<h1>{html.escape(line[2:])}</h1>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{html.escape(line[3:])}</h2>")
-            if line == "## Figures":
-                for p in figs:
-                    b64 = base64.b64encode(p.read_bytes()).decode()
-                    body.append(f'<p><img alt="{p.stem}" src="data:image/png;base64,{b64}" style="max-width:100%"></p>')
-        elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    style = "body{font-family:sans-serif;max-width:960px;margin:auto} table{border-collapse:collapse;font-size:12px} td,th{border:1px solid #ccc;padding:2px 6px}"
-    return f"<!doctype html><html><head><meta charset='utf-8'><title>musclepipe report</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+#: The HTML page's whole stylesheet (inline, so that REPORT.html is one self-contained file).
+STYLE = ("body{font-family:sans-serif;max-width:960px;margin:auto;line-height:1.4} "
+         "table{border-collapse:collapse;font-size:12px} td,th{border:1px solid #ccc;padding:2px 6px} "
+         "code{font-size:90%;background:#f4f4f4;padding:0 2px} img{display:block;max-width:100%}")
+
+
+def _data_uri(png: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()
+
+
+def _html(md_text: str) -> str:
+    """REPORT.md rendered by markdown-it-py (CommonMark and pipe tables; raw HTML in the text is
+    escaped, not passed through), in a page with the inline :data:`STYLE`."""
+    from markdown_it import MarkdownIt
+
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md_text)
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>musclepipe report</title>"
+            f"<style>{STYLE}</style></head><body>{body}</body></html>")
 
 
 if __name__ == "__main__":  # pragma: no cover
