@@ -2,6 +2,8 @@
 
 Each figure is one :class:`Figure` row: the runs it overlays, the signal, the axis labels and
 the thesis's values drawn as dashed lines where the thesis prints them (Tables 5.1-5.5).
+:func:`draw` / :func:`draw_quick_release` return the matplotlib figures (drawn outside pyplot,
+so nothing global is left open); :func:`render` / :func:`render_quick_release` write them as PNGs.
 """
 
 from __future__ import annotations
@@ -104,14 +106,20 @@ FIGURES: tuple[Figure, ...] = (
 )
 
 
-def render(fig: Figure, out_dir: Path) -> Path:
-    import matplotlib
+def _canvas(height: float):
+    """A matplotlib figure of the report's size, outside pyplot (nothing global to close)."""
+    from matplotlib.figure import Figure as MplFigure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    f = MplFigure(figsize=(7.5, height), dpi=110)
+    return f, f.subplots()
 
+
+def draw(fig: Figure):
+    """The matplotlib figure of one catalogue entry: one line per trace (its run's ``column``
+    against time), the filtered velocity where asked, and the thesis's table values as dashed
+    lines in the colour of the trace at that frequency."""
     ref = reference_tables()
-    f, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
+    f, ax = _canvas(4.2)
     for tr in fig.traces:
         df = simulate(tr.model, tr.frequency, tr.load, tr.duration, dict(tr.overrides), twitch=tr.twitch)
         line, = ax.plot(df.time_s, df[fig.column], lw=0.9, label=tr.label)
@@ -131,11 +139,19 @@ def render(fig: Figure, out_dir: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     f.tight_layout()
+    return f
+
+
+def _save(f, out_dir: Path, number: str) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"fig_{fig.number.replace('.', '_')}.png"
+    path = out_dir / f"fig_{number.replace('.', '_')}.png"
     f.savefig(path)
-    plt.close(f)
     return path
+
+
+def render(fig: Figure, out_dir: Path) -> Path:
+    """Draw one catalogue figure (:func:`draw`) and write it as ``out_dir/fig_5_N.png``."""
+    return _save(draw(fig), Path(out_dir), fig.number)
 
 
 def render_all(out_dir: str | Path) -> list[Path]:
@@ -147,26 +163,21 @@ def render_all(out_dir: str | Path) -> list[Path]:
 QUICK_RELEASE_FIGURES = tuple(f"5.{n}" for n in range(56, 63))
 
 
-def render_quick_release(out_dir: str | Path) -> list[Path]:
-    """Figs 5.56-5.62: the quick-release force-velocity points of the thesis's methods (upper /
-    middle points with their fits, the derivative method) against the implemented fv, with our
-    inversion (:mod:`musclepipe.analysis.quickrelease`) for comparison."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def draw_quick_release() -> dict:
+    """Figs 5.56-5.62 (number -> matplotlib figure): the quick-release force-velocity points of
+    the thesis's methods (upper / middle points with their fits, the derivative method) against
+    the implemented fv, with our inversion (:mod:`musclepipe.analysis.quickrelease`) for
+    comparison."""
     import numpy as np
 
     from musclepipe.analysis import quickrelease as qr
     from musclepipe.model.relations import VMAX_CM_S, fv
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     runs = qr.thesis_runs()
     pts = qr.thesis_points(runs)
     ours = qr.ours_samples(runs)
     x = np.linspace(0.0, 1.0, 200)
-    paths = []
+    figures = {}
 
     def implemented(ax, f):
         ax.plot(x, fv(f, VMAX_CM_S * x) / fv(f, 0.0), "k-", lw=1.2, label="implemented fv (normalised)")
@@ -178,12 +189,10 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(**({"fontsize": 7} | legend))
         fig.tight_layout()
-        paths.append(out_dir / f"fig_{number.replace('.', '_')}.png")
-        fig.savefig(paths[-1])
-        plt.close(fig)
+        figures[number] = fig
 
     for number, f in zip(("5.56", "5.57", "5.58", "5.59", "5.60"), (100, 80, 60, 40, 20)):
-        fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
+        fig, ax = _canvas(4.6)
         implemented(ax, f)
         sel = pts[(pts.frequency_hz == f) & pts.method.str.match("upper|middle")]
         for method, g in sel.groupby("method"):
@@ -194,7 +203,7 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
         ax.set_ylim(-0.05, 1.1)
         finish(fig, ax, number, f"): quick release after curve fitting, {f} Hz", fontsize=6, ncol=2)
     # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt
-    fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
+    fig, ax = _canvas(4.2)
     for r in [r for r in runs if r.frequency == 100][::2]:
         df = r.frame
         post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
@@ -202,9 +211,14 @@ def render_quick_release(out_dir: str | Path) -> list[Path]:
                 label=f"ef = {r.load:.2f} N")
     finish(fig, ax, "5.61", " as its output): derivative of the total length, 100 Hz", "Time (s)",
            "d(total length)/dt (cm/s)")
-    fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
+    fig, ax = _canvas(4.6)
     implemented(ax, 100)
     for f, g in pts[pts.method == "derivative"].groupby("frequency_hz"):
         ax.plot(g.v_norm, g.f_norm, "o-", ms=3, lw=0.8, label=f"derivative method, {f} Hz")
     finish(fig, ax, "5.62", "): force-velocity from the maximum negative derivative")
-    return paths
+    return figures
+
+
+def render_quick_release(out_dir: str | Path) -> list[Path]:
+    """Figs 5.56-5.62 (:func:`draw_quick_release`) as ``out_dir/fig_5_N.png``, in number order."""
+    return [_save(f, Path(out_dir), number) for number, f in draw_quick_release().items()]
