@@ -249,7 +249,7 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
         def wait(self):
             return 0
 
-    monkeypatch.setattr(recording.subprocess, "Popen", FakeViewer)
+    monkeypatch.setattr(recording.viewer.subprocess, "Popen", FakeViewer)
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
     if sys.platform.startswith("linux"):

@@ -1,0 +1,163 @@
+"""Writing a recording (:func:`write_recording`, whole file or none) and reading its samples
+back (:func:`read_back`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from musclepipe.analysis.recording.layout import (
+    DEFAULT_GROUPS,
+    GROUPS,
+    ROOT,
+    TIMELINE,
+    RecordingError,
+    RunLayout,
+    blueprint,
+    describe,
+    recorded_signals,
+    send_styles,
+)
+from musclepipe.pipeline.io import temp_name
+
+
+def _time_column(df: pd.DataFrame, rows: slice):
+    import rerun as rr
+
+    if "time_s" not in df.columns:
+        raise RecordingError("a frame has no time_s column (not a simulate()/load_run() frame)")
+    t = np.asarray(df["time_s"].to_numpy()[rows], dtype=np.float64)
+    ns = np.rint(t * 1e9).astype(np.int64)  # rerun's own float conversion truncates (0.0003 s -> 299999 ns)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
+def _frames(frames) -> Iterable[pd.DataFrame]:
+    if isinstance(frames, pd.DataFrame):
+        return [frames]
+    return frames
+
+
+def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | os.PathLike, *,
+                    application_id: str = "musclepipe", groups: Sequence[str] = DEFAULT_GROUPS,
+                    every: int = 1, recording_name: str | None = None) -> Path:
+    """Write one ``.rrd`` holding every run of ``frames`` (DataFrames of :func:`simulate` or
+    :func:`~musclepipe.pipeline.load_run`, consumed one at a time) and its blueprint; return the path.
+
+    groups: which scopes to record (:data:`GROUPS`; "energy" is off by default); every: keep
+    every n-th sample (1: all, bit for bit).  The file appears whole or not at all (written to a
+    temporary name beside it, then renamed).  Raises :class:`RecordingError` for no frames, a
+    frame without ``time_s``, an unknown group or an unwritable path.
+    """
+    import rerun as rr
+
+    path = Path(path)
+    bad = [g for g in groups if g not in GROUPS]
+    if bad:
+        raise RecordingError(f"unknown recording group {bad[0]!r}; one of {', '.join(GROUPS)}")
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise RecordingError(f"every {every!r} is not a positive integer")
+    if path.exists() and path.is_dir():
+        raise RecordingError(f"{str(path)!r} is a directory")
+    rows = slice(None, None, int(every))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    tmp = temp_name(path)
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+    if not rr.is_enabled(recording=rec):
+        raise RecordingError(f"cannot write {str(path)!r}: rerun logging is turned off "
+                             f"(RERUN={os.environ.get('RERUN')})")
+    runs: list[RunLayout] = []
+    try:
+        try:
+            rec.save(tmp)
+        except RuntimeError as exc:  # the SDK's "Failed to create file: <reason>, path: <tmp>"
+            raise RecordingError(f"cannot write {str(path)!r}: {str(exc).split(', path:')[0]}") from None
+        used: set[str] = set()
+        for i, df in enumerate(_frames(frames)):
+            meta = dict(df.attrs.get("musclepipe") or {})
+            name, label, short, model = describe(meta, i)
+            if name in used:
+                suffix = str(meta.get("run_id") or "")[:8] or str(i)
+                name = f"{name}_{suffix}"
+                while name in used:
+                    name = f"{name}_{i}"
+            used.add(name)
+            run = RunLayout(name, label, short, model, recorded_signals(df, model, groups))
+            runs.append(run)
+            base = f"{ROOT}/{name}"
+            info = {k: v for k, v in meta.items() if k in ("run_id", "model", "frequency_hz", "load_N")}
+            rec.log(base, rr.AnyValues(label=label, musclepipe=json.dumps(meta, sort_keys=True, default=str),
+                                       **{k: [v] for k, v in info.items()}), static=True)
+            if not run.groups:
+                continue
+            times = _time_column(df, rows)
+            for group, sigs in run.groups.items():
+                values = np.column_stack([np.asarray(df[s.column].to_numpy()[rows], dtype=np.float64)
+                                          for s in sigs])
+                rec.send_columns(f"{base}/{group}", indexes=[times], columns=rr.Scalars.columns(scalars=values))
+        if not runs:
+            raise RecordingError("no runs to record")
+        send_styles(rec, runs)
+        rec.send_recording_name(recording_name or (runs[0].label if len(runs) == 1 else f"{len(runs)} runs"))
+        rec.send_blueprint(blueprint(runs), make_active=True, make_default=True)
+        rec.flush()
+        rec.disconnect()  # drops the file sink: footer written, file closed
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise RecordingError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    finally:
+        try:
+            rec.disconnect()
+        except Exception:  # noqa: BLE001 - already failing or already disconnected
+            pass
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+    return path
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def read_back(path: str | os.PathLike, *, with_time: bool = False) -> dict:
+    """Entity path -> the samples of its ``Scalars`` (float64, shape rows x series, in time order)
+    for every entity of the recording; with ``with_time``, entity path -> (sim_time in int64 ns,
+    samples).  Uses :class:`rerun.chunk.RrdReader` (reads the first recording store)."""
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"no recording at {str(path)!r}")
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    store = RrdReader(path).stream().collect()
+    for ch in store.stream():
+        if ch.is_static:
+            continue
+        rb = ch.to_record_batch()
+        names = rb.schema.names
+        if "Scalars:scalars" not in names or TIMELINE not in names:
+            continue
+        col = rb.column(names.index("Scalars:scalars"))
+        n = len(col)
+        flat = col.flatten().to_numpy(zero_copy_only=False)
+        k = len(flat) // n if n else 0
+        if k * n != len(flat):
+            raise RecordingError(f"{ch.entity_path}: rows hold different numbers of series")
+        t = rb.column(names.index(TIMELINE)).cast("int64").to_numpy()
+        parts.setdefault(ch.entity_path, []).append((t, flat.reshape(n, k)))
+    out = {}
+    for entity, chunks in parts.items():
+        t = np.concatenate([c[0] for c in chunks])
+        v = np.concatenate([c[1] for c in chunks])
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order], v[order]) if with_time else v[order]
+    return out
