@@ -197,13 +197,19 @@ def test_diagnosis_numbers():
 
 
 def test_write_report(tmp_path, table):
+    """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote our
+    per-frequency errors."""
     paths = qr.write_report(tmp_path)
     csv = pd.read_csv(paths["csv"])
-    for col in ("method", "frequency_hz", "n_points", "v_range_cm_s", "fv_rms_error"):
-        assert col in csv.columns
+    assert list(csv.columns) == list(qr.COLUMNS)
+    pd.testing.assert_frame_equal(csv, table, check_dtype=False, check_exact=False, rtol=1e-9, atol=0)
+    pd.testing.assert_frame_equal(pd.read_csv(paths["diagnosis"]), qr.diagnosis(), check_dtype=False,
+                                  check_exact=False, rtol=1e-9, atol=0)
     assert {"ours-thesis-protocol", "ours-wide-protocol"} <= set(csv.method)
     non_thesis = set(csv.method) - set(qr.THESIS_METHODS)
     assert all(m.startswith(("ours", "ablation-")) for m in non_thesis)
-    assert len(csv) == len(table)
     text = paths["notes"].read_text()
     assert "**Diagnosis.**" in text and "nan" not in text.replace("nanometre", "")
+    for r in table[table.method.isin(qr.OURS_METHODS)].itertuples():
+        assert f"| {r.method} | {r.frequency_hz} | {r.n_points} |" in text
+        assert f"| {100 * r.fv_rms_error:.3f} % | {100 * r.fv_rms_error_binned:.3f} % |" in text
