@@ -19,13 +19,13 @@ from musclepipe.model.parameters import resolve
 from musclepipe.numerics.quantities import ending_point, saturation_point
 from musclepipe.numerics.solve import simulate
 
-MODEL = 9
+MODEL = 9  # the quick-release model (§4.3.9)
 THESIS_FREQUENCIES_HZ: tuple[int, ...] = (100, 80, 60, 40, 20)
 #: Thesis protocol: loads as fractions of the saturation point (from small to just below it).
 LOAD_FRACTIONS: tuple[float, ...] = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)
 #: Wide protocol: nominal damper velocities u (m/s); load = Fiso - pe_damping * u.
 WIDE_U_M_S: tuple[float, ...] = (-0.5, -0.4, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
-DURATION_S = 2.0
+DURATION_S = 2.0  # 1 s hold at the release length, 1 s after the release
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,7 @@ class Release:
 
 @functools.lru_cache(maxsize=None)
 def _run(frequency: int, load: float, overrides: tuple = (), duration: float = DURATION_S) -> pd.DataFrame:
+    """One Model 9 run, cached per process (overrides as a tuple of pairs, so that it hashes)."""
     return simulate(MODEL, frequency, load, duration, dict(overrides))
 
 
