@@ -7,6 +7,7 @@ with code 1.  Nothing is written in either case.
 from __future__ import annotations
 
 import enum
+import gc
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -264,7 +265,15 @@ _register_sweep_commands()
 
 
 def main() -> None:
-    app()
+    """The console script.  Heavy libraries (numba, pandas, pyarrow, matplotlib, rerun, dask) are
+    imported inside the commands that use them, so ``--help`` and light commands start fast."""
+    try:
+        app()
+    finally:
+        # Exempt every object alive now from the collections at interpreter exit: with numba and
+        # pandas loaded they take ~0.16 s (benchmarks/bench_cli.py).  atexit handlers still run;
+        # the operating system frees the memory.
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -1,30 +1,41 @@
-"""A rich progress bar on stderr (done/total, failed, rate, ETA), silent when stderr is not a TTY."""
+"""A rich progress bar on stderr (done/total, failed, rate, ETA), silent when stderr is not a TTY.
+
+rich.progress is imported when a bar starts, not when this module is imported (fast CLI start).
+"""
 
 from __future__ import annotations
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    ProgressColumn,
-    TextColumn,
-    TimeRemainingColumn,
-)
-from rich.text import Text
+import functools
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress
 
 
-class _Rate(ProgressColumn):
-    def render(self, task) -> Text:
-        speed = task.finished_speed or task.speed
-        return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s", style="cyan")
+@functools.cache
+def _rate_column() -> type:
+    """A column showing finished runs per second (a ProgressColumn subclass, made on first use)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class _Rate(ProgressColumn):
+        def render(self, task) -> Text:
+            speed = task.finished_speed or task.speed
+            return Text("-- runs/s" if speed is None else f"{speed:,.1f} runs/s", style="cyan")
+
+    return _Rate
 
 
 class SweepProgress:
     """``start(total, done)``, ``advance(ok, failed)``, ``note(text)``, ``stop()``."""
 
     def __init__(self, name: str, enabled: bool | None = None, console: Console | None = None):
-        self.console = console or Console(stderr=True)
+        if console is None:
+            from rich.console import Console
+
+            console = Console(stderr=True)
+        self.console = console
         self.enabled = self.console.is_terminal if enabled is None else enabled
         self.name = name
         self.failed = 0
@@ -42,10 +53,12 @@ class SweepProgress:
     def start(self, total: int, done: int) -> None:
         if not self.enabled:
             return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
         self._p = Progress(
             TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-            TextColumn("[red]failed {task.fields[failed]}"), _Rate(), TextColumn("ETA"), TimeRemainingColumn(),
-            console=self.console, transient=False,
+            TextColumn("[red]failed {task.fields[failed]}"), _rate_column()(), TextColumn("ETA"),
+            TimeRemainingColumn(), console=self.console, transient=False,
         )
         self._p.start()
         self._task = self._p.add_task(self.name, total=total, completed=done, failed=0)

@@ -1,0 +1,106 @@
+"""Benchmark of the command line's start-up (not a test): ``python benchmarks/bench_cli.py [--repeats N]``.
+
+Wall time of fresh processes, best of N (interpreter start included), as a user runs them:
+
+* ``python -c "import musclepipe"`` (target <= 0.3 s, issue 10 item 7);
+* ``musclepipe --help`` (target <= 0.3 s);
+* ``musclepipe run -m 4 -f 100 -d 2 -o FILE`` with numba's cache warm (target <= 0.6 s);
+
+then where a ``run`` spends its time, in one fresh process (import of each heavy library, the
+numerics layer with its numba cache load, the simulation, the Parquet write), and the
+slowest imports of a ``run`` by ``python -X importtime`` (cumulative microseconds, the
+top-level packages only).  Prints Markdown.  Timings on a shared machine vary; the load
+average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PY = sys.executable
+CLI = str(Path(PY).with_name("musclepipe"))
+TARGETS = {"import musclepipe": 0.3, "musclepipe --help": 0.3, "musclepipe run (2-s Model 4)": 0.6}
+
+_PHASES = """
+import time
+t = [time.perf_counter()]
+import typer; t.append(time.perf_counter())
+import numba; t.append(time.perf_counter())
+import pandas; t.append(time.perf_counter())
+import pyarrow.parquet; t.append(time.perf_counter())
+from musclepipe.numerics.solve import simulate; t.append(time.perf_counter())
+from musclepipe.pipeline.io import write_parquet; t.append(time.perf_counter())
+df = simulate(4, 100, 0.0, 2.0); t.append(time.perf_counter())
+df = simulate(4, 100, 0.0, 2.0); t.append(time.perf_counter())
+write_parquet(df, {out!r}, {{}}); t.append(time.perf_counter())
+print(' '.join(f'{{b - a:.4f}}' for a, b in zip(t, t[1:])))
+"""
+_PHASE_NAMES = ("import typer", "import numba", "import pandas", "import pyarrow.parquet",
+                "import musclepipe.numerics.solve (rest, with the numba cache load of the kernel)",
+                "import musclepipe.pipeline.io (rest)", "first simulate (Model 4, 100 Hz, 2 s)",
+                "second simulate (same)", "write the Parquet file")
+
+
+def _wall(cmd: list[str], cwd: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def best_of(cmd: list[str], cwd: str, repeats: int) -> float:
+    return min(_wall(cmd, cwd) for _ in range(repeats))
+
+
+def top_imports(cmd: list[str], cwd: str, n: int = 15) -> list[tuple[str, int, int]]:
+    """The ``n`` slowest imports of ``cmd`` by ``-X importtime``: (module, nesting depth,
+    cumulative microseconds, which includes the modules it imports)."""
+    r = subprocess.run([PY, "-X", "importtime", *cmd], cwd=cwd, capture_output=True, text=True, check=True)
+    rows = []
+    for line in r.stderr.splitlines():
+        if not line.startswith("import time:") or line.count("|") != 2:
+            continue
+        _, cumulative, name = line[len("import time:"):].split("|")
+        if cumulative.strip().isdigit():  # not the header line
+            rows.append((name.strip(), (len(name) - len(name.lstrip()) - 1) // 2, int(cumulative)))
+    return sorted(rows, key=lambda row: -row[2])[:n]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7, help="fresh processes per command (best is kept)")
+    args = ap.parse_args()
+    work = tempfile.mkdtemp(prefix="bench_cli_")  # outside the checkout, as a user runs it
+    try:
+        out = os.path.join(work, "m4.parquet")
+        run = [CLI, "run", "-m", "4", "-f", "100", "-d", "2", "-o", out]
+        subprocess.run(run, cwd=work, check=True, capture_output=True)  # warms numba's cache
+        rows = {
+            "import musclepipe": best_of([PY, "-c", "import musclepipe"], work, args.repeats),
+            "musclepipe --help": best_of([CLI, "--help"], work, args.repeats),
+            "musclepipe run (2-s Model 4)": best_of(run, work, args.repeats),
+        }
+        print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; best of {args.repeats} fresh processes\n")
+        print("| command | wall s | target s |\n|---|---|---|")
+        for k, v in rows.items():
+            print(f"| {k} | {v:.3f} | {TARGETS[k]} |")
+        phases = subprocess.run([PY, "-c", _PHASES.format(out=out)], cwd=work, capture_output=True, text=True,
+                                check=True).stdout.split()
+        print("\n| inside one `run`-like process | s |\n|---|---|")
+        for name, s in zip(_PHASE_NAMES, phases):
+            print(f"| {name} | {float(s):.3f} |")
+        print("\n| `python -X importtime` of `musclepipe run`: slowest imports | depth | cumulative ms |\n|---|---|---|")
+        for name, depth, us in top_imports(["-m", "musclepipe.cli.main", *run[1:]], work):
+            print(f"| {name} | {depth} | {us / 1000:.1f} |")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
