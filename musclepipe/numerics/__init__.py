@@ -1,1 +1,12 @@
-"""numerics"""
+"""The simulator: the compiled integrator and what drives and checks it.
+
+Holds the numba kernel's parts (``kernel``: right-hand side, RK4 step, spindle, fl, energy), the
+loop over sample hits that runs several runs side by side (``lanes``), the entry points
+``simulate`` and ``simulate_batch`` (``solve``), the DataFrames over the kernel's output
+(``frames``, ``buffers``), the derived quantities (``quantities``: saturation and ending points,
+§5.1), the independent scipy reference solver (``reference``) and ``musclepipe compile``
+(``warmup``).
+
+May import: :mod:`musclepipe.errors`, :mod:`musclepipe.model`, numpy, numba, pandas, scipy.
+Never a higher layer (pipeline, analysis, cli); ``tests/test_layers.py`` checks this.
+"""

@@ -5,6 +5,14 @@ hive-partitioned Parquet dataset, run in-process, on a local process pool or on 
     runs = expand(cfg)                     # each with its content-addressed run_id
     summary = run_sweep(cfg, runs, "data/sweeps", jobs=2)
     ds = dataset("data/sweeps")            # pyarrow.dataset over DIR/runs
+
+Holds configs (``config``, ``overrides``), their expansion into runs (``expand``), executors
+(``execute``), the data directory (``store``), Parquet files (``io``) and provenance
+(``provenance``: git state and package versions, "unknown"/None outside a checkout).
+
+May import: :mod:`musclepipe.errors`, :mod:`musclepipe.model`, :mod:`musclepipe.numerics`, and
+numpy, pandas, pyarrow, dask/distributed.  Never a higher layer (analysis, cli);
+``tests/test_layers.py`` checks this.
 """
 
 from musclepipe.pipeline.config import (

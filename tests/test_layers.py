@@ -1,0 +1,123 @@
+"""The package's layers, enforced: errors <- model <- numerics <- pipeline <- analysis <- cli.
+
+A module may import its own layer and the layers below it, never one above (each subpackage's
+docstring says what it holds and may import).  Every module is parsed with ``ast``; imports at
+module level, inside functions and under ``if TYPE_CHECKING``, absolute and relative, and
+``importlib.import_module("...")`` with a literal name all count.  ``from musclepipe import X``
+counts as an import of the module that defines X (the lazy table in ``musclepipe/__init__.py``).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "musclepipe"
+LAYERS = ("errors", "model", "numerics", "pipeline", "analysis", "cli")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def root_exports() -> dict[str, str]:
+    """``musclepipe/__init__.py``'s ``_EXPORTS``: public name -> module that defines it."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    for node in tree.body:
+        if isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(isinstance(t, ast.Name) and t.id == "_EXPORTS" for t in targets):
+                return ast.literal_eval(node.value)
+    return {}
+
+
+def layer_of(module: str) -> int | None:
+    """Index in LAYERS of a musclepipe module; None for the root package and for other packages."""
+    parts = module.split(".")
+    if parts[0] != "musclepipe" or len(parts) == 1:
+        return None
+    return LAYERS.index(parts[1]) if parts[1] in LAYERS else None
+
+
+def imported_modules(source: str, module: str, is_package: bool, exports: dict[str, str]):
+    """(line, imported module) for every import in ``source``, relative ones resolved."""
+    package = module if is_package else module.rpartition(".")[0]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            for alias in node.names:
+                if target == "musclepipe" and alias.name in exports:
+                    yield node.lineno, exports[alias.name]
+                elif target == "musclepipe" or node.module is None:
+                    yield node.lineno, f"{target}.{alias.name}"  # a submodule, or a name of the package
+                else:
+                    yield node.lineno, target
+        elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module"
+              and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+            yield node.lineno, node.args[0].value
+
+
+def violations(source: str, module: str, is_package: bool = False, exports: dict[str, str] | None = None) -> list[str]:
+    """Imports in ``source`` (the text of ``module``) that run from a lower layer to a higher one."""
+    own = layer_of(module)
+    if own is None:  # the root package: a facade over every layer
+        return []
+    out = []
+    for line, target in imported_modules(source, module, is_package, exports or {}):
+        theirs = layer_of(target)
+        if theirs is not None and theirs > own:
+            out.append(f"{module}:{line} imports {target} ({LAYERS[own]} must not import {LAYERS[theirs]})")
+    return out
+
+
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+def test_every_layer_is_a_package_with_a_docstring_that_states_its_imports():
+    for i, layer in enumerate(LAYERS[1:], start=1):
+        doc = ast.get_docstring(ast.parse((PACKAGE / layer / "__init__.py").read_text())) or ""
+        assert "May import" in doc, f"musclepipe/{layer}/__init__.py must say what it may import"
+        for higher in LAYERS[i + 1:]:
+            assert f"musclepipe.{higher}" not in doc.split("May import", 1)[1].split("\n\n")[0], (layer, higher)
+    assert {p.parent.name for p in MODULES if p.parent != PACKAGE} <= set(LAYERS) | {"data"}
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: module_name(p))
+def test_no_import_runs_up_the_layers(path):
+    assert violations(path.read_text(), module_name(path), path.name == "__init__.py", root_exports()) == []
+
+
+@pytest.mark.parametrize("source,module,is_package,expected", [
+    ("import musclepipe.analysis.report", "musclepipe.pipeline.store", False, "musclepipe.analysis.report"),
+    ("def f():\n    from musclepipe.cli.main import app\n", "musclepipe.analysis.tables", False, "musclepipe.cli.main"),
+    ("from ..analysis import points", "musclepipe.numerics.solve", False, "musclepipe.analysis"),
+    ("from .. import pipeline", "musclepipe.model.thesis", False, "musclepipe.pipeline"),
+    ("from ..pipeline.io import write_parquet", "musclepipe.model", True, "musclepipe.pipeline.io"),
+    ("from musclepipe import simulate", "musclepipe.model.catalogue", False, "musclepipe.numerics.solve"),
+    ("from musclepipe import numerics", "musclepipe.errors", False, "musclepipe.numerics"),
+    ("if TYPE_CHECKING:\n    import musclepipe.numerics.lanes\n", "musclepipe.model.relations", False, "musclepipe.numerics.lanes"),
+    ("import importlib\nimportlib.import_module('musclepipe.cli')", "musclepipe.pipeline.execute", False, "musclepipe.cli"),
+])
+def test_checker_catches_a_planted_upward_import(source, module, is_package, expected):
+    found = violations(source, module, is_package, root_exports())
+    assert len(found) == 1 and f"imports {expected} " in found[0], found
+
+
+@pytest.mark.parametrize("source,module", [
+    ("from musclepipe.model.catalogue import MODELS\nimport numpy", "musclepipe.numerics.solve"),
+    ("from . import points\nfrom ..numerics import solve", "musclepipe.analysis.tables"),
+    ("from musclepipe import InputError, __version__", "musclepipe.pipeline.provenance"),
+    ("def f():\n    from musclepipe.analysis.report import write_report\n", "musclepipe.cli.main"),
+])
+def test_checker_accepts_imports_down_the_layers(source, module):
+    assert violations(source, module, False, root_exports()) == []
