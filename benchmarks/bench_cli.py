@@ -7,7 +7,8 @@ Wall time of fresh processes, best of N (interpreter start included), as a user 
 * ``musclepipe run -m 4 -f 100 -d 2 -o FILE`` with numba's cache warm (target <= 0.6 s);
 
 then where a ``run`` spends its time, in one fresh process (import of each heavy library, the
-numerics layer with its numba cache load, the simulation, the Parquet write), and the
+numerics layer with its numba cache load, the simulation, the Parquet write, and the
+interpreter's exit with and without ``gc.freeze()``), and the
 slowest imports of a ``run`` by ``python -X importtime`` (cumulative microseconds, the
 top-level packages only).  Prints Markdown.  Timings on a shared machine vary; the load
 average is printed with them.
@@ -46,6 +47,21 @@ _PHASE_NAMES = ("import typer", "import numba", "import pandas", "import pyarrow
                 "import musclepipe.numerics.solve (rest, with the numba cache load of the kernel)",
                 "import musclepipe.pipeline.io (rest)", "first simulate (Model 4, 100 Hz, 2 s)",
                 "second simulate (same)", "write the Parquet file")
+
+
+def exit_time(freeze: bool, repeats: int) -> float:
+    """Seconds from a process's last output to its exit, with numba's kernel and pandas loaded,
+    without or with ``gc.freeze()`` first (what ``musclepipe.cli.main.main`` does)."""
+    code = ("import sys, gc\nfrom musclepipe.numerics.solve import simulate\nsimulate(4, 100, 0.0, 0.1)\n"
+            + ("gc.freeze()\n" if freeze else "") + "print('done', flush=True)\n")
+    best = float("inf")
+    for _ in range(repeats):
+        p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, text=True)
+        p.stdout.readline()
+        t0 = time.perf_counter()
+        p.wait()
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _wall(cmd: list[str], cwd: str) -> float:
@@ -95,6 +111,8 @@ def main() -> None:
         print("\n| inside one `run`-like process | s |\n|---|---|")
         for name, s in zip(_PHASE_NAMES, phases):
             print(f"| {name} | {float(s):.3f} |")
+        print(f"| interpreter exit after a run, without gc.freeze() | {exit_time(False, args.repeats):.3f} |")
+        print(f"| interpreter exit after a run, with gc.freeze() (as `musclepipe` does) | {exit_time(True, args.repeats):.3f} |")
         print("\n| `python -X importtime` of `musclepipe run`: slowest imports | depth | cumulative ms |\n|---|---|---|")
         for name, depth, us in top_imports(["-m", "musclepipe.cli.main", *run[1:]], work):
             print(f"| {name} | {depth} | {us / 1000:.1f} |")
