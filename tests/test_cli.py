@@ -1,4 +1,5 @@
-"""The command line as a user runs it: `musclepipe run`, `params`, bad input (one line, exit 2)."""
+"""The command line as a user runs it: `musclepipe run`, `params`, bad input (one line, exit 2), and
+which heavy libraries `import musclepipe`, `--help` and light commands load (none: fast start)."""
 
 import subprocess
 import sys
@@ -134,3 +135,45 @@ def test_compile_warms_every_kernel_variant():
     r = _run("compile", "--jobs", "2")
     assert r.returncode == 0, r.stderr
     assert "compiled 4 kernel variants (models 1, 3, 5, 6)" in r.stdout
+
+
+HEAVY = ("numba", "pandas", "scipy", "pyarrow", "dask", "distributed", "matplotlib", "rerun")
+
+
+def _heavy_modules_after(code: str) -> list[str]:
+    """Which heavy libraries a fresh interpreter has imported after running ``code``."""
+    probe = f"{code}\nimport sys\nprint('loaded:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    (line,) = (ln for ln in r.stdout.splitlines() if ln.startswith("loaded:"))
+    return [m for m in line.removeprefix("loaded:").split(",") if m]
+
+
+@pytest.mark.parametrize("code", [
+    "import musclepipe",
+    "import musclepipe as mp; mp.MODELS[4], mp.THESIS, mp.InputError, mp.__version__",
+    "from musclepipe.cli.main import app\ntry:\n    app(['--help'])\nexcept SystemExit:\n    pass",
+    "from musclepipe.cli.main import app\ntry:\n    app(['models'])\nexcept SystemExit:\n    pass",
+])
+def test_import_help_and_light_commands_load_no_heavy_library(code):
+    assert _heavy_modules_after(code) == []
+
+
+def test_the_heavy_libraries_load_on_first_use_of_the_simulator():
+    assert {"numba", "pandas"} <= set(_heavy_modules_after("import musclepipe as mp; mp.simulate"))
+
+
+def test_lazy_package_keeps_its_public_names():
+    import importlib
+
+    names = set(mp.__all__)
+    assert {"simulate", "simulate_batch", "RunSpec", "MODELS", "THESIS", "InputError", "saturation_point"} <= names
+    assert names <= set(dir(mp))
+    for name in names:
+        module = importlib.import_module(mp._EXPORTS[name])
+        assert getattr(mp, name) is getattr(module, name), name
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        mp.simulat
+    star: dict = {}
+    exec("from musclepipe import *", star)
+    assert names <= set(star)
