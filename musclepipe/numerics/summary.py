@@ -1,0 +1,319 @@
+"""One summary row per run: its config and the quantities a researcher reads off it.
+
+:func:`summarize` turns a frame of :func:`musclepipe.simulate` / ``simulate_batch`` (or one read
+back from a sweep) into a dict of plain values whose keys and types are declared once, in
+:data:`COLUMNS`, with their units; :func:`to_table` makes a typed :class:`pyarrow.Table` of many
+rows, ready for one Parquet file per chunk or sweep.  The pipeline fills ``run_id``.
+
+Definitions (SPEC sections in brackets; "a column is absent" gives NaN, or None for integers):
+
+* config: ``model``, ``frequency_hz``, ``load_N``, ``duration_s``, ``protocol``
+  (:attr:`Protocol.name`), ``substeps``, and one column per parameter whose value differs from
+  the thesis's, named as the parameter, in its SI unit (:data:`musclepipe.model.parameters.THESIS`).
+* ``saturation_point_N``, ``ending_point_mm`` (§5.1, SPEC §9): exactly
+  :func:`~musclepipe.numerics.quantities.saturation_point` and ``ending_point``;
+  ``points_reason``: why they are NaN (None when measured).
+* ``peak_se_force_N``: the largest SE force of the run; ``buildup_time_s``: the first time at
+  which the mid-ripple SE force over the trailing stimulation period 1/f reaches 90 % of the
+  saturation point (NaN for a single twitch, or when the saturation point is NaN, not positive
+  or never reached).  Mid-ripple, not the force itself: the first 20 Hz twitch alone reaches
+  90 %.  The isometric Model 1 builds up as a first-order lag, tau = b / (k_SE/2 + k_PE) =
+  0.052 s: 90 % at tau ln 10 = 0.12 s at every frequency (within 6 %, tested), and the 98 % that
+  ``claims`` reads at tau ln 50 = 0.20 s, the "about 0.2 s at every frequency" of §5.1.
+* ``final_total_length_mm``, ``final_ce_length_mm``: the last sample's lengths.
+* ``peak_ce_shortening_velocity_cm_s``: the largest CE velocity (positive = shortening, SPEC §1).
+* ``stimulus_count``: stimuli delivered up to the last sample (1 + floor(f T) for a tetanus).
+* ``energy_residual``: |W_ce + W_load - dE - D| / (|W_ce| + |W_load| + D) at the last sample,
+  i.e. the energy error relative to the energy the run moved (dimensionless).  The kernel
+  integrates the work and dissipation terms inside its RK4 steps, so this is the scheme's
+  error, ~1e-6 with thesis parameters.  The error accumulates, so the last sample stands for
+  the run (``tests/test_summary.py`` checks that no sample's residual is much larger) at none of
+  the cost of reading four whole columns.
+* ``ia_mean_hz``, ``ia_max_hz`` (§4.3.2.7, SPEC §7): time mean and maximum of the Ia rate, for
+  the models with a reflex (7, 8); NaN for the others.
+* Quick release (§4.3.9, §5.9, SPEC §8; runs whose end is ``held_then_free``, NaN otherwise),
+  the quantities :mod:`musclepipe.analysis.quickrelease` reads: ``release_force_ratio`` = ef /
+  Fmax (the thesis's F/Fmax axis, Fmax = the hold's saturation point); ``release_velocity_cm_s``
+  = the thesis's derivative method (``quickrelease.derivative_velocity``: the largest shortening
+  speed of the total length after the release); ``release_ce_length_mm`` = the CE length at the
+  last sample before the release and ``release_ce_shortening_50ms_mm`` = how much the CE
+  shortens in the 50 ms after it (``quickrelease.diagnosis``; negative when it lengthens, a
+  load above Fmax).  The fitted slopes of the upper and middle points need the whole record and
+  stay in the quick-release analysis.
+
+Cost: a few numpy reductions over the column arrays, no pandas row operations, and no Series
+(:data:`FAST_COLUMNS`).  :func:`summarize_columns` takes the arrays directly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterator, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+from musclepipe.errors import InputError
+from musclepipe.model.catalogue import MODELS
+from musclepipe.model.parameters import BY_NAME, THESIS
+from musclepipe.numerics.quantities import hold_end, mid_ripple_of, require_columns, steady_window
+
+
+@dataclass(frozen=True)
+class Column:
+    """One summary column: name, Arrow type alias (``pyarrow.type_for_alias``), unit, meaning."""
+
+    name: str
+    type: str
+    unit: str
+    description: str
+
+
+_C = Column
+#: The run's config, in row order; the changed parameters follow (:func:`parameter_column`).
+CONFIG_COLUMNS: tuple[Column, ...] = (
+    _C("run_id", "string", "", "content address of the run (filled by the pipeline)"),
+    _C("model", "int8", "", "thesis model 1-9 (SPEC §5)"),
+    _C("frequency_hz", "int16", "Hz", "base stimulation frequency"),
+    _C("load_N", "float64", "N", "external force ef on Body3"),
+    _C("duration_s", "float64", "s", "simulated time"),
+    _C("protocol", "string", "", "end condition [+single-twitch] [+integrated-phase]"),
+    _C("substeps", "int32", "", "RK4 steps per sample interval"),
+)
+#: What the run shows, in row order.
+RESULT_COLUMNS: tuple[Column, ...] = (
+    _C("saturation_point_N", "float64", "N", "mid-ripple SE force of the steady state (§5.1)"),
+    _C("ending_point_mm", "float64", "mm", "mid-ripple CE length of the steady state (§5.1)"),
+    _C("points_reason", "string", "", "why the saturation and ending points are NaN; null when measured"),
+    _C("peak_se_force_N", "float64", "N", "largest SE force"),
+    _C("buildup_time_s", "float64", "s", "first time the mid-ripple SE force (one period) reaches 90 % of the saturation point"),
+    _C("final_total_length_mm", "float64", "mm", "total length at the last sample"),
+    _C("final_ce_length_mm", "float64", "mm", "CE length at the last sample"),
+    _C("peak_ce_shortening_velocity_cm_s", "float64", "cm/s", "largest CE velocity, positive = shortening"),
+    _C("stimulus_count", "int32", "", "stimuli up to the last sample"),
+    _C("energy_residual", "float64", "1", "|W_ce + W_load - dE - D| / (|W_ce| + |W_load| + D), last sample"),
+    _C("ia_mean_hz", "float64", "Hz", "time mean of the Ia rate (Models 7-8; NaN otherwise)"),
+    _C("ia_max_hz", "float64", "Hz", "largest Ia rate (Models 7-8; NaN otherwise)"),
+    _C("release_force_ratio", "float64", "1", "ef / Fmax of a quick release (§5.9)"),
+    _C("release_velocity_cm_s", "float64", "cm/s", "derivative method: largest shortening speed of the total length after the release"),
+    _C("release_ce_length_mm", "float64", "mm", "CE length at the last sample before the release"),
+    _C("release_ce_shortening_50ms_mm", "float64", "mm", "CE shortening in the 50 ms after the release"),
+)
+COLUMNS: tuple[Column, ...] = CONFIG_COLUMNS + RESULT_COLUMNS
+BY_COLUMN = {c.name: c for c in COLUMNS}
+assert not set(BY_COLUMN) & set(BY_NAME), "a parameter column would shadow a summary column"
+
+BUILDUP_FRACTION = 0.9
+BUILDUP_SEGMENT = 1024  # window ends in the build-up search's first segment (then doubling)
+RELEASE_SPAN_S = 0.05  # quickrelease.diagnosis's "first 50 ms"
+_TOL = 1e-12
+_NAN = math.nan
+
+
+def parameter_column(name: str) -> Column:
+    """The column of a parameter that differs from the thesis: its name, float64, its SI unit."""
+    p = BY_NAME.get(name)
+    if p is None:
+        raise InputError(f"{name!r} is not a parameter (`musclepipe params` lists them)")
+    return Column(p.name, "float64", p.unit, f"parameter (thesis: {p.value:g} {p.unit}): {p.description}")
+
+
+def _changed(parameters: Mapping) -> dict[str, float]:
+    return {p.name: float(parameters[p.name]) for p in THESIS
+            if p.name in parameters and parameters[p.name] != p.value}
+
+
+def _config(meta: Mapping) -> dict:
+    def get(key, cast):
+        v = meta.get(key)
+        return None if v is None else cast(v)
+
+    row = {"run_id": None, "model": get("model", int), "frequency_hz": get("frequency_hz", int),
+           "load_N": get("load_N", float), "duration_s": get("duration_s", float),
+           "protocol": get("protocol", str), "substeps": get("substeps", int)}
+    row.update(_changed(meta.get("parameters") or {}))
+    return row
+
+
+#: pandas's own column accessor: the column's array without building a Series (0.5 us against
+#: 11 us for ``frame[name].to_numpy()``, and no deep copy of ``attrs``, which pandas makes for
+#: every Series it hands out: 34 us a column with a run's attrs).  Ten columns a run made the
+#: public path most of :func:`summarize`'s cost.  Where a pandas lacks it, the public path on a
+#: view without attrs gives the same arrays (tested).
+FAST_COLUMNS = hasattr(pd.DataFrame, "_get_column_array")
+
+
+class _FrameColumns(Mapping):
+    """A frame's columns as numpy arrays, read when asked for."""
+
+    def __init__(self, frame: pd.DataFrame):
+        self._frame = frame
+        self._names = frame.columns
+        self._view: pd.DataFrame | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if FAST_COLUMNS:
+            i = self._names.get_loc(name)
+            if isinstance(i, int):
+                return np.asarray(self._frame._get_column_array(i))
+        if self._view is None:
+            self._view = pd.DataFrame(self._frame, copy=False)  # without attrs: no deep copy per column
+        return self._view[name].to_numpy()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names
+
+
+def summarize(frame: pd.DataFrame) -> dict:
+    """The summary row of one run (keys: :data:`CONFIG_COLUMNS`, the changed parameters, then
+    :data:`RESULT_COLUMNS`), from its frame and ``frame.attrs["musclepipe"]``.
+
+    Works on any subset of the columns: a quantity whose column is absent is NaN (None for the
+    stimulus count).  A frame without ``time_s`` raises :class:`InputError`.
+    """
+    require_columns(frame, ("time_s",), "summarize")
+    return summarize_columns(_FrameColumns(frame), frame.attrs.get("musclepipe", {}))
+
+
+def _last(x: np.ndarray | None) -> float:
+    return float(x[-1]) if x is not None and len(x) else _NAN
+
+
+def _peak(x: np.ndarray | None) -> float:
+    return float(np.max(x)) if x is not None and len(x) else _NAN
+
+
+def _buildup(t: np.ndarray, force: np.ndarray | None, sat: float, meta: Mapping) -> float:
+    """First sample time at which the mid-ripple SE force over the trailing stimulation period
+    (1/f, as ``claims._buildup_times`` reads it) reaches BUILDUP_FRACTION of ``sat``.  Read in
+    growing segments, so a run that builds up early costs a segment, not the whole run."""
+    f = meta.get("frequency_hz")
+    if force is None or not sat > 0.0 or not f or meta.get("stimulation") == "single_twitch" or len(t) < 2:
+        return _NAN
+    step = (float(t[-1]) - float(t[0])) / (len(t) - 1)
+    n = max(1, int(round(1.0 / float(f) / step)))  # samples per period
+    threshold = BUILDUP_FRACTION * sat
+    a, size = n - 1, BUILDUP_SEGMENT  # a: the first window end of the segment
+    o = (n - 1) // 2  # trailing windows: out[i] = extreme of seg[i - n + 1 .. i]
+    while a < len(force):
+        seg = force[a - n + 1:a + size]
+        mid = 0.5 * (maximum_filter1d(seg, n, origin=o) + minimum_filter1d(seg, n, origin=o))[n - 1:]
+        reached = mid >= threshold
+        k = int(np.argmax(reached))
+        if reached[k]:
+            return float(t[a + k])
+        a, size = a + size, 2 * size
+    return _NAN
+
+
+def _energy_residual(cols: Mapping[str, np.ndarray]) -> float:
+    names = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")
+    if not all(n in cols for n in names) or not len(cols["work_ce_J"]):
+        return _NAN
+    w_ce, w_load, stored, dissipated = (float(cols[n][-1]) for n in names)
+    scale = abs(w_ce) + abs(w_load) + abs(dissipated)
+    return abs(w_ce + w_load - stored - dissipated) / scale if scale > 0.0 else _NAN
+
+
+def _ia(cols: Mapping[str, np.ndarray], meta: Mapping) -> tuple[float, float]:
+    model = MODELS.get(meta.get("model"))  # type: ignore[arg-type]
+    if model is None or not model.reflex or "ia_rate_hz" not in cols:
+        return _NAN, _NAN
+    ia = cols["ia_rate_hz"]
+    return (float(np.mean(ia)), float(np.max(ia))) if len(ia) else (_NAN, _NAN)
+
+
+def _release(t: np.ndarray, cols: Mapping[str, np.ndarray], meta: Mapping, sat: float) -> dict:
+    out = dict.fromkeys(("release_force_ratio", "release_velocity_cm_s", "release_ce_length_mm",
+                         "release_ce_shortening_50ms_mm"), _NAN)
+    if hold_end(meta) is None:
+        return out
+    p = meta.get("parameters") or {}
+    release = p.get("release_time", BY_NAME["release_time"].value)
+    k = int(np.searchsorted(t, release - _TOL, side="left"))  # first sample at or after the release
+    if not 1 <= k < len(t) - 1:
+        return out  # the run ends before (or at) the release
+    load = meta.get("load_N")
+    if load is not None and sat == sat and sat != 0.0:
+        out["release_force_ratio"] = float(load) / sat
+    if "ce_length_mm" in cols:
+        ce = cols["ce_length_mm"]
+        out["release_ce_length_mm"] = float(ce[k - 1])
+        k50 = int(np.searchsorted(t, t[k] + RELEASE_SPAN_S - _TOL, side="left"))
+        if k50 < len(t):
+            out["release_ce_shortening_50ms_mm"] = float(ce[k - 1] - ce[k50])
+    if "total_length_mm" in cols:
+        x, tt = cols["total_length_mm"][k - 1:], t[k - 1:]
+        # np.gradient's central differences at samples k .. n-2 and its one-sided one at n-1
+        central = (x[2:] - x[:-2]) / (tt[2:] - tt[:-2])
+        edge = (x[-1] - x[-2]) / (tt[-1] - tt[-2])
+        out["release_velocity_cm_s"] = -min(float(np.min(central)), float(edge)) / 10.0  # mm/s -> cm/s
+    return out
+
+
+def summarize_columns(cols: Mapping[str, np.ndarray], meta: Mapping) -> dict:
+    """:func:`summarize` on column arrays (``time_s`` and any of the frame's columns, in the
+    frame's units) and the run's metadata (the frame's ``attrs["musclepipe"]``)."""
+    if "time_s" not in cols:
+        raise InputError(f"summarize needs column 'time_s' (its columns: {', '.join(cols) or 'none'})")
+    t = cols["time_s"]
+    row = _config(meta)
+    window = steady_window(t, hold_end(meta))
+    reason = window if isinstance(window, str) else None
+    force = cols["se_force_N"] if "se_force_N" in cols else None
+    ce = cols["ce_length_mm"] if "ce_length_mm" in cols else None
+    sat = mid_ripple_of(force[window]) if force is not None and reason is None else _NAN
+    end = mid_ripple_of(ce[window]) if ce is not None and reason is None else _NAN
+    count = cols["stimulus_count"] if "stimulus_count" in cols else None
+    ia_mean, ia_max = _ia(cols, meta)
+    row.update(
+        saturation_point_N=sat,
+        ending_point_mm=end,
+        points_reason=reason,
+        peak_se_force_N=_peak(force),
+        buildup_time_s=_buildup(t, force, sat, meta),
+        final_total_length_mm=_last(cols["total_length_mm"] if "total_length_mm" in cols else None),
+        final_ce_length_mm=_last(ce),
+        peak_ce_shortening_velocity_cm_s=_peak(cols["ce_velocity_cm_s"] if "ce_velocity_cm_s" in cols else None),
+        stimulus_count=int(count[-1]) if count is not None and len(count) else None,
+        energy_residual=_energy_residual(cols),
+        ia_mean_hz=ia_mean,
+        ia_max_hz=ia_max,
+    )
+    row.update(_release(t, cols, meta, sat))
+    return row
+
+
+def schema(parameters: Sequence[str] = ()):
+    """The :class:`pyarrow.Schema` of summary rows with these changed-parameter columns; each
+    field's metadata holds its unit and description."""
+    import pyarrow as pa
+
+    cols = CONFIG_COLUMNS + tuple(parameter_column(p) for p in parameters) + RESULT_COLUMNS
+    return pa.schema([pa.field(c.name, pa.type_for_alias(c.type),
+                               metadata={"unit": c.unit, "description": c.description}) for c in cols])
+
+
+def to_table(rows: Sequence[Mapping], parameters: Sequence[str] | None = None):
+    """Summary rows as one :class:`pyarrow.Table` (:func:`schema`).  ``parameters``: the
+    parameter columns (default: every parameter some row changes, in the thesis's order); a row
+    that does not change one gets the thesis's value, so every run of a sweep has every column."""
+    import pyarrow as pa
+
+    if parameters is None:
+        present = {k for r in rows for k in r if k in BY_NAME}
+        parameters = [p.name for p in THESIS if p.name in present]
+    sch = schema(parameters)
+    arrays = []
+    for field in sch:
+        default = BY_NAME[field.name].value if field.name in BY_NAME else None
+        arrays.append(pa.array([r.get(field.name, default) for r in rows], type=field.type))
+    return pa.Table.from_arrays(arrays, schema=sch)
