@@ -65,8 +65,8 @@ def test_a_quick_release_run_that_ends_in_the_hold_is_nan(run):
 
 
 def test_coarse_sampling_is_nan_and_fine_enough_is_close(run):
-    """Kept every 100 samples (10 ms), a 100 Hz run is sampled once a period at one phase (11 samples in the window): NaN.
-    Every 25 samples (40 in the window) is enough to be within 1 % of the full frame."""
+    """Kept every 100 samples (10 ms), a 100 Hz run is sampled once a period at one phase (11
+    samples in the window): NaN.  Every 25 samples (41) is within 1 % of the full frame."""
     df = run(1, 100)
     coarse = df.iloc[::100]
     assert math.isnan(mp.saturation_point(coarse))

@@ -212,6 +212,9 @@ def test_table_is_typed_filled_and_small(run, tmp_path):
     assert table.column("se_stiffness").to_pylist() == [1500.0, 3000.0]
     assert table.schema.field("se_stiffness").metadata[b"unit"] == b"N/m"
     assert table.schema.field("saturation_point_N").metadata[b"unit"] == b"N"
+    assert S.to_table(rows[:1], parameters=["pe_damping"]).column("pe_damping").to_pylist() == [49.0]
+    with pytest.raises(mp.InputError, match="se_stiffness"):
+        S.to_table(rows, parameters=[])  # would drop a changed parameter
     rng = np.random.default_rng(1)
     n = 10_000
     worst = []

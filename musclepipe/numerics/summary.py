@@ -88,7 +88,8 @@ RESULT_COLUMNS: tuple[Column, ...] = (
     _C("ending_point_mm", "float64", "mm", "mid-ripple CE length of the steady state (§5.1)"),
     _C("points_reason", "string", "", "why the saturation and ending points are NaN; null when measured"),
     _C("peak_se_force_N", "float64", "N", "largest SE force"),
-    _C("buildup_time_s", "float64", "s", "first time the mid-ripple SE force (one period) reaches 90 % of the saturation point"),
+    _C("buildup_time_s", "float64", "s",
+       "first time the mid-ripple SE force (one period) reaches 90 % of the saturation point"),
     _C("final_total_length_mm", "float64", "mm", "total length at the last sample"),
     _C("final_ce_length_mm", "float64", "mm", "CE length at the last sample"),
     _C("peak_ce_shortening_velocity_cm_s", "float64", "cm/s", "largest CE velocity, positive = shortening"),
@@ -97,7 +98,8 @@ RESULT_COLUMNS: tuple[Column, ...] = (
     _C("ia_mean_hz", "float64", "Hz", "time mean of the Ia rate (Models 7-8; NaN otherwise)"),
     _C("ia_max_hz", "float64", "Hz", "largest Ia rate (Models 7-8; NaN otherwise)"),
     _C("release_force_ratio", "float64", "1", "ef / Fmax of a quick release (§5.9)"),
-    _C("release_velocity_cm_s", "float64", "cm/s", "derivative method: largest shortening speed of the total length after the release"),
+    _C("release_velocity_cm_s", "float64", "cm/s",
+       "derivative method: largest shortening speed of the total length after the release"),
     _C("release_ce_length_mm", "float64", "mm", "CE length at the last sample before the release"),
     _C("release_ce_shortening_50ms_mm", "float64", "mm", "CE shortening in the 50 ms after the release"),
 )
@@ -308,9 +310,12 @@ def to_table(rows: Sequence[Mapping], parameters: Sequence[str] | None = None):
     that does not change one gets the thesis's value, so every run of a sweep has every column."""
     import pyarrow as pa
 
+    present = {k for r in rows for k in r if k in BY_NAME}
     if parameters is None:
-        present = {k for r in rows for k in r if k in BY_NAME}
         parameters = [p.name for p in THESIS if p.name in present]
+    elif present - set(parameters):
+        raise InputError(f"rows change parameter(s) {', '.join(sorted(present - set(parameters)))} "
+                         "that are not among the table's parameter columns")
     sch = schema(parameters)
     arrays = []
     for field in sch:
