@@ -195,11 +195,14 @@ def test_missing_time_is_an_input_error(run):
         S.summarize_columns({"se_force_N": np.zeros(3)}, {})
 
 
-def test_public_column_path_gives_the_same_row(run, monkeypatch):
-    rows = [_summary(run, *a) for a in [(1, 100), (7, 40, 10.0), (9, 100, 2.0)]]
-    monkeypatch.setattr(S, "FAST_COLUMNS", False)
-    for a, fast in zip([(1, 100), (7, 40, 10.0), (9, 100, 2.0)], rows):
-        slow = _summary(run, *a)
+def test_frame_and_array_paths_give_the_same_row(run):
+    """summarize(frame) reads the frame's columns; summarize_columns takes the arrays (what the
+    pipeline hands it): the same row either way."""
+    for a in [(1, 100), (7, 40, 10.0), (9, 100, 2.0)]:
+        frame = run(*a)
+        fast = S.summarize(frame)
+        arrays = {c: frame[c].to_numpy() for c in frame.columns}
+        slow = S.summarize_columns(arrays, frame.attrs["musclepipe"])
         assert list(slow) == list(fast) and all(_same(slow[k], fast[k]) for k in fast)
 
 

@@ -42,7 +42,8 @@ Definitions (SPEC sections in brackets; "a column is absent" gives NaN, or None 
   stay in the quick-release analysis.
 
 Cost: a few numpy reductions over the column arrays, no pandas row operations, and no Series
-(:data:`FAST_COLUMNS`).  :func:`summarize_columns` takes the arrays directly.
+(columns are read from a view of the frame without its attrs: pandas
+copies attrs into every Series it hands out).  :func:`summarize_columns` takes the arrays directly.
 """
 
 from __future__ import annotations
@@ -139,12 +140,6 @@ def _config(meta: Mapping) -> dict:
     return row
 
 
-#: pandas's own column accessor: the column's array without building a Series (0.5 us against
-#: 11 us for ``frame[name].to_numpy()``, and no deep copy of ``attrs``, which pandas makes for
-#: every Series it hands out: 34 us a column with a run's attrs).  Ten columns a run made the
-#: public path most of :func:`summarize`'s cost.  Where a pandas lacks it, the public path on a
-#: view without attrs gives the same arrays (tested).
-FAST_COLUMNS = hasattr(pd.DataFrame, "_get_column_array")
 
 
 class _FrameColumns(Mapping):
@@ -156,10 +151,6 @@ class _FrameColumns(Mapping):
         self._view: pd.DataFrame | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
-        if FAST_COLUMNS:
-            i = self._names.get_loc(name)
-            if isinstance(i, int):
-                return np.asarray(self._frame._get_column_array(i))
         if self._view is None:
             self._view = pd.DataFrame(self._frame, copy=False)  # without attrs: no deep copy per column
         return self._view[name].to_numpy()
