@@ -24,7 +24,6 @@ from musclepipe.pipeline import (
     config_from_dict,
     expand,
     load_config,
-    parse_override,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,60 +35,6 @@ def cfg(**sweep):
 
 
 # ----------------------------------------------------------------------------- overrides
-
-
-@pytest.mark.parametrize("text, key, value", [
-    ("models=1,4", ("models",), [1, 4]),
-    ("frequencies=range(20,101,20)", ("frequencies",), [20, 40, 60, 80, 100]),
-    ("loads=range(0,1,0.25)", ("loads",), [0.0, 0.25, 0.5, 0.75]),
-    ("loads=range(0, 0.35, 0.1)", ("loads",), [0.0, 0.1, 0.2, 0.3]),
-    ("loads=range(3)", ("loads",), [0, 1, 2]),
-    ("loads=range(start=1,stop=3)", ("loads",), [1, 2]),
-    ("se_stiffness=1500,3000", ("se_stiffness",), [1500, 3000]),
-    ("set.se_stiffness=2e3", ("set", "se_stiffness"), 2000.0),
-    ("loads=[1, 2.5]", ("loads",), [1, 2.5]),
-    ("loads={start:0,stop:1,step:0.5}", ("loads",), {"start": 0, "stop": 1, "step": 0.5}),
-    ("loads=choice(1,2),range(5,7)", ("loads",), [1, 2, 5, 6]),
-    ("end=held-then-free", ("end",), "held-then-free"),
-    ("twitch=true", ("twitch",), True),
-    ("name='my-sweep'", ("name",), "my-sweep"),
-    ("+output.every=10", ("output", "every"), 10),
-    ("loads=nan", ("loads",), math.nan),
-    ("loads=-1,-inf", ("loads",), [-1, -math.inf]),
-])
-def test_override_grammar(text, key, value):
-    ov = parse_override(text)
-    assert ov.op == "set" and ov.key == key
-    if isinstance(value, float) and math.isnan(value):
-        assert math.isnan(ov.value)
-    else:
-        assert ov.value == value and type(ov.value) is type(value)
-
-
-def test_override_delete():
-    ov = parse_override("~duration")
-    assert (ov.op, ov.key, ov.value) == ("delete", ("duration",), None)
-
-
-@pytest.mark.parametrize("text, needle", [
-    ("models", "is not KEY=VALUE"),
-    ("models=", "missing value"),
-    ("models=1,,4", "empty element"),
-    ("frequencies=range(20,)", "empty element"),
-    ("frequencies=range(20", "missing ')'"),
-    ("loads=interval(0,1)", "unsupported function 'interval'"),
-    ("loads=range(0,1,0)", "step must not be 0"),
-    ("loads=range(a,b)", "is not a finite number"),
-    ("=3", "is not a key"),
-    ("loads=[1,2", "missing ']'"),
-    ("name='abc", "unterminated"),
-    ("loads={start:0 stop:1}", "expected ',' or '}'"),
-])
-def test_override_parse_errors(text, needle):
-    with pytest.raises(ConfigError) as exc:
-        parse_override(text)
-    msg = str(exc.value)
-    assert needle in msg and text in msg and "\n" not in msg
 
 
 def test_overrides_apply_to_sweep_and_every_grid_that_sets_the_key():
@@ -134,14 +79,25 @@ def test_example_config_expands_as_documented():
     assert {dict(r.overrides)["se_stiffness"] for r in runs} == {1500.0, 3000.0}
 
 
-def test_range_tables_include_stop_on_the_grid():
+def test_range_tables_exclude_stop_with_step_and_include_both_ends_with_num():
+    # step: Python's range / numpy.arange (the stop excluded), as range() in an override
     assert cfg(models=4, frequencies=100, loads={"start": 0, "stop": 10, "step": 0.5}).grids[0].loads == tuple(
-        i * 0.5 for i in range(21))
+        i * 0.5 for i in range(20))
     assert cfg(models=4, frequencies=100, loads={"start": 0, "stop": 1.0, "step": 0.3}).grids[0].loads == (
         0.0, 0.3, 0.6, 0.9)
+    # num: numpy.linspace (both ends included)
     assert cfg(models=4, frequencies=100, loads={"start": 0, "stop": 7.77, "num": 4}).grids[0].loads == (
         0.0, 2.59, 5.18, 7.77)
-    assert cfg(models=4, frequencies={"start": 20, "stop": 100, "step": 20}).grids[0].frequencies == (20, 40, 60, 80, 100)
+    assert cfg(models=4, frequencies={"start": 20, "stop": 101, "step": 20}).grids[0].frequencies == (20, 40, 60, 80, 100)
+    assert cfg(models=4, frequencies={"start": 20, "stop": 100, "step": 20}).grids[0].frequencies == (20, 40, 60, 80)
+
+
+def test_model4_1000_config_is_the_1000_runs_of_loads_0_to_19_9():
+    runs = expand(load_config(ROOT / "configs" / "model4-1000.toml"))
+    listed = expand(cfg(name="model4-1000", models=4, frequencies=[20, 40, 60, 80, 100],
+                        loads=[i / 10 for i in range(200)], duration=2.0))
+    assert len(runs) == 1000 and max(r.load for r in runs) == 19.9
+    assert [r.run_id for r in runs] == [r.run_id for r in listed]
 
 
 def test_quick_release_config_goes_up_to_table_5_5():
@@ -354,8 +310,8 @@ def test_bad_config_one_line_exit_2_nothing_written(tmp_path, name, text, needle
 
 
 BAD_OVERRIDES = [
-    (["models=1,,4"], "empty element"),
-    (["frequencies=range(20,)"], "empty element"),
+    (["models=1,,4"], "override 'models=1,,4' does not parse: extraneous input ','"),
+    (["frequencies=range(20,)"], "override 'frequencies=range(20,)' does not parse"),
     (["models"], "is not KEY=VALUE"),
     (["modles=4"], "unknown key 'modles'; did you mean models"),
     (["set.se_stifness=1"], "unknown parameter 'se_stifness'"),
@@ -423,3 +379,4 @@ def test_output_column_names_match_what_simulate_returns():
     from musclepipe.pipeline.config import FRAME_COLUMNS
 
     assert tuple(mp.simulate(4, 100, 0.0, 0.001).columns) == FRAME_COLUMNS
+    assert FRAME_COLUMNS[0] == "time_s" and len(FRAME_COLUMNS) == 20

@@ -14,7 +14,8 @@ import typer
 _SWEEP_HELP = """Run a sweep config into a Parquet dataset under DIR/runs (cached, resumable).
 
 OVERRIDEs use Hydra's grammar: models=1,4  frequencies='range(20,101,20)'  se_stiffness=1500,3000
-loads='{start:0,stop:5,step:0.5}'  ~duration (back to the thesis default).  A re-run does only
+loads='{start:0,stop:5,step:0.5}'  ~duration (back to the thesis default).  A range's stop is
+excluded, in an override as in a config's {start, stop, step} table.  A re-run does only
 what is missing; --force recomputes everything."""
 
 

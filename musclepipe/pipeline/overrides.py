@@ -1,28 +1,36 @@
-"""Command-line overrides in Hydra's grammar (the subset a sweep needs).
+"""Command-line overrides, parsed by hydra-core's ``OverridesParser`` (Hydra's own grammar).
 
-    key=value            set (or add) a key
-    +key=value, ++key=value   the same (Hydra's "add" / "force add"; accepted for familiarity)
-    ~key  /  ~key=value  delete a key (back to its default)
+    key=value              set a key                 models=4   end=held-then-free
+    +key=value, ++key=value  the same (Hydra's add / force-add, accepted for familiarity)
+    ~key                   delete a key (back to its default)
+    key=a,b,c              a sweep axis (Hydra's choice sweep); also choice(a,b), [a,b], sort(..)
+    key=range(start, stop[, step])   a range, **stop excluded** (Python's and Hydra's meaning)
+    key={start:0,stop:5,step:0.5}    a range table, read exactly as the same table in a config
 
-    value := element (',' element)*      several elements: a sweep axis (Hydra's choice sweep)
-    element := number | true | false | null | 'quoted' | "quoted" | bare-word
-             | [element, ...]            a list (also an axis here)
-             | {key: element, ...}       a dict (e.g. loads={start:0,stop:10,step:0.5})
-             | range(start, stop[, step])   Python-like: stop excluded, floats allowed
-             | choice(a, b, ...)         an axis, same as a,b,...
+``range`` means the same here and in a config file: :mod:`.axes` expands both, stop excluded
+for ``step``, both ends included for ``num``.  Keys are dotted paths (``models``, ``output.every``,
+``set.se_stiffness``); a bare parameter name (``se_stiffness``) means ``set.se_stiffness``.
+Anything that does not parse or cannot apply is a one-line :class:`OverrideError` naming the
+override.
 
-Keys are dotted paths: ``models``, ``loads``, ``output.every``, ``set.se_stiffness``; a bare
-parameter name (``se_stiffness``) means ``set.se_stiffness`` (see :mod:`.config`).  Anything
-that does not parse raises :class:`OverrideError` naming the override and the position.
+Why hydra-core rather than TOML inline values: the README has always promised Hydra's grammar
+(``models=1,4``, ``range(20,101,20)``, bare strings like ``end=held-then-free``, ``~duration``,
+``+output.every=10``), and its users and scripts (``benchmarks/bench_sweep.py``) keep working
+unchanged; TOML would need quotes around every string and has no ``range``.  The cost is a
+pure-Python dependency (hydra-core, omegaconf, antlr4 runtime, PyYAML; ~2 MB) and a 0.18 s import,
+paid only by a sweep that has overrides: it is imported inside :func:`parse_overrides`.
 """
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 
-from musclepipe.pipeline.errors import OverrideError
+from musclepipe.model.parameters import BY_NAME
+from musclepipe.pipeline.axes import AXES, OUTPUT_KEYS, SELECT_KEYS, arange, suggest
+from musclepipe.pipeline.errors import ConfigError, OverrideError
+
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*(\.[A-Za-z0-9_][A-Za-z0-9_\-]*)*$")
 
 
 @dataclass(frozen=True)
@@ -30,278 +38,160 @@ class Override:
     text: str  # as given
     op: str  # "set" or "delete"
     key: tuple[str, ...]
-    value: object = None  # None for a delete without value
+    value: object = None  # None for a delete
 
 
-_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*(\.[A-Za-z0-9_][A-Za-z0-9_\-]*)*$")
-_INT = re.compile(r"[+-]?\d+$")
-_FLOAT = re.compile(r"[+-]?(\d+\.\d*|\.\d+|\d+)([eE][+-]?\d+)?$")
-_SPECIAL_FLOATS = {"nan": math.nan, "inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
-_FUNCTIONS = ("range", "choice")
+def _one_line(text: str, exc: Exception) -> OverrideError:
+    """Hydra's message (several lines: a header, the ANTLR error, a link) as one line."""
+    lines = [ln.strip() for ln in str(exc).splitlines()]
+    lines = [ln for ln in lines if ln and not ln.startswith(("See https://", "Error parsing override"))
+             and set(ln) != {"^"}]
+    msg = "; ".join(lines) or type(exc).__name__
+    msg = re.sub(r"\s*expecting (\{[^}]*\}|\S+)", "", msg)  # ANTLR's list of token names
+    msg = msg.replace("mismatched input '<EOF>'", "unexpected end of input").replace("'<EOF>'", "end of input")
+    msg = msg.replace(f"LexerNoViableAltException: {text}", "unreadable character (an unclosed quote?)")
+    return OverrideError(f"override {text!r} does not parse: {msg}")
 
 
-class _Parser:
-    def __init__(self, override: str, text: str, offset: int):
-        self.override, self.s, self.i, self.offset = override, text, 0, offset
+def _plain(text: str, v, top: bool = False):
+    """A value from Hydra -> plain Python: a sweep becomes a list (ranges expanded here)."""
+    from hydra.core.override_parser.types import ChoiceSweep, Glob, RangeSweep, Sweep
 
-    def fail(self, what: str):
-        raise OverrideError(f"override {self.override!r}: {what} at position {self.offset + self.i + 1}")
-
-    def ws(self):
-        while self.i < len(self.s) and self.s[self.i].isspace():
-            self.i += 1
-
-    def peek(self) -> str:
-        return self.s[self.i] if self.i < len(self.s) else ""
-
-    def value(self):
-        items = [self.element()]
-        self.ws()
-        while self.peek() == ",":
-            self.i += 1
-            items.append(self.element())
-            self.ws()
-        if self.i != len(self.s):
-            self.fail(f"unexpected {self.peek()!r}")
-        if len(items) == 1:
-            return items[0]
-        return _flatten_sweep(items)
-
-    def element(self):
-        self.ws()
-        c = self.peek()
-        if c == "":
-            self.fail("missing value")
-        if c in ",)]}:":
-            self.fail(f"empty element before {c!r}")
-        if c == "[":
-            return self.sequence("[", "]")
-        if c == "{":
-            return self.mapping()
-        if c in "'\"":
-            return self.quoted(c)
-        start = self.i
-        word = self.bare()
-        if self.peek() == "(":
-            if word not in _FUNCTIONS:
-                self.i = start
-                self.fail(f"unsupported function {word!r} (range and choice are supported)")
-            args, kwargs = self.call()
-            return _call(self, word, args, kwargs)
-        return _primitive(word)
-
-    def bare(self) -> str:
-        start = self.i
-        while self.i < len(self.s) and self.s[self.i] not in ",()[]{}:'\"=" and not self.s[self.i].isspace():
-            self.i += 1
-        word = self.s[start:self.i]
-        if not word:
-            self.fail(f"unexpected {self.peek()!r}")
-        return word
-
-    def quoted(self, q: str) -> str:
-        self.i += 1
-        out = []
-        while self.i < len(self.s) and self.s[self.i] != q:
-            if self.s[self.i] == "\\" and self.i + 1 < len(self.s):
-                self.i += 1
-            out.append(self.s[self.i])
-            self.i += 1
-        if self.i >= len(self.s):
-            self.fail(f"unterminated {q}quoted{q} string")
-        self.i += 1
-        return "".join(out)
-
-    def sequence(self, open_: str, close: str) -> list:
-        self.i += 1
-        self.ws()
-        items: list = []
-        if self.peek() == close:
-            self.i += 1
-            return items
-        while True:
-            it = self.element()
-            items.extend(it.values if isinstance(it, _Axis) else [it])
-            self.ws()
-            c = self.peek()
-            if c == ",":
-                self.i += 1
-                continue
-            if c == close:
-                self.i += 1
-                return items
-            self.fail(f"expected ',' or {close!r}" if c else f"missing {close!r}")
-
-    def mapping(self) -> dict:
-        self.i += 1
-        out: dict = {}
-        self.ws()
-        if self.peek() == "}":
-            self.i += 1
-            return out
-        while True:
-            self.ws()
-            key = self.bare()
-            self.ws()
-            if self.peek() != ":":
-                self.fail("expected ':' after a dict key")
-            self.i += 1
-            it = self.element()
-            out[key] = it.values if isinstance(it, _Axis) else it
-            self.ws()
-            c = self.peek()
-            if c == ",":
-                self.i += 1
-                continue
-            if c == "}":
-                self.i += 1
-                return out
-            self.fail("expected ',' or '}'" if c else "missing '}'")
-
-    def call(self):
-        self.i += 1  # (
-        args, kwargs = [], {}
-        self.ws()
-        if self.peek() == ")":
-            self.i += 1
-            return args, kwargs
-        while True:
-            self.ws()
-            m = re.match(r"([A-Za-z_]\w*)\s*=", self.s[self.i:])
-            if m:
-                self.i += m.end()
-                kwargs[m.group(1)] = self.element()
-            else:
-                if kwargs:
-                    self.fail("positional argument after a keyword argument")
-                args.append(self.element())
-            self.ws()
-            c = self.peek()
-            if c == ",":
-                self.i += 1
-                continue
-            if c == ")":
-                self.i += 1
-                return args, kwargs
-            self.fail("expected ',' or ')'" if c else "missing ')'")
+    if isinstance(v, ChoiceSweep):
+        if v.shuffle:
+            raise OverrideError(f"override {text!r}: shuffle() is not supported (a sweep's runs come in a fixed order)")
+        return [x for item in v.list for x in _flat(text, item)]
+    if isinstance(v, RangeSweep):
+        if v.shuffle:
+            raise OverrideError(f"override {text!r}: shuffle() is not supported (a sweep's runs come in a fixed order)")
+        try:
+            return arange("range()", v.start, v.stop, v.step)
+        except ConfigError as exc:
+            raise OverrideError(f"override {text!r}: {exc}") from None
+    if isinstance(v, (Sweep, Glob)):  # interval(), glob(): not a finite list of values
+        name = type(v).__name__.removesuffix("Sweep").lower()
+        raise OverrideError(f"override {text!r}: {name}() is not supported (use a,b,..., choice() or range())")
+    if isinstance(v, list):
+        return [x for item in v for x in _flat(text, item)]
+    if isinstance(v, dict):
+        return {k: _plain(text, x) for k, x in v.items()}
+    if isinstance(v, str) and v == "" and top:
+        raise OverrideError(f"override {text!r}: missing value")
+    return v
 
 
-def _flatten_sweep(items: list) -> list:
-    """``a,b`` and ``range(...),c``: the elements of a sweep, ranges expanded in place."""
-    out: list = []
-    for it in items:
-        if isinstance(it, _Axis):
-            out.extend(it.values)
-        else:
-            out.append(it)
-    return out
+def _flat(text: str, item) -> list:
+    """The elements an item contributes to a list or sweep: a nested sweep its values."""
+    from hydra.core.override_parser.types import Sweep
 
-
-class _Axis:
-    """The result of range()/choice(): a sweep axis, which becomes a list."""
-
-    def __init__(self, values: list):
-        self.values = values
-
-
-def _primitive(word: str):
-    low = word.lower()
-    if low == "true":
-        return True
-    if low == "false":
-        return False
-    if low == "null":
-        return None
-    if _INT.match(word):
-        return int(word)
-    if _FLOAT.match(word):
-        return float(word)
-    if low in _SPECIAL_FLOATS:
-        return _SPECIAL_FLOATS[low]
-    return word
-
-
-def frange(start: float, stop: float, step: float) -> list:
-    """Python-range semantics for floats: start, start+step, ... while < stop (> for step < 0).
-
-    Values are start + i*step rounded to 12 significant digits, so 0.1-steps give 0.3, not
-    0.30000000000000004; a stop within 1e-9 steps of a grid point counts as reached (excluded).
-    """
-    n = math.ceil((stop - start) / step - 1e-9)
-    vals = [_tidy(start + i * step) for i in range(max(0, n))]
-    if all(isinstance(v, int) for v in (start, stop, step)):
-        return [int(v) for v in vals]
-    return vals
-
-
-def _tidy(x: float) -> float:
-    return float(f"{x:.12g}") + 0.0
-
-
-def _call(p: _Parser, name: str, args: list, kwargs: dict):
-    if name == "choice":
-        if kwargs:
-            p.fail("choice() takes no keyword arguments")
-        if not args:
-            p.fail("choice() needs at least one value")
-        return _Axis(_flatten_sweep(args))
-    # range(stop) / range(start, stop[, step]) and keywords start/stop/step
-    names = ("start", "stop", "step")
-    if len(args) == 1 and not kwargs:
-        args = [0, args[0]]
-    if len(args) > 3:
-        p.fail("range() takes at most 3 arguments")
-    vals = dict(zip(names, args))
-    for k, v in kwargs.items():
-        if k not in names:
-            p.fail(f"range() has no argument {k!r}")
-        if k in vals:
-            p.fail(f"range() got {k!r} twice")
-        vals[k] = v
-    vals.setdefault("step", 1)
-    for k in names:
-        if k not in vals:
-            p.fail(f"range() needs {k}")
-        v = vals[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            p.fail(f"range() {k} {v!r} is not a finite number")
-    if vals["step"] == 0:
-        p.fail("range() step must not be 0")
-    if (vals["stop"] - vals["start"]) / vals["step"] > 1_000_000:
-        p.fail("range() has more than 1,000,000 values")
-    return _Axis(frange(vals["start"], vals["stop"], vals["step"]))
+    return _plain(text, item) if isinstance(item, Sweep) else [_plain(text, item)]
 
 
 def parse_override(text: str) -> Override:
     """One override string -> :class:`Override`; :class:`OverrideError` if it does not parse."""
-    s = text.strip()
-    op = "set"
-    offset = len(text) - len(text.lstrip())
-    if s.startswith("~"):
-        op, s, offset = "delete", s[1:], offset + 1
-    elif s.startswith("++"):
-        s, offset = s[2:], offset + 2
-    elif s.startswith("+"):
-        s, offset = s[1:], offset + 1
-    if "=" not in s:
-        if op == "delete":
-            key = s.strip()
-            if not _KEY.match(key):
-                raise OverrideError(f"override {text!r}: {key!r} is not a key (letters, digits, _ and .)")
-            return Override(text, op, tuple(key.split(".")))
-        raise OverrideError(f"override {text!r} is not KEY=VALUE (or ~KEY to delete)")
-    key, raw = s.split("=", 1)
-    key = key.strip()
-    if not _KEY.match(key):
-        raise OverrideError(f"override {text!r}: {key!r} is not a key (letters, digits, _ and .)")
-    vstart = offset + s.index("=") + 1
-    if op == "delete" and raw.strip() == "":
-        return Override(text, op, tuple(key.split(".")))
-    value = _Parser(text, raw, vstart).value()
-    if isinstance(value, _Axis):
-        value = value.values
-    return Override(text, op, tuple(key.split(".")), value)
+    return parse_overrides([text])[0]
 
 
 def parse_overrides(texts) -> list[Override]:
-    return [parse_override(t) for t in texts]
+    texts = list(texts)
+    if not texts:
+        return []
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    out = []
+    for text in texts:
+        s = text.strip()
+        if "=" not in s and not s.startswith("~"):
+            raise OverrideError(f"override {text!r} is not KEY=VALUE (or ~KEY to delete)")
+        try:
+            (ov,) = parser.parse_overrides([s])
+            value = ov.value()
+        except HydraException as exc:
+            raise _one_line(text, exc) from None
+        key = ov.key_or_group
+        if ov.package is not None:
+            raise OverrideError(f"override {text!r}: packages (KEY@PACKAGE) are not supported")
+        if not _KEY.match(key):
+            raise OverrideError(f"override {text!r}: {key!r} is not a key (letters, digits, _ and .)")
+        if ov.is_delete():  # ~key or ~key=value: either way back to the default
+            out.append(Override(text, "delete", tuple(key.split("."))))
+        else:
+            out.append(Override(text, "set", tuple(key.split(".")), _plain(text, value, top=True)))
+    return out
+
+
+# ----------------------------------------------------------------------------- applying
+
+
+def _target(ov: Override) -> tuple[str, str]:
+    """(section, key): section is 'field', 'set' or 'output'."""
+    key = list(ov.key)
+    if key and key[0] == "sweep":
+        key = key[1:]
+    dotted = ".".join(key)
+    if len(key) == 1 and key[0] in AXES + ("name", "description"):
+        return "field", key[0]
+    if len(key) == 1 and key[0] in BY_NAME:  # release_time is a parameter too
+        return "set", key[0]
+    if len(key) == 2 and key[0] == "set":
+        if key[1] not in BY_NAME:
+            raise OverrideError(f"override {ov.text!r}: unknown parameter {key[1]!r}{suggest(key[1], BY_NAME)}")
+        return "set", key[1]
+    if len(key) == 2 and key[0] == "output":
+        if key[1] not in OUTPUT_KEYS:
+            raise OverrideError(f"override {ov.text!r}: unknown key {dotted!r}{suggest(key[1], OUTPUT_KEYS)}")
+        return "output", key[1]
+    if key and key[0] == "grid":
+        raise OverrideError(f"override {ov.text!r}: grid entries cannot be addressed; an override of KEY "
+                            "applies to [sweep] and to every [[sweep.grid]] that sets KEY")
+    choices = list(AXES) + ["name", "release_time"] + list(BY_NAME)
+    raise OverrideError(f"override {ov.text!r}: unknown key {dotted!r}{suggest(dotted, choices)}")
+
+
+def apply_override(sweep: dict, ov: Override, selections: dict) -> None:
+    """Apply one override to the raw [sweep] table.  An override replaces KEY in [sweep] and in
+    every [[sweep.grid]] that sets KEY, except models and frequencies: in a grid that sets them
+    the override selects among the grid's own values (``selections``), so that
+    ``thesis.toml models=9`` means the thesis's Model-9 runs."""
+    section, key = _target(ov)
+    grids = sweep.get("grid", [])
+    grids = grids if isinstance(grids, list) else []
+    if section == "output":
+        out = sweep.setdefault("output", {})
+        if not isinstance(out, dict):
+            raise ConfigError("sweep.output must be a table")
+        if ov.op == "delete":
+            out.pop(key, None)
+        else:
+            out[key] = ov.value
+        return
+    if section == "set":
+        tables = [sweep] + [g for g in grids if isinstance(g, dict)]
+        for i, t in enumerate(tables):
+            alias = t.pop("release_time", None) if key == "release_time" else None
+            st = t.get("set")
+            if st is None and (i == 0 or alias is not None):
+                st = t.setdefault("set", {})
+            if not isinstance(st, dict):
+                continue
+            if ov.op == "delete":
+                st.pop(key, None)
+            elif i == 0 or key in st or alias is not None:
+                st[key] = ov.value
+        return
+    if key in SELECT_KEYS:
+        if ov.op == "delete":
+            selections.pop(key, None)
+            targets = [sweep] + [g for g in grids if isinstance(g, dict) and key in g]
+        else:
+            selections[key] = ov.value
+            targets = [sweep]
+    else:
+        targets = [sweep] + [g for g in grids if isinstance(g, dict) and key in g]
+    for t in targets:
+        if ov.op == "delete":
+            t.pop(key, None)
+        else:
+            t[key] = ov.value
