@@ -8,7 +8,12 @@ import sys
 
 import pytest
 
-from musclepipe.pipeline import ConfigError, OverrideError, config_from_dict, parse_override
+from musclepipe.pipeline import (
+    ConfigError,
+    OverrideError,
+    config_from_dict,
+    parse_override,
+)
 
 
 @pytest.mark.parametrize("text, key, value", [

@@ -24,7 +24,7 @@ CONFIG = """
 name = "killme"
 models = 4
 frequencies = [20, 40, 60, 80, 100]
-loads = {{start = 0.0, stop = {stop}, step = 0.1}}
+loads = {{start = 0.0, stop = {stop}, step = 0.1}}  # stop excluded
 duration = 0.5
 """
 ROWS = 5001
@@ -56,7 +56,7 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     seed = random.randrange(10**6)
     rng = random.Random(seed)
     cfg = tmp_path / "kill.toml"
-    cfg.write_text(CONFIG.format(stop=9.9))  # 5 x 100 runs: enough work that no attempt can finish it
+    cfg.write_text(CONFIG.format(stop=10.0))  # 5 x 100 runs: enough work that no attempt can finish it
     expected = {r.run_id for r in expand(load_config(cfg))}
     total = len(expected)
     assert total == 500
@@ -100,8 +100,8 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
 
 def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
-    a.write_text(CONFIG.format(stop=3.9))  # 200 runs
-    b.write_text(CONFIG.format(stop=5.9).replace('"killme"', '"bigger"'))  # 300 runs, 200 shared
+    a.write_text(CONFIG.format(stop=4.0))  # 200 runs
+    b.write_text(CONFIG.format(stop=6.0).replace('"killme"', '"bigger"'))  # 300 runs, 200 shared
     ids_a = {r.run_id for r in expand(load_config(a))}
     ids_b = {r.run_id for r in expand(load_config(b))}
     assert ids_a < ids_b
@@ -121,7 +121,7 @@ def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_stops_cleanly_and_says_how_to_resume(tmp_path, sig):
     cfg = tmp_path / "int.toml"
-    cfg.write_text(CONFIG.format(stop=9.9))
+    cfg.write_text(CONFIG.format(stop=10.0))
     data = tmp_path / "data"
     p = subprocess.Popen(cli("sweep", cfg, "--data", data, "--jobs", "2", "--chunk-size", "2"),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

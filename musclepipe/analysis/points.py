@@ -20,7 +20,7 @@ from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import THESIS
 from musclepipe.numerics.quantities import ending_point, saturation_point
-from musclepipe.pipeline.store import complete_ids, run_metadata, write_table_atomic
+from musclepipe.pipeline import complete_ids, read_metadata, write_parquet
 
 POINTS = Path("processed") / "points.parquet"
 _NEEDED = ["time_s", "se_force_N", "ce_length_mm"]
@@ -38,7 +38,7 @@ def analyze(data: str | Path) -> pd.DataFrame:
         raise InputError(f"no complete runs under {str(data / 'runs')!r}; run `musclepipe sweep` first")
     rows = []
     for run_id, path in sorted(files.items()):
-        meta = run_metadata(path)
+        meta = read_metadata(path)
         row = {k: meta.get(k) for k in ("model", "frequency_hz", "load_N", "duration_s", "end", "stimulation",
                                        "reflex_phase", "substeps")}
         changed = _changed(meta.get("parameters", {}))
@@ -56,7 +56,7 @@ def analyze(data: str | Path) -> pd.DataFrame:
     points = pd.DataFrame(rows)
     out = data / POINTS
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_table_atomic(out, pa.Table.from_pandas(points, preserve_index=False))
+    write_parquet(pa.Table.from_pandas(points, preserve_index=False), out)
     return points
 
 

@@ -22,14 +22,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from musclepipe.pipeline.expand import Run, canonical_json
-from musclepipe.pipeline.io import HOST, METADATA_KEY, write_atomic
+from musclepipe.pipeline.io import HOST, read_metadata, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
-
-#: Parquet settings: zstd (level 1) on byte-stream-split floats, dictionary only for run_id.
-#: Measured on a Model-4 2-s run: 1.4-1.6 MB in ~8 ms, against 2.3-2.5 MB in ~27 ms with
-#: pyarrow's defaults (dictionary-encoded floats), for the same bits.
-PARQUET_OPTIONS = dict(compression="zstd", compression_level=1, use_dictionary=["run_id"])
 
 #: hive partition schema of DIR/runs (pass it when reading, so the keys come back as integers)
 PARTITIONING_SCHEMA = pa.schema([("model", pa.int32()), ("frequency", pa.int32())])
@@ -47,23 +42,13 @@ def failure_path(data: Path, run_id: str) -> Path:
     return Path(data) / FAILED / f"{run_id}.json"
 
 
-# ----------------------------------------------------------------------------- atomic writes
+# ----------------------------------------------------------------------------- a run's table
 
 
-def write_json_atomic(path: Path, obj) -> None:
-    data = (json.dumps(obj, indent=1, sort_keys=True, default=str) + "\n").encode()
-    write_atomic(path, lambda tmp: tmp.write_bytes(data))
-
-
-def write_table_atomic(path: Path, table: pa.Table) -> int:
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    write_atomic(path, lambda tmp: pq.write_table(table, tmp, use_byte_stream_split=floats, **PARQUET_OPTIONS))
-    return path.stat().st_size
-
-
-def run_table(df, run: Run, metadata: dict) -> pa.Table:
+def run_table(df, run: Run) -> pa.Table:
     """The Arrow table of one run: run_id, load_N, then the simulator's columns (as the output
-    options say: every n-th sample, float32, a column subset), provenance in the schema metadata."""
+    options say: every n-th sample, float32, a column subset).  Its provenance goes into the
+    file's metadata when :func:`~musclepipe.pipeline.io.write_parquet` writes it."""
     out = run.output
     n = len(df)
     sel = slice(None, None, out.every)
@@ -80,8 +65,7 @@ def run_table(df, run: Run, metadata: dict) -> pa.Table:
         if out.precision == "float32" and a.dtype == np.float64 and c != "time_s":
             a = a.astype(np.float32)
         cols[c] = pa.array(np.ascontiguousarray(a))
-    table = pa.table(cols)
-    return table.replace_schema_metadata({METADATA_KEY: json.dumps(metadata, sort_keys=True, default=str).encode()})
+    return pa.table(cols)
 
 
 # ----------------------------------------------------------------------------- what is there
@@ -222,11 +206,6 @@ def dataset(data: Path):
                       partitioning=ds.partitioning(PARTITIONING_SCHEMA, flavor="hive"))
 
 
-def run_metadata(path: Path) -> dict:
-    meta = pq.read_schema(path).metadata or {}
-    return json.loads(meta[METADATA_KEY])
-
-
 def load_run(data: Path, run_id: str):
     """One run as a DataFrame, with ``df.attrs["musclepipe"]`` as ``simulate`` gives it
     (so :func:`musclepipe.saturation_point` and friends work on it)."""
@@ -235,7 +214,7 @@ def load_run(data: Path, run_id: str):
         raise KeyError(f"no complete run {run_id!r} in {data}")
     table = pq.read_table(files[run_id])
     df = table.to_pandas()
-    df.attrs["musclepipe"] = json.loads(table.schema.metadata[METADATA_KEY])
+    df.attrs["musclepipe"] = read_metadata(table)
     return df
 
 
@@ -246,7 +225,7 @@ def runs_index(data: Path):
 
     rows = []
     for run_id, path in sorted(complete_ids(data).items()):
-        m = run_metadata(path)
+        m = read_metadata(path)
         cfg = m["run"]
         row = {"run_id": run_id, "model": cfg["model"], "frequency_hz": cfg["frequency_hz"],
                "load_N": cfg["load_N"], "duration_s": cfg["duration_s"], **cfg["protocol"],
@@ -257,5 +236,5 @@ def runs_index(data: Path):
     return pd.DataFrame(rows)
 
 
-__all__ = ["dataset", "load_run", "runs_index", "run_metadata", "complete_ids", "failed_ids",
-           "read_manifests", "canonical_json"]
+__all__ = ["dataset", "load_run", "runs_index", "complete_ids", "failed_ids", "read_manifests",
+           "canonical_json", "run_table", "write_json_atomic"]

@@ -1,0 +1,148 @@
+"""Where a sweep's chunks run: every backend is a ``concurrent.futures.Executor``.
+
+* ``InlineExecutor``: in this process, one chunk at a time (``--jobs 1``);
+* ``ProcessPoolExecutor``: a local pool (``--jobs N``), forked after the kernels are loaded so
+  workers start warm; workers ignore Ctrl-C / SIGTERM (the parent stops the pool cleanly) and
+  get SIGKILL when the parent dies (Linux ``PR_SET_PDEATHSIG``);
+* ``distributed.Client.get_executor()``: Dask, on an existing cluster (``--scheduler``) or a
+  loopback ``LocalCluster`` (``--dask-local N``).  Workers write the files themselves, so the data
+  directory must be visible to every worker at the same absolute path.
+
+:class:`Backend` pairs the executor with its name, its number of workers and how to close
+whatever it started; the sweep loop (:mod:`.execute`) sees only ``submit``, futures and
+``shutdown``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+from typing import Callable
+
+from musclepipe.errors import InputError
+
+
+class InlineExecutor(cf.Executor):
+    """Runs each call when it is submitted, in this thread: a done future comes back.  Ctrl-C
+    (KeyboardInterrupt) is not caught: it stops the sweep loop, as on the other executors."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        f: cf.Future = cf.Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001 - delivered through the future, as a pool does
+            f.set_exception(exc)
+        return f
+
+
+@dataclass
+class Backend:
+    executor: cf.Executor
+    name: str
+    workers: int
+    #: chunks in flight at once: enough to keep every worker busy, few enough that an
+    #: interrupt has little to cancel
+    window: int
+    closers: list[Callable[[], None]] = field(default_factory=list)
+    #: how to shut the executor down: a local pool lets running chunks finish and drops queued
+    #: ones; Dask cancels what is left (a cancelled task's files are whole or absent anyway)
+    shutdown: dict = field(default_factory=lambda: {"wait": True, "cancel_futures": True})
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(**self.shutdown)
+        finally:
+            for close in self.closers:
+                close()
+
+
+def inline() -> Backend:
+    return Backend(InlineExecutor(), "in-process", 1, 1)
+
+
+def _worker_init() -> None:
+    # the parent handles Ctrl-C and SIGTERM (also when sent to the whole process group) and
+    # stops the pool cleanly; if the parent dies, PR_SET_PDEATHSIG below kills us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
+def process_pool(workers: int) -> Backend:
+    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    return Backend(ex, f"process pool ({workers} workers)", workers, 2 * workers)
+
+
+def _probe(address: str) -> None:
+    """Fail fast (one line) when nothing listens at a tcp:// scheduler address."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(address)
+    if u.scheme not in ("tcp", "tls", "ws", "wss") or not u.hostname or not u.port:
+        if u.scheme in ("tcp", "tls"):
+            raise InputError(f"--scheduler {address!r} is not an address like tcp://127.0.0.1:8786")
+        return  # another transport: let distributed try
+    try:
+        socket.create_connection((u.hostname, u.port), timeout=10).close()
+    except OSError as exc:
+        raise InputError(f"cannot connect to the Dask scheduler {address}: {exc.strerror or exc}") from None
+
+
+def in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def dask(scheduler: str | None = None, local_workers: int | None = None, cluster=None) -> Backend:
+    """A Dask client's executor: on ``cluster`` (an object, e.g. a LocalCluster the caller owns),
+    at ``scheduler`` (an address), or on a new loopback LocalCluster of ``local_workers``."""
+    try:
+        import logging
+
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("Dask needs dask[distributed]: pip install 'dask[distributed]>=2024.1'") from None
+    closers: list = []
+    if cluster is not None:
+        client = Client(cluster)
+    elif scheduler is not None:
+        _probe(scheduler)
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
+    else:
+        # workers started while SIGINT is ignored keep ignoring it (CPython installs its
+        # KeyboardInterrupt handler only when SIGINT is not ignored at start): Ctrl-C reaches
+        # only this process, which then cancels the tasks and closes the cluster cleanly
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main_thread() else None
+        try:
+            own = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+        closers.append(own.close)
+        client = Client(own)
+    closers.insert(0, client.close)
+    try:
+        client.wait_for_workers(1, timeout=60)
+    except (OSError, TimeoutError) as exc:
+        for close in closers:
+            close()
+        raise InputError(f"no Dask workers at {client.scheduler.address}: {exc}") from None
+    n = len(client.nthreads())
+    workers = max(1, n)
+    return Backend(client.get_executor(pure=False), f"dask {client.scheduler.address} ({n} workers)",
+                   workers, 2 * workers, closers, {"wait": False})
