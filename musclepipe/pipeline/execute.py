@@ -34,8 +34,11 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: 
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.provenance import provenance
-from musclepipe.pipeline.store import complete_ids, remove_stale_temp_files, write_manifest
-
+from musclepipe.pipeline.store import (
+    complete_ids,
+    remove_stale_temp_files,
+    write_manifest,
+)
 
 # ----------------------------------------------------------------------------- the sweep
 

@@ -4,11 +4,11 @@
     DIR/failed/<run_id>.json                         a run that failed, with its error
     DIR/sweeps/<name>.<digest>.json                  one manifest per sweep definition (its runs)
 
-Every file is written to a temporary name beginning with ``.`` in its target folder and then
-renamed (``os.replace``), so a reader (and ``pyarrow.dataset``, which skips names starting with
-``.`` or ``_``) sees either the whole file or nothing, whenever the writer is killed.  Temporary
-names carry the writer's host and pid, so a later sweep removes those of dead writers.
-A file under ``runs/`` existing *is* the run being complete.
+Every file is written atomically by :mod:`.io` (a ``.``-name in the target folder, then a
+rename), so a reader (and ``pyarrow.dataset``, which skips names starting with ``.`` or ``_``)
+sees either the whole file or nothing, whenever the writer is killed; this module finds and
+removes the temporary files of dead writers.  A file under ``runs/`` existing *is* the run
+being complete.
 """
 
 from __future__ import annotations
