@@ -89,7 +89,7 @@ def test_every_layer_is_a_package_with_a_docstring_that_states_its_imports():
         assert "May import" in doc, f"musclepipe/{layer}/__init__.py must say what it may import"
         for higher in LAYERS[i + 1:]:
             assert f"musclepipe.{higher}" not in doc.split("May import", 1)[1].split("\n\n")[0], (layer, higher)
-    assert {p.parent.name for p in MODULES if p.parent != PACKAGE} <= set(LAYERS) | {"data"}
+    assert {p.relative_to(PACKAGE).parts[0] for p in MODULES if p.parent != PACKAGE} <= set(LAYERS)  # subpackages sit in a layer
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: module_name(p))
