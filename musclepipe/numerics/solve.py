@@ -25,37 +25,16 @@ from musclepipe.model.protocols import (
     Stimulation,
     default_protocol,
 )
-from musclepipe.model.relations import FL_FACTOR, FREQUENCIES_HZ, fv_arrays
-from musclepipe.numerics import buffers, frames, kernel, lanes
+from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations
+from musclepipe.numerics import buffers, frames, kernel, lanes, layout
+from musclepipe.numerics.tables import kernel_tables
 
 SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
 
-#: DataFrame columns: (name, kernel column, scale from SI).
-_FRAME_COLUMNS = (
-    ("total_length_mm", "total_length_m", 1e3),
-    ("ce_length_mm", "ce_length_m", 1e3),
-    ("ce_velocity_cm_s", "ce_velocity_m_s", 1e2),
-    ("ce_velocity_filtered_cm_s", "ce_velocity_filtered_m_s", 1e2),
-    ("se_force_N", "se_force_N", 1.0),
-    ("se_left_force_N", "se_left_force_N", 1.0),
-    ("ce_force_N", "ce_force_N", 1.0),
-    ("fv_factor", "fv_factor", 1.0),
-    ("fl_factor", "fl_factor", 1.0),
-    ("spindle_se_length_mm", "spindle_se_length_m", 1e3),
-    ("spindle_force_N", "spindle_force_N", 1.0),
-    ("spindle_se_velocity_filtered_mm_s", "spindle_se_velocity_filtered_m_s", 1e3),
-    ("ia_rate_hz", "ia_rate_hz", 1.0),
-    ("stimulus_frequency_hz", "stimulus_frequency_hz", 1.0),
-    ("work_ce_J", "work_ce_J", 1.0),
-    ("work_load_J", "work_load_J", 1.0),
-    ("dissipated_J", "dissipated_J", 1.0),
-    ("stored_energy_change_J", "stored_energy_change_J", 1.0),
-    ("stimulus_count", "stimulus_count", 1.0),
-)
-_KCOL = {name: i for i, name in enumerate(kernel.COLUMNS)}
-#: Every sample column but ``time_s`` (always present), in DataFrame order.
-COLUMNS = tuple(name for name, _, _ in _FRAME_COLUMNS)
-_FRAME = {name: (_KCOL[kname], scale) for name, kname, scale in _FRAME_COLUMNS}
+#: Every sample column but ``time_s`` (always present), in DataFrame order; each one's kernel
+#: column and scale from SI (:data:`musclepipe.numerics.layout.COLUMNS`).
+COLUMNS = tuple(c.name for c in layout.COLUMNS)
+_FRAME = {c.name: (i, c.scale) for i, c in enumerate(layout.COLUMNS)}
 
 
 def check_columns(columns: object) -> tuple[str, ...]:
@@ -89,14 +68,16 @@ class BatchResult:
     error: str | None = None
 
 
-def check_frequency(frequency: object) -> int:
+def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) -> int:
+    """The base frequency (Hz) as an int, one of those the relations have tables for."""
     try:
         f = float(frequency)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         f = math.nan
-    if isinstance(frequency, bool) or not math.isfinite(f) or f not in FREQUENCIES_HZ:
-        allowed = ", ".join(str(x) for x in FREQUENCIES_HZ)
-        raise InputError(f"frequency {frequency!r} Hz is not one of {allowed} (the thesis's tables)")
+    allowed = relations.frequencies
+    if isinstance(frequency, bool) or not math.isfinite(f) or f not in allowed:
+        which = "the thesis's tables" if relations.is_thesis else f"the tables of {relations.source}"
+        raise InputError(f"frequency {frequency!r} Hz is not one of {', '.join(str(x) for x in allowed)} ({which})")
     return int(f)
 
 
@@ -151,10 +132,11 @@ class _Setup:
     model: Model
     protocol: Protocol
     duration: float
+    relations: Relations = THESIS_RELATIONS
 
 
-def _setup(model, duration, twitch, end, reflex_phase) -> _Setup:
-    m = get_model(model)
+def _setup(model, duration, twitch, end, reflex_phase, relations=None) -> _Setup:
+    m = model if isinstance(model, Model) else get_model(model)
     if end is not None and not isinstance(end, End):
         raise InputError(f"end {end!r} is not one of {', '.join(e.name.lower() for e in End)}")
     if not isinstance(reflex_phase, ReflexPhase):
@@ -165,7 +147,7 @@ def _setup(model, duration, twitch, end, reflex_phase) -> _Setup:
         reflex_phase=reflex_phase,
     )
     dur = m.duration_s if duration is None else check_number("duration", duration, "s", positive=True)
-    return _Setup(m, proto, dur)
+    return _Setup(m, proto, dur, as_relations(relations))
 
 
 def _n_samples(duration: float, dt: float) -> int:
@@ -175,35 +157,30 @@ def _n_samples(duration: float, dt: float) -> int:
     return n
 
 
-_BY_LAYOUT = operator.itemgetter(*kernel.LAYOUT)  # a run's parameters in the kernel's order
+_BY_LAYOUT = operator.itemgetter(*layout.PARAMETERS)  # a run's parameters in the kernel's order
 
 
 def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
                  columns: tuple[str, ...]):
     R = len(specs)
     prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
-    freqs = [check_frequency(s.frequency) for s in specs]
-    fv = [fv_arrays(f) for f in freqs]
-    fvx = np.array([a[0] for a in fv])
-    fvy = np.array([a[1] for a in fv])
-    fvn = np.array([a[2] for a in fv], dtype=np.int64)
-    fly = np.array([FL_FACTOR[f] for f in freqs], dtype=np.float64)
+    freqs = [check_frequency(s.frequency, setup.relations) for s in specs]
     nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
-    nfine = nsub * FINE_FACTOR
-    fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
-    cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
-    scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
+    runs = layout.Runs(
+        load=np.array([s.load for s in specs], dtype=np.float64), frequency=np.array(freqs, dtype=np.float64),
+        n_sub=nsub, n_fine=nsub * FINE_FACTOR, fine=np.array([fine_window(p) for p in params], dtype=np.int64),
+        n_samples=n_samples)
     out = buffers.take((R, len(columns), n_samples))
-    status = np.zeros(R, dtype=np.int64)
-    fail = np.zeros(R)
+    output = layout.Output(cols=np.array([_FRAME[c][0] for c in columns], dtype=np.int64),
+                           scale=np.array([_FRAME[c][1] for c in columns], dtype=np.float64),
+                           out=out, status=np.zeros(R, dtype=np.int64), fail_time=np.zeros(R))
     m, pr = setup.model, setup.protocol
-    lanes.run_lanes(
-        prm, np.array([s.load for s in specs], dtype=np.float64), np.array(freqs, dtype=np.float64),
-        fvx, fvy, fvn, fly, nsub, nfine, fine_intervals, n_samples, m.fv, kernel.flag(m.fl),
-        kernel.flag(m.spindle), m.hard_stop, m.reflex, int(pr.end), pr.stimulation is Stimulation.SINGLE_TWITCH,
-        pr.reflex_phase is ReflexPhase.INTEGRATED, cols, scale, out, status, fail,
-    )
-    return out, status, fail, nsub
+    parts = layout.Parts(fl=kernel.flag(m.fl), spindle=kernel.flag(m.spindle), fv=m.fv, stop=m.hard_stop,
+                         reflex=m.reflex)
+    proto = layout.Protocol(end_mode=int(pr.end), single_twitch=pr.stimulation is Stimulation.SINGLE_TWITCH,
+                            integrated_phase=pr.reflex_phase is ReflexPhase.INTEGRATED)
+    lanes.run_lanes(prm, runs, kernel_tables(setup.relations, freqs), parts, proto, output)
+    return out, output.status, output.fail_time, nsub
 
 
 def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
@@ -224,6 +201,7 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "substeps": int(n_sub),
         "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
         "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
+        "relations": setup.relations.metadata(),
         "simulator_version": SIMULATOR_VERSION,
     }
     return df
@@ -232,29 +210,32 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
 def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:
     changed = ", ".join(f"{k}={v}" for k, v in dict(spec.overrides).items()) or "thesis parameters"
     return (f"model {setup.model.number} diverged (NaN/inf state) at t={t:.4f} s "
-            f"with frequency={check_frequency(spec.frequency)} Hz, load={spec.load} N, {changed}, "
+            f"with frequency={spec.frequency} Hz, load={spec.load} N, {changed}, "
             f"substeps={n_sub}; nothing was written")
 
 
 def simulate(model: int, frequency: float, load: float = 0.0, duration: float | None = None,
              overrides: Mapping[str, object] | None = None, *, twitch: bool = False,
              end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-             substeps: int | None = None, columns: Sequence[str] | None = None) -> pd.DataFrame:
+             substeps: int | None = None, columns: Sequence[str] | None = None,
+             relations: Relations | str | None = None) -> pd.DataFrame:
     """Simulate one thesis model and return its samples.
 
-    model: 1-9 (SPEC §5); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
+    model: 1-9 (SPEC §5) or a :class:`~musclepipe.model.catalogue.Model` (``docs/extending.md``); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
     Body3 in N (no effect on the isometric Models 1 and 5); duration: s, default the thesis's
     for the model; overrides: parameter name -> value (``musclepipe params``); twitch: a single
     stimulus at t = 0 (Figs 5.7-5.10); end: replace the model's end condition; reflex_phase:
     thesis product form or integrated phase (Models 7-8); substeps: RK4 steps per sample
     interval (default from :func:`auto_substeps`); columns: the sample columns to keep
-    (default all of :data:`COLUMNS`; ``time_s`` is always there).
+    (default all of :data:`COLUMNS`; ``time_s`` is always there); relations: the fv/fl tables,
+    a :class:`~musclepipe.model.relations.Relations` or a path to a TOML/CSV file (default the
+    thesis's, :func:`musclepipe.model.relations.load_relations`).
 
     Raises :class:`InputError` for bad input and :class:`SimulationDiverged` if the state
     becomes NaN/inf.  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
     """
-    setup = _setup(model, duration, twitch, end, reflex_phase)
-    spec = RunSpec(check_frequency(frequency), check_number("load", load, "N"), dict(overrides or {}))
+    setup = _setup(model, duration, twitch, end, reflex_phase, relations)
+    spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"), dict(overrides or {}))
     p = resolve(spec.overrides)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
@@ -280,7 +261,8 @@ def _chunk_runs(n_samples: int, n_columns: int) -> int:
 def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
                    twitch: bool = False, end: End | None = None,
                    reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-                   substeps: int | None = None, columns: Sequence[str] | None = None) -> list[BatchResult]:
+                   substeps: int | None = None, columns: Sequence[str] | None = None,
+                   relations: Relations | str | None = None) -> list[BatchResult]:
     """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
 
     Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
@@ -291,10 +273,10 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
     raises :class:`InputError` before anything runs.
     """
-    setup = _setup(model, duration, twitch, end, reflex_phase)
+    setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
-    specs = [RunSpec(check_frequency(s.frequency), check_number("load", s.load, "N"), dict(s.overrides))
+    specs = [RunSpec(check_frequency(s.frequency, setup.relations), check_number("load", s.load, "N"), dict(s.overrides))
              for s in specs]
     params = [resolve(s.overrides) for s in specs]
     results: list[BatchResult | None] = [None] * len(specs)

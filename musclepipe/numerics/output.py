@@ -1,0 +1,75 @@
+"""The lanes' output (:mod:`musclepipe.numerics.lanes`): a sample's kept columns of the lanes
+into the output block, and the block's flush to each run's rows of ``out``.  Which column
+comes from where is :data:`musclepipe.numerics.layout.COLUMNS`."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from musclepipe.numerics.kernel import Mech, energy_of, lane_consts
+from musclepipe.numerics.layout import COL, ROW, ROW_OF, SPINDLE_ONLY
+from musclepipe.numerics.working import at
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _mech(W, j):
+    return Mech(W[at(ROW.x1, j)], W[at(ROW.v1, j)], W[at(ROW.x2, j)], W[at(ROW.v2, j)], W[at(ROW.x3, j)],
+                W[at(ROW.v3, j)], W[at(ROW.lp, j)])
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def gather(W, nl, col, B, row, parts):
+    """Kernel column col (:data:`musclepipe.numerics.layout.COLUMNS`, SI units) of the nl lanes at
+    this sample hit (state and held inputs as the sample left them, before the interval's
+    steps) to row ``row`` of the output block B.  Only the kept columns are computed, each in
+    its own loop over the lanes (nl = 1 as a constant for a run alone: the loop disappears).
+    No calls and no loops but those over the lanes: either kept numba's reference counts of W
+    and B in every column's code (~10x dearer columns, measured).  So fl, whose lookup loops
+    over its pieces, comes from the row ``flv`` that the sample loop fills."""
+    src = ROW_OF[col]
+    if SPINDLE_ONLY[col] and not len(parts.spindle) > 0:
+        for j in range(nl):
+            B[at(row, j)] = np.nan
+    elif src >= 0:
+        for j in range(nl):
+            B[at(row, j)] = W[at(src, j)]
+    elif col == COL.ce_length_m:
+        for j in range(nl):
+            B[at(row, j)] = W[at(ROW.x2, j)] - W[at(ROW.x1, j)]
+    elif col == COL.se_force_N:
+        for j in range(nl):
+            B[at(row, j)] = W[at(ROW.c_kse, j)] * (W[at(ROW.x3, j)] - W[at(ROW.x2, j)] - W[at(ROW.c_se0, j)])
+    elif col == COL.se_left_force_N:
+        for j in range(nl):
+            B[at(row, j)] = W[at(ROW.c_kse, j)] * (W[at(ROW.x1, j)] - W[at(ROW.c_se0, j)])
+    elif col == COL.ce_force_N or col == COL.fl_factor:
+        for j in range(nl):
+            hv = W[at(ROW.c_a1, j)] * W[at(ROW.e1, j)] - W[at(ROW.c_a2, j)] * W[at(ROW.e2, j)]
+            fce = W[at(ROW.c_gain, j)] * hv * W[at(ROW.fvh, j)]
+            flv = 1.0
+            if len(parts.fl) > 0:
+                flv = W[at(ROW.flv, j)]  # by the sample loop (musclepipe.numerics.lanes.run_lanes)
+                fce *= flv
+            B[at(row, j)] = fce if col == COL.ce_force_N else flv
+    elif col == COL.dissipated_J:
+        for j in range(nl):
+            B[at(row, j)] = W[at(ROW.diss_pe, j)] + W[at(ROW.diss_pole, j)]
+    else:  # stored_energy_change_J
+        for j in range(nl):
+            B[at(row, j)] = energy_of(_mech(W, j), lane_consts(W, j), parts) - W[at(ROW.e0, j)]
+
+
+@njit(cache=True, error_model="numpy")
+def flush(B, n, flat, n_samples, b, lanes, k0, scale):
+    """The block's first n samples, scaled, to out[b + lane, :, k0:k0 + n] (flat: out as one
+    row, n_samples per out row).  B holds sample q's column ci of lane j at
+    (q * ncols + ci) * LANES + j (at most KB_BYTES, in the cache while each lane's rows are
+    written in order)."""
+    ncols = scale.shape[0]
+    for j in range(lanes):
+        for ci in range(ncols):
+            sc = scale[ci]
+            row = np.uint64(((b + j) * ncols + ci) * n_samples + k0)
+            for q in range(np.uint64(n)):
+                flat[row + q] = B[at(q * ncols + ci, j)] * sc
