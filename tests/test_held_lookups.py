@@ -11,8 +11,11 @@ import numpy as np
 import pytest
 
 import musclepipe as mp
-from musclepipe.model.relations import FL_FACTOR, FV_VELOCITY_CM_S, fv
-from musclepipe.numerics import kernel
+from musclepipe.model.relations import FL_FACTOR, FV_VELOCITY_CM_S, THESIS_RELATIONS, Relations, fv
+from musclepipe.numerics import parts
+from musclepipe.numerics.layout import NFIX, ROW, Geometry
+from musclepipe.numerics.tables import kernel_tables
+from musclepipe.numerics.working import LANES
 
 
 @pytest.mark.parametrize("model,frequency,load", [(4, 100, 0.5), (4, 60, 0.0), (4, 80, 0.0), (2, 100, 0.0), (4, 100, 30.0)])
@@ -35,35 +38,71 @@ def test_held_fv_alone_equals_in_a_batch():
         np.testing.assert_array_equal(res.frame.fv_factor.to_numpy(), alone.fv_factor.to_numpy())
 
 
-def _consts(frequency):
-    c = [0.0] * (kernel.C_FL + 9)
-    c[kernel.C_FL:] = [float(v) for v in FL_FACTOR[frequency]]
-    return tuple(c)
+def _lane(frequency, relations=THESIS_RELATIONS):
+    """Lane 0 of a working array W holding the frequency's fl table, and its geometry."""
+    t = kernel_tables(relations, [frequency])
+    geo = Geometry(NFIX, t.fl.shape[2], NFIX + t.fl.shape[1] * t.fl.shape[2], t.fv.shape[2])
+    W = np.zeros((geo.fv0 + t.fv.shape[1] * geo.fv_stride) * LANES)
+    W[ROW.fl_n * LANES], W[ROW.fl_x0 * LANES], W[ROW.fl_xn * LANES] = t.fl_n[0], *t.fl_bounds[0]
+    for f in range(t.fl.shape[1]):
+        for q in range(t.fl.shape[2]):
+            W[(geo.fl0 + f * geo.fl_stride + q) * LANES] = t.fl[0, f, q]
+    return W, geo
 
 
 @pytest.mark.parametrize("frequency", [100, 60, 20])
 def test_held_fl_piece_is_the_full_lookup_while_inside_and_flags_leaving(frequency):
-    """For ratios r0 inside, at and outside [0.6, 1.4], and r near and far from r0: _fl_held on
-    fl_segment(r0) gives _fl(r) bit for bit unless it flags r as outside the piece, and it flags
-    exactly the r outside the piece's range."""
-    c = _consts(frequency)
+    """For ratios r0 inside, at and outside [0.6, 1.4], and r near and far from r0: fl_held on
+    fl_segment(r0) gives fl_full(r) bit for bit unless it flags r as outside the piece, and it
+    flags exactly the r outside the piece's range."""
+    W, geo = _lane(frequency)
     r0s = np.concatenate([np.linspace(0.5, 1.5, 401), [0.6, 0.7, 1.0, 1.3999999999, 1.4, np.nextafter(1.4, 2.0)]])
     kept = {"node pair": 0, "zero": 0}
     flagged = 0
     for r0 in r0s:
-        seg = kernel.fl_segment(r0, c)
+        seg = parts.fl_segment(r0, W, 0, geo)
         for d in (0.0, 1e-9, -1e-9, 1e-4, -1e-4, 0.013, -0.013, 0.07, -0.07, 0.2, -0.2):
             r = r0 + d
-            value, left = kernel._fl_held(r, seg)
-            s = (r - 0.6) * 10.0
-            assert left == (0.0 if seg[3] <= s < seg[4] else 1.0), (r0, r)
+            value, left = parts.fl_held(r, seg)
+            assert left == (0.0 if seg[5] <= r < seg[6] else 1.0), (r0, r)
             if left == 0.0:
-                assert value == kernel._fl(r, c), (r0, r)  # bit for bit
+                assert value == parts.fl_full(r, W, 0, geo), (r0, r)  # bit for bit
                 kept["node pair" if 0.6 <= r <= 1.4 else "zero"] += 1
             else:
                 flagged += 1
     assert kept["node pair"] > 2000 and kept["zero"] > 200 and flagged > 500, (kept, flagged)
-    # the zero pieces end exactly where _fl's range begins and ends
-    assert kernel._fl_held(0.6, kernel.fl_segment(0.5, c))[1] == 1.0
-    assert kernel._fl_held(1.4, kernel.fl_segment(1.5, c))[1] == 1.0
-    assert kernel._fl_held(np.nextafter(1.4, 2.0), kernel.fl_segment(1.5, c)) == (0.0, 0.0)
+    # the zero pieces end exactly where fl's range begins and ends
+    assert parts.fl_held(0.6, parts.fl_segment(0.5, W, 0, geo))[1] == 1.0
+    assert parts.fl_held(1.4, parts.fl_segment(1.5, W, 0, geo))[1] == 1.0
+    assert parts.fl_held(np.nextafter(1.4, 2.0), parts.fl_segment(1.5, W, 0, geo)) == (0.0, 0.0)
+
+
+def test_thesis_fl_full_lookup_is_the_uniform_grid_formula():
+    """On the thesis's equally spaced nodes the table lookup is s = (r - 0.6) * 10, clamped to
+    7.999999999, lo + (s - i) (hi - lo): the same floating-point operations, so the same bits."""
+    W, geo = _lane(100)
+    y = FL_FACTOR[100]
+    for r in np.concatenate([np.linspace(0.6, 1.4, 2001), [0.7, 1.3999999999, 1.4]]):
+        s = min((r - 0.6) * 10.0, 7.999999999)
+        i = int(s)
+        assert parts.fl_full(r, W, 0, geo) == y[i] + (s - i) * (y[i + 1] - y[i]), r
+    assert parts.fl_full(0.5999999, W, 0, geo) == 0.0 and parts.fl_full(1.4000001, W, 0, geo) == 0.0
+
+
+def test_uneven_fl_nodes_held_piece_and_full_lookup_agree_with_numpy():
+    """A user fl table with uneven nodes: the full lookup is the numpy interpolation, the held
+    piece gives its bits while inside."""
+    x = (0.5, 0.65, 0.9, 1.0, 1.05, 1.3, 1.6)
+    y = (0.0, 0.3, 0.8, 1.0, 0.99, 0.6, 0.0)
+    rel = Relations({**THESIS_RELATIONS.fv}, {**THESIS_RELATIONS.fl, 100: (x, y)}, source="test")
+    W, geo = _lane(100, rel)
+    rs = np.linspace(0.4, 1.7, 1301)
+    full = np.array([parts.fl_full(r, W, 0, geo) for r in rs])
+    np.testing.assert_allclose(full, rel.fl_factor(100, rs), rtol=0, atol=1e-15)
+    assert full[rs > 1.6].max() == 0.0 and full[rs < 0.5].max() == 0.0 and full.max() > 0.99
+    for r0 in rs:
+        seg = parts.fl_segment(r0, W, 0, geo)
+        for d in (0.0, 0.01, -0.01, 0.1):
+            value, left = parts.fl_held(r0 + d, seg)
+            if left == 0.0:
+                assert value == parts.fl_full(r0 + d, W, 0, geo)
