@@ -5,8 +5,14 @@ loop over sample hits that runs several runs side by side (``lanes``), the entry
 ``simulate`` and ``simulate_batch`` (``solve``), the DataFrames over the kernel's output
 (``frames``, ``buffers``), the derived quantities (``quantities``: saturation and ending points,
 §5.1), the independent scipy reference solver (``reference``) and ``musclepipe compile``
-(``warmup``).
+(``warmup``).  On import, ``jitcache`` clears numba's cache files of the kernel modules when
+their sources (or the model layer's) changed since the cache was written: numba itself only
+watches each function's own file, and the kernel's indices live in ``layout.py``.
 
 May import: :mod:`musclepipe.errors`, :mod:`musclepipe.model`, numpy, numba, pandas, scipy.
 Never a higher layer (pipeline, analysis, cli); ``tests/test_layers.py`` checks this.
 """
+
+from musclepipe.numerics.jitcache import invalidate_stale as _invalidate_stale
+
+_invalidate_stale()
