@@ -11,8 +11,8 @@ constant and costs nothing over a hand-numbered literal.
 Adding a part with its own state (``docs/extending.md``): add its state to :data:`STATE`, its
 parameters to :data:`PARAMETERS` (and to :mod:`musclepipe.model.parameters`), its constants to
 :data:`CONSTS`, its lane rows to :data:`LANE_ROWS` and its output to :data:`COLUMNS`.
-numba's cache does not notice a change in this module alone: after editing it, delete the
-``__pycache__`` folder of :mod:`musclepipe.numerics` (or touch kernel.py and lanes.py).
+numba's cache does not notice a change in this module alone; :mod:`musclepipe.numerics.jitcache`
+clears the kernel's cache files when it changes.
 """
 
 from __future__ import annotations
