@@ -1,5 +1,6 @@
-"""The frames over the kernel's output (musclepipe.numerics.frames): time_s shared by every frame of the
-same clock, and still each frame's own under pandas's copy-on-write."""
+"""The frames over the kernel's output (musclepipe.numerics.frames): time_s shared by every frame of
+the same clock and read-only, yet each frame's own under pandas's copy-on-write; the columns
+asked for, with their dtypes."""
 
 import numpy as np
 import pytest
@@ -7,20 +8,65 @@ import pytest
 import musclepipe as mp
 from musclepipe.numerics import frames
 
+CLOCK = np.arange(501) * 1e-4  # 0.05 s at the default filter_period
 
-def test_time_is_the_sample_clock_and_writes_stay_in_their_frame():
+
+def _write_time(df):
+    df.loc[0, "time_s"] = 99.0
+
+
+#: In-place writes a user may make; each must change its own frame only, and never raise.
+WRITES = {
+    "loc": _write_time,
+    "iloc": lambda df: df.iloc.__setitem__((1, 0), 7.0),
+    "at": lambda df: df.at.__setitem__((2, "time_s"), 5.0),
+    "iat": lambda df: df.iat.__setitem__((3, 0), 4.0),
+    "slice": lambda df: df.loc.__setitem__((slice(0, 3), "time_s"), -1.0),
+    "augmented": lambda df: df.__setitem__("time_s", df["time_s"] + 1.0),
+    "every cell": lambda df: df.iloc.__setitem__((slice(None), slice(None)), 0.0),
+    "clip inplace": lambda df: df.clip(lower=0.01, inplace=True),
+    "fillna inplace": lambda df: df.fillna(-3.0, inplace=True),
+}
+
+
+def test_time_is_the_sample_clock_shared_by_every_frame_of_it():
     a = mp.simulate(4, 100, 5.0, 0.05)
-    b = mp.simulate(2, 60, 1.0, 0.05)
-    np.testing.assert_array_equal(a.time_s.to_numpy(), np.arange(501) * 1e-4)
-    if frames.SHARED_TIMES:
-        assert np.shares_memory(a.time_s.to_numpy(), b.time_s.to_numpy())
-    a.loc[0, "time_s"] = 99.0  # in place, as far as the user can tell
-    a.iloc[1, 0] = 7.0
-    b["time_s"] += 1.0
-    c = mp.simulate(4, 100, 5.0, 0.05)
-    assert a.time_s.iloc[:3].tolist() == [99.0, 7.0, 2e-4]
-    assert b.time_s.iloc[0] == 1.0
-    np.testing.assert_array_equal(c.time_s.to_numpy(), np.arange(501) * 1e-4)
+    b = mp.simulate(2, 60, 1.0, 0.05, columns=["se_force_N"])
+    np.testing.assert_array_equal(a.time_s.to_numpy(), CLOCK)
+    np.testing.assert_array_equal(b.time_s.to_numpy(), CLOCK)
+    assert np.shares_memory(a.time_s.to_numpy(), b.time_s.to_numpy())
+
+
+@pytest.mark.parametrize("write", WRITES.values(), ids=WRITES.keys())
+def test_a_write_changes_its_own_frame_only(write):
+    a = mp.simulate(4, 100, 5.0, 0.05)
+    b = mp.simulate(4, 100, 5.0, 0.05)
+    before = b.to_numpy().copy()
+    changed = a.copy()
+    write(a)  # must not raise (the shared times are read-only)
+    write(changed)  # the same write on a deep copy: what a must now hold
+    np.testing.assert_array_equal(a.to_numpy(), changed.to_numpy())
+    assert not np.array_equal(a.to_numpy(), before, equal_nan=True)  # the write did something
+    np.testing.assert_array_equal(b.to_numpy(), before)
+    np.testing.assert_array_equal(mp.simulate(4, 100, 5.0, 0.05).to_numpy(), before)
+
+
+def test_a_write_into_a_column_taken_out_leaves_the_frames():
+    a = mp.simulate(4, 100, 5.0, 0.05)
+    t = a["time_s"]
+    t.iloc[0] = 8.0
+    assert t.iloc[0] == 8.0 and a.time_s.iloc[0] == 0.0
+    np.testing.assert_array_equal(mp.simulate(4, 100, 5.0, 0.05).time_s.to_numpy(), CLOCK)
+
+
+def test_a_write_into_one_run_of_a_batch_leaves_the_others():
+    res = mp.simulate_batch(4, [mp.RunSpec(100, 1.0), mp.RunSpec(100, 2.0)], 0.05, columns=["se_force_N"])
+    a, b = (r.frame for r in res)
+    before = b.se_force_N.to_numpy().copy()
+    a.loc[:, "se_force_N"] = 0.0
+    a.iloc[0, 1] = 1.0
+    assert a.se_force_N.iloc[:2].tolist() == [1.0, 0.0]
+    np.testing.assert_array_equal(b.se_force_N.to_numpy(), before)
 
 
 def test_another_clock_gets_its_own_times():
@@ -28,37 +74,42 @@ def test_another_clock_gets_its_own_times():
     np.testing.assert_array_equal(f.time_s.to_numpy(), np.arange(51) * 2e-4)
 
 
-@pytest.mark.parametrize("columns", [None, ["se_force_N"], ["stimulus_count"], []])
-def test_frames_without_the_pandas_internals_are_the_same(monkeypatch, columns):
-    shared = mp.simulate(7, 60, 2.0, 0.05, columns=columns)
-    monkeypatch.setattr(frames, "SHARED_TIMES", False)
-    monkeypatch.setattr(frames, "_clocks", {})  # the shared clocks come back afterwards
-    plain = mp.simulate(7, 60, 2.0, 0.05, columns=columns)
-    assert list(plain.columns) == list(shared.columns) and list(plain.dtypes) == list(shared.dtypes)
-    for col in shared.columns:
-        np.testing.assert_array_equal(plain[col].to_numpy(), shared[col].to_numpy())
-    assert not np.shares_memory(plain.time_s.to_numpy(), shared.time_s.to_numpy())
-    assert shared.stimulus_count.dtype == np.int64 if "stimulus_count" in shared else True
-
-
-def test_a_frame_stays_writable_after_many_other_clocks():
-    """A clock whose times a live frame uses is never forgotten (else pandas would see no other
-    reference and write into the shared read-only array)."""
-    first = mp.simulate(1, 100, 0.0, 0.005, columns=["se_force_N"])
-    others = [mp.simulate(1, 100, 0.0, 0.005 + 1e-4 * (i + 1), columns=[]) for i in range(frames.SPARE_CLOCKS + 5)]
-    assert len(frames._clocks) > frames.SPARE_CLOCKS  # first's clock and the others' are all in use
-    first.loc[0, "time_s"] = -1.0
-    first.iloc[1, 0] = -2.0
-    again = mp.simulate(1, 100, 0.0, 0.005, columns=[])
-    assert first.time_s.iloc[:2].tolist() == [-1.0, -2.0]
-    np.testing.assert_array_equal(again.time_s.to_numpy(), np.arange(51) * 1e-4)
-    del others
-
-
-def test_the_shared_times_cannot_be_made_writable():
+def test_the_shared_times_are_read_only_and_cannot_be_made_writable():
     t = mp.simulate(1, 100, 0.0, 0.005, columns=[]).time_s.to_numpy()
     with pytest.raises(ValueError):
+        t[0] = 1.0
+    with pytest.raises(ValueError):
         t.flags.writeable = True
+
+
+def test_clocks_past_the_shared_bytes_get_private_times(monkeypatch):
+    shared = mp.simulate(1, 100, 0.0, 0.005, columns=[])
+    kept = dict(frames._clocks)
+    monkeypatch.setattr(frames, "MAX_SHARED_BYTES", 0)
+    private = [mp.simulate(1, 100, 0.0, 0.005 + 1e-4 * i, columns=[]) for i in (1, 2, 2)]
+    assert frames._clocks == kept  # none of the new clocks was kept
+    assert not np.shares_memory(private[1].time_s.to_numpy(), private[2].time_s.to_numpy())
+    np.testing.assert_array_equal(private[2].time_s.to_numpy(), np.arange(53) * 1e-4)
+    for df in (private[1], shared):  # a clock kept before is still shared, both stay writable
+        df.loc[0, "time_s"] = -1.0
+    assert private[2].time_s.iloc[0] == 0.0
+    assert mp.simulate(1, 100, 0.0, 0.005, columns=[]).time_s.iloc[0] == 0.0
+
+
+FULL = mp.simulate(7, 60, 2.0, 0.05)
+
+
+@pytest.mark.parametrize("columns", [None, ["se_force_N"], ["stimulus_count"], ["stimulus_count", "ia_rate_hz"], []])
+def test_the_columns_asked_for_with_their_dtypes_and_numbers(columns):
+    df = mp.simulate(7, 60, 2.0, 0.05, columns=columns)
+    every = list(FULL.columns[1:])  # the default: every sample column, in frame order
+    wanted = every if columns is None else [c for c in every if c in columns]
+    assert list(df.columns) == ["time_s", *wanted]
+    assert df.index.equals(FULL.index)
+    expected = {c: np.dtype(np.int64) if c == "stimulus_count" else np.dtype(np.float64) for c in df.columns}
+    assert df.dtypes.to_dict() == expected
+    for col in df.columns:
+        np.testing.assert_array_equal(df[col].to_numpy(), FULL[col].to_numpy())
 
 
 def test_index_and_columns_are_each_frames_own():
@@ -67,5 +118,6 @@ def test_index_and_columns_are_each_frames_own():
     a.index.name = "sample"
     a.columns.name = "quantity"
     c = mp.simulate(1, 100, 0.0, 0.005, columns=["se_force_N"])
+    assert a.index.name == "sample" and a.columns.name == "quantity"
     assert b.index.name is None and b.columns.name is None
     assert c.index.name is None and c.columns.name is None

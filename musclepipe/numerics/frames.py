@@ -1,16 +1,18 @@
 """The DataFrames of :func:`musclepipe.simulate` and :func:`musclepipe.simulate_batch`, built
-over the kernel's output rows without a copy.
+over the kernel's output rows without a copy, on pandas's public API only.
 
-Every frame of a given length and ``filter_period`` has the same ``time_s`` (k * dt, the
-kernel's sample clock), so the frames share one read-only array for it instead of the kernel
-writing a time row per run (writing memory is most of what a column costs, see the README's
-Speed section).  Sharing is safe because pandas (>= 3) copies on write: each frame's time block
-is registered as a view of an anchor block this module keeps alive, so pandas sees another
-reference and copies the block before any in-place write (``df.loc[0, "time_s"] = ...``).
-
-That registration needs pandas's block internals (``new_block`` with ``refs``).  Where they
-are missing (another pandas), frames get a private copy of the times through the public
-``create_dataframe_from_blocks``: the same frames, a little slower.
+* The float columns are one ``pd.DataFrame(rows.T, copy=False)``: a view of the run's rows of
+  the output buffer (:mod:`musclepipe.numerics.buffers`), not a copy.  Those rows belong to this
+  frame alone, so an in-place write into it changes nothing else.
+* Every frame of a given length and ``filter_period`` has the same ``time_s`` (k * dt, the
+  kernel's sample clock), so the frames share one read-only array of it instead of the kernel
+  writing a time row per run (writing memory is most of what a column costs,
+  docs/performance.md).  It is inserted as a :class:`pandas.Series` that this module keeps for
+  the life of the process: pandas (>= 3, copy-on-write) then knows that the frames' time
+  columns are views of that Series, so every in-place write (``df.loc[0, "time_s"] = ...``)
+  copies the column first and changes only that frame.  A clock is never forgotten: with its
+  Series gone, pandas would see no other reference and write into the read-only array (a
+  ``ValueError``).  Clocks beyond :data:`MAX_SHARED_BYTES` get a private copy per frame instead.
 """
 
 from __future__ import annotations
@@ -20,42 +22,32 @@ import threading
 
 import numpy as np
 import pandas as pd
-from pandas.api.internals import create_dataframe_from_blocks
 
-try:
-    from pandas._libs.internals import BlockPlacement
-    from pandas.core.internals.blocks import new_block
-    from pandas.core.internals.managers import BlockManager
+#: Bytes of shared sample clocks kept (for the process's life); later clocks are per frame.
+MAX_SHARED_BYTES = 64 << 20
 
-    SHARED_TIMES = True
-except ImportError:  # pragma: no cover - depends on the pandas build
-    SHARED_TIMES = False
-
-
-#: Clocks kept beyond those a live frame uses (:func:`_times`).
-SPARE_CLOCKS = 16
-_clocks: dict[tuple[int, float], tuple[np.ndarray, object]] = {}
+_clocks: dict[tuple[int, float], pd.Series] = {}
 _lock = threading.Lock()
 
 
-def _times(n_samples: int, dt: float):
-    """(read-only times (1, n), the anchor block on them or None) of a sample clock.  A clock
-    is forgotten only once no frame uses its times (its anchor has no other reference), so a
-    live frame's time block always has a sibling and pandas copies it before writing."""
+def _sample_times(n_samples: int, dt: float) -> np.ndarray:
+    return np.arange(n_samples, dtype=np.float64) * dt
+
+
+def _times(n_samples: int, dt: float) -> pd.Series:
+    """The sample clock k * dt (k < n_samples) as a Series to insert into a frame: the shared
+    read-only one, or a private one once :data:`MAX_SHARED_BYTES` of clocks are kept."""
     key = (n_samples, dt)
     with _lock:
         hit = _clocks.get(key)
         if hit is not None:
             return hit
-        if len(_clocks) >= SPARE_CLOCKS:
-            for k in [k for k, (_, a) in _clocks.items() if a is None or not a.refs.has_reference()]:
-                del _clocks[k]
-        t = np.arange(n_samples, dtype=np.float64) * dt
-        t.flags.writeable = False  # on the owner, so no view can be made writeable again
-        t = t[None, :]
-        anchor = new_block(t, BlockPlacement(slice(0, 1)), ndim=2) if SHARED_TIMES else None
-        _clocks[key] = (t, anchor)
-        return t, anchor
+        t = _sample_times(n_samples, dt)
+        if 8 * (n_samples + sum(len(s) for s in _clocks.values())) > MAX_SHARED_BYTES:
+            return pd.Series(t, copy=False)
+        t.flags.writeable = False  # on the owner: no view of it can be made writeable again
+        _clocks[key] = shared = pd.Series(t, copy=False)
+        return shared
 
 
 @functools.lru_cache(maxsize=64)
@@ -63,27 +55,18 @@ def _column_index(columns: tuple[str, ...]) -> pd.Index:
     return pd.Index(("time_s",) + columns)
 
 
-def _columns(columns: tuple[str, ...]) -> pd.Index:
-    """A frame's own column Index (a view: renaming it leaves the other frames' alone)."""
-    return _column_index(columns).view()
-
-
 def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame:
     """The frame time_s + columns over rows (len(columns), n): the float columns as one block
-    of rows without a copy; stimulus_count, if kept (always the last in frame order), as an
-    integer block."""
+    over the rows without a copy; stimulus_count, if kept (always the last in frame order), as
+    int64 (a copy)."""
     n = rows.shape[1]
     has_count = bool(columns) and columns[-1] == "stimulus_count"
     n_float = len(columns) - has_count
-    times, anchor = _times(n, dt)
-    parts = [(times if SHARED_TIMES else times.copy(), slice(0, 1), anchor)]
-    if n_float:
-        parts.append((rows[:n_float], slice(1, 1 + n_float), None))
+    df = pd.DataFrame(rows[:n_float].T, copy=False)
+    # integer labels while building, the names at the end: inserting into an Index of strings
+    # (pandas 3's Arrow-backed str) costs several times more than the whole frame otherwise
+    df.insert(0, -1, _times(n, dt))
     if has_count:
-        parts.append((rows[n_float:].astype(np.int64), slice(1 + n_float, 2 + n_float), None))
-    if not SHARED_TIMES:
-        return create_dataframe_from_blocks([(v, np.arange(s.start, s.stop)) for v, s, _ in parts],
-                                            index=pd.RangeIndex(n), columns=_columns(columns))
-    blocks = tuple(new_block(v, BlockPlacement(s), ndim=2, refs=None if a is None else a.refs) for v, s, a in parts)
-    mgr = BlockManager(blocks, [_columns(columns), pd.RangeIndex(n)], verify_integrity=False)
-    return pd.DataFrame._from_mgr(mgr, axes=mgr.axes)
+        df[n_float] = rows[n_float].astype(np.int64)
+    df.columns = _column_index(columns).view()  # the frame's own Index: renaming it leaves others
+    return df
