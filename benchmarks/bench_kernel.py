@@ -1,9 +1,13 @@
 """Benchmark of the simulation core (not a test): `python benchmarks/bench_kernel.py`.
 
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
-after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
+after compile, and through the specialised single-run kernel of ``benchmarks/model4_kernel.py``
+(the same numbers as a plain scalar loop; calls alternated with simulate's, so both meet the
+machine alike); 96 loads through ``simulate`` one by one (the baseline) and through the batch
 entry point with all, the required, two and no sample columns (DataFrames included, best of
-seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.numerics.buffers`); the
+seven calls; each call writes new memory, which glibc mostly takes from the results dropped
+before it), and with two columns into one reused
+:class:`musclepipe.numerics.buffers.Workspace`; the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
 batch as the first call of a fresh process (best of three processes) and in two processes at
 once (one per core); the naive
@@ -24,6 +28,10 @@ import time
 import numpy as np
 
 import musclepipe as mp
+from musclepipe.numerics.buffers import Workspace
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import model4_kernel  # noqa: E402  (beside this file)
 
 
 def _best_rate(fn, sim_seconds, repeats):
@@ -33,6 +41,22 @@ def _best_rate(fn, sim_seconds, repeats):
         fn()
         best = min(best, time.perf_counter() - t0)
     return sim_seconds / best
+
+
+def single_rates(repeats: int = 30) -> tuple[float, float]:
+    """(simulate, the specialised kernel) for Model 4, 100 Hz, 5 N, 2 s: best of ``repeats``
+    calls each, alternated.  The kernel's output is checked against simulate's first."""
+    args = model4_kernel.arguments(100, 5.0, 2.0)
+    worst = model4_kernel.check(100, 5.0, 2.0)
+    if worst > 1e-12:
+        raise SystemExit(f"the specialised kernel differs from simulate by {worst:.3g}")
+    best = [np.inf, np.inf]
+    for _ in range(repeats):
+        for i, fn in enumerate((lambda: mp.simulate(4, 100, 5.0, 2.0), lambda: model4_kernel.run(*args))):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return 2.0 / best[0], 2.0 / best[1]
 
 
 def cold_compile_s() -> float:
@@ -46,7 +70,7 @@ def cold_compile_s() -> float:
 
 def first_batch_rate(columns) -> float:
     """The 96-load batch once, in a fresh interpreter (kernels from the cache, compiled by a
-    two-run batch first): every output buffer is new memory, none comes from the pool."""
+    two-run batch first): every output buffer is memory the process never touched before."""
     code = ("import time, numpy as np, musclepipe as mp; "
             "specs = [mp.RunSpec(100, x) for x in np.linspace(0.0, 10.0, 96)]; "
             f"mp.simulate_batch(4, specs[:2], 0.01, columns={tuple(columns)!r}); "
@@ -91,7 +115,7 @@ POINTS = ("se_force_N", "ce_length_mm")
 
 def main() -> None:
     mp.simulate(4, 100, 5.0, 2.0)  # compile (or load the cache)
-    single = _best_rate(lambda: mp.simulate(4, 100, 5.0, 2.0), 2.0, 30)
+    single, specialised = single_rates()
     specs = [mp.RunSpec(100, load) for load in np.linspace(0.0, 10.0, 96)]
     sim_s = 2.0 * len(specs)
     mp.simulate_batch(4, specs[:2], 2.0)
@@ -99,6 +123,9 @@ def main() -> None:
     batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, BATCH_REPEATS)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
                                 ("2 columns (saturation/ending points)", POINTS), ("no sample columns (time_s only)", ()))}
+    ws = Workspace()
+    batch["2 columns into a reused Workspace"] = _best_rate(
+        lambda: mp.simulate_batch(4, specs, 2.0, columns=POINTS, workspace=ws), sim_s, BATCH_REPEATS)
     # frequencies innermost, as a sweep expands them (simulate_batch puts equal ones side by side)
     grid = [mp.RunSpec(f, load) for load in np.linspace(0.0, 10.0, 20) for f in mp.FREQUENCIES_HZ]
     grid_s = 2.0 * len(grid)
@@ -121,6 +148,8 @@ def main() -> None:
     cold = cold_compile_s()
     rows = {
         "simulate (Model 4, 100 Hz, 5 N, 2 s), simulated s per wall s": single,
+        "the specialised single-run Model 4 kernel (benchmarks/model4_kernel.py), simulated s per wall s": specialised,
+        "simulate / the specialised kernel": single / specialised,
         "96 loads through simulate one by one (baseline), simulated s per wall s": one_by_one,
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
         **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
@@ -137,8 +166,8 @@ def main() -> None:
     }
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
-        print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2, "concurrent_2": both,
+        print(f"| {k} | {v:,.2f} |" if abs(v) < 10 else f"| {k} | {v:,.1f} |")
+    print(json.dumps({"single": single, "specialised": specialised, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2, "concurrent_2": both,
                       "naive": naive, "cold_s": cold,
                       "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)

@@ -67,6 +67,6 @@ def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame
     # (pandas 3's Arrow-backed str) costs several times more than the whole frame otherwise
     df.insert(0, -1, _times(n, dt))
     if has_count:
-        df[n_float] = rows[n_float].astype(np.int64)
+        df.insert(n_float + 1, n_float, rows[n_float].astype(np.int64))
     df.columns = _column_index(columns).view()  # the frame's own Index: renaming it leaves others
     return df
