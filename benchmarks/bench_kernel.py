@@ -5,9 +5,7 @@ after compile, and through the specialised single-run kernel of ``benchmarks/mod
 (the same numbers as a plain scalar loop; calls alternated with simulate's, so both meet the
 machine alike); 96 loads through ``simulate`` one by one (the baseline) and through the batch
 entry point with all, the required, two and no sample columns (DataFrames included, best of
-seven calls; each call writes new memory, which glibc mostly takes from the results dropped
-before it), and with two columns into one reused
-:class:`musclepipe.numerics.buffers.Workspace`; the
+seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.numerics.buffers`); the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
 batch as the first call of a fresh process (best of three processes) and in two processes at
 once (one per core); the naive
@@ -28,7 +26,6 @@ import time
 import numpy as np
 
 import musclepipe as mp
-from musclepipe.numerics.buffers import Workspace
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import model4_kernel  # noqa: E402  (beside this file)
@@ -70,7 +67,7 @@ def cold_compile_s() -> float:
 
 def first_batch_rate(columns) -> float:
     """The 96-load batch once, in a fresh interpreter (kernels from the cache, compiled by a
-    two-run batch first): every output buffer is memory the process never touched before."""
+    two-run batch first): every output buffer is new memory, none comes from the pool."""
     code = ("import time, numpy as np, musclepipe as mp; "
             "specs = [mp.RunSpec(100, x) for x in np.linspace(0.0, 10.0, 96)]; "
             f"mp.simulate_batch(4, specs[:2], 0.01, columns={tuple(columns)!r}); "
@@ -123,9 +120,6 @@ def main() -> None:
     batch = {name: _best_rate(lambda c=cols: mp.simulate_batch(4, specs, 2.0, columns=c), sim_s, BATCH_REPEATS)
              for name, cols in (("all 19 columns", None), ("the 8 required columns", REQUIRED),
                                 ("2 columns (saturation/ending points)", POINTS), ("no sample columns (time_s only)", ()))}
-    ws = Workspace()
-    batch["2 columns into a reused Workspace"] = _best_rate(
-        lambda: mp.simulate_batch(4, specs, 2.0, columns=POINTS, workspace=ws), sim_s, BATCH_REPEATS)
     # frequencies innermost, as a sweep expands them (simulate_batch puts equal ones side by side)
     grid = [mp.RunSpec(f, load) for load in np.linspace(0.0, 10.0, 20) for f in mp.FREQUENCIES_HZ]
     grid_s = 2.0 * len(grid)

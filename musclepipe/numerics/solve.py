@@ -179,7 +179,7 @@ _BY_LAYOUT = operator.itemgetter(*kernel.LAYOUT)  # a run's parameters in the ke
 
 
 def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
-                 columns: tuple[str, ...], workspace: buffers.Workspace | None = None):
+                 columns: tuple[str, ...]):
     R = len(specs)
     prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
     freqs = [check_frequency(s.frequency) for s in specs]
@@ -193,7 +193,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     fine_intervals = np.array([fine_window(p) for p in params], dtype=np.int64)
     cols = np.array([_FRAME[c][0] for c in columns], dtype=np.int64)
     scale = np.array([_FRAME[c][1] for c in columns], dtype=np.float64)
-    out = buffers.take((R, len(columns), n_samples), workspace)
+    out = buffers.take((R, len(columns), n_samples))
     status = np.zeros(R, dtype=np.int64)
     fail = np.zeros(R)
     m, pr = setup.model, setup.protocol
@@ -280,8 +280,7 @@ def _chunk_runs(n_samples: int, n_columns: int) -> int:
 def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
                    twitch: bool = False, end: End | None = None,
                    reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-                   substeps: int | None = None, columns: Sequence[str] | None = None,
-                   workspace: buffers.Workspace | None = None) -> list[BatchResult]:
+                   substeps: int | None = None, columns: Sequence[str] | None = None) -> list[BatchResult]:
     """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
 
     Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
@@ -290,9 +289,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     :func:`musclepipe.numerics.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
     tests compare every run with the same run alone, bit for bit).  A run that diverges comes
     back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
-    raises :class:`InputError` before anything runs.  ``workspace``: output memory to reuse
-    (:class:`musclepipe.numerics.buffers.Workspace`; this call's frames then hold until the next
-    call with it); default new memory.
+    raises :class:`InputError` before anything runs.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase)
     substeps = check_substeps(substeps)
@@ -301,7 +298,6 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
              for s in specs]
     params = [resolve(s.overrides) for s in specs]
     results: list[BatchResult | None] = [None] * len(specs)
-    buffers.rewind(workspace)
     groups: dict[tuple[float, float], list[int]] = {}
     for i, p in enumerate(params):
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
@@ -314,7 +310,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
         for a in range(0, len(idx), size):
             part = idx[a:a + size]
             out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
-                                                   substeps, n, columns, workspace)
+                                                   substeps, n, columns)
             for j, i in enumerate(part):
                 if status[j] == kernel.STATUS_OK:
                     frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
