@@ -96,20 +96,22 @@ def test_clocks_past_the_shared_bytes_get_private_times(monkeypatch):
     assert mp.simulate(1, 100, 0.0, 0.005, columns=[]).time_s.iloc[0] == 0.0
 
 
-FULL = mp.simulate(7, 60, 2.0, 0.05)
+@pytest.fixture(scope="module")
+def full():
+    return mp.simulate(7, 60, 2.0, 0.05)
 
 
 @pytest.mark.parametrize("columns", [None, ["se_force_N"], ["stimulus_count"], ["stimulus_count", "ia_rate_hz"], []])
-def test_the_columns_asked_for_with_their_dtypes_and_numbers(columns):
+def test_the_columns_asked_for_with_their_dtypes_and_numbers(full, columns):
     df = mp.simulate(7, 60, 2.0, 0.05, columns=columns)
-    every = list(FULL.columns[1:])  # the default: every sample column, in frame order
+    every = list(full.columns[1:])  # the default: every sample column, in frame order
     wanted = every if columns is None else [c for c in every if c in columns]
     assert list(df.columns) == ["time_s", *wanted]
-    assert df.index.equals(FULL.index)
+    assert df.index.equals(full.index)
     expected = {c: np.dtype(np.int64) if c == "stimulus_count" else np.dtype(np.float64) for c in df.columns}
     assert df.dtypes.to_dict() == expected
     for col in df.columns:
-        np.testing.assert_array_equal(df[col].to_numpy(), FULL[col].to_numpy())
+        np.testing.assert_array_equal(df[col].to_numpy(), full[col].to_numpy())
 
 
 def test_index_and_columns_are_each_frames_own():
