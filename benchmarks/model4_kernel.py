@@ -39,7 +39,7 @@ def _snap(p):
 
 @njit(cache=True, error_model="numpy")
 def _fl(r, fly):
-    """Force-length factor: linear in nine nodes 0.6..1.4, zero outside (Fig. 4.29)."""
+    """Force-length factor: linear in nine nodes 0.6..1.4, zero outside (§4.3.2.3, Fig. 4.29)."""
     if r < 0.6 or r > 1.4:
         return 0.0
     s = min((r - 0.6) * 10.0, 7.999999999)
@@ -49,7 +49,7 @@ def _fl(r, fly):
 
 @njit(cache=True, error_model="numpy")
 def _fv(v, x, y):
-    """Force-velocity factor, linear inter- and extrapolation on the nodes x (cm/s) (Table 4.x)."""
+    """Force-velocity factor, linear inter- and extrapolation on the nodes x (cm/s) (§4.3.2.2)."""
     i = 0
     for q in range(1, len(x) - 1):
         if v >= x[q]:
