@@ -1,7 +1,9 @@
 """Benchmark of the simulation core (not a test): `python benchmarks/bench_kernel.py`.
 
 Model 4, 100 Hz, 5 N, 2 s through ``musclepipe.simulate`` (DataFrame included), one core,
-after compile; 96 loads through ``simulate`` one by one (the baseline) and through the batch
+after compile, and through the specialised single-run kernel of ``benchmarks/model4_kernel.py``
+(the same numbers as a plain scalar loop; calls alternated with simulate's, so both meet the
+machine alike); 96 loads through ``simulate`` one by one (the baseline) and through the batch
 entry point with all, the required, two and no sample columns (DataFrames included, best of
 seven calls, so that the later ones reuse output buffers: :mod:`musclepipe.numerics.buffers`); the
 thesis grid (the five frequencies x 20 loads) through the batch entry point; the two-column
@@ -25,6 +27,9 @@ import numpy as np
 
 import musclepipe as mp
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import model4_kernel  # noqa: E402  (beside this file)
+
 
 def _best_rate(fn, sim_seconds, repeats):
     best = np.inf
@@ -33,6 +38,22 @@ def _best_rate(fn, sim_seconds, repeats):
         fn()
         best = min(best, time.perf_counter() - t0)
     return sim_seconds / best
+
+
+def single_rates(repeats: int = 30) -> tuple[float, float]:
+    """(simulate, the specialised kernel) for Model 4, 100 Hz, 5 N, 2 s: best of ``repeats``
+    calls each, alternated.  The kernel's output is checked against simulate's first."""
+    args = model4_kernel.arguments(100, 5.0, 2.0)
+    worst = model4_kernel.check(100, 5.0, 2.0)
+    if worst > 1e-12:
+        raise SystemExit(f"the specialised kernel differs from simulate by {worst:.3g}")
+    best = [np.inf, np.inf]
+    for _ in range(repeats):
+        for i, fn in enumerate((lambda: mp.simulate(4, 100, 5.0, 2.0), lambda: model4_kernel.run(*args))):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return 2.0 / best[0], 2.0 / best[1]
 
 
 def cold_compile_s() -> float:
@@ -91,7 +112,7 @@ POINTS = ("se_force_N", "ce_length_mm")
 
 def main() -> None:
     mp.simulate(4, 100, 5.0, 2.0)  # compile (or load the cache)
-    single = _best_rate(lambda: mp.simulate(4, 100, 5.0, 2.0), 2.0, 30)
+    single, specialised = single_rates()
     specs = [mp.RunSpec(100, load) for load in np.linspace(0.0, 10.0, 96)]
     sim_s = 2.0 * len(specs)
     mp.simulate_batch(4, specs[:2], 2.0)
@@ -121,6 +142,8 @@ def main() -> None:
     cold = cold_compile_s()
     rows = {
         "simulate (Model 4, 100 Hz, 5 N, 2 s), simulated s per wall s": single,
+        "the specialised single-run Model 4 kernel (benchmarks/model4_kernel.py), simulated s per wall s": specialised,
+        "simulate / the specialised kernel": single / specialised,
         "96 loads through simulate one by one (baseline), simulated s per wall s": one_by_one,
         **{f"simulate_batch (96 loads), {k}, simulated s per wall s": v for k, v in batch.items()},
         **{f"simulate_batch (thesis grid: 5 frequencies x 20 loads), {k}, simulated s per wall s": v
@@ -137,8 +160,8 @@ def main() -> None:
     }
     print("| measure (one core) | value |\n|---|---|")
     for k, v in rows.items():
-        print(f"| {k} | {v:,.1f} |")
-    print(json.dumps({"single": single, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2, "concurrent_2": both,
+        print(f"| {k} | {v:,.2f} |" if abs(v) < 10 else f"| {k} | {v:,.1f} |")
+    print(json.dumps({"single": single, "specialised": specialised, "one_by_one": one_by_one, "batch": batch, "grid": on_grid, "fresh_2": fresh_2, "concurrent_2": both,
                       "naive": naive, "cold_s": cold,
                       "fresh_ns": fresh_ns, "touched_ns": touched_ns}),
           file=sys.stderr)

@@ -1,8 +1,11 @@
-"""The output buffer pool (musclepipe.numerics.buffers): a buffer is reused only once nothing refers to it."""
+"""The output buffer pool (musclepipe.numerics.buffers): a buffer is reused only once nothing
+refers to its memory (its lease was collected), so a result never changes because of a later
+call; and once everything is dropped it is reused, not grown."""
 
 import gc
 
 import numpy as np
+import pyarrow as pa
 
 import musclepipe as mp
 from musclepipe.numerics import buffers
@@ -18,43 +21,66 @@ def _values(results):
     return [r.frame.to_numpy().copy() for r in results]
 
 
+def _overwrite_with_other_runs():
+    """Batches of the same shapes, other numbers: they land on any buffer the pool thinks free."""
+    for _ in range(3):
+        b = _batch([5.0, 6.0, 7.0], frequency=40)
+        del b
+
+
 def test_kept_results_are_never_overwritten():
     a = _batch([0.0, 1.0, 2.0])
     expected = _values(a)
-    col = a[1].frame["se_force_N"].to_numpy()  # a column alone keeps its buffer busy too
-    kept_col = col.copy()
+    _overwrite_with_other_runs()
+    for x, y in zip(_values(a), expected):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_a_column_or_an_arrow_array_alone_keeps_its_buffer():
+    a = _batch([0.0, 1.0, 2.0])
+    col = a[1].frame["se_force_N"].to_numpy()
+    arrow = pa.array(a[2].frame["ce_length_mm"].to_numpy())  # zero-copy: holds the memory
+    kept_col, kept_arrow = col.copy(), arrow.to_numpy().copy()
     del a
     gc.collect()
-    for _ in range(3):  # same shapes: would land on a's buffer if it were taken for free
-        b = _batch([5.0, 6.0, 7.0], frequency=40)
-        del b
+    _overwrite_with_other_runs()
     np.testing.assert_array_equal(col, kept_col)
-    c = _batch([0.0, 1.0, 2.0])
-    again = _batch([0.0, 1.0, 2.0])
-    for x, y in zip(_values(c), _values(again)):
-        np.testing.assert_array_equal(x, y)
-    for x, y in zip(_values(c), expected):
+    np.testing.assert_array_equal(arrow.to_numpy(), kept_arrow)
+
+
+def test_a_later_call_never_shares_memory_with_a_live_result():
+    a = _batch([0.0, 1.0])
+    b = _batch([0.0, 1.0])
+    for x in a:
+        for y in b:
+            assert not np.shares_memory(x.frame.se_force_N.to_numpy(), y.frame.se_force_N.to_numpy())
+    for x, y in zip(_values(a), _values(b)):
         np.testing.assert_array_equal(x, y)
 
 
 def test_dropped_results_give_their_buffer_back():
+    """(Other tests' live results may hold buffers too: only the changes are compared.)"""
     _batch([0.0, 1.0, 2.0, 3.0])  # dropped at once
     gc.collect()
     tracked, free = buffers.held_bytes()
+    assert free > 0
     for _ in range(5):
         r = _batch([0.0, 1.0, 2.0, 3.0])
         busy_tracked, busy_free = buffers.held_bytes()
-        assert busy_free < busy_tracked  # r's buffer is in use
+        assert busy_tracked == tracked and busy_free < free  # r's buffer: reused, in use
         del r
-    assert buffers.held_bytes()[0] == tracked  # reused, not grown
-    assert buffers.held_bytes()[1] == buffers.held_bytes()[0]  # all free again
+    assert buffers.held_bytes() == (tracked, free)  # not grown; free again
 
 
 def test_the_pool_keeps_at_most_max_bytes(monkeypatch):
     monkeypatch.setattr(buffers, "MAX_BYTES", 1 << 20)
-    results = [_batch([float(i), 1.0]) for i in range(4)]  # each ~0.1 MB x 3 rows x 2 runs
+    results = [_batch([float(i), 1.0]) for i in range(4)]  # each ~0.1 MB x 2 columns x 2 runs
     assert buffers.held_bytes()[0] <= 1 << 20
     monkeypatch.setattr(buffers, "MAX_BYTES", 0)
     untracked = _batch([0.0])
     assert buffers.held_bytes()[0] <= 1 << 20
-    assert untracked[0].frame.se_force_N.notna().all() and len(results) == 4
+    del results
+    gc.collect()
+    _batch([0.0])  # the next take drops the free ones beyond MAX_BYTES
+    assert buffers.held_bytes()[1] == 0
+    np.testing.assert_array_equal(untracked[0].frame.to_numpy(), _batch([0.0])[0].frame.to_numpy())
