@@ -66,6 +66,7 @@ def run(
     reflex_phase: PhaseChoice = typer.Option(PhaseChoice.product, "--reflex-phase", help="how f + Ia drives the stimulus (Models 7-8)"),
     substeps: Optional[str] = typer.Option(None, "--substeps", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
+    relations: Optional[Path] = typer.Option(None, "--relations", help="fv/fl tables (.toml or .csv) replacing the thesis's at the frequencies they give (docs/extending.md)"),
 ) -> None:
     """Simulate one model and write one row per sample (1e-4 s) to a Parquet file."""
     from musclepipe.numerics.solve import simulate
@@ -81,7 +82,7 @@ def run(
         df = simulate(
             model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
             end=None if end is None else End[end.name.upper()],
-            reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps,
+            reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
         )
         write_parquet(df, out, {"command": " ".join(sys.argv)})
         if rrd is not None:

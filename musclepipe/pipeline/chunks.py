@@ -21,6 +21,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from musclepipe.errors import InputError
+from musclepipe.pipeline.config import unpack_relations
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.io import HOST, write_json_atomic, write_parquet
 from musclepipe.pipeline.store import failure_path, run_path, run_table
@@ -77,7 +78,8 @@ def _simulate(runs: list[Run]):
     first = runs[0]
     cols = first.output.columns  # the kernel then computes and keeps only these
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
-              substeps=first.substeps, columns=None if cols is None else [c for c in cols if c != "time_s"])
+              substeps=first.substeps, columns=None if cols is None else [c for c in cols if c != "time_s"],
+              relations=unpack_relations(first.relations))
 
     def call(rs):
         from musclepipe.numerics.solve import RunSpec

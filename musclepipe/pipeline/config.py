@@ -41,6 +41,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from musclepipe.errors import InputError
 from musclepipe.model.parameters import BY_NAME
 from musclepipe.numerics.solve import COLUMNS
 from musclepipe.pipeline.axes import (
@@ -108,6 +109,43 @@ class SweepConfig:
     grids: tuple[Grid, ...]
     output: Output = field(default_factory=Output)
     description: str = ""
+    relations: tuple | None = None  # packed fv/fl tables (pack_relations), None: the thesis's
+
+
+def pack_relations(rel) -> tuple | None:
+    """A Relations as plain tuples (picklable for the workers, hashable), None for the thesis's."""
+    if rel.is_thesis:
+        return None
+    return (rel.source, tuple((f, x, y) for f, (x, y) in sorted(rel.fv.items())),
+            tuple((f, x, y) for f, (x, y) in sorted(rel.fl.items())))
+
+
+def unpack_relations(packed: tuple | None):
+    from musclepipe.model.relations import THESIS_RELATIONS, Relations
+
+    if packed is None:
+        return THESIS_RELATIONS
+    source, fv, fl = packed
+    return Relations({f: (x, y) for f, x, y in fv}, {f: (x, y) for f, x, y in fl}, source=source)
+
+
+def _relations(sweep: dict, path: str | None) -> tuple | None:
+    """``relations = "FILE"`` (.toml or .csv, relative to the config's folder): fv/fl tables
+    replacing the thesis's at the frequencies the file gives (docs/extending.md)."""
+    if "relations" not in sweep:
+        return None
+    value = sweep["relations"]
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"sweep.relations must be the path of a .toml or .csv file, got {type_name(value)}")
+    from musclepipe.model.relations import load_relations
+
+    file = Path(value)
+    if not file.is_absolute() and path is not None:
+        file = Path(path).parent / file
+    try:
+        return pack_relations(load_relations(file))
+    except InputError as exc:
+        raise ConfigError(f"sweep.relations: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- loading
@@ -270,4 +308,4 @@ def _validate(sweep: dict, default_name: str, path, sha, overrides, selections=N
         sel = " ".join(f"{k}={v}" for k, v in selections.items())
         raise ConfigError(f"the overrides {sel} select no grid of the sweep (each grid sets its own models/frequencies)")
     return SweepConfig(name=name, path=path, source_sha256=sha, overrides=overrides, grids=tuple(grids),
-                       output=output, description=desc)
+                       output=output, description=desc, relations=_relations(sweep, path))

@@ -3,7 +3,8 @@
 A run's id is the SHA-256 (first 16 hex digits) of its canonical resolved config: model,
 frequency, load, duration (the thesis default filled in), protocol (end condition filled in
 from the model, stimulation, reflex-phase form), RK4 substeps (the automatic value filled in),
-every resolved parameter (thesis values with the overrides applied), the output options and
+every resolved parameter (thesis values with the overrides applied), the digest of the fv/fl
+tables where they are not the thesis's (``sweep.relations``), the output options and
 :data:`musclepipe.SIMULATOR_VERSION`, serialised as JSON with sorted keys.  So two configs
 that mean the same run (an override equal to the thesis value, an explicit default) share an
 id and a cached file, whatever their key order, process or machine.
@@ -20,7 +21,7 @@ from musclepipe.model.catalogue import End, get_model
 from musclepipe.model.parameters import resolve
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics.solve import SIMULATOR_VERSION, auto_substeps, fine_window
-from musclepipe.pipeline.config import Output, SweepConfig
+from musclepipe.pipeline.config import Output, SweepConfig, unpack_relations
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class Run:
     config: dict = field(compare=False, repr=False)  # the canonical resolved config (hashed)
     grids: tuple[int, ...] = ()  # grids of the sweep that name this run
     labels: tuple[str, ...] = ()
+    relations: tuple | None = field(default=None, compare=False, repr=False)  # config.pack_relations
 
     @property
     def relpath(self) -> str:
@@ -49,7 +51,7 @@ class Run:
     def group_key(self) -> tuple:
         """Runs with equal keys can share one kernel call without changing a single bit."""
         return (self.model, self.duration, self.twitch, self.end, self.reflex_phase, self.substeps,
-                self.fine_window, self.filter_period, self.output)
+                self.fine_window, self.filter_period, self.output, self.config.get("relations"))
 
     def describe(self) -> str:
         parts = [f"model={self.model}", f"f={self.frequency}Hz", f"load={self.load:g}N", f"T={self.duration:g}s"]
@@ -73,7 +75,7 @@ def run_id_of(config: dict) -> str:
 
 def make_run(model: int, frequency: int, load: float, duration: float | None, twitch: bool,
              end: str | None, reflex_phase: str, substeps: int | None,
-             overrides: dict[str, float], output: Output) -> Run:
+             overrides: dict[str, float], output: Output, relations: tuple | None = None) -> Run:
     m = get_model(model)
     params = resolve(overrides)
     dur = float(m.duration_s if duration is None else duration) + 0.0
@@ -92,19 +94,22 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
         "output": output.canonical(),
         "simulator_version": SIMULATOR_VERSION,
     }
+    if relations is not None:  # thesis tables: no key, so the thesis's run ids stay as they were
+        config["relations"] = unpack_relations(relations).digest
     return Run(run_id=run_id_of(config), model=m.number, frequency=int(frequency), load=config["load_N"],
                duration=dur, twitch=bool(twitch), end=end_name, reflex_phase=phase, substeps=nsub,
                overrides=tuple(sorted((k, float(v)) for k, v in overrides.items())), output=output,
-               fine_window=fine_window(params), filter_period=float(params["filter_period"]), config=config)
+               fine_window=fine_window(params), filter_period=float(params["filter_period"]), config=config,
+               relations=relations)
 
 
-def expand_grid(grid, output: Output):
+def expand_grid(grid, output: Output, relations: tuple | None = None):
     """The runs of one grid, in product order (models outermost, then frequencies, loads, ...)."""
     names = [name for name, _ in grid.params]
     for (model, freq, load, dur, twitch, end, phase, nsub, *pv) in itertools.product(
             grid.models, grid.frequencies, grid.loads, grid.duration, grid.twitch, grid.end,
             grid.reflex_phase, grid.substeps, *[vals for _, vals in grid.params]):
-        yield make_run(model, freq, load, dur, twitch, end, phase, nsub, dict(zip(names, pv)), output)
+        yield make_run(model, freq, load, dur, twitch, end, phase, nsub, dict(zip(names, pv)), output, relations)
 
 
 def expand(config: SweepConfig) -> list[Run]:
@@ -113,7 +118,7 @@ def expand(config: SweepConfig) -> list[Run]:
     grids: dict[str, list[int]] = {}
     labels: dict[str, list[str]] = {}
     for g in config.grids:
-        for r in expand_grid(g, config.output):
+        for r in expand_grid(g, config.output, config.relations):
             if r.run_id not in runs:
                 runs[r.run_id] = r
                 grids[r.run_id], labels[r.run_id] = [], []
