@@ -11,6 +11,7 @@ spacing) have the same semantics; the file formats are described in ``docs/exten
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -114,7 +115,7 @@ class Relations:
         return {"fv": {str(f): {"velocity_cm_s": list(x), "factor": list(y)} for f, (x, y) in sorted(self.fv.items())},
                 "fl": {str(f): {"ratio": list(x), "factor": list(y)} for f, (x, y) in sorted(self.fl.items())}}
 
-    @property
+    @functools.cached_property
     def digest(self) -> str:
         """"thesis" for the thesis's tables, else ``sha256:`` and 16 hex digits of the tables."""
         if self.is_thesis:
@@ -122,7 +123,7 @@ class Relations:
         text = json.dumps(self.tables(), sort_keys=True, separators=(",", ":"))
         return "sha256:" + hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    @property
+    @functools.cached_property  # asked once per frame built: computed once per Relations
     def is_thesis(self) -> bool:
         return dict(self.fv) == dict(THESIS_RELATIONS.fv) and dict(self.fl) == dict(THESIS_RELATIONS.fl)
 

@@ -15,6 +15,7 @@ fv (Simulink's Interp-Extrap, §4.3.2.2) keeps its nodes; node pair i applies fr
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple, Sequence
 
@@ -44,6 +45,20 @@ def _first_at_least(a: float, k: float, target: float) -> float:
     while (math.nextafter(r, -math.inf) - a) * k >= target:
         r = math.nextafter(r, -math.inf)
     return r
+
+
+@functools.lru_cache(maxsize=256)
+def _fl_pieces(x: tuple, y: tuple) -> np.ndarray:
+    t = fl_pieces(x, y)
+    t.flags.writeable = False
+    return t
+
+
+@functools.lru_cache(maxsize=256)
+def _fv_nodes(x: tuple, y: tuple) -> np.ndarray:
+    t = fv_nodes(x, y)
+    t.flags.writeable = False
+    return t
 
 
 def fl_pieces(x: Sequence[float], y: Sequence[float]) -> np.ndarray:
@@ -88,9 +103,11 @@ def fv_nodes(x: Sequence[float], y: Sequence[float]) -> np.ndarray:
 
 
 def kernel_tables(relations: Relations, frequencies: Sequence[int]) -> Tables:
-    """The runs' tables (one per run, by its frequency), padded to the longest."""
-    fl = [fl_pieces(*relations.fl[f]) for f in frequencies]
-    fv = [fv_nodes(*relations.fv[f]) for f in frequencies]
+    """The runs' tables (one per run, by its frequency), padded to the longest.  Each table's
+    arrays are computed once per process (a Relations holds its tables as tuples of floats): the
+    pieces' start ratios cost more than simulating a short run."""
+    fl = [_fl_pieces(*relations.fl[f]) for f in frequencies]
+    fv = [_fv_nodes(*relations.fv[f]) for f in frequencies]
     R = len(frequencies)
     fla = np.zeros((R, len(FL_FIELDS), max(a.shape[1] for a in fl)))
     fva = np.zeros((R, len(FV_FIELDS), max(a.shape[1] for a in fv)))
