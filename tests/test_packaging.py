@@ -38,10 +38,13 @@ def test_wheel_holds_every_module_the_thesis_tables_and_the_command(tmp_path):
     assert "musclepipe = musclepipe.cli.main:main" in entry_points
 
 
-def test_only_the_git_provenance_locates_files_by_its_own_path():
+def test_only_the_git_provenance_and_the_jit_cache_locate_files_by_their_own_path():
+    """Package data goes through importlib.resources.  Two modules need their own path: the git
+    provenance (the checkout around the package) and numerics/jitcache (numba's cache sits in
+    __pycache__ beside the kernel sources it hashes; both degrade gracefully in a wheel)."""
     users = {p.relative_to(PACKAGE).as_posix() for p in SOURCES
              if any(isinstance(n, ast.Name) and n.id == "__file__" for n in ast.walk(ast.parse(p.read_text())))}
-    assert users == {"pipeline/provenance.py"}, users
+    assert users == {"pipeline/provenance.py", "numerics/jitcache.py"}, users
 
 
 def _provenance_copy(folder: Path):
