@@ -9,6 +9,9 @@ $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test]'
+	@# bytecode as a normal install has it: pip writes none where PYTHONDONTWRITEBYTECODE is set
+	@# (as on these machines), and every fresh process then recompiles pandas and numba (~1.4 s)
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null || true
 	touch $@
 
 setup: $(BIN)/musclepipe

@@ -97,7 +97,15 @@ def main() -> None:
         out = os.path.join(work, "m4.parquet")
         run = [CLI, "run", "-m", "4", "-f", "100", "-d", "2", "-o", out]
         subprocess.run(run, cwd=work, check=True, capture_output=True)  # warms numba's cache
+        # the floor of any numba command: a fresh interpreter that imports numba and calls a
+        # one-line cache=True function (its machine code loaded from the cache, numba's CPU
+        # target set up): what `run` cannot go below while its kernel is numba's
+        with open(os.path.join(work, "nbfloor.py"), "w") as fh:
+            fh.write("from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1.0\n")
+        floor = [PY, "-c", "import nbfloor; nbfloor.f(1.0)"]
+        subprocess.run(floor, cwd=work, check=True, capture_output=True)  # fills its cache
         rows = {
+            "numba floor: import numba, one cached one-line function": best_of(floor, work, args.repeats),
             "import musclepipe": best_of([PY, "-c", "import musclepipe"], work, args.repeats),
             "musclepipe --help": best_of([CLI, "--help"], work, args.repeats),
             "musclepipe run (2-s Model 4)": best_of(run, work, args.repeats),
@@ -105,7 +113,7 @@ def main() -> None:
         print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; best of {args.repeats} fresh processes\n")
         print("| command | wall s | target s |\n|---|---|---|")
         for k, v in rows.items():
-            print(f"| {k} | {v:.3f} | {TARGETS[k]} |")
+            print(f"| {k} | {v:.3f} | {TARGETS.get(k, '-')} |")
         phases = subprocess.run([PY, "-c", _PHASES.format(out=out)], cwd=work, capture_output=True, text=True,
                                 check=True).stdout.split()
         print("\n| inside one `run`-like process | s |\n|---|---|")
