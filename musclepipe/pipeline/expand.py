@@ -109,7 +109,8 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
     for (model, freq, load, dur, twitch, end, phase, nsub, *pv) in itertools.product(
             grid.models, grid.frequencies, grid.loads, grid.duration, grid.twitch, grid.end,
             grid.reflex_phase, grid.substeps, *[vals for _, vals in grid.params]):
-        yield make_run(model, freq, load, dur, twitch, end, phase, nsub, dict(zip(names, pv)), output, relations)
+        yield make_run(model, freq, load, dur, twitch, end, phase, nsub, overrides=dict(zip(names, pv)),
+                       output=output, relations=relations)
 
 
 def expand(config: SweepConfig) -> list[Run]:
