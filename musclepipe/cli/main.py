@@ -152,9 +152,13 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
     from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import analyze as _analyze
+    from musclepipe.cli.sweep_commands import heal, os_error_line
 
     try:
+        heal(data)  # damaged files to DIR/quarantine, one line each
         points = _analyze(data)
+    except OSError as exc:  # a full or read-only disk: the points file is written whole or not at all
+        _fail(os_error_line(exc, "analyze"), 1)
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
@@ -171,13 +175,17 @@ def compare(
 
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
+    from musclepipe.cli.sweep_commands import heal, os_error_line
+    from musclepipe.pipeline.io import write_atomic
 
     try:
+        heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
         rows = _compare(data)
+        write_atomic(out, lambda tmp: rows.to_csv(tmp, index=False))  # whole or not at all
+    except OSError as exc:  # a full or read-only disk, or an unreadable points file
+        _fail(os_error_line(exc, "compare"), 1)
     except MusclepipeError as exc:
         _fail(str(exc))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rows.to_csv(out, index=False)
     table = Table(title="Zeren 2007, Tables 5.1-5.5: thesis vs reproduced")
     for col in ("table", "model", "f (Hz)", "quantity", "thesis", "reproduced", "deviation", "tolerance", "verdict"):
         table.add_column(col)
@@ -205,10 +213,13 @@ def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
+    from musclepipe.cli.sweep_commands import os_error_line
 
     try:
         r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison,
                          claims=claims, quick_release=quick_release)
+    except OSError as exc:  # a full or read-only disk
+        _fail(os_error_line(exc, "report"), 1)
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")

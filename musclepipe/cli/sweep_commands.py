@@ -1,7 +1,10 @@
-"""``musclepipe sweep`` and ``musclepipe status`` (registered on the main typer app by cli.py).
+"""``musclepipe sweep``, ``status`` and ``verify`` (registered on the main typer app by cli.py).
 
 Exit codes: 0 every run complete; 1 some run failed or is missing (the summary says which);
 2 bad config, override or option (one line ``error: ...``, nothing written); 130 interrupted.
+``verify``: 0 every file sound, 1 damaged files found (moved to DIR/quarantine), 2 bad option.
+``sweep``, ``status`` and ``analyze`` first move damaged files (the cheap check of
+:mod:`musclepipe.pipeline.integrity`) to DIR/quarantine, one line each on stderr.
 """
 
 from __future__ import annotations
@@ -22,6 +25,31 @@ what is missing; --force recomputes everything."""
 def _fail(message: str, code: int = 2):
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code)
+
+
+def heal(data, full: bool = False) -> list:
+    """Move the damaged files of DIR to DIR/quarantine; one line each on stderr."""
+    from musclepipe.pipeline.integrity import heal as _heal
+
+    data = Path(data)
+    if not data.is_dir():
+        return []
+    problems = _heal(data, full=full)
+    for p in problems:
+        typer.echo(p.line(data), err=True)
+    return problems
+
+
+def os_error_line(exc: OSError, command: str) -> str:
+    """One line for an OSError met by a command: the path and what was being done (a
+    :class:`~musclepipe.pipeline.io.WriteFailed` says both itself)."""
+    from musclepipe.pipeline.integrity import DamagedFile
+    from musclepipe.pipeline.io import WriteFailed
+
+    if isinstance(exc, (WriteFailed, DamagedFile)):
+        return f"{command}: {exc}"
+    where = f" {str(exc.filename)!r}" if exc.filename else ""
+    return f"{command}: cannot access{where}: {exc.strerror or exc}"
 
 
 def _count(label: str, raw: Optional[str], minimum: int = 1) -> Optional[int]:
@@ -116,6 +144,10 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
 
     progress = SweepProgress(cfg.name)
     try:
+        heal(data)  # a damaged run file is missing: this sweep recomputes it
+    except OSError as exc:
+        _fail(os_error_line(exc, "sweep"), 1)
+    try:
         s = run_sweep(cfg, runs, data, jobs=jobs, force=force, scheduler=scheduler, dask_local=dask_local,
                       chunk_size=chunk_size, progress=progress)
     except InputError as exc:
@@ -141,6 +173,8 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
             _record(runs, data, rrd)
         except InputError as exc:
             _fail(str(exc))
+        except OSError as exc:
+            _fail(os_error_line(exc, "sweep --rrd"), 1)
     if not s.ok:
         raise typer.Exit(1)
 
@@ -161,9 +195,12 @@ def status(
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
+    damaged = heal(root)
     done, failed = complete_ids(root), failed_ids(root)
     manifests = read_manifests(root)
-    if not manifests:
+    if not manifests and any(p.path.parent.name == "sweeps" for p in damaged):
+        typer.echo(f"no readable sweep manifest in {data}: the next `musclepipe sweep` of each config writes it again")
+    elif not manifests:
         typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
     rows = []
     for m in manifests:
@@ -193,6 +230,36 @@ def status(
                   if stale else ""))
 
 
+def verify(
+    data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
+) -> None:
+    """Check every file in DIR whole (size and SHA-256 recorded when written, every Parquet page's
+    checksum); move damaged ones to DIR/quarantine (the next sweep recomputes them); exit 1 if any."""
+    import time
+
+    from musclepipe.pipeline.integrity import dataset_files, read_record
+
+    root = Path(data)
+    if not root.is_dir():
+        _fail(f"--data {data!r} is not a directory")
+    t0 = time.perf_counter()
+    files = list(dataset_files(root))
+    unrecorded = sum(1 for f in files if f.suffix == ".parquet" and read_record(f) is None)
+    nbytes = sum(f.stat().st_size for f in files if f.exists())
+    try:
+        bad = heal(root, full=True)
+    except OSError as exc:
+        _fail(os_error_line(exc, "verify"), 1)
+    typer.echo(f"{data}: {len(files)} files ({nbytes / 1e6:.1f} MB) checked in {time.perf_counter() - t0:.2f} s: "
+               f"{len(files) - len(bad)} sound, {len(bad)} damaged"
+               + (f" (moved to {root / 'quarantine'}; `musclepipe sweep` recomputes them)" if bad else "")
+               + (f"; {unrecorded} without a recorded checksum (checked by footer and page checksums)"
+                  if unrecorded else ""))
+    if bad:
+        raise typer.Exit(1)
+
+
 def register(app: typer.Typer) -> None:
     app.command("sweep", help=_SWEEP_HELP)(sweep)
     app.command("status")(status)
+    app.command("verify")(verify)

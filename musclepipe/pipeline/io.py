@@ -1,9 +1,16 @@
 """Files: the one Parquet writer and the one reader of its metadata, and atomic writes.
 
-Every file is written to a temporary name beginning with ``.`` in its target folder, then
-renamed (``os.replace``), so a reader never sees a partial file and a failed write leaves
-nothing behind.  Temporary names carry the writer's host and pid, so a later sweep can remove
-those of dead writers (:func:`musclepipe.pipeline.store.stale_temp_files`).
+Every file is written to a temporary name beginning with ``.`` in its target folder, fsynced,
+renamed (``os.replace``), and its folder fsynced, so a reader never sees a partial file, a failed
+write leaves nothing behind, and a power cut after the rename keeps the whole file (without the
+fsyncs the rename may reach the disk before the data: a renamed file of zeros or a short one).
+Temporary names carry the writer's host and pid, so a later sweep can remove those of dead
+writers (:func:`musclepipe.pipeline.store.stale_temp_files`).  A failure raises
+:class:`WriteFailed` (an ``OSError`` naming the final path and the operation).
+
+Parquet files carry page checksums (CRC-32 of every page, checked by :func:`read_table`), and
+each has a sidecar ``.<name>.sha256`` (size and SHA-256 of the whole file) written with it, for
+:mod:`musclepipe.pipeline.integrity`.
 
 A Parquet file's provenance (model, protocol, parameters, versions, command) is one JSON
 document under the schema-metadata key ``musclepipe`` (:data:`METADATA_KEY`).
@@ -11,6 +18,7 @@ document under the schema-metadata key ``musclepipe`` (:data:`METADATA_KEY`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import socket
@@ -22,7 +30,9 @@ METADATA_KEY = b"musclepipe"
 #: Parquet settings: zstd (level 1) on byte-stream-split floats, dictionary only for run_id.
 #: Measured on a Model-4 2-s run: 1.4-1.6 MB in ~8 ms, against 2.3-2.5 MB in ~27 ms with
 #: pyarrow's defaults (dictionary-encoded floats), for the same bits.
-PARQUET_OPTIONS = dict(compression="zstd", compression_level=1, use_dictionary=["run_id"])
+#: Page checksums: a flipped byte inside a data page is an error on read, not a changed sample.
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=1, use_dictionary=["run_id"],
+                       write_page_checksum=True)
 
 #: Host name in temporary file names, so a sweep can tell its own dead writers' leftovers.
 HOST = socket.gethostname()
@@ -34,23 +44,106 @@ def temp_name(path: Path) -> Path:
     return path.parent / f".{path.name}.{HOST}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp"
 
 
+class WriteFailed(OSError):
+    """Writing ``path`` failed at ``op`` (create, write, fsync, rename); nothing was left behind.
+    ``str()`` is one line: ``cannot write PATH (OP): REASON``."""
+
+    def __init__(self, path: Path, op: str, exc: OSError):
+        super().__init__(exc.errno, exc.strerror or str(exc), str(path))
+        self.path, self.op = Path(path), op
+
+    def __str__(self) -> str:
+        return f"cannot write {str(self.path)!r} ({self.op}): {self.strerror}"
+
+    def __reduce__(self):  # to and from worker processes (OSError's own pickling would call
+        # __init__ with errno, strerror, filename)
+        return _write_failed, (str(self.path), self.op, self.errno, self.strerror)
+
+
+def _write_failed(path, op, errno, strerror):
+    return WriteFailed(Path(path), op, OSError(errno, strerror))
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _mkdirs(folder: Path) -> None:
+    """``mkdir -p`` that fsyncs the parent of each folder it creates (a new folder's entry is
+    data of its parent)."""
+    missing = []
+    while not folder.is_dir():
+        missing.append(folder)
+        folder = folder.parent
+    for d in reversed(missing):
+        try:
+            d.mkdir()
+        except FileExistsError:
+            continue  # another writer made it
+        _fsync_dir(d.parent)
+
+
 def write_atomic(path: Path, write) -> None:
-    """``write(tmp_path)`` then rename onto ``path``; the temporary file never survives an error."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """``write(tmp_path)``, fsync, rename onto ``path``, fsync its folder; the temporary file
+    never survives an error, which is raised as :class:`WriteFailed`."""
+    path = Path(path)
+    op = "create folder"
     tmp = temp_name(path)
     try:
+        _mkdirs(path.parent)
+        op = "write"
         write(tmp)
+        op = "fsync"
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        op = "rename"
         os.replace(tmp, path)
+        op = "fsync folder"
+        _fsync_dir(path.parent)
+    except WriteFailed:
+        raise
+    except OSError as exc:
+        raise WriteFailed(path, op, exc) from exc
     finally:
         try:
             tmp.unlink()
-        except FileNotFoundError:
-            pass
+        except OSError:  # not there (renamed, never made; on a read-only disk, EROFS), or not
+            pass  # removable now: a later sweep removes a dead writer's temporary file
+
+
+def write_bytes_atomic(path: Path, data) -> None:
+    """``data``: bytes or any buffer."""
+    write_atomic(Path(path), lambda tmp: tmp.write_bytes(data))
 
 
 def write_json_atomic(path: Path, obj) -> None:
-    data = (json.dumps(obj, indent=1, sort_keys=True, default=str) + "\n").encode()
-    write_atomic(Path(path), lambda tmp: tmp.write_bytes(data))
+    write_bytes_atomic(path, (json.dumps(obj, indent=1, sort_keys=True, default=str) + "\n").encode())
+
+
+def sidecar_path(path: Path) -> Path:
+    """Where the size and SHA-256 of ``path`` are kept: ``.<name>.sha256`` beside it (a leading
+    dot: invisible to ``pyarrow.dataset`` and to the run listing)."""
+    path = Path(path)
+    return path.parent / f".{path.name}.sha256"
+
+
+def write_checked(path: Path, data) -> int:
+    """Write ``data`` to ``path`` atomically, then its sidecar (size, SHA-256); return the size.
+    The sidecar is written after the file, so a crash between them leaves a file without a
+    sidecar (checked by its Parquet footer and page checksums only), never a sidecar that
+    describes a file that was not written."""
+    path = Path(path)
+    record = {"file": path.name, "size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    write_bytes_atomic(path, data)
+    write_bytes_atomic(sidecar_path(path), (json.dumps(record, sort_keys=True) + "\n").encode())
+    return len(data)
 
 
 def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None) -> int:
@@ -77,8 +170,17 @@ def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None) -
         schema_meta[METADATA_KEY] = json.dumps(metadata, sort_keys=True, default=str).encode()
         table = table.replace_schema_metadata(schema_meta)
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    write_atomic(path, lambda tmp: pq.write_table(table, tmp, use_byte_stream_split=floats, **PARQUET_OPTIONS))
-    return path.stat().st_size
+    sink = pa.BufferOutputStream()  # in memory first: hashed there, not read back from the disk
+    pq.write_table(table, sink, use_byte_stream_split=floats, **PARQUET_OPTIONS)
+    return write_checked(path, memoryview(sink.getvalue()))
+
+
+def read_table(path, **kwargs):
+    """``pyarrow.parquet.read_table`` with every page's checksum verified (a damaged page raises
+    ``OSError``/``ArrowInvalid`` instead of reading back a changed sample)."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path, page_checksum_verification=True, **kwargs)
 
 
 def read_metadata(source) -> dict:

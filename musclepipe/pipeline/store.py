@@ -7,8 +7,9 @@
 Every file is written atomically by :mod:`.io` (a ``.``-name in the target folder, then a
 rename), so a reader (and ``pyarrow.dataset``, which skips names starting with ``.`` or ``_``)
 sees either the whole file or nothing, whenever the writer is killed; this module finds and
-removes the temporary files of dead writers.  A file under ``runs/`` existing *is* the run
-being complete.
+removes the temporary files of dead writers.  A file under ``runs/`` that passes the cheap
+check of :func:`musclepipe.pipeline.integrity.check_file` *is* the run being complete; a
+damaged one is not (:func:`musclepipe.pipeline.integrity.heal` moves it to ``DIR/quarantine``).
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from musclepipe.pipeline.expand import Run, canonical_json
-from musclepipe.pipeline.io import HOST, read_metadata, write_json_atomic
+from musclepipe.pipeline.integrity import DamagedFile, check_file
+from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
 
@@ -71,8 +72,10 @@ def run_table(df, run: Run) -> pa.Table:
 # ----------------------------------------------------------------------------- what is there
 
 
-def complete_ids(data: Path) -> dict[str, Path]:
-    """run_id -> file for every complete run (temporary files are not runs)."""
+def complete_ids(data: Path, check: bool = True) -> dict[str, Path]:
+    """run_id -> file for every complete run (temporary files are not runs; with ``check``, a
+    truncated, zero-byte or garbage file is not either: ~20 us a file, the cheap check of
+    :func:`~musclepipe.pipeline.integrity.check_file`)."""
     out: dict[str, Path] = {}
     root = runs_dir(data)
     if not root.is_dir():
@@ -85,7 +88,8 @@ def complete_ids(data: Path) -> dict[str, Path]:
                 continue
             for f in os.scandir(fdir.path):
                 if f.name.endswith(".parquet") and not f.name.startswith((".", "_")):
-                    out[f.name[:-8]] = Path(f.path)
+                    if not check or check_file(f.path) is None:
+                        out[f.name[:-8]] = Path(f.path)
     return out
 
 
@@ -163,7 +167,7 @@ def manifest_digest(run_ids) -> str:
 def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
     digest = manifest_digest(r.run_id for r in runs)
     path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
-    if path.exists():
+    if path.exists() and check_file(path) is None:  # a damaged one is written again
         return path
     write_json_atomic(path, {
         "name": config.name,
@@ -199,20 +203,29 @@ def read_manifests(data: Path) -> list[dict]:
 
 
 def dataset(data: Path):
-    """All complete runs as one ``pyarrow.dataset`` (model and frequency as int32 columns)."""
+    """All complete runs as one ``pyarrow.dataset`` (model and frequency as int32 columns),
+    every page's checksum verified as it is read."""
     import pyarrow.dataset as ds
 
-    return ds.dataset(runs_dir(data), format="parquet",
-                      partitioning=ds.partitioning(PARTITIONING_SCHEMA, flavor="hive"))
+    fmt = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+        page_checksum_verification=True))
+    part = ds.partitioning(PARTITIONING_SCHEMA, flavor="hive")
+    files = sorted(str(p) for p in complete_ids(data).values())  # a damaged file is left out
+    if not files:
+        return ds.dataset(runs_dir(data), format=fmt, partitioning=part)
+    return ds.dataset(files, format=fmt, partitioning=part, partition_base_dir=str(runs_dir(data)))
 
 
 def load_run(data: Path, run_id: str):
     """One run as a DataFrame, with ``df.attrs["musclepipe"]`` as ``simulate`` gives it
     (so :func:`musclepipe.saturation_point` and friends work on it)."""
-    files = complete_ids(data)
+    files = complete_ids(data, check=False)
     if run_id not in files:
         raise KeyError(f"no complete run {run_id!r} in {data}")
-    table = pq.read_table(files[run_id])
+    problem = check_file(files[run_id])
+    if problem is not None:
+        raise DamagedFile(files[run_id], problem)
+    table = read_table(files[run_id])
     df = table.to_pandas()
     df.attrs["musclepipe"] = read_metadata(table)
     return df
