@@ -1,4 +1,5 @@
-"""Kill safety: SIGKILL a real sweep at random points and resume; two sweeps at once; Ctrl-C."""
+"""Kill safety: SIGKILL a real sweep at random points and resume (every file then verifies whole:
+size, SHA-256, page checksums); two sweeps at once; Ctrl-C."""
 
 from __future__ import annotations
 
@@ -88,6 +89,8 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     assert f"{total - n_before} computed, {n_before} already complete, 0 failed, 0 missing" in r.stdout, (seed, r.stdout)
     assert check_readers_see_only_whole_runs(data, expected) == expected
     assert stale_temp_files(data) == []  # the resumed sweep removed what the killed writers left
+    v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=300)
+    assert v.returncode == 0 and f"{total + 1} sound, 0 damaged" in v.stdout, (seed, v.stdout, v.stderr)  # + manifest
     for run_id in rng.sample(sorted(expected), 3):  # and what is there is right, to the bit
         df = load_run(data, run_id)
         cfgd = df.attrs["musclepipe"]["run"]
