@@ -38,6 +38,13 @@ def invoke(*args):
     return CliRunner().invoke(app, [*map(str, args)])
 
 
+def assert_exit(r, code: int) -> None:
+    """Exited with ``code`` through typer (no exception escaped: CliRunner would keep its
+    traceback out of the output)."""
+    assert r.exit_code == code and (r.exception is None or isinstance(r.exception, SystemExit)), (r.output, r.exception)
+    assert "Traceback" not in r.output
+
+
 def sweep(cfg, data):
     return invoke("sweep", cfg, "--data", data, "--jobs", "1")
 
@@ -122,8 +129,7 @@ def test_a_damaged_run_file_is_quarantined_reported_in_one_line_and_recomputed(d
     assert len(dataset(d).to_table(columns=["run_id"])) == 3 * 2001  # readers skip it
     args = {"sweep": ("sweep", cfg, "--data", d, "--jobs", "1")}.get(command, (command, "--data", d))
     r = invoke(*args)
-    assert "Traceback" not in r.output and (r.exception is None or isinstance(r.exception, SystemExit)), r.output
-    assert r.exit_code == (1 if command == "verify" else 0), r.output
+    assert_exit(r, 1 if command == "verify" else 0)
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("damaged ")]
     assert lines == [lines[0]] and lines[0].startswith(f"damaged {rel}: ") and "quarantine" in lines[0], r.stderr
     q = d / "quarantine" / rel
@@ -185,7 +191,7 @@ def test_verify_finds_a_flipped_byte_quarantines_it_and_sweep_recomputes_it(data
     victim.write_bytes(bytes(b))
     assert invoke("status", "--data", d).exit_code == 0 and victim.exists()  # cheap: unseen
     r = invoke("verify", "--data", d)
-    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert_exit(r, 1)
     assert "SHA-256 differs" in r.stderr and "1 damaged" in r.stdout
     assert not victim.exists()
     assert sweep(cfg, d).exit_code == 0
@@ -198,7 +204,8 @@ def test_a_zero_byte_sweep_manifest_is_reported_and_written_again(data):
     (manifest,) = (d / "sweeps").glob("*.json")
     manifest.write_bytes(b"")
     r = invoke("status", "--data", d)
-    assert r.exit_code == 0 and "no sweeps" not in r.output
+    assert_exit(r, 0)
+    assert "no sweeps" not in r.output
     assert f"damaged sweeps/{manifest.name}: zero-byte file" in r.stderr
     assert "no readable sweep manifest" in r.stdout
     assert sweep(cfg, d).exit_code == 0
@@ -248,7 +255,7 @@ def test_analyze_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_noth
     processed = d / "processed"
     with full_disk(processed, monkeypatch, readonly):
         r = invoke("analyze", "--data", d)
-        assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+        assert_exit(r, 1)
         (line,) = r.stderr.splitlines()
         assert line.startswith("error: analyze: cannot write ") and "points.parquet" in line
         assert ("Read-only file system" if readonly else "No space left on device") in line
@@ -263,7 +270,7 @@ def test_compare_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_noth
     out = tmp_path / "reports"
     with full_disk(out, monkeypatch, readonly):
         r = invoke("compare", "--data", d, "--out", out / "comparison.csv")
-        assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+        assert_exit(r, 1)
         line = r.stderr.splitlines()[-1]
         assert line.startswith("error: compare: cannot write ") and "comparison.csv" in line, r.stderr
         assert "wrote" not in r.stdout
