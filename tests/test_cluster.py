@@ -188,6 +188,7 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_changes_no_bit(tmp_path, cl
     assert sorted(p.stem for p in files) == sorted(expected)
     assert not (data / "failed").exists() or not any((data / "failed").iterdir())
     assert {_writer_pid(p) for p in files} == set(pids.values())
+    assert {p: _writer_pid(p) for p in writer} == writer  # runs written before the kill were not written again
     temps = _temp_files(data)
     assert sorted(stale_temp_files(data)) == temps and {_temp_pid(t) for t in temps} <= {pids["w0"]}, temps
     again = subprocess.run(cli("sweep", cfg, "--data", data, "--scheduler", address), capture_output=True,
