@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from musclepipe.pipeline import complete_ids, expand, load_config
+from musclepipe.pipeline.chunks import plan_chunks
 from musclepipe.pipeline.io import read_metadata
 from musclepipe.pipeline.store import stale_temp_files
 
@@ -63,8 +64,10 @@ def _wait_for(what: str, ready, deadline: float, procs=(), poll: float = 0.05) -
 def _stop(procs: list[subprocess.Popen]) -> None:
     """SIGTERM each process group, then SIGKILL what is left of it after 10 s."""
     for p in procs:
-        if p.poll() is None:
+        try:
             os.killpg(p.pid, signal.SIGTERM)
+        except ProcessLookupError:  # gone already (the killed worker; a scheduler that timed out idle)
+            pass
     for p in procs:
         try:
             p.wait(timeout=10)
@@ -148,24 +151,34 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_changes_no_bit(tmp_path, cl
     assert sorted(pids) == ["w0", "w1"], pids
     cfg = tmp_path / "cluster.toml"
     cfg.write_text(CONFIG)
-    expected = {r.run_id for r in expand(load_config(cfg))}
+    runs = expand(load_config(cfg))
+    expected = {r.run_id for r in runs}
     assert len(expected) == RUNS
     data, local = tmp_path / "data", tmp_path / "local"
 
     sweep = subprocess.Popen(cli("sweep", cfg, "--data", data, "--scheduler", address, "--chunk-size", "4"),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     writer: dict[Path, int] = {}  # run file -> pid of its writer, read once
+    # the sweep's chunks (plan_chunks as run_sweep calls it: 2 workers, --chunk-size 4)
+    chunk_of = {r.run_id: i for i, c in enumerate(plan_chunks(runs, str(data.resolve()), False, {}, 2, 4))
+                for r in c.runs}
 
-    def victim_at_work() -> bool:
-        """w0 wrote a few runs and is writing one now, so it holds a chunk (or it wrote 30)."""
-        for p in complete_ids(data).values():
-            if p not in writer:
-                writer[p] = _writer_pid(p)
-        wrote = sum(pid == pids["w0"] for pid in writer.values())
-        return wrote >= 30 or (wrote >= 4 and any(_temp_pid(t) == pids["w0"] for t in _temp_files(data)))
+    def victim_mid_chunk() -> bool:
+        """w0 wrote a few runs and is writing one of a chunk of which it wrote another, so it
+        holds a half-written chunk (if the poll never sees that, it kills once w0 wrote 12)."""
+        temps = []
+        for folder in (data / "runs" / "model=4").glob("frequency=*"):  # one cheap pass: a write takes ~3 ms
+            for f in os.scandir(folder):
+                if f.name.endswith(".tmp"):
+                    temps.append(f.name)
+                elif not f.name.startswith(".") and Path(f.path) not in writer:
+                    writer[Path(f.path)] = _writer_pid(Path(f.path))
+        wrote = [chunk_of[p.stem] for p, pid in writer.items() if pid == pids["w0"]]
+        writing = {chunk_of[t.split(".")[1]] for t in temps if _temp_pid(Path(t)) == pids["w0"]}
+        return len(wrote) >= 12 or (len(wrote) >= 4 and bool(writing.intersection(wrote)))
 
     try:
-        _wait_for("w0 at work", victim_at_work, deadline, [sweep, victim], poll=0.001)
+        _wait_for("w0 mid-chunk", victim_mid_chunk, deadline, [sweep, victim], poll=0.001)
         os.killpg(victim.pid, signal.SIGKILL)  # the nanny and its worker process: a machine gone
         n_at_kill = len(complete_ids(data))
         victim.wait(timeout=10)
@@ -174,7 +187,7 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_changes_no_bit(tmp_path, cl
         if sweep.poll() is None:
             os.killpg(sweep.pid, signal.SIGKILL)
             sweep.wait(timeout=10)
-    assert n_at_kill < RUNS // 2, n_at_kill  # the kill landed early in the sweep
+    assert n_at_kill <= RUNS - 20, n_at_kill  # the kill landed mid-sweep: work was left for w0
     assert sweep.returncode == 0 and "Traceback" not in err, (out, err)
     # runs w0 wrote before it died count as "already complete" when its chunk runs again
     m = re.search(r"sweep cluster: (\d+) runs: (\d+) computed, (\d+) already complete, 0 failed, 0 missing \(", out)
