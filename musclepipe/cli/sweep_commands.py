@@ -149,7 +149,7 @@ def status(
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="also list the failed and missing runs"),
 ) -> None:
-    """Per sweep in DIR: runs complete, failed, missing."""
+    """Per sweep in DIR: runs complete (summarised), traced, failed, missing."""
     from musclepipe.pipeline.store import (
         complete_ids,
         failed_ids,
@@ -157,11 +157,12 @@ def status(
         read_manifests,
         stale_temp_files,
     )
+    from musclepipe.pipeline.summaries import summarised_ids, summary_files
 
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
-    done, failed = complete_ids(root), failed_ids(root)
+    done, traced, failed = summarised_ids(root), complete_ids(root), failed_ids(root)
     manifests = read_manifests(root)
     if not manifests:
         typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
@@ -169,14 +170,16 @@ def status(
     for m in manifests:
         ids = [r["run_id"] for r in m.get("runs", [])]
         c = sum(i in done for i in ids)
+        t = sum(i in traced for i in ids)
         f = sum(i not in done and i in failed for i in ids)
-        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f,
+        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, t, f, len(ids) - c - f,
                      " ".join(m.get("overrides") or []) or "-", m))
     if rows:
         w = max(5, max(len(r[0]) for r in rows))
-        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  overrides")
-        for name, digest, n, c, f, miss, ov, m in rows:
-            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {ov}")
+        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'traced':>6}  {'failed':>6}  "
+                   f"{'missing':>7}  overrides")
+        for name, digest, n, c, t, f, miss, ov, m in rows:
+            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {t:>6}  {f:>6}  {miss:>7}  {ov}")
             if verbose:
                 for r in m.get("runs", []):
                     i = r["run_id"]
@@ -186,9 +189,12 @@ def status(
                         typer.echo(f"    failed  {i}  {r.get('describe', '')}: {read_failure(failed[i]).get('error')}")
                     else:
                         typer.echo(f"    missing {i}  {r.get('describe', '')}")
-    size = sum(p.stat().st_size for p in done.values() if p.exists())
+    sfiles = summary_files(root)
+    ssize = sum(p.stat().st_size for p in sfiles if p.exists())
+    size = sum(p.stat().st_size for p in traced.values() if p.exists())
     stale = len(stale_temp_files(root))
-    typer.echo(f"{data}: {len(done)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
+    typer.echo(f"{data}: {len(done)} summarised runs in {len(sfiles)} summary files ({ssize / 1e6:.1f} MB), "
+               f"{len(traced)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
                + (f", {stale} temporary files of killed writers (invisible to readers; the next sweep removes them)"
                   if stale else ""))
 

@@ -29,7 +29,7 @@ from musclepipe.pipeline.errors import ConfigError
 AXES = ("models", "frequencies", "loads", "duration", "twitch", "end", "reflex_phase", "substeps")
 SWEEP_KEYS = ("name", "description", "set", "output", "grid", "release_time", "relations") + AXES
 GRID_KEYS = ("label", "set", "release_time") + AXES
-OUTPUT_KEYS = ("every", "precision", "columns")
+OUTPUT_KEYS = ("traces", "every", "precision", "columns")
 #: keys that, overridden, *select* among the values of a grid that sets them (see config)
 SELECT_KEYS = ("models", "frequencies")
 #: most values one range may give

@@ -5,7 +5,13 @@ substeps, fine-step window, sample period, output options) go to
 :func:`musclepipe.simulate_batch` together, at most ``MAX_CHUNK_SAMPLES`` samples at a time.
 The substeps are passed explicitly, so every run's numbers are those of ``simulate()`` for that
 run alone, whatever it is batched with: the same bits on every executor.  A worker writes the
-run files itself (:func:`run_chunk`) and returns a few numbers per run.  A run that diverges,
+files itself (:func:`run_chunk`): one summary file for the chunk (:mod:`.summaries`) and, when
+the sweep keeps traces, one trace file per run; it returns a few numbers per run.
+
+A summaries-only chunk holds up to ``MAX_SUMMARY_CHUNK_RUNS`` runs (one file, so few files and
+few bytes of Parquet footers per run); the worker simulates it ``simulate_batch`` call by call,
+one kernel call's worth of runs each (:func:`_batches`), and keeps only the rows, so each call
+writes the output buffer the previous one used (:mod:`musclepipe.numerics.buffers`).  A run that diverges,
 or that ``simulate_batch`` rejects as a combination (an :class:`~musclepipe.errors.InputError`
 for one run of a chunk: the chunk is then retried run by run), is recorded in
 ``DIR/failed/<run_id>.json``.
@@ -24,11 +30,14 @@ from musclepipe.errors import InputError
 from musclepipe.pipeline.config import unpack_relations
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.io import HOST, write_json_atomic, write_parquet
-from musclepipe.pipeline.store import failure_path, run_path, run_table
+from musclepipe.pipeline.store import FAILED, failure_path, run_path, run_table
+from musclepipe.pipeline.summaries import kernel_columns, summary_row, write_summaries
 
-#: most samples (runs x samples per run) in one kernel call: ~0.5 GB of output at most
+#: most samples (runs x samples per run) of a chunk with traces: ~0.5 GB of output at most
 MAX_CHUNK_SAMPLES = 200_000
 MAX_CHUNK_RUNS = 16
+#: most runs of a summaries-only chunk (~1.5 s of one core for 2-s Model-4 runs): one file each
+MAX_SUMMARY_CHUNK_RUNS = 2_000
 
 
 def now_iso(t: float | None = None) -> str:
@@ -41,6 +50,8 @@ class Chunk:
     runs: tuple[Run, ...]
     force: bool
     context: dict = field(compare=False)  # {"sweep": {...}, "provenance": {...}}
+    #: ids of its runs that have a summary row already (computed again for their traces only)
+    summarised: frozenset = frozenset()
 
     @property
     def first(self) -> Run:
@@ -60,8 +71,11 @@ def plan_chunks(runs: list[Run], data_dir: str, force: bool, context: dict, work
     auto = max(1, math.ceil(len(runs) / (4 * max(1, workers))))  # >= 4 chunks per worker
     chunks = []
     for group in groups.values():
-        cap = max(1, MAX_CHUNK_SAMPLES // n_samples(group[0]))
-        size = max(1, min(chunk_size or min(auto, MAX_CHUNK_RUNS), cap))
+        if group[0].output.traces:
+            cap = max(1, MAX_CHUNK_SAMPLES // n_samples(group[0]))
+            size = max(1, min(chunk_size or min(auto, MAX_CHUNK_RUNS), cap))
+        else:  # memory is bounded by _batches, whatever the chunk's size
+            size = max(1, chunk_size or min(auto, MAX_SUMMARY_CHUNK_RUNS))
         for i in range(0, len(group), size):
             chunks.append(Chunk(data_dir, tuple(group[i:i + size]), force, context))
     chunks.sort(key=lambda c: -len(c.runs) * n_samples(c.first))
@@ -76,7 +90,8 @@ def _simulate(runs: list[Run]):
     from musclepipe.numerics.solve import simulate_batch
 
     first = runs[0]
-    cols = first.output.columns  # the kernel then computes and keeps only these
+    # the kernel then computes and keeps only these: the summary's and the traces'
+    cols = kernel_columns(first.model, first.output.columns, first.output.traces)
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
               substeps=first.substeps, columns=None if cols is None else [c for c in cols if c != "time_s"],
               relations=unpack_relations(first.relations))
@@ -123,54 +138,98 @@ def _phase(name: str):
     return ReflexPhase[name.upper()]
 
 
+def _batches(runs: list[Run]):
+    """Runs in groups of one kernel call each (``simulate_batch``'s own split), for a
+    summaries-only chunk; with traces, the chunk is one group (its size is bounded already)."""
+    first = runs[0]
+    if first.output.traces:
+        yield runs
+        return
+    from musclepipe.numerics.solve import _chunk_runs
+
+    cols = kernel_columns(first.model, None, False)
+    size = _chunk_runs(n_samples(first), len(cols))
+    for i in range(0, len(runs), size):
+        yield runs[i:i + size]
+
+
 def run_chunk(chunk: Chunk) -> list[dict]:
-    """Simulate and write the runs of one chunk (skipping those already complete unless
-    ``force``).  Returns one small dict per run: run_id, status (ok / failed / cached / error),
-    error, simulate_s, write_s, bytes."""
+    """Simulate the runs of one chunk; write their summary rows (one file) and, when the sweep
+    keeps traces, the trace files that are missing (all of them with ``force``).  Returns one
+    small dict per run: run_id, status (ok / failed / error), error, simulate_s, write_s, bytes."""
     data = Path(chunk.data_dir)
-    outcomes, todo = [], []
-    for r in chunk.runs:
-        if not chunk.force and run_path(data, r).exists():  # another sweep may have done it
-            outcomes.append({"run_id": r.run_id, "status": "cached"})
-        else:
-            todo.append(r)
-    if not todo:
-        return outcomes
+    traces = chunk.first.output.traces
+    failed_dir = data / FAILED
+    had_failed = set(os.listdir(failed_dir)) if failed_dir.is_dir() else set()
+    outcomes, rows = [], []
     started = time.time()
-    results, sim_s = _simulate(todo)
-    share = sim_s / len(todo)
     prov = dict(chunk.context.get("provenance", {}))
-    prov.update(host=HOST, pid=os.getpid(), batch_size=len(todo), batch_simulate_s=round(sim_s, 6),
-                started=now_iso(started))
-    for r, frame, error in results:
-        t0 = time.perf_counter()
-        sweep_info = dict(chunk.context.get("sweep", {}), grids=list(r.grids), labels=list(r.labels))
-        try:
-            if frame is not None:
-                meta = dict(frame.attrs.get("musclepipe", {}))
-                frame.attrs = {}  # pandas deep-copies attrs on every column access (3 ms a run)
-                p = dict(prov, finished=now_iso(), wall_s=round(share + time.perf_counter() - t0, 6),
-                         simulate_s=round(share, 6))
-                meta.update(run_id=r.run_id, run=r.config, output=r.output.canonical(), sweep=sweep_info,
-                            provenance=p)
-                nbytes = write_parquet(run_table(frame, r), run_path(data, r), meta)
-                fp = failure_path(data, r.run_id)
-                if fp.exists():
-                    fp.unlink(missing_ok=True)
-                outcomes.append({"run_id": r.run_id, "status": "ok", "simulate_s": share,
-                                 "write_s": time.perf_counter() - t0, "bytes": nbytes})
-            else:
-                write_json_atomic(failure_path(data, r.run_id), {
-                    "run_id": r.run_id, "error": error, "describe": r.describe(), "run": r.config,
-                    "sweep": sweep_info, "provenance": dict(prov, finished=now_iso()),
-                })
-                outcomes.append({"run_id": r.run_id, "status": "failed", "error": error, "simulate_s": share,
-                                 "write_s": time.perf_counter() - t0})
-        except OSError as exc:
-            outcomes.append({"run_id": r.run_id, "status": "error",
-                             "error": f"cannot write {r.relpath}: {exc.strerror or exc}"})
-        del frame
+    prov.update(host=HOST, pid=os.getpid(), started=now_iso(started))
+    sim_total = 0.0
+    for batch in _batches(list(chunk.runs)):
+        results, sim_s = _simulate(batch)
+        sim_total += sim_s
+        share = sim_s / len(batch)
+        for r, frame, error in results:
+            t0 = time.perf_counter()
+            sweep_info = dict(chunk.context.get("sweep", {}), grids=list(r.grids), labels=list(r.labels))
+            try:
+                if frame is not None:
+                    if r.run_id not in chunk.summarised:
+                        rows.append(summary_row(frame, r.run_id))
+                    nbytes = _write_trace(data, chunk, r, frame, prov, sweep_info, share, t0) if traces else 0
+                    if f"{r.run_id}.json" in had_failed:
+                        failure_path(data, r.run_id).unlink(missing_ok=True)
+                    outcomes.append({"run_id": r.run_id, "status": "ok", "simulate_s": share,
+                                     "write_s": time.perf_counter() - t0, "bytes": nbytes})
+                else:
+                    write_json_atomic(failure_path(data, r.run_id), {
+                        "run_id": r.run_id, "error": error, "describe": r.describe(), "run": r.config,
+                        "sweep": sweep_info, "provenance": dict(prov, finished=now_iso()),
+                    })
+                    outcomes.append({"run_id": r.run_id, "status": "failed", "error": error, "simulate_s": share,
+                                     "write_s": time.perf_counter() - t0})
+            except OSError as exc:
+                outcomes.append({"run_id": r.run_id, "status": "error",
+                                 "error": f"cannot write {r.relpath}: {exc.strerror or exc}"})
+            del frame
+        del results
+    if rows:
+        _write_rows(data, chunk, rows, dict(prov, batch_size=len(chunk.runs), batch_simulate_s=round(sim_total, 6),
+                                            finished=now_iso()), outcomes)
     return outcomes
+
+
+def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, sweep_info: dict, share: float,
+                 t0: float) -> int:
+    """One run's trace file (unless it is there already and not ``force``); its bytes."""
+    path = run_path(data, r)
+    if not chunk.force and path.exists():  # a summary-less run of an earlier version or sweep
+        return 0
+    meta = dict(frame.attrs.get("musclepipe", {}))
+    frame.attrs = {}  # pandas deep-copies attrs on every column access (3 ms a run)
+    p = dict(prov, finished=now_iso(), wall_s=round(share + time.perf_counter() - t0, 6),
+             simulate_s=round(share, 6))
+    meta.update(run_id=r.run_id, run=r.config, output=r.output.canonical(), sweep=sweep_info, provenance=p)
+    return write_parquet(run_table(frame, r), path, meta)
+
+
+def _write_rows(data: Path, chunk: Chunk, rows: list[dict], prov: dict, outcomes: list[dict]) -> None:
+    """The chunk's summary file; if it cannot be written, its runs are errors (not complete)."""
+    t0 = time.perf_counter()
+    meta = {"sweep": dict(chunk.context.get("sweep", {})), "provenance": prov,
+            "output": chunk.first.output.canonical(), "traces": chunk.first.output.traces}
+    try:
+        _, nbytes = write_summaries(data, rows, meta)
+    except OSError as exc:
+        for o in outcomes:
+            if o["status"] == "ok":
+                o.update(status="error", error=f"cannot write the chunk's summary file: {exc.strerror or exc}")
+        return
+    ok = [o for o in outcomes if o["status"] == "ok"]
+    for o in ok:
+        o["bytes"] += nbytes / len(ok)
+        o["write_s"] += (time.perf_counter() - t0) / len(ok)
 
 
 def warm_up(models) -> None:

@@ -19,6 +19,7 @@ Shape (every axis takes one value or a list; a list makes it a grid axis)::
     [sweep.set]                      # parameter overrides (`musclepipe params` lists them)
     se_stiffness = [1500, 3000]
     [sweep.output]                   # what each run's file keeps (default: everything)
+    traces = true                    # false: summary rows only (DIR/summary), no run files
     every = 1                        # keep every n-th sample (1: full 1e-4 s resolution)
     precision = "float64"            # or "float32"
     columns = "all"                  # or a list of column names (time_s is always kept)
@@ -72,6 +73,10 @@ class Output:
     every: int = 1
     precision: str = "float64"
     columns: tuple[str, ...] | None = None  # None: all
+    #: False: summary rows only.  Not part of the run id (not in :meth:`canonical`): a
+    #: summarised run and a traced one are the same simulation, so a later sweep with traces
+    #: adds the trace files to runs that only have their summary
+    traces: bool = True
 
     def canonical(self) -> dict:
         return {"every": self.every, "precision": self.precision,
@@ -250,7 +255,10 @@ def _output(raw) -> Output:
             if not isinstance(c, str) or c not in FRAME_COLUMNS:
                 raise ConfigError(f"sweep.output.columns: unknown column {c!r}{suggest(str(c), FRAME_COLUMNS)}")
         columns = tuple(c for c in FRAME_COLUMNS if c in set(cols) | {"time_s"})
-    return Output(every, precision, columns)
+    traces = raw.get("traces", True)
+    if not isinstance(traces, bool):
+        raise ConfigError(f"sweep.output.traces = {traces!r} must be true or false (false: summaries only)")
+    return Output(every, precision, columns, traces)
 
 
 def _validate(sweep: dict, default_name: str, path, sha, overrides, selections=None) -> SweepConfig:

@@ -34,11 +34,8 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: 
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.provenance import provenance
-from musclepipe.pipeline.store import (
-    complete_ids,
-    remove_stale_temp_files,
-    write_manifest,
-)
+from musclepipe.pipeline.store import remove_stale_temp_files, write_manifest
+from musclepipe.pipeline.summaries import complete_runs, drop_rewritten, summarised_ids
 
 # ----------------------------------------------------------------------------- the sweep
 
@@ -144,7 +141,8 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     summary = Summary(config.name, len(runs))
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
-    done = complete_ids(data)
+    summarised = summarised_ids(data)
+    done = complete_runs(data, runs, summarised)
     todo = runs if force else [r for r in runs if r.run_id not in done]
     backend = None
     old_term = None
@@ -153,7 +151,7 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
         if todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
             backend = executors.dask(scheduler, dask_local, dask_cluster)  # before anything is written
         try:
-            (data / "runs").mkdir(parents=True, exist_ok=True)
+            (data / ("runs" if any(r.output.traces for r in runs) else "summary")).mkdir(parents=True, exist_ok=True)
             summary.manifest = str(write_manifest(data, config, runs, now_iso()))
             remove_stale_temp_files(data)
         except OSError as exc:
@@ -178,7 +176,11 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
                       "config_sha256": config.source_sha256, "overrides": list(config.overrides)},
             "provenance": provenance(backend.name),
         }
-        chunks = [Chunk(c.data_dir, c.runs, c.force, context) for c in chunks]
+        # rows already written are not written again (a traced sweep over summarised runs)
+        if force:
+            summarised = drop_rewritten(data, {r.run_id for r in todo})
+        chunks = [Chunk(c.data_dir, c.runs, c.force, context, frozenset(r.run_id for r in c.runs) & summarised)
+                  for c in chunks]
         count = _Counter(summary, {r.run_id: r for r in todo}, progress)
         if progress is not None:
             progress.start(len(runs), summary.cached)
@@ -202,7 +204,7 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
                 summary.interrupted = True
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-    done = complete_ids(data)
+    done = complete_runs(data, runs)
     if not force:  # chunks that finished while an interrupt was being handled count too
         summary.computed = max(summary.computed, sum(r.run_id in done for r in runs) - summary.cached)
     failed_ids = {r.run_id for r, _ in summary.failed}

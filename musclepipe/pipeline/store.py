@@ -105,7 +105,7 @@ def read_failure(path: Path) -> dict:
 
 
 def _temp_files(data: Path):
-    for sub in (RUNS, FAILED, SWEEPS):
+    for sub in (RUNS, FAILED, SWEEPS, "summary"):  # summary: pipeline.summaries.SUMMARY
         root = Path(data) / sub
         if root.is_dir():
             for dirpath, _, files in os.walk(root):

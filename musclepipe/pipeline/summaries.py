@@ -1,0 +1,152 @@
+"""Summary rows of a sweep: one Parquet file per chunk under ``DIR/summary/``.
+
+    DIR/summary/<digest>.parquet    the summary rows (:mod:`musclepipe.numerics.summary`) of one
+                                    chunk's runs; <digest>: SHA-256 of its sorted run ids
+
+A worker computes each run's row from the kernel's full-resolution float64 output, before the
+trace options (``every``, ``precision``, ``columns``) thin what a trace file keeps, so a run's
+summary is the same whatever its traces hold, or whether it has any.  A run is complete when its
+row exists (and its trace file, when the sweep keeps traces).
+
+**One schema for every file**: every parameter is a column (the thesis's value where a run does
+not change it), not only those a sweep varies, so files of different sweeps in one directory
+share one schema and a plain one-line read (pyarrow, pandas, DuckDB, polars) never meets
+differing columns.  Constant columns cost a few bytes per file after zstd.
+
+Every read of the summaries goes through :func:`read_summaries` (and :func:`summarised_ids`),
+so a check of the files (checksums, quarantine) has one place to go.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+from musclepipe.model.parameters import THESIS
+from musclepipe.pipeline.io import write_parquet
+
+SUMMARY = "summary"
+#: every parameter, in the thesis's order: the parameter columns of every summary file
+PARAMETERS = tuple(p.name for p in THESIS)
+#: the sample columns :func:`~musclepipe.numerics.summary.summarize_columns` reads (Ia only
+#: for the models with a reflex): a summaries-only sweep asks the kernel for these alone
+NEEDED = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "se_force_N", "work_ce_J", "work_load_J",
+          "dissipated_J", "stored_energy_change_J", "stimulus_count")
+REFLEX_NEEDED = ("ia_rate_hz",)
+
+
+def summary_dir(data: Path) -> Path:
+    return Path(data) / SUMMARY
+
+
+def kernel_columns(model: int, trace_columns: tuple[str, ...] | None, traces: bool) -> tuple[str, ...] | None:
+    """The columns to ask the kernel for: the summary's, plus the traces' (None: all)."""
+    from musclepipe.model.catalogue import get_model
+    from musclepipe.numerics.solve import COLUMNS
+
+    need = set(NEEDED) | (set(REFLEX_NEEDED) if get_model(model).reflex else set())
+    if traces:
+        if trace_columns is None:
+            return None
+        need |= set(trace_columns)
+    return tuple(c for c in COLUMNS if c in need)
+
+
+def summary_row(frame, run_id: str) -> dict:
+    """The summary row of one run's frame (full resolution, float64), with its run id."""
+    from musclepipe.numerics.summary import summarize
+
+    row = summarize(frame)
+    row["run_id"] = run_id
+    return row
+
+
+def chunk_digest(run_ids) -> str:
+    return hashlib.sha256("\n".join(sorted(run_ids)).encode()).hexdigest()[:16]
+
+
+def write_summaries(data: Path, rows: list[dict], metadata: dict | None = None) -> tuple[Path, int]:
+    """The rows of one chunk as one file (atomic, content-addressed); returns (path, bytes)."""
+    from musclepipe.numerics.summary import to_table
+
+    path = summary_dir(data) / f"{chunk_digest(r['run_id'] for r in rows)}.parquet"
+    return path, write_parquet(to_table(rows, parameters=PARAMETERS), path, metadata)
+
+
+def summary_files(data: Path) -> list[Path]:
+    root = summary_dir(data)
+    if not root.is_dir():
+        return []
+    return sorted(Path(f.path) for f in os.scandir(root)
+                  if f.name.endswith(".parquet") and not f.name.startswith((".", "_")))
+
+
+def read_summaries(data: Path, columns: list[str] | None = None):
+    """Every summary row under ``DIR/summary`` as one ``pyarrow.Table``, in one dataset read
+    (None when there are none).  A run summarised twice (two chunks, e.g. after ``--force``)
+    appears once: its rows are the same bits."""
+    import pyarrow.compute as pc
+    import pyarrow.dataset as ds
+
+    files = summary_files(data)
+    if not files:
+        return None
+    table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
+    if columns is not None and "run_id" not in columns:
+        return table
+    ids = table.column("run_id")
+    if len(pc.unique(ids)) == len(ids):
+        return table
+    return table.filter(_first_occurrence(ids))
+
+
+def _first_occurrence(ids):
+    import numpy as np
+    import pyarrow as pa
+
+    _, first = np.unique(np.asarray(ids.to_pylist(), dtype=str), return_index=True)
+    mask = np.zeros(len(ids), dtype=bool)
+    mask[first] = True
+    return pa.array(mask)
+
+
+def summary_index(data: Path) -> dict[str, list[str]]:
+    """Summary file -> the run ids it holds (one dataset read of the run_id column)."""
+    import pyarrow.dataset as ds
+
+    files = summary_files(data)
+    if not files:
+        return {}
+    t = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=["run_id", "__filename"])
+    out: dict[str, list[str]] = {}
+    for run_id, name in zip(t.column("run_id").to_pylist(), t.column("__filename").to_pylist()):
+        out.setdefault(name, []).append(run_id)
+    return out
+
+
+def summarised_ids(data: Path) -> set[str]:
+    """The run ids that have a summary row."""
+    return {i for ids in summary_index(data).values() for i in ids}
+
+
+def drop_rewritten(data: Path, run_ids: set[str]) -> set[str]:
+    """Before ``--force`` recomputes ``run_ids``: remove the summary files that hold only those
+    runs (their rows are written again), and return the ids among ``run_ids`` that stay
+    summarised in other files (the workers do not write those rows twice)."""
+    kept: set[str] = set()
+    for name, ids in summary_index(data).items():
+        if set(ids) <= run_ids:
+            Path(name).unlink(missing_ok=True)
+        else:
+            kept |= set(ids) & run_ids
+    return kept
+
+
+def complete_runs(data: Path, runs, summarised: set[str] | None = None) -> set[str]:
+    """The ids of ``runs`` that are complete: summarised, and traced where the run keeps traces."""
+    from musclepipe.pipeline.store import complete_ids
+
+    summarised = summarised_ids(data) if summarised is None else summarised
+    traced = complete_ids(data) if any(r.output.traces for r in runs) else {}
+    return {r.run_id for r in runs if r.run_id in summarised and (not r.output.traces or r.run_id in traced)}
