@@ -157,7 +157,7 @@ def status(
         read_manifests,
         stale_temp_files,
     )
-    from musclepipe.pipeline.summaries import summarised_ids, summary_files
+    from musclepipe.pipeline.summaries import damaged_summary_files, summarised_ids, summary_files
 
     root = Path(data)
     if not root.is_dir():
@@ -172,14 +172,14 @@ def status(
         c = sum(i in done for i in ids)
         t = sum(i in traced for i in ids)
         f = sum(i not in done and i in failed for i in ids)
-        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, t, f, len(ids) - c - f,
+        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f, t,
                      " ".join(m.get("overrides") or []) or "-", m))
     if rows:
         w = max(5, max(len(r[0]) for r in rows))
-        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'traced':>6}  {'failed':>6}  "
-                   f"{'missing':>7}  overrides")
-        for name, digest, n, c, t, f, miss, ov, m in rows:
-            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {t:>6}  {f:>6}  {miss:>7}  {ov}")
+        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  "
+                   f"{'traced':>6}  overrides")
+        for name, digest, n, c, f, miss, t, ov, m in rows:
+            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {t:>6}  {ov}")
             if verbose:
                 for r in m.get("runs", []):
                     i = r["run_id"]
@@ -193,6 +193,9 @@ def status(
     ssize = sum(p.stat().st_size for p in sfiles if p.exists())
     size = sum(p.stat().st_size for p in traced.values() if p.exists())
     stale = len(stale_temp_files(root))
+    damaged = damaged_summary_files(root) if sfiles else []
+    for p in damaged:
+        typer.echo(f"unreadable summary file {p} (its runs count as missing; the next sweep computes them)", err=True)
     typer.echo(f"{data}: {len(done)} summarised runs in {len(sfiles)} summary files ({ssize / 1e6:.1f} MB), "
                f"{len(traced)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
                + (f", {stale} temporary files of killed writers (invisible to readers; the next sweep removes them)"

@@ -155,53 +155,69 @@ def _batches(runs: list[Run]):
 
 def run_chunk(chunk: Chunk) -> list[dict]:
     """Simulate the runs of one chunk; write their summary rows (one file) and, when the sweep
-    keeps traces, the trace files that are missing (all of them with ``force``).  Returns one
-    small dict per run: run_id, status (ok / failed / error), error, simulate_s, write_s, bytes."""
+    keeps traces, then the trace files that are missing (all of them with ``force``): a trace
+    file is never there without its summary row, so a killed chunk leaves its runs either
+    complete or to do.  Returns one small dict per run: run_id, status (ok / failed / error),
+    error, simulate_s, write_s, bytes."""
     data = Path(chunk.data_dir)
     traces = chunk.first.output.traces
     failed_dir = data / FAILED
     had_failed = set(os.listdir(failed_dir)) if failed_dir.is_dir() else set()
-    outcomes, rows = [], []
-    started = time.time()
+    outcomes, rows, kept = [], [], []
     prov = dict(chunk.context.get("provenance", {}))
-    prov.update(host=HOST, pid=os.getpid(), started=now_iso(started))
+    prov.update(host=HOST, pid=os.getpid(), started=now_iso())
     sim_total = 0.0
     for batch in _batches(list(chunk.runs)):
         results, sim_s = _simulate(batch)
         sim_total += sim_s
-        share = sim_s / len(batch)
         for r, frame, error in results:
             t0 = time.perf_counter()
-            sweep_info = dict(chunk.context.get("sweep", {}), grids=list(r.grids), labels=list(r.labels))
-            try:
-                if frame is not None:
-                    if r.run_id not in chunk.summarised:
-                        rows.append(summary_row(frame, r.run_id))
-                    nbytes = _write_trace(data, chunk, r, frame, prov, sweep_info, share, t0) if traces else 0
-                    if f"{r.run_id}.json" in had_failed:
-                        failure_path(data, r.run_id).unlink(missing_ok=True)
-                    outcomes.append({"run_id": r.run_id, "status": "ok", "simulate_s": share,
-                                     "write_s": time.perf_counter() - t0, "bytes": nbytes})
-                else:
-                    write_json_atomic(failure_path(data, r.run_id), {
-                        "run_id": r.run_id, "error": error, "describe": r.describe(), "run": r.config,
-                        "sweep": sweep_info, "provenance": dict(prov, finished=now_iso()),
-                    })
-                    outcomes.append({"run_id": r.run_id, "status": "failed", "error": error, "simulate_s": share,
-                                     "write_s": time.perf_counter() - t0})
-            except OSError as exc:
-                outcomes.append({"run_id": r.run_id, "status": "error",
-                                 "error": f"cannot write {r.relpath}: {exc.strerror or exc}"})
+            o = {"run_id": r.run_id, "status": "ok", "simulate_s": sim_s / len(batch), "bytes": 0}
+            outcomes.append(o)
+            if frame is not None:
+                if r.run_id not in chunk.summarised:
+                    rows.append(summary_row(frame, r.run_id))
+                if traces:
+                    kept.append((r, frame, o))
+            else:
+                o.update(status="failed", error=error)
+                _record_failure(data, chunk, r, error, prov, o)
+            o["write_s"] = time.perf_counter() - t0
             del frame
         del results
+    prov.update(batch_size=len(chunk.runs), batch_simulate_s=round(sim_total, 6))
     if rows:
-        _write_rows(data, chunk, rows, dict(prov, batch_size=len(chunk.runs), batch_simulate_s=round(sim_total, 6),
-                                            finished=now_iso()), outcomes)
+        _write_rows(data, chunk, rows, dict(prov, finished=now_iso()), outcomes)
+    for r, frame, o in kept:
+        if o["status"] != "ok":  # the summary file could not be written
+            continue
+        t0 = time.perf_counter()
+        try:
+            o["bytes"] += _write_trace(data, chunk, r, frame, prov, o["simulate_s"], t0)
+        except OSError as exc:
+            o.update(status="error", error=f"cannot write {r.relpath}: {exc.strerror or exc}")
+        o["write_s"] += time.perf_counter() - t0
+    for o in outcomes:
+        if o["status"] == "ok" and f"{o['run_id']}.json" in had_failed:
+            failure_path(data, o["run_id"]).unlink(missing_ok=True)
     return outcomes
 
 
-def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, sweep_info: dict, share: float,
-                 t0: float) -> int:
+def _sweep_info(chunk: Chunk, r: Run) -> dict:
+    return dict(chunk.context.get("sweep", {}), grids=list(r.grids), labels=list(r.labels))
+
+
+def _record_failure(data: Path, chunk: Chunk, r: Run, error: str, prov: dict, o: dict) -> None:
+    try:
+        write_json_atomic(failure_path(data, r.run_id), {
+            "run_id": r.run_id, "error": error, "describe": r.describe(), "run": r.config,
+            "sweep": _sweep_info(chunk, r), "provenance": dict(prov, finished=now_iso()),
+        })
+    except OSError as exc:
+        o.update(status="error", error=f"cannot write the failure record of {r.run_id}: {exc.strerror or exc}")
+
+
+def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, share: float, t0: float) -> int:
     """One run's trace file (unless it is there already and not ``force``); its bytes."""
     path = run_path(data, r)
     if not chunk.force and path.exists():  # a summary-less run of an earlier version or sweep
@@ -210,7 +226,8 @@ def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, sweep_info
     frame.attrs = {}  # pandas deep-copies attrs on every column access (3 ms a run)
     p = dict(prov, finished=now_iso(), wall_s=round(share + time.perf_counter() - t0, 6),
              simulate_s=round(share, 6))
-    meta.update(run_id=r.run_id, run=r.config, output=r.output.canonical(), sweep=sweep_info, provenance=p)
+    meta.update(run_id=r.run_id, run=r.config, output=r.output.canonical(), sweep=_sweep_info(chunk, r),
+                provenance=p)
     return write_parquet(run_table(frame, r), path, meta)
 
 

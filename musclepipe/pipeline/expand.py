@@ -12,9 +12,12 @@ id and a cached file, whatever their key order, process or machine.
 
 from __future__ import annotations
 
+import functools
+import gc
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 
 from musclepipe.model.catalogue import End, get_model
@@ -73,19 +76,28 @@ def run_id_of(config: dict) -> str:
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
 
 
-def make_run(model: int, frequency: int, load: float, duration: float | None, twitch: bool,
-             end: str | None, reflex_phase: str, substeps: int | None,
-             overrides: dict[str, float], output: Output, relations: tuple | None = None) -> Run:
+#: stand-ins for the two values that vary fastest on a grid (frequency, load), replaced in the
+#: template's canonical JSON by the values' own JSON text (``repr``, as ``json`` writes them)
+_FREQ, _LOAD = "\x01frequency\x01", "\x01load\x01"
+
+
+@functools.lru_cache(maxsize=4096)
+def _template(model: int, duration: float | None, twitch: bool, end: str | None, reflex_phase: str,
+              substeps: int | None, overrides: tuple[tuple[str, float], ...], output: Output,
+              relations: tuple | None):
+    """Everything of a run but its frequency and load, computed once per parameter set: a
+    100,000-run grid resolves its parameters and serialises its config a handful of times,
+    not 100,000 (13.6 s -> ~1 s: ``python benchmarks/bench_datapath.py``)."""
     m = get_model(model)
-    params = resolve(overrides)
+    params = resolve(dict(overrides))
     dur = float(m.duration_s if duration is None else duration) + 0.0
     end_name = (m.end if end is None else End[end.upper()]).name.lower()
     phase = ReflexPhase[reflex_phase.upper()].name.lower()
     nsub = auto_substeps(params) if substeps is None else int(substeps)
     config = {
         "model": m.number,
-        "frequency_hz": int(frequency),
-        "load_N": float(load) + 0.0,
+        "frequency_hz": _FREQ,
+        "load_N": _LOAD,
         "duration_s": dur,
         "protocol": {"end": end_name, "stimulation": "single_twitch" if twitch else "tetanus",
                      "reflex_phase": phase},
@@ -96,11 +108,27 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
     }
     if relations is not None:  # thesis tables: no key, so the thesis's run ids stay as they were
         config["relations"] = unpack_relations(relations).digest
-    return Run(run_id=run_id_of(config), model=m.number, frequency=int(frequency), load=config["load_N"],
-               duration=dur, twitch=bool(twitch), end=end_name, reflex_phase=phase, substeps=nsub,
-               overrides=tuple(sorted((k, float(v)) for k, v in overrides.items())), output=output,
-               fine_window=fine_window(params), filter_period=float(params["filter_period"]), config=config,
-               relations=relations)
+    text = canonical_json(config)
+    head, rest = text.split(json.dumps(_FREQ))
+    mid, tail = rest.split(json.dumps(_LOAD))
+    return config, (head, mid, tail), dur, end_name, phase, nsub, fine_window(params), float(params["filter_period"])
+
+
+def make_run(model: int, frequency: int, load: float, duration: float | None, twitch: bool,
+             end: str | None, reflex_phase: str, substeps: int | None,
+             overrides: dict[str, float], output: Output, relations: tuple | None = None) -> Run:
+    ov = tuple(sorted((k, float(v)) for k, v in overrides.items()))
+    base, (head, mid, tail), dur, end_name, phase, nsub, fine, period = _template(
+        int(model), duration, bool(twitch), end, reflex_phase, substeps, ov, output, relations)
+    frequency, load = int(frequency), float(load) + 0.0
+    config = dict(base, frequency_hz=frequency, load_N=load)  # the nested dicts are shared, never changed
+    # == canonical_json(config): json writes ints and finite floats as their repr
+    if not math.isfinite(load):
+        canonical_json(config)  # raises, as before
+    run_id = hashlib.sha256(f"{head}{frequency!r}{mid}{load!r}{tail}".encode()).hexdigest()[:16]
+    return Run(run_id=run_id, model=base["model"], frequency=frequency, load=load, duration=dur, twitch=bool(twitch),
+               end=end_name, reflex_phase=phase, substeps=nsub, overrides=ov, output=output, fine_window=fine,
+               filter_period=period, config=config, relations=relations)
 
 
 def expand_grid(grid, output: Output, relations: tuple | None = None):
@@ -114,7 +142,20 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
 
 
 def expand(config: SweepConfig) -> list[Run]:
-    """Every run of the sweep, once each (a run named by several grids keeps its first place)."""
+    """Every run of the sweep, once each (a run named by several grids keeps its first place).
+
+    The cyclic garbage collector is paused meanwhile: the runs are new objects without cycles,
+    and its passes over a growing heap cost half the time of a 100,000-run expansion."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _expand(config)
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _expand(config: SweepConfig) -> list[Run]:
     runs: dict[str, Run] = {}
     grids: dict[str, list[int]] = {}
     labels: dict[str, list[str]] = {}
@@ -127,10 +168,8 @@ def expand(config: SweepConfig) -> list[Run]:
                 grids[r.run_id].append(g.index)
             if g.label and g.label not in labels[r.run_id]:
                 labels[r.run_id].append(g.label)
-    return [_with(r, tuple(grids[i]), tuple(labels[i])) for i, r in runs.items()]
-
-
-def _with(r: Run, grids, labels) -> Run:
-    from dataclasses import replace
-
-    return replace(r, grids=grids, labels=labels)
+    for i, r in runs.items():
+        # set on runs made above and seen by no one else yet (dataclasses.replace: 40 us a run)
+        object.__setattr__(r, "grids", tuple(grids[i]))
+        object.__setattr__(r, "labels", tuple(labels[i]))
+    return list(runs.values())

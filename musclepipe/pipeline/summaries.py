@@ -82,21 +82,48 @@ def summary_files(data: Path) -> list[Path]:
                   if f.name.endswith(".parquet") and not f.name.startswith((".", "_")))
 
 
+def _read(files: list[Path], columns: list[str] | None):
+    """One dataset read of ``files``; (table, unreadable files).  Only when that read fails are
+    the files opened one by one, to leave out those that cannot be read (truncated, zero bytes,
+    not Parquet): their runs then count as not summarised, and the next sweep computes them."""
+    import pyarrow as pa
+    import pyarrow.dataset as ds
+    import pyarrow.parquet as pq
+
+    def read(fs):
+        return ds.dataset([str(f) for f in fs], format="parquet").to_table(columns=columns)
+
+    try:
+        return read(files), []
+    except (pa.ArrowException, OSError):
+        pass
+    good, bad = [], []
+    for f in files:
+        try:
+            pq.read_table(f, columns=columns)
+            good.append(f)
+        except (pa.ArrowException, OSError):
+            bad.append(f)
+    return (read(good) if good else None), bad
+
+
+def damaged_summary_files(data: Path) -> list[Path]:
+    """Summary files that cannot be read (their runs are not counted as summarised)."""
+    return _read(summary_files(data), ["run_id"])[1]
+
+
 def read_summaries(data: Path, columns: list[str] | None = None):
     """Every summary row under ``DIR/summary`` as one ``pyarrow.Table``, in one dataset read
-    (None when there are none).  A run summarised twice (two chunks, e.g. after ``--force``)
-    appears once: its rows are the same bits."""
-    import pyarrow.compute as pc
-    import pyarrow.dataset as ds
-
+    (None when there are none).  A run summarised twice (e.g. two sweeps that computed it at
+    once) appears once: its rows are the same bits."""
     files = summary_files(data)
     if not files:
         return None
-    table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
-    if columns is not None and "run_id" not in columns:
+    table, _ = _read(files, columns)
+    if table is None or (columns is not None and "run_id" not in columns):
         return table
     ids = table.column("run_id")
-    if len(pc.unique(ids)) == len(ids):
+    if len(ids.unique()) == len(ids):
         return table
     return table.filter(_first_occurrence(ids))
 
@@ -112,14 +139,15 @@ def _first_occurrence(ids):
 
 
 def summary_index(data: Path) -> dict[str, list[str]]:
-    """Summary file -> the run ids it holds (one dataset read of the run_id column)."""
-    import pyarrow.dataset as ds
-
+    """Summary file -> the run ids it holds (one dataset read of the run_id column; unreadable
+    files are left out)."""
     files = summary_files(data)
     if not files:
         return {}
-    t = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=["run_id", "__filename"])
+    t, _ = _read(files, ["run_id", "__filename"])
     out: dict[str, list[str]] = {}
+    if t is None:
+        return out
     for run_id, name in zip(t.column("run_id").to_pylist(), t.column("__filename").to_pylist()):
         out.setdefault(name, []).append(run_id)
     return out
