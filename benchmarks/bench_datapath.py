@@ -31,10 +31,21 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
 
+def _children_cpu() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+CPU: list[float] = []  # CPU s of each run_cli command and its workers
+
+
 def run_cli(*args) -> tuple[float, str]:
-    t0 = time.perf_counter()
+    c0, t0 = _children_cpu(), time.perf_counter()
     r = subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    CPU.append(_children_cpu() - c0)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(map(str, args))} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}")
     return wall, r.stdout.strip()
@@ -49,13 +60,17 @@ def simulate_batch_alone(runs, columns, per_call: int = 96) -> float:
     from musclepipe.numerics.solve import RunSpec, simulate_batch
 
     r0 = runs[0]
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     for i in range(0, len(runs), per_call):
         part = runs[i:i + per_call]
         res = simulate_batch(r0.model, [RunSpec(r.frequency, r.load, dict(r.overrides)) for r in part], r0.duration,
                              substeps=r0.substeps, columns=columns)
         del res
+    SB_CPU.append(time.process_time() - c0)
     return time.perf_counter() - t0
+
+
+SB_CPU: list[float] = []  # CPU s of each simulate_batch_alone
 
 
 def traces_layout(root: Path) -> dict:
@@ -148,6 +163,7 @@ def main() -> None:
     del big
     summary_cols = [c for c in kernel_columns(4, None, False)]
     sb2, sb9, sweeps, analyzes, e2e, analyze_in, per_run = [], [], [], [], [], [], []
+    e2e_cpu, sb2_cpu, sb9_cpu = [], [], []
     out_sweep = ""
     for i in range(args.repeats):
         sb2.append(simulate_batch_alone(runs, ["se_force_N", "ce_length_mm"]))
@@ -156,6 +172,9 @@ def main() -> None:
         shutil.rmtree(d, ignore_errors=True)
         w_s, out_sweep = run_cli("sweep", ROOT / "configs" / "model4-10k.toml", "--data", d, "--jobs", "2")
         w_a, _ = run_cli("analyze", "--data", d)
+        e2e_cpu.append(CPU[-1] + CPU[-2])
+        sb2_cpu.append(SB_CPU[-2])
+        sb9_cpu.append(SB_CPU[-1])
         sweeps.append(w_s)
         analyzes.append(w_a)
         e2e.append(w_s + w_a)
@@ -189,6 +208,10 @@ def main() -> None:
     ratios9 = [a / b for a, b in zip(e2e, sb9)]
     print(f"| end to end / simulate_batch alone (2 columns), same repeat | {rng(ratios2, 'x')} |")
     print(f"| end to end / simulate_batch alone (summary columns), same repeat | {rng(ratios9, 'x')} |")
+    print(f"| CPU time: simulate_batch 2 columns / summary columns / sweep + analyze (all processes) | "
+          f"{rng(sb2_cpu)} / {rng(sb9_cpu)} / {rng(e2e_cpu)} |")
+    print(f"| CPU time, sweep + analyze / 2 / simulate_batch 2 columns (the ratio on 2 idle cores) | "
+          f"{rng([a / 2 / b for a, b in zip(e2e_cpu, sb2_cpu)], 'x')} |")
     print(f"| `analyze` of 10,000 summaries, in process | {rng(analyze_in)} |")
     print(f"| summary bytes per run ({n_files} files) | {rng(per_run, 'B', 0)} |")
     print(f"| expand configs/model4-10k.toml ({n:,} runs) | {expand_10k:.2f} s |")

@@ -11,7 +11,7 @@ from typing import List, Optional
 
 import typer
 
-_SWEEP_HELP = """Run a sweep config into a Parquet dataset under DIR/runs (cached, resumable).
+_SWEEP_HELP = """Run a sweep config into a Parquet dataset: DIR/summary (a row per run), DIR/runs (traces; cached, resumable).
 
 OVERRIDEs use Hydra's grammar: models=1,4  frequencies='range(20,101,20)'  se_stiffness=1500,3000
 loads='{start:0,stop:5,step:0.5}'  ~duration (back to the thesis default).  A range's stop is
@@ -124,7 +124,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
     mb = f", {s.bytes / 1e6:.1f} MB written" if s.bytes else ""
     typer.echo(f"sweep {s.name}: {s.total} runs: {s.computed} computed, {s.cached} already complete, "
                f"{len(s.failed)} failed, {s.missing} missing ({s.wall_s:.2f} s{rate}{mb}; "
-               f"{s.executor or 'nothing to run'}) -> {Path(data) / 'runs'}")
+               f"{s.executor or 'nothing to run'}) -> {Path(data) / ('runs' if cfg.output.traces else 'summary')}")
     for run, err in s.failed[:10]:
         typer.echo(f"failed {run.run_id} ({run.describe()}): {err}", err=True)
     if len(s.failed) > 10:
