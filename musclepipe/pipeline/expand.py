@@ -84,7 +84,7 @@ _FREQ, _LOAD = "\x01frequency\x01", "\x01load\x01"
 @functools.lru_cache(maxsize=4096)
 def _template(model: int, duration: float | None, twitch: bool, end: str | None, reflex_phase: str,
               substeps: int | None, overrides: tuple[tuple[str, float], ...], output: Output,
-              relations: tuple | None):
+              relations: tuple | None, version: str):
     """Everything of a run but its frequency and load, computed once per parameter set: a
     100,000-run grid resolves its parameters and serialises its config a handful of times,
     not 100,000 (13.6 s -> ~1 s: ``python benchmarks/bench_datapath.py``)."""
@@ -104,7 +104,7 @@ def _template(model: int, duration: float | None, twitch: bool, end: str | None,
         "substeps": nsub,
         "parameters": {k: float(v) + 0.0 for k, v in params.items()},
         "output": output.canonical(),
-        "simulator_version": SIMULATOR_VERSION,
+        "simulator_version": version,
     }
     if relations is not None:  # thesis tables: no key, so the thesis's run ids stay as they were
         config["relations"] = unpack_relations(relations).digest
@@ -119,7 +119,7 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
              overrides: dict[str, float], output: Output, relations: tuple | None = None) -> Run:
     ov = tuple(sorted((k, float(v)) for k, v in overrides.items()))
     base, (head, mid, tail), dur, end_name, phase, nsub, fine, period = _template(
-        int(model), duration, bool(twitch), end, reflex_phase, substeps, ov, output, relations)
+        int(model), duration, bool(twitch), end, reflex_phase, substeps, ov, output, relations, SIMULATOR_VERSION)
     frequency, load = int(frequency), float(load) + 0.0
     config = dict(base, frequency_hz=frequency, load_N=load)  # the nested dicts are shared, never changed
     # == canonical_json(config): json writes ints and finite floats as their repr
