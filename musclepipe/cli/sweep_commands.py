@@ -91,9 +91,10 @@ def _record(runs, data, rrd: Path) -> None:
 
 
 def _dry_run(cfg, runs, data) -> None:
-    from musclepipe.pipeline.store import complete_ids, failed_ids
+    from musclepipe.pipeline.store import failed_ids
+    from musclepipe.pipeline.summaries import complete_runs
 
-    done = complete_ids(Path(data)) if data else {}
+    done = complete_runs(Path(data), runs) if data else set()
     failed = failed_ids(Path(data)) if data else {}
     state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
     typer.echo(f"# sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"

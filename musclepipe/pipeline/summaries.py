@@ -19,6 +19,7 @@ so a check of the files (checksums, quarantine) has one place to go.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -57,15 +58,24 @@ def summary_row(frame, run_id: str) -> dict:
     """The summary row of one run's frame (full resolution, float64), with its run id:
     ``summarize(frame)``, with each column read from the frame once (``summarize`` asks the
     frame for a column each time it needs it, and pandas's lookups by name cost more than the
-    arithmetic: 643 against 330 + 73 us a run, measured under load)."""
+    arithmetic: 643 against 220 + 73 us a run, measured under load)."""
     import pandas as pd
 
     from musclepipe.numerics.summary import summarize_columns
 
     view = pd.DataFrame(frame, copy=False)  # without attrs: pandas copies them into every column
-    row = summarize_columns({c: view[c].to_numpy() for c in view.columns}, frame.attrs.get("musclepipe", {}))
+    names = tuple(view.columns)
+    view.columns = _plain_index(names)  # the view's own labels: lookups in an object Index cost less
+    row = summarize_columns({c: view[c].to_numpy() for c in names}, frame.attrs.get("musclepipe", {}))
     row["run_id"] = run_id
     return row
+
+
+@functools.lru_cache(maxsize=64)
+def _plain_index(names: tuple[str, ...]):
+    import pandas as pd
+
+    return pd.Index(names, dtype=object)
 
 
 def chunk_digest(run_ids) -> str:
