@@ -144,3 +144,17 @@ def test_expansion_gives_the_ids_of_single_runs():
         assert r.run_id == run_id_of(r.config)
         assert canonical_json(r.config).count('"load_N":') == 1
     assert len({r.run_id for r in expand(cfg())}) == N
+
+
+def test_a_traced_run_without_its_trace_file_is_not_complete(tmp_path):
+    data = tmp_path / "data"
+    c = cfg(traces=True)
+    runs = expand(c)
+    assert run_sweep(c, runs, data, jobs=1).ok
+    victim = next(iter(complete_ids(data).values()))
+    victim.unlink()  # as a chunk killed between its summary file and its trace files leaves it
+    line = next(ln for ln in cli("status", "--data", data).stdout.splitlines() if ln.startswith("summ "))
+    assert line.split()[2:7] == [str(N), str(N - 1), "0", "1", str(N - 1)]
+    s = run_sweep(c, runs, data, jobs=1)
+    assert (s.computed, s.cached) == (1, N - 1) and victim.exists()
+    assert len(pd.read_parquet(data / "summary")) == N  # its row is not written twice

@@ -158,12 +158,19 @@ def status(
         read_manifests,
         stale_temp_files,
     )
-    from musclepipe.pipeline.summaries import damaged_summary_files, summarised_ids, summary_files
+    from musclepipe.pipeline.summaries import (
+        damaged_summary_files,
+        summarised_ids,
+        summary_files,
+        traced_by_sweep,
+    )
 
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
-    done, traced, failed = summarised_ids(root), complete_ids(root), failed_ids(root)
+    traced, failed = complete_ids(root), failed_ids(root)
+    # complete: summarised, and traced where the sweep that summarised it keeps traces
+    done = summarised_ids(root) - (traced_by_sweep(root) - set(traced))
     manifests = read_manifests(root)
     if not manifests:
         typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
@@ -197,7 +204,7 @@ def status(
     damaged = damaged_summary_files(root) if sfiles else []
     for p in damaged:
         typer.echo(f"unreadable summary file {p} (its runs count as missing; the next sweep computes them)", err=True)
-    typer.echo(f"{data}: {len(done)} summarised runs in {len(sfiles)} summary files ({ssize / 1e6:.1f} MB), "
+    typer.echo(f"{data}: {len(done)} complete runs ({len(sfiles)} summary files, {ssize / 1e6:.1f} MB), "
                f"{len(traced)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
                + (f", {stale} temporary files of killed writers (invisible to readers; the next sweep removes them)"
                   if stale else ""))

@@ -194,3 +194,18 @@ def complete_runs(data: Path, runs, summarised: set[str] | None = None) -> set[s
     summarised = summarised_ids(data) if summarised is None else summarised
     traced = complete_ids(data) if any(r.output.traces for r in runs) else {}
     return {r.run_id for r in runs if r.run_id in summarised and (not r.output.traces or r.run_id in traced)}
+
+
+def traced_by_sweep(data: Path) -> set[str]:
+    """Ids of runs whose summary was written by a sweep that keeps traces (the file's metadata
+    says so): ``status`` counts them complete only with their trace file, as ``sweep`` does."""
+    from musclepipe.pipeline.io import read_metadata
+
+    out: set[str] = set()
+    for name, ids in summary_index(data).items():
+        try:
+            if read_metadata(name).get("traces", True):
+                out.update(ids)
+        except (OSError, ValueError):
+            continue
+    return out
