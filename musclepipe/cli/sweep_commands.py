@@ -14,7 +14,7 @@ from typing import List, Optional
 
 import typer
 
-_SWEEP_HELP = """Run a sweep config into a Parquet dataset under DIR/runs (cached, resumable).
+_SWEEP_HELP = """Run a sweep config into a Parquet dataset: DIR/summary (a row per run), DIR/runs (traces; cached, resumable).
 
 OVERRIDEs use Hydra's grammar: models=1,4  frequencies='range(20,101,20)'  se_stiffness=1500,3000
 loads='{start:0,stop:5,step:0.5}'  ~duration (back to the thesis default).  A range's stop is
@@ -119,9 +119,10 @@ def _record(runs, data, rrd: Path) -> None:
 
 
 def _dry_run(cfg, runs, data) -> None:
-    from musclepipe.pipeline.store import complete_ids, failed_ids
+    from musclepipe.pipeline.store import failed_ids
+    from musclepipe.pipeline.summaries import complete_runs
 
-    done = complete_ids(Path(data)) if data else {}
+    done = complete_runs(Path(data), runs) if data else set()
     failed = failed_ids(Path(data)) if data else {}
     state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
     typer.echo(f"# sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
@@ -156,7 +157,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
     mb = f", {s.bytes / 1e6:.1f} MB written" if s.bytes else ""
     typer.echo(f"sweep {s.name}: {s.total} runs: {s.computed} computed, {s.cached} already complete, "
                f"{len(s.failed)} failed, {s.missing} missing ({s.wall_s:.2f} s{rate}{mb}; "
-               f"{s.executor or 'nothing to run'}) -> {Path(data) / 'runs'}")
+               f"{s.executor or 'nothing to run'}) -> {Path(data) / ('runs' if cfg.output.traces else 'summary')}")
     for run, err in s.failed[:10]:
         typer.echo(f"failed {run.run_id} ({run.describe()}): {err}", err=True)
     if len(s.failed) > 10:
@@ -183,7 +184,7 @@ def status(
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="also list the failed and missing runs"),
 ) -> None:
-    """Per sweep in DIR: runs complete, failed, missing."""
+    """Per sweep in DIR: runs complete (summarised), traced, failed, missing."""
     from musclepipe.pipeline.store import (
         complete_ids,
         failed_ids,
@@ -191,12 +192,20 @@ def status(
         read_manifests,
         stale_temp_files,
     )
+    from musclepipe.pipeline.summaries import (
+        damaged_summary_files,
+        summarised_ids,
+        summary_files,
+        traced_by_sweep,
+    )
 
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
     damaged = heal(root)
-    done, failed = complete_ids(root), failed_ids(root)
+    traced, failed = complete_ids(root), failed_ids(root)
+    # complete: summarised, and traced where the sweep that summarised it keeps traces
+    done = summarised_ids(root) - (traced_by_sweep(root) - set(traced))
     manifests = read_manifests(root)
     if not manifests and any(p.path.parent.name == "sweeps" for p in damaged):
         typer.echo(f"no readable sweep manifest in {data}: the next `musclepipe sweep` of each config writes it again")
@@ -206,14 +215,16 @@ def status(
     for m in manifests:
         ids = [r["run_id"] for r in m.get("runs", [])]
         c = sum(i in done for i in ids)
+        t = sum(i in traced for i in ids)
         f = sum(i not in done and i in failed for i in ids)
-        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f,
+        rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f, t,
                      " ".join(m.get("overrides") or []) or "-", m))
     if rows:
         w = max(5, max(len(r[0]) for r in rows))
-        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  overrides")
-        for name, digest, n, c, f, miss, ov, m in rows:
-            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {ov}")
+        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  "
+                   f"{'traced':>6}  overrides")
+        for name, digest, n, c, f, miss, t, ov, m in rows:
+            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {t:>6}  {ov}")
             if verbose:
                 for r in m.get("runs", []):
                     i = r["run_id"]
@@ -223,9 +234,15 @@ def status(
                         typer.echo(f"    failed  {i}  {r.get('describe', '')}: {read_failure(failed[i]).get('error')}")
                     else:
                         typer.echo(f"    missing {i}  {r.get('describe', '')}")
-    size = sum(p.stat().st_size for p in done.values() if p.exists())
+    sfiles = summary_files(root)
+    ssize = sum(p.stat().st_size for p in sfiles if p.exists())
+    size = sum(p.stat().st_size for p in traced.values() if p.exists())
     stale = len(stale_temp_files(root))
-    typer.echo(f"{data}: {len(done)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
+    damaged = damaged_summary_files(root) if sfiles else []
+    for p in damaged:
+        typer.echo(f"unreadable summary file {p} (its runs count as missing; the next sweep computes them)", err=True)
+    typer.echo(f"{data}: {len(done)} complete runs ({len(sfiles)} summary files, {ssize / 1e6:.1f} MB), "
+               f"{len(traced)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
                + (f", {stale} temporary files of killed writers (invisible to readers; the next sweep removes them)"
                   if stale else ""))
 
