@@ -275,3 +275,47 @@ def test_compare_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_noth
         assert line.startswith("error: compare: cannot write ") and "comparison.csv" in line, r.stderr
         assert "wrote" not in r.stdout
         assert leftovers(out) == []
+
+
+def test_run_sweep_from_python_heals_first_and_recomputes(tmp_path):
+    """The API path (no CLI): a truncated run file is quarantined by run_sweep itself, listed in
+    the summary, and its run recomputed with the same bits."""
+    from musclepipe.pipeline import config_from_dict, expand, load_run, run_sweep
+    from musclepipe.pipeline.store import complete_ids
+
+    cfg = config_from_dict({"sweep": {"name": "api", "models": [1], "frequencies": [100], "loads": [0.0],
+                                      "duration": 0.2}})
+    runs = expand(cfg)
+    data = tmp_path / "data"
+    run_sweep(cfg, runs, data, jobs=1)
+    (rid, path), = complete_ids(data).items()
+    before = load_run(data, rid).se_force_N.to_numpy().copy()
+    with open(path, "r+b") as fh:
+        fh.truncate(1000)
+    s = run_sweep(cfg, runs, data, jobs=1)
+    assert s.quarantined == [str(path)] and s.computed == 1
+    assert (data / "quarantine" / path.relative_to(data)).exists()
+    assert (load_run(data, rid).se_force_N.to_numpy() == before).all()
+
+
+def test_a_flipped_byte_in_a_summary_file_is_not_read_as_a_number(tmp_path):
+    """Summary rows are read with page checksums verified: a flipped byte in a summary file's
+    data pages leaves that file out (its runs count as not summarised) instead of changing a row."""
+    from musclepipe.pipeline import config_from_dict, expand, run_sweep
+    from musclepipe.pipeline.summaries import damaged_summary_files, read_summaries, summary_files
+
+    cfg = config_from_dict({"sweep": {"name": "flip", "models": [1], "frequencies": [20, 100], "loads": [0.0],
+                                      "duration": 0.2, "output": {"traces": False}}})
+    data = tmp_path / "data"
+    run_sweep(cfg, expand(cfg), data, jobs=1)
+    files = summary_files(data)
+    victim = files[0]
+    assert read_summaries(data).num_rows == 2
+    gone = set(pq.read_table(victim, columns=["run_id"]).column("run_id").to_pylist())
+    offsets = [o for o in data_page_offsets(victim)]
+    b = bytearray(victim.read_bytes())
+    b[offsets[len(offsets) // 2]] ^= 0x10
+    victim.write_bytes(bytes(b))
+    assert damaged_summary_files(data) == [victim]
+    left = set(read_summaries(data).column("run_id").to_pylist())
+    assert left and not (left & gone)

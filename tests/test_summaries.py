@@ -129,7 +129,9 @@ def test_status_counts_summaries_and_a_damaged_summary_file_is_not_counted(tmp_p
     r = cli("status", "--data", data)
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("summ "))
     assert line.split()[2:6] == [str(N), str(N - 4), "0", "4"]
-    assert f"unreadable summary file {victim}" in r.stderr
+    # status runs the integrity check first: the file is moved to the quarantine, in one line
+    assert f"damaged summary/{victim.name}: truncated" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert (data / "quarantine" / "summary" / victim.name).exists() and not victim.exists()
     assert len(analyze(data)) == N - 4  # analyze reads the rest, no traceback
     s = run_sweep(c, runs, data, jobs=1)
     assert (s.computed, s.cached) == (4, N - 4)

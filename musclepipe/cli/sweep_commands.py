@@ -150,7 +150,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
         _fail(os_error_line(exc, "sweep"), 1)
     try:
         s = run_sweep(cfg, runs, data, jobs=jobs, force=force, scheduler=scheduler, dask_local=dask_local,
-                      chunk_size=chunk_size, progress=progress)
+                      chunk_size=chunk_size, progress=progress, heal=False)  # healed above, with its lines
     except InputError as exc:
         _fail(str(exc))
     rate = f", {s.computed / s.wall_s:.1f} runs/s" if s.computed and s.wall_s > 0 else ""

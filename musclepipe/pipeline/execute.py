@@ -56,6 +56,7 @@ class Summary:
     bytes: int = 0
     executor: str = ""
     manifest: str = ""
+    quarantined: list = field(default_factory=list)  # damaged files moved aside before the sweep
 
     @property
     def ok(self) -> bool:
@@ -131,8 +132,12 @@ def _raise_interrupt(signum, frame):  # SIGTERM -> the same clean stop as Ctrl-C
 
 def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike, *, jobs: int | None = None,
               force: bool = False, scheduler: str | None = None, dask_local: int | None = None,
-              dask_cluster=None, chunk_size: int | None = None, progress=None) -> Summary:
+              dask_cluster=None, chunk_size: int | None = None, progress=None, heal: bool = True) -> Summary:
     """Run what is missing of ``runs`` into ``data_dir``; return a :class:`Summary`.
+
+    ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.integrity.heal`,
+    the cheap check), so that this sweep recomputes their runs; they are listed in
+    ``Summary.quarantined``.  The CLI heals (and reports) before it calls this.
 
     ``progress`` is an object with ``start(total, done)``, ``advance(ok, failed)`` and
     ``stop()`` (see :mod:`.progress`), or None."""
@@ -141,6 +146,10 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     summary = Summary(config.name, len(runs))
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
+    if heal and data.is_dir():
+        from musclepipe.pipeline.integrity import heal as _heal
+
+        summary.quarantined = [str(p.path) for p in _heal(data)]
     summarised = summarised_ids(data)
     done = complete_runs(data, runs, summarised)
     todo = runs if force else [r for r in runs if r.run_id not in done]

@@ -106,8 +106,13 @@ def _read(files: list[Path], columns: list[str] | None):
     import pyarrow.dataset as ds
     import pyarrow.parquet as pq
 
+    # page checksums verified as the pages are read (pipeline.io writes them): a flipped byte
+    # is an error here, not a silently different number
+    fmt = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+        page_checksum_verification=True))
+
     def read(fs):
-        return ds.dataset([str(f) for f in fs], format="parquet").to_table(columns=columns)
+        return ds.dataset([str(f) for f in fs], format=fmt).to_table(columns=columns)
 
     try:
         return read(files), []
@@ -116,7 +121,7 @@ def _read(files: list[Path], columns: list[str] | None):
     good, bad = [], []
     for f in files:
         try:
-            pq.read_table(f, columns=columns)
+            pq.read_table(f, columns=columns, page_checksum_verification=True)
             good.append(f)
         except (pa.ArrowException, OSError):
             bad.append(f)
@@ -124,8 +129,9 @@ def _read(files: list[Path], columns: list[str] | None):
 
 
 def damaged_summary_files(data: Path) -> list[Path]:
-    """Summary files that cannot be read (their runs are not counted as summarised)."""
-    return _read(summary_files(data), ["run_id"])[1]
+    """Summary files that cannot be read whole, every page checksum verified (their runs are not
+    counted as summarised).  All columns: a flipped byte in any of them counts."""
+    return _read(summary_files(data), None)[1]
 
 
 def read_summaries(data: Path, columns: list[str] | None = None):
