@@ -124,7 +124,7 @@ def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_stops_cleanly_and_says_how_to_resume(tmp_path, sig):
     cfg = tmp_path / "int.toml"
-    cfg.write_text(CONFIG.format(stop=10.0))
+    cfg.write_text(CONFIG.format(stop=40.0))  # 2,000 runs: far more than can finish before the signal
     data = tmp_path / "data"
     p = subprocess.Popen(cli("sweep", cfg, "--data", data, "--jobs", "2", "--chunk-size", "2"),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -136,5 +136,5 @@ def test_ctrl_c_or_sigterm_stops_cleanly_and_says_how_to_resume(tmp_path, sig):
     assert p.returncode == 130, err
     assert "Traceback" not in err and "interrupted:" in err and "run the same command again to resume" in err
     done = check_readers_see_only_whole_runs(data, {r.run_id for r in expand(load_config(cfg))})
-    assert 10 <= len(done) < 500
-    assert f"0 failed, {500 - len(done)} missing" in out
+    assert 10 <= len(done) < 2000
+    assert f"0 failed, {2000 - len(done)} missing" in out
