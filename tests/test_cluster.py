@@ -169,12 +169,12 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_changes_no_bit(tmp_path, cl
         temps = []
         for folder in (data / "runs" / "model=4").glob("frequency=*"):  # one cheap pass: a write takes ~3 ms
             for f in os.scandir(folder):
-                if f.name.endswith(".tmp"):
+                if f.name.endswith(".tmp") and not f.name.startswith(".."):  # not a sidecar's temp
                     temps.append(f.name)
                 elif not f.name.startswith(".") and Path(f.path) not in writer:
                     writer[Path(f.path)] = _writer_pid(Path(f.path))
         wrote = [chunk_of[p.stem] for p, pid in writer.items() if pid == pids["w0"]]
-        writing = {chunk_of[t.split(".")[1]] for t in temps if _temp_pid(Path(t)) == pids["w0"]}
+        writing = {chunk_of[t[1:].split(".", 1)[0]] for t in temps if _temp_pid(Path(t)) == pids["w0"]}
         return len(wrote) >= 12 or (len(wrote) >= 4 and bool(writing.intersection(wrote)))
 
     try:
