@@ -68,37 +68,48 @@ def run(
     rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
     relations: Optional[Path] = typer.Option(None, "--relations", help="fv/fl tables (.toml or .csv) replacing the thesis's at the frequencies they give (docs/extending.md)"),
 ) -> None:
-    """Simulate one model and write one row per sample (1e-4 s) to a Parquet file."""
-    from musclepipe.numerics.solve import simulate
-    from musclepipe.pipeline.io import write_parquet
+    """Simulate one model and write one row per sample (1e-4 s) to a Parquet file.
 
-    try:
-        if out.suffix != ".parquet":
-            raise InputError(f"--out {str(out)!r} must end in .parquet")
-        if out.exists() and out.is_dir():
-            raise InputError(f"--out {str(out)!r} is a directory")
-        if rrd is not None and rrd.suffix != ".rrd":
-            raise InputError(f"--rrd {str(rrd)!r} must end in .rrd")
+    Ctrl-C (or SIGTERM) ends it within about a second with exit 130 (143) and nothing written;
+    a run that would not fit in memory is refused before it starts (``MUSCLEPIPE_MEMORY_BUDGET``).
+    """
+    from musclepipe.cli.run_output import RunOutputs, interruptible
+
+    with interruptible() as stopped:
+        try:
+            outputs = RunOutputs(out, rrd)  # every path checked before any work
+            message = _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps,
+                           relations)
+        except SimulationDiverged as exc:
+            _fail(str(exc), 1)
+        except MusclepipeError as exc:
+            _fail(str(exc))
+    if stopped.code:
+        _fail(f"{stopped.name}: stopped, nothing was written", stopped.code)
+    typer.echo(message)
+
+
+def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations) -> str:
+    """Simulate, write the outputs (all or none) and say what was written (``run``'s message)."""
+    from musclepipe.numerics import limits
+    from musclepipe.numerics.quantities import ending_point, saturation_point
+    from musclepipe.numerics.solve import simulate
+
+    with limits.holding(RUN_MEMORY_FACTOR):
         df = simulate(
             model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
             end=None if end is None else End[end.name.upper()],
             reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
         )
-        write_parquet(df, out, {"command": " ".join(sys.argv)})
-        if rrd is not None:
-            from musclepipe.analysis.recording import write_recording
+    points = f"saturation point {saturation_point(df):.4f} N, ending point {ending_point(df):.4f} mm"
+    outputs.write(df, {"command": " ".join(sys.argv)})
+    return f"wrote {outputs.out} ({len(df)} samples); {points}"
 
-            write_recording(df, rrd)
-    except SimulationDiverged as exc:
-        _fail(str(exc), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
-    except OSError as exc:
-        _fail(f"cannot write {str(out)!r}: {exc.strerror or exc}")
-    from musclepipe.numerics.quantities import ending_point, saturation_point
 
-    typer.echo(f"wrote {out} ({len(df)} samples); saturation point {saturation_point(df):.4f} N, "
-               f"ending point {ending_point(df):.4f} mm")
+#: ``run``'s peak memory in units of its results (the frame, then its Arrow copy's pages as they
+#: are written, and the points' windows): 1.06 measured at 200 s (:func:`musclepipe.numerics.limits.holding`),
+#: taken as 1.25 for room.
+RUN_MEMORY_FACTOR = 1.25
 
 
 @app.command()

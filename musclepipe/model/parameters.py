@@ -9,12 +9,12 @@ Section numbers refer to Zeren (2007).
 from __future__ import annotations
 
 import difflib
-import math
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
 from musclepipe.errors import InputError
+from musclepipe.model.validate import check_mapping, check_real
 
 
 @dataclass(frozen=True)
@@ -77,23 +77,9 @@ BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in THESIS})
 
 def check_number(label: str, raw: object, unit: str, positive: bool = False, nonnegative: bool = False,
                  integer: bool = False) -> float:
-    """A finite float from user input, or an :class:`InputError` naming ``label`` and the value."""
-    head = f"{label}{raw!r}" if label.endswith("=") else f"{label} {raw!r}"
-    try:
-        if isinstance(raw, bool):
-            raise ValueError
-        value = float(raw)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{head} is not a number ({unit})") from None
-    if not math.isfinite(value):
-        raise InputError(f"{head} must be a finite number ({unit})")
-    if positive and value <= 0:
-        raise InputError(f"{head} must be > 0 ({unit})")
-    if nonnegative and value < 0:
-        raise InputError(f"{head} must be >= 0 ({unit})")
-    if integer and value != int(value):
-        raise InputError(f"{head} must be a whole number")
-    return value
+    """A finite float from user input, or an :class:`InputError` naming ``label`` and the value
+    (:func:`musclepipe.model.validate.check_real`)."""
+    return check_real(label, raw, unit, positive=positive, nonnegative=nonnegative, integer=integer)
 
 
 def _check_value(p: Parameter, raw: object) -> float:
@@ -109,7 +95,7 @@ def unknown_name_error(name: str) -> InputError:
 def resolve(overrides: Mapping[str, object] | None = None) -> dict[str, float]:
     """Thesis values with ``overrides`` applied and validated (one clear error per bad entry)."""
     values = {p.name: p.value for p in THESIS}
-    for name, raw in (overrides or {}).items():
+    for name, raw in check_mapping("overrides", overrides).items():
         if name not in BY_NAME:
             raise unknown_name_error(name)
         values[name] = _check_value(BY_NAME[name], raw)

@@ -76,6 +76,9 @@ __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "run_lanes"]
 #: cache).  A/B runs of the 96-load Model-4 batch against 32 samples per flush
 #: (benchmarks/ab_revisions.py): 8 columns 1.18-1.30x faster, all 19 1.39-1.47x, 2 unchanged.
 KB_PER_COLUMN = 32
+
+#: status of every run of a call that was asked to stop (Output.stop) before it finished
+STATUS_STOPPED = 2
 KB_BYTES = 512 << 10
 
 
@@ -224,7 +227,7 @@ def _hit(W, nl, k, dt, taps, parts, proto):
         W[at(ROW.qb, j)] = 1.0 if ev else (q2 if usual else q2f)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)  # nogil: a watching thread keeps signals live
 def run_lanes(P, runs, tabs, parts, proto, outp):
     """Simulate R runs of one model for runs.n_samples sample hits each (t = k * filter_period).
 
@@ -237,10 +240,10 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     :class:`~musclepipe.numerics.layout.Output`.  Writes out (R, len(cols), n_samples) = each kept
     column * scale (the sample times, k * filter_period, are not written: the DataFrame shares
     one array of them); status[r] = 1 and fail_time[r] when run r diverged (its samples from
-    then on are NaN).  All runs share filter_period and filter_taps.
+    then on are NaN); every status is STATUS_STOPPED when outp.stop[0] was set during the call.  All runs share filter_period and filter_taps.
     """
     has_fl = len(parts.fl) > 0
-    cols, scale, out, status, fail_time = outp
+    cols, scale, out, status, fail_time, stop = outp
     n_samples = runs.n_samples
     R = P.shape[1]
     S, D, E, e0 = prologue(P, runs.n_sub, runs.n_fine, parts)
@@ -275,6 +278,10 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
         sl = 0
         k0 = 0
         for k in range(n_samples):
+            if stop[0] != 0:  # asked to stop (a signal in the caller's thread): no run is complete
+                for r in range(R):
+                    status[r] = STATUS_STOPPED
+                return
             t = k * dt
             t_end = (k + 1) * dt
             # --- sample hit, part 1: the spindle chain and its filter

@@ -113,13 +113,16 @@ class Runs(NamedTuple):
 
 class Output(NamedTuple):
     """What a kernel call writes: the kept kernel columns and their unit scales, out (R,
-    len(cols), n_samples), and per run its status and the time it diverged."""
+    len(cols), n_samples), and per run its status and the time it diverged.  stop: one int64
+    the caller sets non-zero from another thread to end the call at the next sample hit (a
+    signal, :mod:`musclepipe.numerics.watch`); the runs' status is then STATUS_STOPPED."""
 
     cols: np.ndarray
     scale: np.ndarray
     out: np.ndarray
     status: np.ndarray
     fail_time: np.ndarray
+    stop: np.ndarray
 
 
 class Geometry(NamedTuple):

@@ -19,6 +19,7 @@ import pandas as pd
 from musclepipe.errors import InputError, SimulationDiverged
 from musclepipe.model.catalogue import End, Model, get_model
 from musclepipe.model.parameters import check_number, resolve
+from musclepipe.model.validate import check_bool, check_choice, check_mapping, check_real
 from musclepipe.model.protocols import (
     Protocol,
     ReflexPhase,
@@ -26,7 +27,7 @@ from musclepipe.model.protocols import (
     default_protocol,
 )
 from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations
-from musclepipe.numerics import buffers, frames, kernel, lanes, layout
+from musclepipe.numerics import buffers, frames, kernel, lanes, layout, limits, watch
 from musclepipe.numerics.tables import kernel_tables
 
 SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
@@ -60,6 +61,14 @@ class RunSpec:
     load: float = 0.0
     overrides: Mapping[str, object] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # types here, ranges at use: the allowed frequencies depend on the relations of the call
+        check_real("RunSpec frequency", self.frequency, "Hz")
+        check_real("RunSpec load", self.load, "N")
+        if self.overrides is None:  # a mapping, as the annotation says; {} for none
+            raise InputError("RunSpec overrides None is not a mapping of parameter names to values (use {})")
+        object.__setattr__(self, "overrides", check_mapping("RunSpec overrides", self.overrides))
+
 
 @dataclass(frozen=True)
 class BatchResult:
@@ -72,7 +81,7 @@ def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) 
     """The base frequency (Hz) as an int, one of those the relations have tables for."""
     try:
         f = float(frequency)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         f = math.nan
     allowed = relations.frequencies
     if isinstance(frequency, bool) or not math.isfinite(f) or f not in allowed:
@@ -84,7 +93,8 @@ def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) 
 def check_substeps(substeps: object) -> int | None:
     if substeps is None:
         return None
-    return int(check_number("substeps", substeps, "RK4 steps per sample interval", positive=True, integer=True))
+    return int(check_real("substeps", substeps, "RK4 steps per sample interval", positive=True, integer=True,
+                          maximum=limits.MAX_SUBSTEPS, why_max="shorter steps add only round-off"))
 
 
 def auto_substeps(p: Mapping[str, float]) -> int:
@@ -103,7 +113,12 @@ def auto_substeps(p: Mapping[str, float]) -> int:
     ]
     if p["spindle_pe_damping"] > 0:
         rates.append((p["spindle_pe_stiffness"] + kspin) / p["spindle_pe_damping"])
-    return max(1, math.ceil(p["filter_period"] * max(rates) / 1.0 - 1e-12))
+    n = p["filter_period"] * max(rates) / 1.0 - 1e-12
+    if not n <= limits.MAX_SUBSTEPS:  # also NaN/inf from extreme overrides
+        raise InputError(f"these parameters need {n:.3g} RK4 steps per sample interval (the fastest mode, "
+                         f"auto_substeps), more than the maximum {limits.MAX_SUBSTEPS}: a heavier mass, a smaller "
+                         "stiffness or damping, or a shorter filter_period")
+    return max(1, math.ceil(n))
 
 
 #: RK4 steps are FINE_FACTOR times shorter right after each stimulus, for FINE_WINDOW_TAUS time
@@ -124,7 +139,8 @@ def fine_window(p: Mapping[str, float]) -> int:
     if p["pe_damping"] <= 0:
         return 1
     tau_fast = p["muscle_mass"] / (4.0 * p["pe_damping"])
-    return max(1, math.ceil(FINE_WINDOW_TAUS * tau_fast / p["filter_period"]))
+    # at most 2**62: a count of sample intervals (a longer window than the run is the whole run)
+    return max(1, math.ceil(min(FINE_WINDOW_TAUS * tau_fast / p["filter_period"], 2.0**62)))
 
 
 @dataclass(frozen=True)
@@ -137,21 +153,21 @@ class _Setup:
 
 def _setup(model, duration, twitch, end, reflex_phase, relations=None) -> _Setup:
     m = model if isinstance(model, Model) else get_model(model)
-    if end is not None and not isinstance(end, End):
-        raise InputError(f"end {end!r} is not one of {', '.join(e.name.lower() for e in End)}")
-    if not isinstance(reflex_phase, ReflexPhase):
-        raise InputError(f"reflex_phase {reflex_phase!r} is not a ReflexPhase")
     proto = Protocol(
-        end=end if end is not None else default_protocol(m).end,
-        stimulation=Stimulation.SINGLE_TWITCH if twitch else Stimulation.TETANUS,
-        reflex_phase=reflex_phase,
+        end=check_choice("end", end, End) if end is not None else default_protocol(m).end,
+        stimulation=Stimulation.SINGLE_TWITCH if check_bool("twitch", twitch) else Stimulation.TETANUS,
+        reflex_phase=check_choice("reflex_phase", reflex_phase, ReflexPhase),
     )
     dur = m.duration_s if duration is None else check_number("duration", duration, "s", positive=True)
     return _Setup(m, proto, dur, as_relations(relations))
 
 
 def _n_samples(duration: float, dt: float) -> int:
-    n = int(math.floor(duration / dt + 1e-9)) + 1
+    ratio = duration / dt + 1e-9
+    if not ratio < 2.0**53:  # (also inf) no memory holds that many samples; the estimate says so
+        raise InputError(f"duration {duration!r} s is {ratio:.3g} sample intervals of {dt} s: "
+                         "more than any memory holds")
+    n = int(math.floor(ratio)) + 1
     if n < 2:
         raise InputError(f"duration {duration!r} s is shorter than one filter_period ({dt} s)")
     return n
@@ -173,13 +189,16 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     out = buffers.take((R, len(columns), n_samples))
     output = layout.Output(cols=np.array([_FRAME[c][0] for c in columns], dtype=np.int64),
                            scale=np.array([_FRAME[c][1] for c in columns], dtype=np.float64),
-                           out=out, status=np.zeros(R, dtype=np.int64), fail_time=np.zeros(R))
+                           out=out, status=np.zeros(R, dtype=np.int64), fail_time=np.zeros(R),
+                           stop=np.zeros(1, dtype=np.int64))
     m, pr = setup.model, setup.protocol
     parts = layout.Parts(fl=kernel.flag(m.fl), spindle=kernel.flag(m.spindle), fv=m.fv, stop=m.hard_stop,
                          reflex=m.reflex)
     proto = layout.Protocol(end_mode=int(pr.end), single_twitch=pr.stimulation is Stimulation.SINGLE_TWITCH,
                             integrated_phase=pr.reflex_phase is ReflexPhase.INTEGRATED)
-    lanes.run_lanes(prm, runs, kernel_tables(setup.relations, freqs), parts, proto, output)
+    tabs = kernel_tables(setup.relations, freqs)
+    steps = float(n_samples) * float(np.max(runs.n_fine)) * min(R, lanes.LANES)  # an upper bound per block
+    watch.call_watched(lambda: lanes.run_lanes(prm, runs, tabs, parts, proto, output), output.stop, steps)
     return out, output.status, output.fail_time, nsub
 
 
@@ -235,11 +254,13 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     becomes NaN/inf.  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
-    spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"), dict(overrides or {}))
+    spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"),
+                   check_mapping("overrides", overrides))
     p = resolve(spec.overrides)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
     n = _n_samples(setup.duration, p["filter_period"])
+    limits.check_memory(f"duration {setup.duration:g} s", len(columns), n, p["filter_taps"])
     out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n, columns)
     if status[0] != kernel.STATUS_OK:
         raise SimulationDiverged(_diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
@@ -256,6 +277,16 @@ CHUNK_BYTES = 24 << 20
 def _chunk_runs(n_samples: int, n_columns: int) -> int:
     blocks = CHUNK_BYTES // max(1, lanes.LANES * n_columns * n_samples * 8)
     return lanes.LANES * max(1, blocks)
+
+
+def _check_specs(specs: object) -> list[RunSpec]:
+    if isinstance(specs, (str, bytes, Mapping)) or not hasattr(specs, "__iter__"):
+        raise InputError(f"specs {type(specs).__name__} is not a sequence of RunSpec")
+    out = list(specs)  # type: ignore[call-overload]
+    for i, s in enumerate(out):
+        if not isinstance(s, RunSpec):
+            raise InputError(f"specs[{i}] {type(s).__name__} is not a RunSpec")
+    return out
 
 
 def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None = None, *,
@@ -276,13 +307,18 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
-    specs = [RunSpec(check_frequency(s.frequency, setup.relations), check_number("load", s.load, "N"), dict(s.overrides))
-             for s in specs]
+    specs = [RunSpec(check_frequency(s.frequency, setup.relations), check_number("load", s.load, "N"), s.overrides)
+             for s in _check_specs(specs)]
     params = [resolve(s.overrides) for s in specs]
     results: list[BatchResult | None] = [None] * len(specs)
     groups: dict[tuple[float, float], list[int]] = {}
     for i, p in enumerate(params):
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
+    # every result is kept until the call returns: all of them must fit, with one call's work
+    samples = sum(len(idx) * float(_n_samples(setup.duration, dt)) for (dt, _), idx in groups.items())
+    limits.check_memory(f"{len(specs)} runs of {setup.duration:g} s", len(columns), samples,
+                        max((taps for _, taps in groups), default=1.0),
+                        hint="pass fewer columns or runs per call, or a shorter duration")
     for (dt, _), idx in groups.items():
         # runs with the same stimulus train and step counts side by side: their fine windows
         # coincide, so no lane waits through another's finer steps

@@ -1,0 +1,109 @@
+"""``musclepipe run``'s outputs, written all or none, and its handling of Ctrl-C / SIGTERM.
+
+Every output path is checked before the simulation starts (issue 12): its folder must exist
+(``run`` does not create folders: a typo in ``--out`` should not plant a tree of directories
+somewhere; ``sweep`` owns its data directory and makes that), be a folder one can write to, and
+the path must be UTF-8 (Parquet and rerun take text paths; a byte that is not UTF-8 cannot reach
+them).  Then the Parquet file goes to a temporary name beside ``--out``, the recording is written,
+and only then the Parquet file is renamed into place: an error or a signal at any point leaves
+neither file (an existing one is left as it was).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+from dataclasses import dataclass
+from pathlib import Path
+
+from musclepipe.errors import InputError, MusclepipeError
+
+
+def _show(path: Path) -> str:
+    return repr(str(path))  # a byte that is not UTF-8 shows as '\udcXX', on one line
+
+
+def _check_path(option: str, path: Path, suffix: str) -> None:
+    if path.suffix != suffix:
+        raise InputError(f"{option} {_show(path)} must end in {suffix}")
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(f"{option} {_show(path)}: cannot write a path that is not UTF-8") from None
+    if path.is_dir():
+        raise InputError(f"{option} {_show(path)} is a directory")
+    folder = path.parent
+    if not folder.is_dir():
+        what = "is not a directory" if folder.exists() else "does not exist (run does not create folders)"
+        raise InputError(f"{option} {_show(path)}: cannot write, its folder {_show(folder)} {what}")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {_show(path)}: cannot write into {_show(folder)} (permission denied)")
+
+
+class RunOutputs:
+    """The Parquet file (``--out``) and the optional recording (``--rrd``) of one run."""
+
+    def __init__(self, out: Path, rrd: Path | None) -> None:
+        _check_path("--out", out, ".parquet")
+        if rrd is not None:
+            _check_path("--rrd", rrd, ".rrd")
+        self.out, self.rrd = out, rrd
+
+    def write(self, df, metadata: dict) -> None:
+        from musclepipe.pipeline.io import write_parquet
+
+        tmp = self.out.with_name(f".{self.out.name}.{os.getpid()}.tmp.parquet")
+        rrd_written = False
+        step = f"cannot write --out {_show(self.out)}"
+        try:
+            write_parquet(df, tmp, metadata)
+            if self.rrd is not None:
+                from musclepipe.analysis.recording import write_recording
+
+                step = f"cannot write --rrd {_show(self.rrd)}"
+                write_recording(df, self.rrd)
+                rrd_written = True
+            step = f"cannot rename {_show(tmp)} to --out {_show(self.out)}"
+            os.replace(tmp, self.out)
+        except BaseException as exc:
+            tmp.unlink(missing_ok=True)
+            if rrd_written:
+                self.rrd.unlink(missing_ok=True)  # type: ignore[union-attr]
+            if isinstance(exc, OSError):
+                raise MusclepipeError(f"{step}: {exc.strerror or exc}; nothing was written") from None
+            if isinstance(exc, MusclepipeError):
+                raise MusclepipeError(f"{exc}; nothing was written") from None
+            raise
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt is for SIGINT."""
+
+
+@dataclass
+class Stopped:
+    code: int = 0
+    name: str = ""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def interruptible():
+    """Turn Ctrl-C and SIGTERM inside the block into ``stopped.code`` 130 / 143 (no traceback).
+
+    The kernel call under it is watched (:mod:`musclepipe.numerics.watch`), so the signal is
+    handled within a fraction of a second; :meth:`RunOutputs.write` removes what it began."""
+    stopped = Stopped()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield stopped
+    except KeyboardInterrupt:
+        stopped.code, stopped.name = 130, "interrupted"
+    except Terminated:
+        stopped.code, stopped.name = 143, "terminated"
+    finally:
+        signal.signal(signal.SIGTERM, previous)

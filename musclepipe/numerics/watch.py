@@ -1,0 +1,63 @@
+"""A long kernel call that still honours signals (issue 12: Ctrl-C was ignored for minutes).
+
+CPython runs a signal's Python handler (``KeyboardInterrupt`` for SIGINT) only in the main
+thread and only between bytecodes, so while the main thread sits in one compiled kernel call a
+signal waits until the call returns.  :func:`call_watched` therefore runs a long call in a worker
+thread (the kernel is compiled with ``nogil=True``, so it runs while the main thread holds the
+GIL) and waits for it in short joins, between which the handler runs.  When the handler raises,
+the kernel is asked to stop at its next sample hit (``Output.stop``, checked by
+:func:`musclepipe.numerics.lanes.run_lanes`), the worker is joined and the exception goes on to
+the caller: nothing keeps computing behind its back.  One sample interval is bounded
+(:data:`musclepipe.numerics.limits.MAX_SUBSTEPS`), so the stop comes within about a second.
+
+Short calls (most of them: a thesis run is ~10 ms) are made directly: a thread costs ~0.1 ms.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+import numpy as np
+
+#: Estimated RK4 lane-steps of a call above which it runs in a watched thread (~0.1 s of work).
+WATCH_STEPS = 1_000_000
+
+#: Seconds between two looks at the worker: the longest a signal waits for its handler.
+POLL_S = 0.05
+
+
+def call_watched(fn: Callable[[], None], stop: np.ndarray, steps: float) -> None:
+    """Run ``fn()`` (a kernel call that watches ``stop``) so that signals are handled meanwhile."""
+    if steps < WATCH_STEPS or threading.current_thread() is not threading.main_thread():
+        fn()  # signals are delivered to the main thread only: elsewhere a thread would not help
+        return
+    failure: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            fn()
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread below
+            failure.append(exc)
+
+    worker = threading.Thread(target=work, name="musclepipe-kernel", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(POLL_S)
+    except BaseException:
+        stop[0] = 1  # the kernel returns at its next sample hit
+        _join_quietly(worker)
+        raise
+    if failure:
+        raise failure[0]
+
+
+def _join_quietly(worker: threading.Thread) -> None:
+    """Wait for a stopped worker, ignoring further signals (a second Ctrl-C must not leave the
+    kernel writing into memory the caller is about to drop)."""
+    while worker.is_alive():
+        try:
+            worker.join(POLL_S)
+        except BaseException:  # noqa: BLE001, S112 - the first signal is already on its way
+            continue
