@@ -1,0 +1,100 @@
+"""Issue 12, items 2, 4: `musclepipe run` refuses what it cannot do in one line, before any work,
+and writes its outputs all or none.  Each test failed on 93c483c (an _ArrayMemoryError
+traceback with exit 1; folders created silently; the Parquet file left behind when the
+recording failed; a UnicodeEncodeError traceback)."""
+
+from __future__ import annotations
+
+import errno
+import os
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+import musclepipe.analysis.recording as recording
+from musclepipe.cli.main import app
+
+CLI = [sys.executable, "-m", "musclepipe.cli.main"]
+RUN = ["run", "-m", "1", "-f", "100", "-d", "0.02"]
+
+
+def _run(*args, env=None):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300,
+                          env=None if env is None else {**os.environ, **env})
+
+
+def one_error_line(r) -> str:
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
+    assert "Traceback" not in r.stderr
+    return r.stderr
+
+
+@pytest.mark.parametrize("duration, budget, needs", [("1e6", "12G", "needs 2 TB"), ("5000", "4G", "needs 10 GB")])
+def test_a_run_beyond_the_memory_budget_is_one_line_exit_2(tmp_path, duration, budget, needs):
+    out = tmp_path / "x.parquet"
+    r = _run("run", "-m", "1", "-f", "100", "--duration", duration, "-o", str(out),
+             env={"MUSCLEPIPE_MEMORY_BUDGET": budget})
+    assert r.returncode == 2
+    assert needs in one_error_line(r) and "the budget is" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_in_a_missing_folder_is_refused_and_nothing_is_created(tmp_path):
+    out = tmp_path / "no" / "such" / "x.parquet"
+    r = _run(*RUN, "-o", str(out))
+    assert r.returncode == 2
+    assert "does not exist" in one_error_line(r) and str(tmp_path / "no" / "such") in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rrd_in_a_missing_folder_is_refused_before_the_run(tmp_path):
+    r = _run(*RUN, "-o", str(tmp_path / "x.parquet"), "--rrd", str(tmp_path / "full" / "x.rrd"))
+    assert r.returncode == 2
+    assert "--rrd" in one_error_line(r) and "does not exist" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_recording_that_fails_leaves_no_parquet_file(tmp_path, monkeypatch):
+    def disk_full(df, path, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(recording, "write_recording", disk_full)
+    out, rrd = tmp_path / "x.parquet", tmp_path / "x.rrd"
+    r = CliRunner().invoke(app, [*RUN, "-o", str(out), "--rrd", str(rrd)])
+    assert r.exit_code == 2
+    assert r.stderr == f"error: cannot write --rrd {str(rrd)!r}: No space left on device; nothing was written\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_write_leaves_an_existing_file_as_it_was(tmp_path, monkeypatch):
+    out = tmp_path / "x.parquet"
+    assert _run(*RUN, "-o", str(out)).returncode == 0
+    before = out.read_bytes()
+
+    def disk_full(df, path, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(recording, "write_recording", disk_full)
+    r = CliRunner().invoke(app, ["run", "-m", "2", "-f", "20", "-d", "0.02", "-o", str(out), "--rrd",
+                                 str(tmp_path / "x.rrd")])
+    assert r.exit_code == 2
+    assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["x.parquet"]
+
+
+def test_a_path_that_is_not_utf8_is_one_line(tmp_path):
+    out = os.path.join(os.fsencode(tmp_path), b"\xff.parquet")
+    r = subprocess.run([*CLI, *RUN, "-o", out], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2
+    assert "not UTF-8" in one_error_line(r) and "--out" in r.stderr
+    assert os.listdir(os.fsencode(tmp_path)) == []
+
+
+def test_run_still_writes_both_outputs(tmp_path):
+    out, rrd = tmp_path / "x.parquet", tmp_path / "x.rrd"
+    r = _run(*RUN, "-o", str(out), "--rrd", str(rrd))
+    assert r.returncode == 0, r.stderr
+    assert pq.read_table(out).num_rows == 201 and rrd.stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.parquet", "x.rrd"]
