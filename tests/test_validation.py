@@ -88,6 +88,14 @@ def test_resolve_refuses_a_non_mapping():
 
 # --- the hypothesis sweep ---------------------------------------------------------------------
 
+def _slow(v) -> bool:
+    """A duration that is valid but long (0.05 s .. 1e5 s): slow, not hostile."""
+    try:
+        return 0.05 < float(v) < 1e5 and not isinstance(v, (bool, np.bool_))
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 hostile = st.one_of(
     st.none(), st.booleans(), st.text(max_size=6), st.integers(-10**3, 10**3), st.integers(10**300, 10**400),
     st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0, -1, 1e-300, 1e300, "100", "1e3", "free"]),
@@ -96,12 +104,13 @@ hostile = st.one_of(
                      ReflexPhase.INTEGRATED, b"1"]),
 )
 frequencies = st.one_of(st.sampled_from([20, 40, 60, 80, 100, 100.0]), hostile)
-durations = st.one_of(st.sampled_from([None, 0.001, SHORT, 0.05]), st.floats(1e-6, 0.05), hostile)
+durations = st.one_of(st.sampled_from([None, 0.001, SHORT, 0.05]), st.floats(1e-6, 0.05),
+                      hostile.filter(lambda v: not _slow(v)))
 overrides = st.one_of(st.none(), hostile, st.dictionaries(
     st.sampled_from(["load_mass", "filter_taps", "muscle_mass", "pe_damping", "filter_period", "nope"]),
     st.one_of(st.floats(1e-6, 10.0), hostile), max_size=2))
 
-FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def check_result(fn):
@@ -119,23 +128,31 @@ def check_frame(df):
     assert np.isfinite(df["time_s"].to_numpy()).all()
 
 
+VALID = {"model": st.integers(1, 9), "frequency": st.sampled_from([20, 40, 60, 80, 100, 100.0, "60"]),
+         "load": st.floats(0, 1), "duration": st.floats(1e-3, 0.05),
+         "overrides": st.sampled_from([None, {}, {"load_mass": 0.05}, {"filter_taps": "100"}]),
+         "twitch": st.sampled_from([False, True, np.bool_(True)]),
+         "end": st.sampled_from([None, "free", "FIXED", "held-then-free", End.FIXED]),
+         "reflex_phase": st.sampled_from(["product", "INTEGRATED", ReflexPhase.INTEGRATED]),
+         "substeps": st.sampled_from([None, 1, 2, "3"])}
+HOSTILE = {**{name: hostile for name in VALID}, "duration": durations, "overrides": overrides}
+
+
 @FAST
-@given(model=st.one_of(st.integers(1, 9), hostile), frequency=frequencies, load=st.one_of(st.floats(0, 1), hostile),
-       duration=durations, overrides=overrides, twitch=st.one_of(st.booleans(), hostile),
-       end=st.one_of(st.sampled_from([None, "free", "FIXED", "held-then-free", End.FIXED]), hostile),
-       reflex_phase=st.one_of(st.sampled_from(["product", ReflexPhase.INTEGRATED]), hostile),
-       substeps=st.one_of(st.none(), st.integers(1, 3), hostile))
-def test_simulate_takes_only_what_it_documents(model, frequency, load, duration, overrides, twitch, end,
-                                               reflex_phase, substeps):
-    if duration is None:
-        duration = SHORT  # the thesis's 1-2 s would make the sweep slow
-    df = check_result(lambda: mp.simulate(model, frequency, load, duration, overrides, twitch=twitch, end=end,
-                                          reflex_phase=reflex_phase, substeps=substeps))
+@given(data=st.data(), which=st.sets(st.sampled_from(sorted(VALID)), max_size=2))
+def test_simulate_takes_only_what_it_documents(data, which):
+    """Valid arguments with one or two replaced by hostile ones (none: a valid call)."""
+    kw = {name: data.draw(HOSTILE[name] if name in which else VALID[name], label=name) for name in VALID}
+    if kw["duration"] is None:
+        kw["duration"] = SHORT  # the thesis's 1-2 s would make the sweep slow
+    df = check_result(lambda: mp.simulate(**kw))
+    if not which:
+        assert df is not None  # a valid call gives a result (or diverges: not with these)
     if df is not None:
         check_frame(df)
         meta = df.attrs["musclepipe"]
-        assert meta["stimulation"] == ("single_twitch" if twitch else "tetanus")
-        assert isinstance(twitch, (bool, np.bool_))  # anything else must have been refused
+        assert isinstance(kw["twitch"], (bool, np.bool_))  # anything else must have been refused
+        assert meta["stimulation"] == ("single_twitch" if kw["twitch"] else "tetanus")
         assert math.isfinite(meta["load_N"]) and 0 < meta["duration_s"] <= 0.05
 
 
