@@ -134,8 +134,12 @@ VALID = {"model": st.integers(1, 9), "frequency": st.sampled_from([20, 40, 60, 8
          "twitch": st.sampled_from([False, True, np.bool_(True)]),
          "end": st.sampled_from([None, "free", "FIXED", "held-then-free", End.FIXED]),
          "reflex_phase": st.sampled_from(["product", "INTEGRATED", ReflexPhase.INTEGRATED]),
-         "substeps": st.sampled_from([None, 1, 2, "3"])}
-HOSTILE = {**{name: hostile for name in VALID}, "duration": durations, "overrides": overrides}
+         "substeps": st.sampled_from([None, 1, 2, "3"]),
+         "columns": st.sampled_from([None, ["se_force_N"], ("time_s", "ce_length_mm"), []]),
+         "relations": st.sampled_from([None, mp.THESIS_RELATIONS])}
+HOSTILE = {**{name: hostile for name in VALID}, "duration": durations, "overrides": overrides,
+           "columns": st.one_of(hostile, st.lists(st.sampled_from(["se_force_N", "nope", 5]), max_size=2)),
+           "relations": st.one_of(hostile, st.sampled_from(["nope.toml", "/etc/hostname", "/tmp"]))}
 
 
 @FAST

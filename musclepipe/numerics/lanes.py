@@ -240,7 +240,9 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     :class:`~musclepipe.numerics.layout.Output`.  Writes out (R, len(cols), n_samples) = each kept
     column * scale (the sample times, k * filter_period, are not written: the DataFrame shares
     one array of them); status[r] = 1 and fail_time[r] when run r diverged (its samples from
-    then on are NaN); every status is STATUS_STOPPED when outp.stop[0] was set during the call.  All runs share filter_period and filter_taps.
+    then on are NaN); every status is STATUS_STOPPED when outp.stop[0] was set during the
+    call (the call returns at the next sample hit).  All runs share filter_period and
+    filter_taps.
     """
     has_fl = len(parts.fl) > 0
     cols, scale, out, status, fail_time, stop = outp

@@ -42,7 +42,8 @@ def check_columns(columns: object) -> tuple[str, ...]:
     """The sample columns to compute and keep (None: all of :data:`COLUMNS`), in frame order."""
     if columns is None:
         return COLUMNS
-    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):  # type: ignore[union-attr]
+    if (isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__")
+            or not all(isinstance(c, str) for c in columns)):  # type: ignore[union-attr]
         raise InputError(f"columns {columns!r} is not a list of column names")
     wanted = set(columns) - {"time_s"}  # type: ignore[arg-type]
     for name in sorted(wanted):
@@ -250,8 +251,12 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     a :class:`~musclepipe.model.relations.Relations` or a path to a TOML/CSV file (default the
     thesis's, :func:`musclepipe.model.relations.load_relations`).
 
-    Raises :class:`InputError` for bad input and :class:`SimulationDiverged` if the state
-    becomes NaN/inf.  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
+    Raises :class:`InputError` for bad input (one line naming the argument,
+    :mod:`musclepipe.model.validate`), for results that would not fit in the memory budget and
+    for more than :data:`~musclepipe.numerics.limits.MAX_SUBSTEPS` substeps (both checked before
+    any work, :mod:`musclepipe.numerics.limits`), and :class:`SimulationDiverged` if the state
+    becomes NaN/inf.  A signal (Ctrl-C) during a long kernel call is raised within about a second
+    (:mod:`musclepipe.numerics.watch`).  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"),
@@ -301,8 +306,10 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     group (results come back in the order of ``specs``) and advanced together by
     :func:`musclepipe.numerics.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
     tests compare every run with the same run alone, bit for bit).  A run that diverges comes
-    back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec
-    raises :class:`InputError` before anything runs.
+    back with ``frame=None`` and its error; the others are unaffected.  Bad input in any spec,
+    or results that would not all fit in the memory budget (every frame is kept until the call
+    returns; the kernel calls themselves are chunked by :data:`CHUNK_BYTES`), raises
+    :class:`InputError` before anything runs.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     substeps = check_substeps(substeps)
