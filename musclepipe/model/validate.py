@@ -27,11 +27,16 @@ def _head(label: str, raw: object) -> str:
     return f"{label}{text}" if label.endswith("=") else f"{label} {text}"
 
 
+def _is_numpy_bool(raw: object) -> bool:
+    # by name: the model layer does not import numpy for this
+    return type(raw).__module__ == "numpy" and type(raw).__name__ in ("bool", "bool_")
+
+
 def check_bool(label: str, raw: object) -> bool:
     """A Python or numpy bool; anything else (``'no'``, ``1``, ``None``) is an InputError."""
     if isinstance(raw, bool):
         return raw
-    if type(raw).__module__ == "numpy" and type(raw).__name__ in ("bool", "bool_"):
+    if _is_numpy_bool(raw):
         return bool(raw)
     raise InputError(f"{_head(label, raw)} is not a bool (True or False)")
 
@@ -40,7 +45,7 @@ def check_real(label: str, raw: object, unit: str, *, positive: bool = False, no
                integer: bool = False, maximum: float | None = None, why_max: str = "") -> float:
     """A finite float from a real number or a numeric string, within the bounds given."""
     head = _head(label, raw)
-    if isinstance(raw, (bool, complex)) or (type(raw).__module__ == "numpy" and type(raw).__name__ in ("bool", "bool_")):
+    if isinstance(raw, (bool, complex)) or _is_numpy_bool(raw):
         raise InputError(f"{head} is not a number ({unit})")
     if getattr(raw, "ndim", 0) != 0:  # float() takes a one-element array; a scalar is meant
         raise InputError(f"{head} is not a single number ({unit})")

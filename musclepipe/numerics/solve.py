@@ -256,7 +256,8 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     for more than :data:`~musclepipe.numerics.limits.MAX_SUBSTEPS` substeps (both checked before
     any work, :mod:`musclepipe.numerics.limits`), and :class:`SimulationDiverged` if the state
     becomes NaN/inf.  A signal (Ctrl-C) during a long kernel call is raised within about a second
-    (:mod:`musclepipe.numerics.watch`).  ``df.attrs["musclepipe"]`` holds the model, protocol and all parameters.
+    (:mod:`musclepipe.numerics.watch`).  ``df.attrs["musclepipe"]`` holds the model, protocol
+    and all parameters.
     """
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"),
