@@ -31,6 +31,10 @@ BUDGET_FRACTION = 0.5
 
 BUDGET_ENV = "MUSCLEPIPE_MEMORY_BUDGET"
 
+#: Calls that need at most this much are not checked against the available memory (unless
+#: MUSCLEPIPE_MEMORY_BUDGET is set): any machine that runs Python has it.
+UNCHECKED_BYTES = 64 << 20
+
 #: How many times its results' size a caller holds at its peak (see :func:`holding`).
 _factor: contextvars.ContextVar[float] = contextvars.ContextVar("musclepipe_memory_factor", default=1.0)
 _SUFFIX = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
@@ -96,6 +100,8 @@ def check_memory(what: str, n_columns: int, n_samples: float, taps: float, *,
     n_columns += 1  # the sample times
     work = kernel_working_bytes(taps)
     need = _factor.get() * n_columns * float(n_samples) * 8 + work
+    if need <= UNCHECKED_BYTES and BUDGET_ENV not in os.environ:
+        return  # a thesis run (1.6 MB): not worth reading /proc/meminfo (~30 us) for each
     budget = memory_budget()
     if need > budget:
         also = f", {human(work)} of them the kernel's filter rings (filter_taps={taps:g})" if work > need / 2 else ""
