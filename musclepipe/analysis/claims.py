@@ -1,7 +1,8 @@
 """The thesis's quantitative statements (SPEC §9, chapter 5) as named, checkable claims.
 
-Each claim simulates what the statement is about and returns the measured value, the
-expectation, the tolerance and a verdict.  Statements read off figures get 1 % or half a unit of
+Each claim reads the runs the statement is about from the sweep dataset (a
+:class:`~musclepipe.analysis.runs.RunSource` over ``configs/thesis.toml``, which holds every one
+of them) and returns the measured value, the expectation, the tolerance and a verdict.  Statements read off figures get 1 % or half a unit of
 the last printed digit, whichever is larger.  A claim we do not reproduce stays ``fail`` with
 its explanation in ``KNOWN_FAILURES``; its tolerance is not loosened.
 """
@@ -13,9 +14,12 @@ from typing import Callable
 
 import numpy as np
 
+from musclepipe.analysis.runs import THESIS_CONFIG, RunSource
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.numerics.quantities import ending_point, saturation_point
-from musclepipe.numerics.solve import simulate
+
+#: The configs whose runs the claims read.
+CLAIMS_CONFIGS = (THESIS_CONFIG,)
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,7 @@ class Verdict:
 class Claim:
     name: str
     source: str
-    check: Callable[[], Verdict]
+    check: Callable[[RunSource], Verdict]  # reads its runs from the source
 
 
 def _near(measured: float, expected: float, decimals: int, unit: str) -> Verdict:
@@ -43,11 +47,11 @@ def _ripple(x: np.ndarray, n: int = 2000) -> float:
     return float(np.max(x[-n:]) - np.min(x[-n:]))
 
 
-def _buildup_times() -> Verdict:
+def _buildup_times(src: RunSource) -> Verdict:
     """Time at which the mid-ripple SE force (over one period) first is within 2 % of saturation."""
     times = []
     for f in FREQUENCIES_HZ:
-        df = simulate(1, f)
+        df = src.frame(1, f)
         x = df.se_force_N.to_numpy()
         n = int(round(1.0 / f / 1e-4))
         w = np.lib.stride_tricks.sliding_window_view(x, n)
@@ -59,8 +63,8 @@ def _buildup_times() -> Verdict:
                    "about 0.2 s at every frequency", "0.1-0.3 s", ok)
 
 
-def _twitch(b: float) -> Verdict:
-    df = simulate(1, 100, twitch=True, overrides={"pe_damping": b})
+def _twitch(src: RunSource, b: float) -> Verdict:
+    df = src.frame(1, 100, twitch=True, overrides={"pe_damping": b})
     lmax, fmin = df.ce_length_mm.max(), df.se_force_N.min()
     if b == 49.0:
         return Verdict(f"max CE {lmax:.3f} mm, min SE {fmin:.3f} N", "CE > 40 mm and SE < 0 N briefly",
@@ -69,38 +73,38 @@ def _twitch(b: float) -> Verdict:
                    "1e-9", lmax <= 40.0 + 1e-9 and fmin >= -1e-9)
 
 
-def _no_tetanus_without_damping() -> Verdict:
-    r0 = _ripple(simulate(1, 100, overrides={"pe_damping": 0.0}).se_force_N.to_numpy())
-    r = _ripple(simulate(1, 100).se_force_N.to_numpy())
+def _no_tetanus_without_damping(src: RunSource) -> Verdict:
+    r0 = _ripple(src.frame(1, 100, overrides={"pe_damping": 0.0}).se_force_N.to_numpy())
+    r = _ripple(src.frame(1, 100).se_force_N.to_numpy())
     return Verdict(f"ripple {r0:.2f} N (b=0) vs {r:.3f} N (b=49)", "no steady tetanus", "ripple > 10x", r0 > 10 * r)
 
 
-def _heavy_muscle() -> Verdict:
-    r2 = _ripple(simulate(1, 100, overrides={"muscle_mass": 0.2}).se_force_N.to_numpy())
-    r = _ripple(simulate(1, 100).se_force_N.to_numpy())
+def _heavy_muscle(src: RunSource) -> Verdict:
+    r2 = _ripple(src.frame(1, 100, overrides={"muscle_mass": 0.2}).se_force_N.to_numpy())
+    r = _ripple(src.frame(1, 100).se_force_N.to_numpy())
     return Verdict(f"ripple {r2:.3f} N (200 g) vs {r:.3f} N (20 g)", "smaller ripple", "strict", r2 < r)
 
 
-def _pe30(which: str) -> Verdict:
-    df = simulate(1, 100, overrides={"pe_rest_length": 0.030})
+def _pe30(src: RunSource, which: str) -> Verdict:
+    df = src.frame(1, 100, overrides={"pe_rest_length": 0.030})
     if which == "sat":
         return _near(saturation_point(df), 15.0, 0, "N")
     return _near(ending_point(df), 19.4, 1, "mm")
 
 
-def _m2_vmax() -> Verdict:
-    return _near(float(simulate(2, 100, 0.0).ce_velocity_cm_s.max()), 44.2, 1, "cm/s")
+def _m2_vmax(src: RunSource) -> Verdict:
+    return _near(float(src.frame(2, 100, 0.0).ce_velocity_cm_s.max()), 44.2, 1, "cm/s")
 
 
-def _m2_below_zero() -> Verdict:
-    mins = {f: float(simulate(2, f, 0.0, duration=5.0).ce_length_mm.min()) for f in FREQUENCIES_HZ}
+def _m2_below_zero(src: RunSource) -> Verdict:
+    mins = {f: float(src.frame(2, f, 0.0, duration=5.0).ce_length_mm.min()) for f in FREQUENCIES_HZ}
     ok = all(mins[f] < 0 for f in (60, 80, 100)) and all(mins[f] > 0 for f in (20, 40))
     return Verdict(", ".join(f"{f} Hz: {m:.1f} mm" for f, m in mins.items()),
                    "below 0 mm at 60, 80, 100 Hz only", "sign", ok)
 
 
-def _m3_m4() -> Verdict:
-    a, b = simulate(3, 100, 5.0), simulate(4, 100, 5.0)
+def _m3_m4(src: RunSource) -> Verdict:
+    a, b = src.frame(3, 100, 5.0), src.frame(4, 100, 5.0)
     ea, eb = ending_point(a), ending_point(b)
 
     def settle(df, e):
@@ -112,67 +116,67 @@ def _m3_m4() -> Verdict:
                    "0.05 mm", abs(ea - eb) < 0.05 and tb > ta)
 
 
-def _m4_stretch() -> Verdict:
-    df = simulate(4, 100, 20.0)
+def _m4_stretch(src: RunSource) -> Verdict:
+    df = src.frame(4, 100, 20.0)
     s = float(df.ce_length_mm.max() - 40.0)
     return Verdict(f"{s:.1f} mm", "about 100 mm", "80-120 mm", 80.0 <= s <= 120.0)
 
 
-def _m7_holds() -> Verdict:
-    s = float(simulate(7, 100, 20.0).ce_length_mm.max() - 40.0)
+def _m7_holds(src: RunSource) -> Verdict:
+    s = float(src.frame(7, 100, 20.0).ce_length_mm.max() - 40.0)
     return Verdict(f"{s:.2f} mm", "does not change much length", "< 10 mm", s < 10.0)
 
 
-def _m5_spindle() -> Verdict:
-    s1, s5 = saturation_point(simulate(1, 100)), saturation_point(simulate(5, 100))
-    s5b0 = saturation_point(simulate(5, 100, overrides={"spindle_pe_damping": 0.0}))
+def _m5_spindle(src: RunSource) -> Verdict:
+    s1, s5 = saturation_point(src.frame(1, 100)), saturation_point(src.frame(5, 100))
+    s5b0 = saturation_point(src.frame(5, 100, overrides={"spindle_pe_damping": 0.0}))
     return Verdict(f"M1 {s1:.4f}, M5 {s5:.4f}, M5 b=0 {s5b0:.5f} N", "M5 slightly < M1; b=0 higher than M5",
                    "0 < M1 - M5 < 1 %", 0 < s1 - s5 < 0.01 * s1 and s5b0 > s5)
 
 
-def _m5_tissue() -> Verdict:
-    df = simulate(5, 100)
+def _m5_tissue(src: RunSource) -> Verdict:
+    df = src.frame(5, 100)
     strain = float(df.spindle_force_N.abs().max() / 20000.0 * 1e3)  # mm per tissue spring
     shortening = float(40.0 - df.ce_length_mm.min())
     return Verdict(f"{strain:.2e} mm vs CE {shortening:.1f} mm", "connective tissue does not change length",
                    "< 0.1 % of the CE length change", strain < 1e-3 * shortening)
 
 
-def _m7_ia_5n() -> Verdict:
-    mx = {f: float(simulate(7, f, 5.0).ia_rate_hz.max()) for f in FREQUENCIES_HZ}
+def _m7_ia_5n(src: RunSource) -> Verdict:
+    mx = {f: float(src.frame(7, f, 5.0).ia_rate_hz.max()) for f in FREQUENCIES_HZ}
     ok = all(mx[f] < 1e-9 for f in (60, 80, 100)) and all(mx[f] > 1.0 for f in (20, 40))
     return Verdict(", ".join(f"{f} Hz: {m:.3g}" for f, m in mx.items()), "0 at 100, 80, 60 Hz; > 0 at 40, 20 Hz",
                    "1e-9 Hz", ok)
 
 
-def _m7_ia_25n() -> Verdict:
-    lv = [float(simulate(7, f, 25.0).ia_rate_hz.iloc[-2000:].mean()) for f in FREQUENCIES_HZ]
+def _m7_ia_25n(src: RunSource) -> Verdict:
+    lv = [float(src.frame(7, f, 25.0).ia_rate_hz.iloc[-2000:].mean()) for f in FREQUENCIES_HZ]
     spread = (max(lv) - min(lv)) / np.mean(lv)
     return Verdict(f"{min(lv):.2f}-{max(lv):.2f} Hz", "same static Ia at every frequency", "spread < 2 %", spread < 0.02)
 
 
-def _m7_slack() -> Verdict:
-    m = float(simulate(7, 100, 0.0).spindle_se_length_mm.min())
+def _m7_slack(src: RunSource) -> Verdict:
+    m = float(src.frame(7, 100, 0.0).spindle_se_length_mm.min())
     return Verdict(f"{m:.2f} mm", "spindle SE below 0 mm", "sign", m < 0.0)
 
 
-def _m8_stop() -> Verdict:
-    df = simulate(8, 100, 0.0)
+def _m8_stop(src: RunSource) -> Verdict:
+    df = src.frame(8, 100, 0.0)
     ia, m = float(df.ia_rate_hz.max()), float(df.spindle_se_length_mm.min())
     return Verdict(f"Ia max {ia:.2e} Hz, SE min {m:.6f} mm", "Ia 0, SE never below 0.25 mm", "1e-9",
                    ia < 1e-9 and m >= 0.25 - 1e-9)
 
 
-def _m8_stretch() -> Verdict:
-    x = simulate(8, 40, 10.0).ce_length_mm.to_numpy()[::1000]
+def _m8_stretch(src: RunSource) -> Verdict:
+    x = src.frame(8, 40, 10.0).ce_length_mm.to_numpy()[::1000]
     return Verdict(f"CE {x[0]:.1f} -> {x[-1]:.1f} mm", "continuous stretch", "CE length rises every 0.1 s",
                    bool(np.all(np.diff(x) > 0)))
 
 
-def _m9_period() -> Verdict:
+def _m9_period(src: RunSource) -> Verdict:
     from scipy.signal import find_peaks
 
-    df = simulate(9, 100, 1.0)
+    df = src.frame(9, 100, 1.0)
     post = df[df.time_s > 1.0]
     pk, _ = find_peaks(post.total_length_mm.to_numpy())
     period = float(np.mean(np.diff(post.time_s.to_numpy()[pk][:5])))
@@ -181,10 +185,10 @@ def _m9_period() -> Verdict:
 
 CLAIMS: tuple[Claim, ...] = (
     Claim("m1_buildup_time", "§5.1, Fig 5.1", _buildup_times),
-    Claim("m1_pe30_saturation", "§5.1, Fig 5.5", lambda: _pe30("sat")),
-    Claim("m1_pe30_ending", "§5.1, Fig 5.6", lambda: _pe30("end")),
-    Claim("m1_twitch_overshoot", "§5.1, Figs 5.7-5.8", lambda: _twitch(49.0)),
-    Claim("m1_twitch_b500_no_overshoot", "§5.1, Figs 5.9-5.10", lambda: _twitch(500.0)),
+    Claim("m1_pe30_saturation", "§5.1, Fig 5.5", lambda src: _pe30(src, "sat")),
+    Claim("m1_pe30_ending", "§5.1, Fig 5.6", lambda src: _pe30(src, "end")),
+    Claim("m1_twitch_overshoot", "§5.1, Figs 5.7-5.8", lambda src: _twitch(src, 49.0)),
+    Claim("m1_twitch_b500_no_overshoot", "§5.1, Figs 5.9-5.10", lambda src: _twitch(src, 500.0)),
     Claim("m1_b0_no_tetanus", "§5.1, Fig 5.4", _no_tetanus_without_damping),
     Claim("m1_200g_smaller_ripple", "§5.1, Fig 5.3", _heavy_muscle),
     Claim("m2_max_velocity", "§4.3.2.2 ii", _m2_vmax),

@@ -1,4 +1,8 @@
-"""The thesis's chapter-5 figures, re-drawn from our runs (PNG, thesis axes and units).
+"""The thesis's chapter-5 figures, re-drawn from the swept runs (PNG, thesis axes and units).
+
+The runs come from the data directory (:class:`~musclepipe.analysis.runs.RunSource` over
+:data:`FIGURE_CONFIGS`: ``configs/thesis.toml``, ``configs/figures.toml`` for the few runs only
+a figure needs, ``configs/quick-release.toml`` for Figs 5.56-5.62).
 
 Each figure is one :class:`Figure` row: the runs it overlays, the signal, the axis labels and
 the thesis's values drawn as dashed lines where the thesis prints them (Tables 5.1-5.5).
@@ -11,9 +15,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource, as_source
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.model.thesis import reference_tables
-from musclepipe.numerics.solve import simulate
+
+#: The configs whose runs the figures draw.
+FIGURE_CONFIGS = (THESIS_CONFIG, FIGURES_CONFIG, QUICK_RELEASE_CONFIG)
 
 
 @dataclass(frozen=True)
@@ -114,14 +121,22 @@ def _canvas(height: float):
     return f, f.subplots()
 
 
-def draw(fig: Figure):
+def trace_frame(tr: Trace, source: RunSource):
+    """The run a trace draws, from ``source``."""
+    return source.frame(tr.model, tr.frequency, tr.load, duration=tr.duration, overrides=tr.overrides,
+                        twitch=tr.twitch)
+
+
+def draw(fig: Figure, source=None):
     """The matplotlib figure of one catalogue entry: one line per trace (its run's ``column``
     against time), the filtered velocity where asked, and the thesis's table values as dashed
-    lines in the colour of the trace at that frequency."""
+    lines in the colour of the trace at that frequency.  ``source``: a RunSource or a data
+    directory (default ``data``)."""
+    source = as_source(source, FIGURE_CONFIGS)
     ref = reference_tables()
     f, ax = _canvas(4.2)
     for tr in fig.traces:
-        df = simulate(tr.model, tr.frequency, tr.load, tr.duration, dict(tr.overrides), twitch=tr.twitch)
+        df = trace_frame(tr, source)
         line, = ax.plot(df.time_s, df[fig.column], lw=0.9, label=tr.label)
         if fig.extra.get("filtered"):
             ax.plot(df.time_s, df["ce_velocity_filtered_cm_s"], lw=1.2, label="after the 500-tap filter")
@@ -149,31 +164,33 @@ def _save(f, out_dir: Path, number: str) -> Path:
     return path
 
 
-def render(fig: Figure, out_dir: Path) -> Path:
+def render(fig: Figure, out_dir: Path, source=None) -> Path:
     """Draw one catalogue figure (:func:`draw`) and write it as ``out_dir/fig_5_N.png``."""
-    return _save(draw(fig), Path(out_dir), fig.number)
+    return _save(draw(fig, source), Path(out_dir), fig.number)
 
 
-def render_all(out_dir: str | Path) -> list[Path]:
-    """Every figure: the catalogue above and the quick-release Figs 5.56-5.62."""
-    return [render(fig, Path(out_dir)) for fig in FIGURES] + render_quick_release(out_dir)
+def render_all(out_dir: str | Path, source=None) -> list[Path]:
+    """Every figure: the catalogue above and the quick-release Figs 5.56-5.62, from the runs of
+    ``source`` (a RunSource or a data directory, default ``data``)."""
+    source = as_source(source, FIGURE_CONFIGS)
+    return [render(fig, Path(out_dir), source) for fig in FIGURES] + render_quick_release(out_dir, source)
 
 
 #: Drawn by :func:`render_quick_release` rather than from the catalogue.
 QUICK_RELEASE_FIGURES = tuple(f"5.{n}" for n in range(56, 63))
 
 
-def draw_quick_release() -> dict:
+def draw_quick_release(source=None) -> dict:
     """Figs 5.56-5.62 (number -> matplotlib figure): the quick-release force-velocity points of
     the thesis's methods (upper / middle points with their fits, the derivative method) against
     the implemented fv, with our inversion (:mod:`musclepipe.analysis.quickrelease`) for
-    comparison."""
+    comparison.  ``source``: a RunSource or a data directory (default ``data``)."""
     import numpy as np
 
     from musclepipe.analysis import quickrelease as qr
     from musclepipe.model.relations import VMAX_CM_S, fv
 
-    runs = qr.thesis_runs()
+    runs = qr.thesis_runs(as_source(source, FIGURE_CONFIGS))
     pts = qr.thesis_points(runs)
     ours = qr.ours_samples(runs)
     x = np.linspace(0.0, 1.0, 200)
@@ -219,6 +236,6 @@ def draw_quick_release() -> dict:
     return figures
 
 
-def render_quick_release(out_dir: str | Path) -> list[Path]:
+def render_quick_release(out_dir: str | Path, source=None) -> list[Path]:
     """Figs 5.56-5.62 (:func:`draw_quick_release`) as ``out_dir/fig_5_N.png``, in number order."""
-    return [_save(f, Path(out_dir), number) for number, f in draw_quick_release().items()]
+    return [_save(f, Path(out_dir), number) for number, f in draw_quick_release(source).items()]

@@ -1,6 +1,7 @@
 """reports/REPORT.md and a self-contained REPORT.html (the same Markdown rendered by markdown-it-py,
 figures embedded as data URIs): comparison, claims, findings, figures,
-provenance.  Every number in it is computed when the report is written."""
+provenance.  Every number in it is computed when the report is written, from the CSVs of the
+stages before it where given and from the sweep dataset (``--data``) otherwise."""
 
 from __future__ import annotations
 
@@ -13,12 +14,14 @@ from pathlib import Path
 
 import pandas as pd
 
+from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
-from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics.quantities import ending_point, saturation_point
-from musclepipe.numerics.solve import SIMULATOR_VERSION, simulate
 from musclepipe.pipeline.provenance import git_state
+
+#: The configs whose runs the report reads (the findings, and what no CSV gives).
+REPORT_CONFIGS = (THESIS_CONFIG, QUICK_RELEASE_CONFIG)
 
 PACKAGES = ("musclepipe", "numpy", "scipy", "pandas", "pyarrow", "numba", "dask", "matplotlib", "rerun-sdk", "typer",
             "markdown-it-py")
@@ -31,15 +34,17 @@ def _git() -> str:
     return g["commit"] + (" (dirty)" if g["dirty"] else "")
 
 
-def findings() -> list[tuple[str, str]]:
-    """The thesis's findings we report, each with numbers from fresh runs."""
-    s1 = saturation_point(simulate(1, 100))
-    s1g = saturation_point(simulate(1, 100, overrides={"newtons_per_gram": 9.81e-3}))
-    e80 = ending_point(simulate(5, 80))
-    prod = simulate(7, 60, 5.0)
-    integ = simulate(7, 60, 5.0, reflex_phase=ReflexPhase.INTEGRATED)
-    s5 = saturation_point(simulate(5, 100))
-    s5n = saturation_point(simulate(5, 100, overrides={"spindle_pe_rest_length": 0.008, "spindle_se_rest_length": 0.002}))
+def findings(source=None) -> list[tuple[str, str]]:
+    """The thesis's findings we report, each with numbers from the runs of ``source`` (a
+    RunSource or a data directory swept with ``configs/thesis.toml``, default ``data``)."""
+    src = as_source(source, REPORT_CONFIGS)
+    s1 = saturation_point(src.frame(1, 100))
+    s1g = saturation_point(src.frame(1, 100, overrides={"newtons_per_gram": 9.81e-3}))
+    e80 = ending_point(src.frame(5, 80))
+    prod = src.frame(7, 60, 5.0)
+    integ = src.frame(7, 60, 5.0, reflex_phase="integrated")
+    s5 = saturation_point(src.frame(5, 100))
+    s5n = saturation_point(src.frame(5, 100, overrides={"spindle_pe_rest_length": 0.008, "spindle_se_rest_length": 0.002}))
     return [
         ("Gain", f"The thesis never prints its grams-to-newtons gain. With 9.81e-3 N/g Model 1 at 100 Hz saturates at "
                  f"{s1g:.4f} N ({100 * (s1g / 13.78 - 1):+.2f} % from Table 5.1's 13.78 N), with 0.01 N/g at {s1:.4f} N "
@@ -72,10 +77,10 @@ def _read_csv(path: Path, what: str, made_by: str) -> pd.DataFrame:
     return pd.read_csv(path, keep_default_na=False, na_values=[""])
 
 
-def _comparison_frame(path: Path | None = None) -> pd.DataFrame:
-    """From ``musclepipe compare``'s CSV when given (the dataset's runs), else from fresh runs."""
+def _comparison_frame(path: Path | None, src) -> pd.DataFrame:
+    """From ``musclepipe compare``'s CSV when given, else from the runs of ``src``."""
     if path is None:
-        rows = pd.DataFrame(comparison_rows())
+        rows = pd.DataFrame(comparison_rows(src))
     else:
         rows = _read_csv(path, "comparison", "musclepipe compare --data DIR --out FILE")
         rows["reason"] = rows["reason"].fillna("")
@@ -89,28 +94,31 @@ def _comparison_frame(path: Path | None = None) -> pd.DataFrame:
 
 def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,
                  comparison: str | Path | None = None, claims: str | Path | None = None,
-                 quick_release: str | Path | None = None) -> dict:
+                 quick_release: str | Path | None = None, data=None) -> dict:
     """Write REPORT.md and REPORT.html into ``out``.
 
     comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
     quick_release: the folder where ``python -m musclepipe.analysis.quickrelease`` wrote its CSVs.  What is
-    not given is computed afresh (slower, same numbers).
+    not given is computed from the runs of ``data`` (a data directory swept with ``configs/thesis.toml``
+    and ``configs/quick-release.toml``, default ``data``, or a RunSource; slower, same numbers), and
+    so are the findings.
     """
     out = Path(out)
     from musclepipe.analysis import quickrelease as qr
 
-    comp, rows = _comparison_frame(None if comparison is None else Path(comparison))
+    src = as_source(data, REPORT_CONFIGS)
+    comp, rows = _comparison_frame(None if comparison is None else Path(comparison), src)
     if claims is None:
-        claims = claims_frame()
+        claims = claims_frame(src)
     else:
         claims = _read_csv(Path(claims), "claims ledger", "musclepipe tables --claims --csv FILE")
         claims["explanation"] = claims["explanation"].fillna("")
     if quick_release is None:
-        qr_para = qr.diagnosis_paragraph()
+        qr_para = qr.diagnosis_paragraph(src=src)
     else:
         d = Path(quick_release)
         qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "python -m musclepipe.analysis.quickrelease DIR"),
-                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.analysis.quickrelease DIR"))
+                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.analysis.quickrelease DIR"), src)
     out.mkdir(parents=True, exist_ok=True)
     figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
     versions = {}
@@ -148,7 +156,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Findings",
         "",
-        *[f"- **{title}.** {text}" for title, text in findings()],
+        *[f"- **{title}.** {text}" for title, text in findings(src)],
         f"- **Quick release.** {qr_para}",
         "",
         "## Figures",
@@ -157,12 +165,14 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Provenance",
         "",
-        f"- commit: {_git()}; simulator version {SIMULATOR_VERSION}",
+        f"- commit: {_git()}; simulator version {src.frame(1, 100).attrs['musclepipe']['simulator_version']} "
+        f"(of the runs in `{src.data}`)",
         f"- Python {platform.python_version()} on {platform.platform()}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `tables --claims --csv`, "
-        "`figures`, `python -m musclepipe.analysis.quickrelease reports`, and `sweep configs/thesis.toml --rrd` -> `analyze` "
-        "-> `compare`; then `report --comparison --claims --quick-release`)",
+        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `sweep configs/thesis.toml --rrd`, "
+        "`sweep configs/quick-release.toml` and `sweep configs/figures.toml` into `data`, each followed by what reads it: "
+        "`analyze` -> `compare`, `tables --claims --csv`, `python -m musclepipe.analysis.quickrelease reports`, `figures`; "
+        "then `report --comparison --claims --quick-release`)",
         "",
     ]
     md_text = "\n".join(md)

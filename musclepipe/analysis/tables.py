@@ -1,11 +1,12 @@
-"""Reproduced Tables 5.1-5.5 beside the thesis's, and the claims ledger, as Markdown."""
+"""Reproduced Tables 5.1-5.5 beside the thesis's, and the claims ledger, as Markdown: both read
+from the sweep dataset (:class:`~musclepipe.analysis.runs.RunSource` over ``configs/thesis.toml``)."""
 
 from __future__ import annotations
 
-from musclepipe.analysis.claims import CLAIMS, KNOWN_FAILURES
+from musclepipe.analysis.claims import CLAIMS, CLAIMS_CONFIGS, KNOWN_FAILURES
+from musclepipe.analysis.runs import THESIS_CONFIG, as_source
 from musclepipe.model.thesis import KNOWN_DEVIATIONS, reference_tables
 from musclepipe.numerics.quantities import ending_point, saturation_point
-from musclepipe.numerics.solve import simulate
 
 _Q = {"saturation_point": saturation_point, "ending_point": ending_point}
 
@@ -43,47 +44,52 @@ def compare_rows(lookup) -> list[dict]:
     return rows
 
 
-def comparison_rows() -> list[dict]:
-    """The comparison with fresh runs of :func:`simulate` (no dataset needed)."""
-    cache: dict = {}
+def comparison_rows(source=None) -> list[dict]:
+    """The comparison with the thesis's own runs (its parameters, protocol and duration), read from
+    ``source``: a :class:`~musclepipe.analysis.runs.RunSource` or a data directory swept with
+    ``configs/thesis.toml`` (default ``data``).  The same numbers as ``musclepipe compare``."""
+    src = as_source(source, (THESIS_CONFIG,))
 
     def lookup(model, frequency, quantity):
-        if (model, frequency) not in cache:
-            cache[(model, frequency)] = simulate(model, frequency)
-        return _Q[quantity](cache[(model, frequency)]), "simulate"
+        df = src.frame(model, frequency)
+        return _Q[quantity](df), df.attrs["musclepipe"]["run_id"]
 
     return compare_rows(lookup)
 
 
-def tables_markdown() -> str:
+def tables_markdown(source=None) -> str:
+    """Tables 5.1-5.5 beside the thesis's (:func:`comparison_rows`) as a Markdown table."""
     lines = ["| table | model | f (Hz) | quantity | thesis | reproduced | deviation | tolerance | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for r in comparison_rows():
+    for r in comparison_rows(source):
         lines.append(f"| {r['table']} | {r['model']} | {r['frequency_hz']} | {r['quantity'].replace('_', ' ')} ({r['unit']}) "
                      f"| {r['thesis']:g} | {r['reproduced']:.4f} | {r['deviation_pct']:+.3f} % "
                      f"| ±{r['tolerance_pct']:.3f} % | {r['verdict']} |")
     return "\n".join(lines) + "\n"
 
 
-def claims_frame():
-    """The claims ledger: name, source, expected, measured, tolerance, verdict, explanation."""
+def claims_frame(source=None):
+    """The claims ledger: name, source, expected, measured, tolerance, verdict, explanation; each
+    claim checked once on the runs of ``source`` (a RunSource or a data directory, default ``data``)."""
     import pandas as pd
 
+    src = as_source(source, CLAIMS_CONFIGS)
     rows = []
     for c in CLAIMS:
-        v = c.check()
+        v = c.check(src)
         rows.append(dict(name=c.name, source=c.source, expected=v.expected, measured=v.measured, tolerance=v.tolerance,
                          verdict="pass" if v.passed else "fail", explanation=KNOWN_FAILURES.get(c.name, "")))
     return pd.DataFrame(rows)
 
 
-def claims_markdown() -> str:
+def claims_markdown(ledger=None) -> str:
+    """The ledger (:func:`claims_frame`, computed from ``data`` when not given) as Markdown, with
+    the explanation of each claim we do not reproduce."""
+    ledger = claims_frame() if ledger is None else ledger
     lines = ["| claim | source | expected | measured | tolerance | verdict |", "|---|---|---|---|---|---|"]
     notes = []
-    for c in CLAIMS:
-        v = c.check()
-        verdict = "pass" if v.passed else "fail"
-        lines.append(f"| {c.name} | {c.source} | {v.expected} | {v.measured} | {v.tolerance} | {verdict} |")
-        if c.name in KNOWN_FAILURES:
-            notes.append(f"- `{c.name}` fails: {KNOWN_FAILURES[c.name]}.")
+    for c in ledger.itertuples():
+        lines.append(f"| {c.name} | {c.source} | {c.expected} | {c.measured} | {c.tolerance} | {c.verdict} |")
+        if c.explanation:
+            notes.append(f"- `{c.name}` fails: {c.explanation}.")
     return "\n".join(lines + [""] + notes) + "\n"

@@ -129,18 +129,23 @@ def tables(
     claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
     csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
+    data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
 ) -> None:
-    """Reproduce Tables 5.1-5.5 (or the claims) and print them beside the thesis's values."""
+    """Reproduce Tables 5.1-5.5 (or the claims) from the runs in DIR, beside the thesis's values."""
     from musclepipe.analysis.tables import (
         claims_frame,
         claims_markdown,
         tables_markdown,
     )
 
+    try:
+        ledger = claims_frame(data) if claims else None
+        text = claims_markdown(ledger) if claims else tables_markdown(data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
     if claims and csv is not None:
         csv.parent.mkdir(parents=True, exist_ok=True)
-        claims_frame().to_csv(csv, index=False)
-    text = claims_markdown() if claims else tables_markdown()
+        ledger.to_csv(csv, index=False)
     typer.echo(text, nl=False)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -199,16 +204,17 @@ def compare(
 @app.command()
 def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
            figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)"),
-           comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: fresh runs)"),
-           claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: fresh runs)"),
-           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.analysis.quickrelease` (default: fresh runs)"),
+           comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: from --data)"),
+           claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: from --data)"),
+           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.analysis.quickrelease` (default: from --data)"),
+           data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml (and quick-release.toml)"),
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
 
     try:
         r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison,
-                         claims=claims, quick_release=quick_release)
+                         claims=claims, quick_release=quick_release, data=data)
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
@@ -243,11 +249,17 @@ def view(
 
 
 @app.command()
-def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs")) -> None:
-    """Re-draw the thesis's chapter-5 figures from our runs (PNG, thesis axes and units)."""
+def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs"),
+            data: Path = typer.Option(Path("data"), "--data", "-d",
+                                      help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
+            ) -> None:
+    """Re-draw the thesis's chapter-5 figures from the runs in DIR (PNG, thesis axes and units)."""
     from musclepipe.analysis.figures import render_all
 
-    paths = render_all(out)
+    try:
+        paths = render_all(out, data)
+    except MusclepipeError as exc:
+        _fail(str(exc))
     typer.echo(f"wrote {len(paths)} figures to {out}")
 
 

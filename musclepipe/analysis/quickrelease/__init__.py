@@ -8,7 +8,7 @@ force record alone, to the CE's filtered velocity and fv.
 
 One module per job:
 
-* :mod:`.runs` -- the Model 9 runs of the thesis protocol and of our wide protocol (cached);
+* :mod:`.runs` -- the Model 9 runs of the thesis protocol and of our wide protocol (read from the dataset, cached);
 * :mod:`.thesis_methods` -- upper/middle points, the fits, the derivative method;
 * :mod:`.inversion` -- :func:`reconstruct`, the ablations, :func:`sensitivity`;
 * :mod:`.scoring` -- :func:`quick_release_table`, every method's rms fv error per frequency;
@@ -17,8 +17,11 @@ One module per job:
 * :mod:`.outputs` -- :func:`write_report`: ``quick_release.csv``, ``quick_release_diagnosis.csv``
   and ``quick_release_notes.md``.
 
-Everything here comes from :func:`musclepipe.simulate` runs.  ``python -m
-musclepipe.analysis.quickrelease [DIR]`` writes the files (default DIR: ``reports``).  The names
+Everything here comes from the Model 9 runs of ``configs/quick-release.toml`` in a sweep
+dataset (:func:`source`: a :class:`~musclepipe.analysis.runs.RunSource`; every function that
+reads runs takes one, or a data directory, as its first argument).  ``python -m
+musclepipe.analysis.quickrelease [DIR] [--data DATA]`` writes the files (defaults: ``reports``,
+``data``).  The names
 below are re-exported so that callers write ``qr.<name>`` (``from musclepipe.analysis import
 quickrelease as qr``).
 """
@@ -49,12 +52,14 @@ from musclepipe.analysis.quickrelease.runs import (
     DURATION_S,
     LOAD_FRACTIONS,
     MODEL,
+    QUICK_RELEASE_CONFIGS,
     THESIS_FREQUENCIES_HZ,
     WIDE_U_M_S,
     Release,
     fmax,
     optimal_hold_length,
     release_index,
+    source,
     thesis_runs,
     wide_protocol,
 )
@@ -76,11 +81,11 @@ from musclepipe.model.relations import FL_FACTOR, VMAX_CM_S
 
 __all__ = [
     "ABLATIONS", "COLUMNS", "DIAGNOSIS_CSV", "DRIVE_FLOOR", "DURATION_S", "FIT_FORMS", "FL_FACTOR", "LOAD_FRACTIONS",
-    "MIN_PER_BIN", "MODEL", "NOTES_MD", "N_BINS", "OURS_METHODS", "PERTURBATIONS", "POINTS", "RATE_BOUND",
+    "MIN_PER_BIN", "MODEL", "QUICK_RELEASE_CONFIGS", "NOTES_MD", "N_BINS", "OURS_METHODS", "PERTURBATIONS", "POINTS", "RATE_BOUND",
     "Release", "SG_ORDER", "SG_WINDOW", "STIM_GUARD_S", "TABLE_CSV", "TARGET_RMS", "THESIS_FREQUENCIES_HZ",
     "THESIS_METHODS", "VMAX_CM_S", "WIDE_U_M_S", "binned_relation", "body1_response", "damper_cap", "derivative_velocity",
     "diagnosis", "diagnosis_paragraph", "extremes", "fit_slope", "fmax", "middle_points", "notes_markdown",
     "observed_signals", "optimal_hold_length", "ours_samples", "quick_release_table", "reconstruct",
-    "reconstruct_run", "release_index", "rms", "sensitivity", "thesis_method_velocities", "thesis_points",
+    "reconstruct_run", "release_index", "rms", "sensitivity", "source", "thesis_method_velocities", "thesis_points",
     "thesis_runs", "twitch_g", "upper_points", "wide_protocol", "write_report",
 ]

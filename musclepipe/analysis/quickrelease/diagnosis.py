@@ -7,14 +7,14 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from musclepipe.analysis.quickrelease.runs import THESIS_FREQUENCIES_HZ, fmax, release_index, thesis_runs
+from musclepipe.analysis.quickrelease.runs import THESIS_FREQUENCIES_HZ, fmax, release_index, source, thesis_runs
 from musclepipe.analysis.quickrelease.thesis_methods import derivative_velocity, extremes, middle_points
 from musclepipe.model.parameters import resolve
 from musclepipe.model.relations import FL_FACTOR, fl, fv
 
 
-def diagnosis() -> pd.DataFrame:
-    """Per frequency, from the thesis protocol's runs at the smallest load (true model signals):
+def diagnosis(src=None) -> pd.DataFrame:
+    """Per frequency (runs of ``src``: a RunSource or a data directory), from the thesis protocol's runs at the smallest load (true model signals):
 
     CE length at release, L/Lo, fl there relative to its peak; PE force at release and its share
     of the tendon force; the CE's shortening in the first 50 ms and fl at its end; at the first
@@ -24,7 +24,7 @@ def diagnosis() -> pd.DataFrame:
     the derivative method's velocity; the post-release oscillation period.
     """
     rows = []
-    runs = thesis_runs()
+    runs = thesis_runs(source(src))
     for f in THESIS_FREQUENCIES_HZ:
         r = min((x for x in runs if x.frequency == f), key=lambda x: x.load)
         df = r.frame
@@ -68,9 +68,9 @@ def diagnosis() -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def damper_cap(frequency: int, hold_overrides: tuple = ()) -> float:
+def damper_cap(src, frequency: int, hold_overrides: tuple = ()) -> float:
     """Steady shortening velocity (cm/s) at zero load with the CE at its hold length: the root of
     b v = Fiso * fv(v)/fv(0) (PE ignored) -- what the damper allows the thesis protocol at best."""
-    fiso = fmax(frequency, hold_overrides)
+    fiso = fmax(source(src), frequency, hold_overrides)
     b = resolve()["pe_damping"]
     return 100.0 * brentq(lambda vv: b * vv - fiso * float(fv(frequency, vv * 100.0) / fv(frequency, 0.0)), 0.0, 1.0)

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter, savgol_filter
 
-from musclepipe.analysis.quickrelease.runs import Release, release_index, thesis_runs, wide_protocol
+from musclepipe.analysis.quickrelease.runs import Release, release_index, source, thesis_runs, wide_protocol
 from musclepipe.model.parameters import resolve
 from musclepipe.model.relations import FL_FACTOR, fl, fv
 
@@ -223,12 +223,13 @@ PERTURBATIONS: Mapping[str, dict] = {
 }
 
 
-def sensitivity(frequencies: tuple[int, ...] = (100, 20)) -> pd.DataFrame:
+def sensitivity(src=None, frequencies: tuple[int, ...] = (100, 20)) -> pd.DataFrame:
     """rms fv error of our inversion when it is told a wrong parameter or sees a noisy length
     (same samples and truth as the unperturbed inversion), both protocols."""
+    src = source(src)
     rng = np.random.default_rng(0)
     rows = []
-    for protocol, runs in (("thesis", thesis_runs()), ("wide", wide_protocol())):
+    for protocol, runs in (("thesis", thesis_runs(src)), ("wide", wide_protocol(src))):
         for f in frequencies:
             sel = [r for r in runs if r.frequency == f]
             for label, pert in PERTURBATIONS.items():

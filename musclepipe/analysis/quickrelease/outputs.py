@@ -7,6 +7,7 @@ from pathlib import Path
 
 from musclepipe.analysis.quickrelease.diagnosis import diagnosis
 from musclepipe.analysis.quickrelease.prose import notes_markdown
+from musclepipe.analysis.quickrelease.runs import source
 from musclepipe.analysis.quickrelease.scoring import quick_release_table
 
 
@@ -16,15 +17,18 @@ DIAGNOSIS_CSV = "quick_release_diagnosis.csv"
 NOTES_MD = "quick_release_notes.md"
 
 
-def write_report(directory: str | Path = "reports") -> dict[str, Path]:
-    """Write the method table, the diagnosis and the notes into ``directory``."""
+def write_report(directory: str | Path = "reports", data=None) -> dict[str, Path]:
+    """Write the method table, the diagnosis and the notes into ``directory``, from the runs of
+    ``data`` (a data directory swept with ``configs/quick-release.toml``, default ``data``, or a
+    RunSource)."""
+    src = source(data)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    table = quick_release_table()
+    table = quick_release_table(src)
     csv = d / TABLE_CSV
     table.to_csv(csv, index=False, float_format="%.10g")
     diag = d / DIAGNOSIS_CSV
-    diagnosis().to_csv(diag, index=False, float_format="%.10g")
+    diagnosis(src).to_csv(diag, index=False, float_format="%.10g")
     md = d / NOTES_MD
-    md.write_text(notes_markdown(table))
+    md.write_text(notes_markdown(table, src=src))
     return {"csv": csv, "diagnosis": diag, "notes": md}

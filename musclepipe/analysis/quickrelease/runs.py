@@ -1,10 +1,15 @@
-"""The quick-release runs of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8), cached per process.
+"""The quick-release runs of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8), read from the dataset.
 
 Protocols: ``thesis`` (loads 0.05..0.95 Fmax, release at 1 s from the 50 mm hold) and ``wide``
 (:func:`wide_protocol`): the muscle held at the length that puts the CE at Lo during the hold, and
 loads Fiso - b*u for nominal damper velocities u = +-0.05..0.5 m/s (assisting loads below zero
 for fast shortening, loads above Fiso for lengthening), because with the thesis's loads the
 parallel damper caps the filtered CE velocity at a few cm/s.
+
+Every run comes from a :class:`~musclepipe.analysis.runs.RunSource` (``configs/quick-release.toml``
+describes exactly these runs; ``musclepipe sweep`` it first).  The loads are computed here from
+the runs' own saturation points, as before; the wide protocol's hold length is the one the config
+sets (:func:`optimal_hold_length`).  Results are cached per source.
 """
 
 from __future__ import annotations
@@ -13,12 +18,14 @@ import functools
 from dataclasses import dataclass
 
 import pandas as pd
-from scipy.optimize import brentq
 
+from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, RunSource, as_source
+from musclepipe.errors import InputError
 from musclepipe.model.parameters import resolve
-from musclepipe.numerics.quantities import ending_point, saturation_point
-from musclepipe.numerics.solve import simulate
+from musclepipe.numerics.quantities import saturation_point
 
+#: The configs whose runs the quick-release analysis reads.
+QUICK_RELEASE_CONFIGS = (QUICK_RELEASE_CONFIG,)
 MODEL = 9  # the quick-release model (§4.3.9)
 THESIS_FREQUENCIES_HZ: tuple[int, ...] = (100, 80, 60, 40, 20)
 #: Thesis protocol: loads as fractions of the saturation point (from small to just below it).
@@ -40,58 +47,63 @@ class Release:
     frame: pd.DataFrame
 
 
-@functools.lru_cache(maxsize=None)
-def _run(frequency: int, load: float, overrides: tuple = (), duration: float = DURATION_S) -> pd.DataFrame:
-    """One Model 9 run, cached per process (overrides as a tuple of pairs, so that it hashes)."""
-    return simulate(MODEL, frequency, load, duration, dict(overrides))
+def source(data=None) -> RunSource:
+    """A RunSource over the data directory ``data`` (default ``data``) and
+    ``configs/quick-release.toml``; a RunSource is returned as it is."""
+    return as_source(data, QUICK_RELEASE_CONFIGS)
 
 
-def fmax(frequency: int, overrides: tuple = ()) -> float:
+def _run(src: RunSource, frequency: int, load: float, overrides: tuple = (), duration: float = DURATION_S) -> pd.DataFrame:
+    """One Model 9 run (overrides as a tuple of pairs)."""
+    return src.frame(MODEL, frequency, load, duration=duration, overrides=overrides)
+
+
+def fmax(src: RunSource, frequency: int, overrides: tuple = ()) -> float:
     """Saturation point of the hold (Table 5.5), from a Model 9 run (the hold is load-independent)."""
-    return saturation_point(_run(frequency, 0.0, overrides))
+    return saturation_point(_run(src, frequency, 0.0, overrides))
 
 
 @functools.lru_cache(maxsize=None)
-def thesis_runs(frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
+def thesis_runs(src: RunSource, frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
                 fractions: tuple[float, ...] = LOAD_FRACTIONS) -> tuple[Release, ...]:
     """The thesis protocol: at every frequency, loads fraction * Fmax, Fmax computed."""
     out = []
     for f in frequencies:
-        fm = fmax(f)
+        fm = fmax(src, f)
         for q in fractions:
             ef = round(q * fm, 6)
-            out.append(Release("thesis", f, ef, fm, (), _run(f, ef)))
+            out.append(Release("thesis", f, ef, fm, (), _run(src, f, ef)))
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=None)
-def optimal_hold_length(frequency: int) -> float:
-    """ce_initial_length (m) at which the CE sits at Lo during the hold (ending point = Lo).
+def optimal_hold_length(src: RunSource, frequency: int) -> float:
+    """ce_initial_length (m) at which the CE sits at Lo during the hold (ending point = Lo): the
+    value the configs set on the Model 9 runs at ``frequency``.
 
-    The classic experimental choice (hold the muscle at the length of maximal isometric force);
-    found by Brent's method on the ending point of hold-only Model 9 runs, to 1 um.
+    The classic experimental choice (hold the muscle at the length of maximal isometric force),
+    found by Brent's method on the ending point of hold-only Model 9 runs to 1 um and rounded to
+    1 nm when the config was written; ``tests/test_quickrelease.py`` finds it again.
     """
-    lo = resolve()["ce_optimal_length"]
-
-    def gap(ce0: float) -> float:
-        df = simulate(MODEL, frequency, 0.0, 1.0, {"ce_initial_length": ce0})
-        return ending_point(df) * 1e-3 - lo
-
-    return brentq(gap, lo, lo + 0.04, xtol=1e-6)
+    values = src.parameter_values("ce_initial_length", MODEL, frequency)
+    if len(values) != 1:
+        names = ", ".join(str(c) for c in src.configs)
+        raise InputError(f"the wide quick-release protocol needs one ce_initial_length for Model 9 at {frequency} Hz "
+                         f"in {names}; found {len(values)}")
+    return values[0]
 
 
 @functools.lru_cache(maxsize=None)
-def wide_protocol(frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
+def wide_protocol(src: RunSource, frequencies: tuple[int, ...] = THESIS_FREQUENCIES_HZ,
                   u_m_s: tuple[float, ...] = WIDE_U_M_S) -> tuple[Release, ...]:
     """Our protocol: CE at Lo during the hold, loads Fiso - b*u over +-u (see the module doc)."""
     b = resolve()["pe_damping"]
     out = []
     for f in frequencies:
-        ov = (("ce_initial_length", round(optimal_hold_length(f), 9)),)
-        fiso = fmax(f, ov)
+        ov = (("ce_initial_length", round(optimal_hold_length(src, f), 9)),)
+        fiso = fmax(src, f, ov)
         for u in u_m_s:
             ef = round(fiso - b * u, 6)
-            out.append(Release("wide", f, ef, fiso, ov, _run(f, ef, ov)))
+            out.append(Release("wide", f, ef, fiso, ov, _run(src, f, ef, ov)))
     return tuple(out)
 
 

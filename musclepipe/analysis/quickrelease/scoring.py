@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.analysis.quickrelease.inversion import ABLATIONS, binned_relation, ours_samples, rms
-from musclepipe.analysis.quickrelease.runs import Release, thesis_runs, wide_protocol
+from musclepipe.analysis.quickrelease.runs import Release, source, thesis_runs, wide_protocol
 from musclepipe.analysis.quickrelease.thesis_methods import thesis_points
 from musclepipe.model.relations import fv
 
@@ -63,11 +63,11 @@ COLUMNS = ("method", "protocol", "frequency_hz", "n_points", "v_range_cm_s", "v_
 
 
 @functools.lru_cache(maxsize=1)
-def _table() -> pd.DataFrame:
-    rows = _thesis_rows(thesis_points())
-    rows += _ours_rows("ours-thesis-protocol", "thesis", thesis_runs())
-    rows += _ours_rows("ours-wide-protocol", "wide", wide_protocol())
-    for protocol, runs in (("thesis", thesis_runs()), ("wide", wide_protocol())):
+def _table(src) -> pd.DataFrame:
+    rows = _thesis_rows(thesis_points(thesis_runs(src)))
+    rows += _ours_rows("ours-thesis-protocol", "thesis", thesis_runs(src))
+    rows += _ours_rows("ours-wide-protocol", "wide", wide_protocol(src))
+    for protocol, runs in (("thesis", thesis_runs(src)), ("wide", wide_protocol(src))):
         for name, flags in ABLATIONS.items():
             rows += _ours_rows(f"ablation-{name}-{protocol}-protocol", protocol, runs, **flags)
     df = pd.DataFrame(rows)
@@ -75,8 +75,8 @@ def _table() -> pd.DataFrame:
     return df[list(COLUMNS)]
 
 
-def quick_release_table() -> pd.DataFrame:
-    """One row per method and frequency.
+def quick_release_table(src=None) -> pd.DataFrame:
+    """One row per method and frequency, from the runs of ``src`` (a RunSource or a data directory).
 
     fv_rms_error: rms error in fv as a fraction of fv(0): for the thesis's methods over the loads,
     F/Fmax against fv(44 v/Vmax)/fv(0) (the thesis's comparison); for ours over every used
@@ -86,4 +86,4 @@ def quick_release_table() -> pd.DataFrame:
     v_min/max_cm_s, v_range_cm_s: the velocities the method measured (ours: the filtered CE
     velocity over the used samples -- the range the protocol explores).
     """
-    return _table().copy()
+    return _table(source(src)).copy()

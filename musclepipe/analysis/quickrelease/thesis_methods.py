@@ -25,7 +25,7 @@ import pandas as pd
 from scipy.optimize import OptimizeWarning, curve_fit
 from scipy.signal import find_peaks
 
-from musclepipe.analysis.quickrelease.runs import Release, release_index, thesis_runs
+from musclepipe.analysis.quickrelease.runs import Release, release_index
 from musclepipe.model.relations import VMAX_CM_S, fv
 
 POINTS = 4  # the thesis fits the first four point pairs
@@ -175,10 +175,9 @@ def thesis_method_velocities(run: Release) -> dict[str, float]:
 THESIS_METHODS: tuple[str, ...] = tuple(f"{n}-{f}" for n in ("upper", "middle") for f in FIT_FORMS) + ("derivative",)
 
 
-def thesis_points(runs: Sequence[Release] | None = None) -> pd.DataFrame:
+def thesis_points(runs: Sequence[Release]) -> pd.DataFrame:
     """One row per (run, thesis method): load, Fmax, velocity, its normalisation and the
-    implemented fv at the normalised velocity."""
-    runs = thesis_runs() if runs is None else runs
+    implemented fv at the normalised velocity (``runs``: e.g. :func:`thesis_runs`)."""
     rows = []
     for r in runs:
         for m, v in thesis_method_velocities(r).items():
