@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce claims figures quick-release compare bench clean
+.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare bench clean
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,28 +34,42 @@ wheel-check: setup
 	"$$tmp/venv/bin/musclepipe" run -m 4 -f 100 -l 5 -d 0.5 -o m4.parquet; \
 	echo "wheel-check: $$(ls "$$tmp"/dist) installs and runs outside the checkout"
 
-# sweep -> analyze -> compare -> report, with the independent parts two at a time (2 cores);
-# `compile` first so that the parallel steps load numba's cache instead of compiling twice.
+# sweeps -> analyze / claims / figures / quick release / compare -> report: each stage reads the
+# files of the one before (the sweeps' Parquet under $(DATA), then the CSVs under reports/), the
+# independent parts two at a time (2 cores); `compile` first so that the parallel steps load
+# numba's cache instead of compiling twice.
+DATA ?= data
+MP := $(BIN)/musclepipe
+
 reproduce: setup
-	$(BIN)/musclepipe compile
+	$(MP) compile
 	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare
-	$(BIN)/musclepipe report --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
+	$(MP) report --data $(DATA) --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
 		--quick-release reports
 
-claims: setup
-	$(BIN)/musclepipe tables --claims --out reports/claims.md --csv reports/claims.csv
+# The sweeps (each a no-op once its runs are in $(DATA)); the thesis sweep writes its rerun recording.
+sweep-thesis: setup
+	$(MP) sweep configs/thesis.toml --data $(DATA) --rrd reports/thesis.rrd
 
-figures: setup
-	$(BIN)/musclepipe figures --out reports/figures
+sweep-quick-release: setup
+	$(MP) sweep configs/quick-release.toml --data $(DATA)
 
-quick-release: setup
-	$(BIN)/python -m musclepipe.analysis.quickrelease reports
+sweep-figures: setup
+	$(MP) sweep configs/figures.toml --data $(DATA)
 
-# The thesis sweep (with its rerun recording) -> points -> judged Tables 5.1-5.5 (exits 1 if a cell fails).
-compare: setup
-	$(BIN)/musclepipe sweep configs/thesis.toml --data data --rrd reports/thesis.rrd
-	$(BIN)/musclepipe analyze --data data
-	$(BIN)/musclepipe compare --data data --out reports/comparison.csv
+claims: sweep-thesis
+	$(MP) tables --claims --data $(DATA) --out reports/claims.md --csv reports/claims.csv
+
+figures: sweep-thesis sweep-figures sweep-quick-release
+	$(MP) figures --data $(DATA) --out reports/figures
+
+quick-release: sweep-quick-release
+	$(BIN)/python -m musclepipe.analysis.quickrelease reports --data $(DATA)
+
+# The thesis sweep -> points -> judged Tables 5.1-5.5 (exits 1 if a cell fails).
+compare: sweep-thesis
+	$(MP) analyze --data $(DATA)
+	$(MP) compare --data $(DATA) --out reports/comparison.csv
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

@@ -1,8 +1,14 @@
 import functools
+import subprocess
+import sys
 
 import pytest
 
 import musclepipe as mp
+from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource
+
+#: Every config the analysis stages read (`make reproduce` sweeps them all into one data directory).
+ANALYSIS_CONFIGS = (THESIS_CONFIG, QUICK_RELEASE_CONFIG, FIGURES_CONFIG)
 
 
 @functools.lru_cache(maxsize=None)
@@ -14,3 +20,21 @@ def _run(model, frequency, load=0.0, duration=None, overrides=(), **kw):
 def run():
     """Cached simulate(): overrides as a tuple of (name, value) pairs."""
     return _run
+
+
+@pytest.fixture(scope="session")
+def swept(tmp_path_factory):
+    """One data directory swept through the real `musclepipe sweep` with every config the analysis
+    stages read (~300 runs, a few seconds), shared by the whole session."""
+    d = tmp_path_factory.mktemp("swept")
+    for config in ANALYSIS_CONFIGS:
+        r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", str(config), "--data", str(d),
+                            "--jobs", "2"], capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0, r.stderr
+    return d
+
+
+@pytest.fixture(scope="session")
+def source(swept):
+    """The analysis stages' RunSource over the session's swept data directory (frames cached)."""
+    return RunSource(swept, ANALYSIS_CONFIGS)

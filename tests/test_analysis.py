@@ -6,7 +6,8 @@ import sys
 import pandas as pd
 import pytest
 
-from musclepipe.analysis.tables import comparison_rows
+from musclepipe.analysis.tables import _Q, compare_rows, comparison_rows
+from musclepipe.numerics.solve import simulate
 
 CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
@@ -46,8 +47,10 @@ def test_dataset_path_agrees_with_fresh_runs(data):
     from musclepipe.analysis.points import compare
 
     via_data = compare(data)
-    direct = pd.DataFrame(comparison_rows())
+    direct = pd.DataFrame(compare_rows(lambda m, f, q: (_Q[q](simulate(m, f)), "simulate")))
     assert (via_data.reproduced.to_numpy() == direct.reproduced.to_numpy()).all()  # same runs, same bits
+    # `musclepipe tables` reads the same runs' files
+    assert (pd.DataFrame(comparison_rows(data)).reproduced.to_numpy() == direct.reproduced.to_numpy()).all()
 
 
 def test_cells_without_a_thesis_run_are_missing(tmp_path):

@@ -1,7 +1,8 @@
 """The figures hold the data they claim to: every drawn line is read back from the matplotlib
 figure and compared with an independent simulate() of the same run, the dashed thesis lines
 with the thesis's printed values, the quick-release points with the loads and the implemented
-fv.  A person looks at the PNGs; these checks fail if a figure draws the wrong run, column,
+fv.  The figures read their runs from the session's swept dataset (tests/conftest.py), so
+these comparisons also show that the dataset holds simulate()'s bits.  A person looks at the PNGs; these checks fail if a figure draws the wrong run, column,
 override or reference value."""
 
 import numpy as np
@@ -44,10 +45,10 @@ def test_figure_catalogue_covers_the_issue_list():
 
 
 @pytest.mark.parametrize("fig", FIGURES, ids=lambda f: f.number)
-def test_each_catalogue_figure_draws_its_runs(fig):
+def test_each_catalogue_figure_draws_its_runs(fig, source):
     """In drawing order: per trace its run's column against time (bit for bit), the filtered
     velocity where asked, a dashed line at the thesis's value where the thesis prints one."""
-    ax = draw(fig).axes[0]
+    ax = draw(fig, source).axes[0]
     lines = list(ax.get_lines())
     for tr in fig.traces:
         df = simulate(tr.model, tr.frequency, tr.load, tr.duration, dict(tr.overrides), twitch=tr.twitch)
@@ -70,23 +71,23 @@ def test_each_catalogue_figure_draws_its_runs(fig):
         assert ax.get_xlim() == pytest.approx(fig.xlim)
 
 
-def test_overrides_change_what_is_drawn():
+def test_overrides_change_what_is_drawn(source):
     """Fig 5.3: the 200 g trace is the heavier muscle's run, not the default one drawn twice."""
-    heavy, light = (_xy(line)[1] for line in draw(next(f for f in FIGURES if f.number == "5.3")).axes[0].get_lines())
+    heavy, light = (_xy(line)[1] for line in draw(next(f for f in FIGURES if f.number == "5.3"), source).axes[0].get_lines())
     assert np.array_equal(light, simulate(1, 100)["se_force_N"].to_numpy())
     assert not np.array_equal(heavy, light)
     assert np.array_equal(heavy, simulate(1, 100, overrides={"muscle_mass": 0.2})["se_force_N"].to_numpy())
 
 
-def test_render_writes_a_png(tmp_path):
-    path = render(next(f for f in FIGURES if f.number == "5.1"), tmp_path)
+def test_render_writes_a_png(tmp_path, source):
+    path = render(next(f for f in FIGURES if f.number == "5.1"), tmp_path, source)
     data = path.read_bytes()
     assert path.name == "fig_5_1.png" and data[:8] == PNG and len(data) > 20_000
 
 
 @pytest.fixture(scope="module")
-def quick_release():
-    return draw_quick_release()
+def quick_release(source):
+    return draw_quick_release(source)
 
 
 def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release):
@@ -128,7 +129,7 @@ def test_quick_release_derivative_figures(quick_release):
         assert np.allclose(fnorm, LOAD_FRACTIONS, rtol=0, atol=1e-5) and v.max() == 1.0
 
 
-def test_quick_release_figures_are_written(tmp_path):
-    paths = render_quick_release(tmp_path)
+def test_quick_release_figures_are_written(tmp_path, source):
+    paths = render_quick_release(tmp_path, source)
     assert [p.name for p in paths] == [f"fig_{n.replace('.', '_')}.png" for n in QUICK_RELEASE_FIGURES]
     assert all(p.read_bytes()[:8] == PNG for p in paths)

@@ -14,7 +14,10 @@ What must hold:
 * the derivative method is -min(np.gradient(total length)) after the release;
 * the fits recover known slopes; Fmax is computed (Table 5.5), not hard-coded;
 * each piece of model knowledge matters (ablations are >= 10x worse than the full inversion);
-* the report files are written with the required columns.
+* the report files are written with the required columns;
+* configs/quick-release.toml holds the wide protocol's hold length that Brent's method finds.
+
+The runs come from the session's swept dataset (``source``, tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import pytest
 from musclepipe.analysis import quickrelease as qr
 from musclepipe.model.relations import fv
 from musclepipe.numerics.quantities import ending_point
+from musclepipe.numerics.solve import simulate
 
 TARGET = 0.05
 FREQS = qr.THESIS_FREQUENCIES_HZ
@@ -33,8 +37,8 @@ TABLE_55 = {100: 7.77, 80: 6.08, 60: 3.69, 40: 1.38, 20: 0.18}
 
 
 @pytest.fixture(scope="module")
-def table() -> pd.DataFrame:
-    return qr.quick_release_table()
+def table(source) -> pd.DataFrame:
+    return qr.quick_release_table(source)
 
 
 def _row(table, method, f):
@@ -52,10 +56,10 @@ def test_ours_recovers_fv_within_target(table, method, f):
     assert r.fv_rms_error_binned <= TARGET, r.fv_rms_error_binned
 
 
-def test_reported_velocity_range_is_real(table):
+def test_reported_velocity_range_is_real(table, source):
     """The range is the simulator's own filtered CE velocity over the used samples, not an artefact."""
     for protocol, method in (("thesis", "ours-thesis-protocol"), ("wide", "ours-wide-protocol")):
-        runs = qr.thesis_runs() if protocol == "thesis" else qr.wide_protocol()
+        runs = qr.thesis_runs(source) if protocol == "thesis" else qr.wide_protocol(source)
         for f in FREQS:
             true_v = []
             for run in (x for x in runs if x.frequency == f):
@@ -76,9 +80,9 @@ def test_reported_velocity_range_is_real(table):
         assert r.v_range_cm_s >= 5 * _row(table, "ours-thesis-protocol", f).v_range_cm_s
 
 
-def test_thesis_protocol_is_capped_by_the_damper(table):
+def test_thesis_protocol_is_capped_by_the_damper(table, source):
     for f in FREQS:
-        cap = qr.damper_cap(f)
+        cap = qr.damper_cap(source, f)
         vmax = _row(table, "ours-thesis-protocol", f).v_max_cm_s
         assert 0.8 * cap < vmax < 1.05 * cap, (f, cap, vmax)
 
@@ -91,9 +95,9 @@ FCE_TOL = 0.01  # fraction of the peak drive gain*h(0)*max fl
 
 
 @pytest.mark.parametrize("protocol", ["thesis", "wide"])
-def test_reconstruction_matches_hidden_signals(protocol):
+def test_reconstruction_matches_hidden_signals(protocol, source):
     """Only time, total length and the force record go in; the simulator's internals come out."""
-    runs = qr.thesis_runs() if protocol == "thesis" else qr.wide_protocol()
+    runs = qr.thesis_runs(source) if protocol == "thesis" else qr.wide_protocol(source)
     for run in runs:
         f = run.frequency
         obs = qr.observed_signals(run.frame, run.load)
@@ -128,8 +132,8 @@ def test_thesis_methods_computed_and_much_worse(table):
     assert _row(table, "derivative", 100).v_max_cm_s > 44.0
 
 
-def test_derivative_method_is_min_gradient():
-    for run in qr.thesis_runs()[::5]:
+def test_derivative_method_is_min_gradient(source):
+    for run in qr.thesis_runs(source)[::5]:
         t = run.frame["time_s"].to_numpy()
         x = run.frame["total_length_mm"].to_numpy()
         g = np.gradient(x, t)
@@ -150,8 +154,8 @@ def test_fits_recover_known_slopes():
         assert qr.fit_slope(tp, fn(tp), form) == pytest.approx(slope, rel=1e-3), form
 
 
-def test_upper_and_middle_points():
-    run = qr.thesis_runs()[0]  # 100 Hz, 0.05 Fmax
+def test_upper_and_middle_points(source):
+    run = qr.thesis_runs(source)[0]  # 100 Hz, 0.05 Fmax
     t = run.frame["time_s"].to_numpy()
     x = run.frame["total_length_mm"].to_numpy()
     k = qr.release_index(run.frame)
@@ -166,17 +170,27 @@ def test_upper_and_middle_points():
     assert 0.040 < period < 0.048  # §5.9: 0.044 s at 100 Hz
 
 
-def test_fmax_is_computed_and_matches_table_5_5(table):
+def test_fmax_is_computed_and_matches_table_5_5(table, source):
     for f, ref in TABLE_55.items():
-        got = qr.fmax(f)
+        got = qr.fmax(source, f)
         assert abs(got - ref) <= max(0.005 * ref, 0.005), (f, got, ref)
         assert _row(table, "upper-poly3", f).fmax_N == pytest.approx(got)
 
 
-def test_wide_protocol_holds_the_ce_at_lo():
+def test_wide_protocol_holds_the_ce_at_lo(source):
+    """The config's hold length is Brent's root (to 1 um, rounded to 1 nm) of ending point = Lo on
+    hold-only runs, found again here with the simulator; the wide runs hold the CE at Lo."""
+    from scipy.optimize import brentq
+
+    lo = 0.040
     for f in FREQS:
-        df = qr.runs._run(f, 0.0, (("ce_initial_length", round(qr.optimal_hold_length(f), 9)),))
-        assert abs(ending_point(df) - 40.0) < 0.01
+        found = brentq(lambda ce0: ending_point(simulate(9, f, 0.0, 1.0, {"ce_initial_length": ce0})) * 1e-3 - lo,
+                       lo, lo + 0.04, xtol=1e-6)
+        assert qr.optimal_hold_length(source, f) == round(found, 9)
+        wide = [r for r in qr.wide_protocol(source) if r.frequency == f]
+        assert len(wide) == len(qr.WIDE_U_M_S) and all(r.overrides == (("ce_initial_length", round(found, 9)),)
+                                                      for r in wide)
+        assert abs(ending_point(qr.runs._run(source, f, 0.0, wide[0].overrides)) - 40.0) < 0.01
 
 
 def test_each_piece_of_model_knowledge_matters(table):
@@ -186,8 +200,8 @@ def test_each_piece_of_model_knowledge_matters(table):
         assert err >= 10 * ours and err > 0.1, (name, err)
 
 
-def test_diagnosis_numbers():
-    d = qr.diagnosis().set_index("frequency_hz")
+def test_diagnosis_numbers(source):
+    d = qr.diagnosis(source).set_index("frequency_hz")
     assert d.loc[100, "ce_ratio_release"] == pytest.approx(0.7426, abs=2e-3)  # on the ascending limb
     assert d.loc[100, "fl_release_rel_peak"] < 0.6
     assert np.allclose(d["pe_share_of_tendon_force"], -2 * 196.0 / 1500.0, atol=1e-3)
@@ -196,14 +210,14 @@ def test_diagnosis_numbers():
     assert (d["tendon_share_of_first_swing"] > 0.6).all()
 
 
-def test_write_report(tmp_path, table):
+def test_write_report(tmp_path, table, source):
     """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote our
     per-frequency errors."""
-    paths = qr.write_report(tmp_path)
+    paths = qr.write_report(tmp_path, source)
     csv = pd.read_csv(paths["csv"])
     assert list(csv.columns) == list(qr.COLUMNS)
     pd.testing.assert_frame_equal(csv, table, check_dtype=False, check_exact=False, rtol=1e-9, atol=0)
-    pd.testing.assert_frame_equal(pd.read_csv(paths["diagnosis"]), qr.diagnosis(), check_dtype=False,
+    pd.testing.assert_frame_equal(pd.read_csv(paths["diagnosis"]), qr.diagnosis(source), check_dtype=False,
                                   check_exact=False, rtol=1e-9, atol=0)
     assert {"ours-thesis-protocol", "ours-wide-protocol"} <= set(csv.method)
     non_thesis = set(csv.method) - set(qr.THESIS_METHODS)

@@ -1,5 +1,5 @@
 """reports/REPORT.md and REPORT.html: every table cell, every claim, the findings with numbers,
-the figures (embedded in the HTML) and provenance.  The HTML is read back as a browser would
+the figures (embedded in the HTML) and provenance, from the session's swept dataset.  The HTML is read back as a browser would
 show it (stdlib html.parser): its sections, table cells and findings must hold the numbers of
 fresh runs, and no Markdown may be left unrendered in its visible text."""
 
@@ -99,11 +99,11 @@ def test_the_literal_markdown_check_finds_what_a_home_made_converter_leaves():
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, source):
     out = tmp_path_factory.mktemp("report")
     figs = out / "figures"
-    render(next(f for f in FIGURES if f.number == "5.1"), figs)
-    r = write_report(out, figs, command="pytest")
+    render(next(f for f in FIGURES if f.number == "5.1"), figs, source)
+    r = write_report(out, figs, command="pytest", data=source)
     return r, r["md"].read_text(), r["html"].read_text()
 
 
@@ -155,19 +155,19 @@ def test_report_html_sections_tables_and_numbers(report):
     assert any(t.startswith("commit:") for t in p.texts("li"))
 
 
-def test_report_from_the_pipeline_csvs_says_what_fresh_runs_say(tmp_path):
+def test_report_from_the_pipeline_csvs_says_what_the_dataset_says(tmp_path, source):
     """`make reproduce` hands the report the CSVs of compare, tables --claims and quickrelease."""
     import pandas as pd
 
     from musclepipe.analysis import quickrelease as qr
     from musclepipe.analysis.tables import claims_frame, comparison_rows
 
-    pd.DataFrame(comparison_rows()).to_csv(tmp_path / "comparison.csv", index=False)
-    claims_frame().to_csv(tmp_path / "claims.csv", index=False)
-    qr.write_report(tmp_path)
-    fresh = write_report(tmp_path / "fresh", tmp_path / "none", command="pytest")["md"].read_text()
+    pd.DataFrame(comparison_rows(source)).to_csv(tmp_path / "comparison.csv", index=False)
+    claims_frame(source).to_csv(tmp_path / "claims.csv", index=False)
+    qr.write_report(tmp_path, source)
+    fresh = write_report(tmp_path / "fresh", tmp_path / "none", command="pytest", data=source)["md"].read_text()
     piped = write_report(tmp_path / "piped", tmp_path / "none", command="pytest", comparison=tmp_path / "comparison.csv",
-                         claims=tmp_path / "claims.csv", quick_release=tmp_path)["md"].read_text()
+                         claims=tmp_path / "claims.csv", quick_release=tmp_path, data=source)["md"].read_text()
     body = lambda md: md.split("## Provenance")[0].split("\n", 3)[3]  # noqa: E731 (drop the time stamp)
     assert body(piped) == body(fresh)
 

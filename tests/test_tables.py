@@ -57,3 +57,42 @@ def test_gain_finding_9_81e_3_is_uniformly_low(run):
     for r in REF[REF.table == 5.1].itertuples():
         low = mp.saturation_point(run(1, int(r.frequency_hz), overrides=(("newtons_per_gram", 9.81e-3),)))
         assert -0.021 < low / r.value - 1.0 < -0.017
+
+
+def test_tables_claims_csv_checks_each_claim_once_and_both_files_agree(swept, tmp_path, monkeypatch):
+    """`musclepipe tables --claims --csv` (the Makefile's claims step) reads the swept runs and
+    checks every claim once; the Markdown and the CSV hold the same verdicts."""
+    import dataclasses
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from musclepipe.analysis import tables
+    from musclepipe.cli.main import app
+
+    calls = []
+
+    def counted(c):
+        return dataclasses.replace(c, check=lambda src, c=c: calls.append(c.name) or c.check(src))
+
+    monkeypatch.setattr(tables, "CLAIMS", tuple(counted(c) for c in tables.CLAIMS))
+    csv, md = tmp_path / "claims.csv", tmp_path / "claims.md"
+    r = CliRunner().invoke(app, ["tables", "--claims", "--data", str(swept), "--out", str(md), "--csv", str(csv)])
+    assert r.exit_code == 0, r.output
+    assert sorted(calls) == sorted(c.name for c in tables.CLAIMS)  # once each
+    ledger = pd.read_csv(csv, keep_default_na=False)
+    for row in ledger.itertuples():
+        assert f"| {row.name} | {row.source} | {row.expected} | {row.measured} | {row.tolerance} | {row.verdict} |" \
+            in md.read_text()
+
+
+def test_tables_from_the_dataset_are_the_fresh_runs_numbers(swept, run):
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+
+    r = CliRunner().invoke(app, ["tables", "--data", str(swept)])
+    assert r.exit_code == 0, r.output
+    row = REF[(REF.table == 5.1) & (REF.frequency_hz == 100)].iloc[0]
+    assert f"| 5.1 | 1 | 100 | saturation point (N) | 13.78 | {mp.saturation_point(run(1, 100)):.4f} |" in r.output
+    assert r.output.count("| 5.") == len(REF) and row.value == 13.78
