@@ -55,10 +55,10 @@ def test_models_and_frequencies_overrides_select_within_grids_that_set_them():
     m9 = expand(load_config(ROOT / "configs" / "thesis.toml", ["models=9"]))
     assert [r.run_id for r in m9] == [r.run_id for r in full if r.model == 9]
     qr = expand(load_config(ROOT / "configs" / "quick-release.toml", ["frequencies=100,80", "loads=range(0,2,0.5)"]))
-    assert len(qr) == 2 * 4
+    assert len(qr) == 2 * 2 * 4  # the thesis and the wide protocol's grid at each frequency, 4 loads each
     for r in qr:  # each run keeps the label of its own grid
-        assert r.labels == (f"quick release {r.frequency} Hz, ef 0-{ {100: 7.77, 80: 6.08}[r.frequency]} N "
-                            f"(Fig 5.5{1 if r.frequency == 100 else 2})",)
+        protocol = "wide" if "ce_initial_length" in dict(r.overrides) else "thesis"
+        assert len(r.labels) == 1 and r.labels[0].startswith(f"quick release, {protocol} protocol, {r.frequency} Hz")
     with pytest.raises(ConfigError, match="select no grid"):
         load_config(ROOT / "configs" / "thesis.toml", ["models=6", "frequencies=20"])
 
@@ -100,14 +100,21 @@ def test_model4_1000_config_is_the_1000_runs_of_loads_0_to_19_9():
     assert [r.run_id for r in runs] == [r.run_id for r in listed]
 
 
-def test_quick_release_config_goes_up_to_table_5_5():
+def test_quick_release_config_holds_both_protocols_up_to_0_95_of_table_5_5():
+    """The quick-release analysis's runs: per frequency the thesis protocol (ef = 0 and 7 loads up
+    to 0.95 Fmax) and the wide protocol (ef = 0 and 12 loads, hold length set)."""
     runs = expand(load_config(ROOT / "configs" / "quick-release.toml"))
-    top = {}
+    top, count = {}, {}
     for r in runs:
         assert r.model == 9 and r.duration == 2.0
-        top[r.frequency] = max(top.get(r.frequency, 0.0), r.load)
-    assert top == {100: 7.77, 80: 6.08, 60: 3.69, 40: 1.38, 20: 0.18}
-    assert len(runs) == 5 * 21
+        protocol = "wide" if "ce_initial_length" in dict(r.overrides) else "thesis"
+        count[r.frequency, protocol] = count.get((r.frequency, protocol), 0) + 1
+        if protocol == "thesis":
+            top[r.frequency] = max(top.get(r.frequency, 0.0), r.load)
+    table_5_5 = {100: 7.77, 80: 6.08, 60: 3.69, 40: 1.38, 20: 0.18}
+    assert top.keys() == table_5_5.keys()
+    assert all(abs(top[f] / table_5_5[f] - 0.95) < 0.02 for f in top), top
+    assert set(count.values()) == {8, 13} and len(runs) == 5 * (8 + 13)
 
 
 def test_thesis_config_covers_chapter_5():
@@ -125,8 +132,9 @@ def test_thesis_config_covers_chapter_5():
     assert (1, 100, 0.0, 1.0, False, "product", (("pe_rest_length", 0.03),)) in have  # Figs 5.5-5.6
     assert (4, 100, 20.0, 2.0, False, "product", ()) in have  # Fig 5.28
     assert (8, 40, 10.0, 2.0, False, "product", ()) in have  # Figs 5.45-5.47
-    qr = {r.run_id for r in expand(load_config(ROOT / "configs" / "quick-release.toml"))}
-    assert qr <= {r.run_id for r in runs}  # the two configs share their cached runs
+    qr = {r.run_id for r in expand(load_config(ROOT / "configs" / "quick-release.toml"))
+          if r.load == 0.0 and "ce_initial_length" not in dict(r.overrides)}
+    assert len(qr) == 5 and qr <= {r.run_id for r in runs}  # the thesis protocol's holds are shared
     assert len({r.model for r in runs}) == 9
 
 
