@@ -21,16 +21,18 @@ test: setup
 
 # A wheel as a user installs it: built from a copy of the package (no build/ in the checkout),
 # installed into a fresh venv, run from a folder outside the repo (thesis tables from package
-# data; git provenance must read "unknown" there).  CI runs it after `make test`.
+# data, the tables' runs swept there from a copy of configs/; git provenance must read "unknown").  CI runs it after `make test`.
 wheel-check: setup
 	@set -e; tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
-	mkdir "$$tmp/src" && cp -r pyproject.toml musclepipe "$$tmp/src/"; \
+	mkdir "$$tmp/src" && tar --exclude=__pycache__ -cf - pyproject.toml musclepipe | tar -xf - -C "$$tmp/src"; \
 	$(BIN)/pip wheel -q --no-deps -w "$$tmp/dist" "$$tmp/src"; \
 	$(PYTHON) -m venv "$$tmp/venv"; "$$tmp/venv/bin/pip" install -q "$$tmp"/dist/musclepipe-*.whl; \
 	cd "$$tmp"; \
 	"$$tmp/venv/bin/python" -c "import musclepipe, sys; from musclepipe.pipeline.provenance import git_state; \
 	sys.exit(0 if musclepipe.__file__.startswith('$$tmp/venv/') and git_state()['commit'] is None else 'not the wheel')"; \
-	"$$tmp/venv/bin/musclepipe" tables > tables.md && grep -q "5.5" tables.md; \
+	cp -r $(CURDIR)/configs "$$tmp/configs"; \
+	"$$tmp/venv/bin/musclepipe" sweep configs/thesis.toml models=1,5,9 --data data > /dev/null; \
+	"$$tmp/venv/bin/musclepipe" tables --data data > tables.md && grep -q "5.5" tables.md; \
 	"$$tmp/venv/bin/musclepipe" run -m 4 -f 100 -l 5 -d 0.5 -o m4.parquet; \
 	echo "wheel-check: $$(ls "$$tmp"/dist) installs and runs outside the checkout"
 
