@@ -19,6 +19,7 @@ import pytest
 import musclepipe as mp
 from musclepipe.pipeline import complete_ids, expand, load_config, load_run
 from musclepipe.pipeline.store import stale_temp_files
+from musclepipe.pipeline.summaries import summary_files
 
 CONFIG = """
 [sweep]
@@ -90,7 +91,8 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     assert check_readers_see_only_whole_runs(data, expected) == expected
     assert stale_temp_files(data) == []  # the resumed sweep removed what the killed writers left
     v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=300)
-    assert v.returncode == 0 and f"{total + 1} sound, 0 damaged" in v.stdout, (seed, v.stdout, v.stderr)  # + manifest
+    n_files = total + len(summary_files(data)) + 1  # run files, the chunks' summary files, the manifest
+    assert v.returncode == 0 and f"{n_files} sound, 0 damaged" in v.stdout, (seed, v.stdout, v.stderr)
     for run_id in rng.sample(sorted(expected), 3):  # and what is there is right, to the bit
         df = load_run(data, run_id)
         cfgd = df.attrs["musclepipe"]["run"]

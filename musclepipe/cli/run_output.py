@@ -57,7 +57,7 @@ class RunOutputs:
         rrd_written = False
         step = f"cannot write --out {_show(self.out)}"
         try:
-            write_parquet(df, tmp, metadata)
+            write_parquet(df, tmp, metadata, sidecar=False)  # a user's file: no dataset sidecar
             if self.rrd is not None:
                 from musclepipe.analysis.recording import write_recording
 

@@ -146,8 +146,12 @@ def write_checked(path: Path, data) -> int:
     return len(data)
 
 
-def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None) -> int:
+def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None, *, sidecar: bool = True) -> int:
     """Write a ``pyarrow.Table`` or a DataFrame to ``path`` atomically; return its size in bytes.
+
+    ``sidecar``: also record its size and SHA-256 beside it (:func:`write_checked`), as every
+    file of a dataset has for ``musclepipe verify``; a user's own file (``run --out``) is written
+    without one and carries only the Parquet page checksums.
 
     A DataFrame's ``attrs["musclepipe"]`` (what ``simulate`` puts there), updated with
     ``metadata``, becomes the file's ``musclepipe`` metadata, and pandas's own schema metadata is
@@ -172,6 +176,10 @@ def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None) -
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     sink = pa.BufferOutputStream()  # in memory first: hashed there, not read back from the disk
     pq.write_table(table, sink, use_byte_stream_split=floats, **PARQUET_OPTIONS)
+    if not sidecar:
+        buf = memoryview(sink.getvalue())
+        write_bytes_atomic(path, buf)
+        return len(buf)
     return write_checked(path, memoryview(sink.getvalue()))
 
 
