@@ -10,7 +10,6 @@ import ast
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from test_layers import PACKAGE, imported_modules, module_name, root_exports
 

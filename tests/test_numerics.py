@@ -5,7 +5,6 @@ refinement of the internal step, 1e-5 agreement of the default step with the ref
 and stability on the stiff variants the thesis shows.
 """
 
-import math
 
 import numpy as np
 import pytest
