@@ -73,3 +73,18 @@ def test_sweep_relations_errors_are_one_line(tmp_path):
     assert "\n" not in str(exc.value)
     with pytest.raises(ConfigError, match="sweep.relations must be the path"):
         config_from_dict(_sweep(3))  # type: ignore[arg-type]
+
+
+def test_each_frame_of_a_batch_has_its_own_attrs(tmp_path):
+    """The per-call part of the attrs is built once per call; a user's relations tables are
+    still each frame's own (changing one frame's attrs leaves the others alone)."""
+    rel = tmp_path / "hidden.toml"
+    rel.write_text(HIDDEN)
+    a, b = (r.frame for r in mp.simulate_batch(4, [mp.RunSpec(100, 1.0), mp.RunSpec(100, 2.0)], 0.05,
+                                               relations=rel, columns=["se_force_N"]))
+    assert a.attrs["musclepipe"]["relations"] == b.attrs["musclepipe"]["relations"]
+    a.attrs["musclepipe"]["relations"]["fv"]["100"]["factor"][0] = -1.0
+    a.attrs["musclepipe"]["model_name"] = "changed"
+    assert b.attrs["musclepipe"]["relations"]["fv"]["100"]["factor"][0] == 1.45
+    assert b.attrs["musclepipe"]["model_name"] != "changed"
+    assert (a.attrs["musclepipe"]["load_N"], b.attrs["musclepipe"]["load_N"]) == (1.0, 2.0)

@@ -7,7 +7,9 @@ row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's
 
 from __future__ import annotations
 
+import copy
 import difflib
+import functools
 import math
 import operator
 from dataclasses import dataclass, field
@@ -151,6 +153,16 @@ class _Setup:
     duration: float
     relations: Relations = THESIS_RELATIONS
 
+    @functools.cached_property
+    def attrs_parts(self) -> tuple[dict, dict]:
+        """The parts of a frame's attrs that are the same for every run of the call (built once
+        per call, not per frame: a batch builds many), before and after the per-run ones."""
+        pr = self.protocol
+        head = {"model": self.model.number, "model_name": self.model.name, "protocol": pr.name,
+                "end": pr.end.name.lower(), "stimulation": pr.stimulation.name.lower(),
+                "reflex_phase": pr.reflex_phase.name.lower()}
+        return head, {"relations": self.relations.metadata(), "simulator_version": SIMULATOR_VERSION}
+
 
 def _setup(model, duration, twitch, end, reflex_phase, relations=None) -> _Setup:
     m = model if isinstance(model, Model) else get_model(model)
@@ -208,23 +220,30 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
     """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.numerics.frames`)
     with the run's model, protocol and parameters in ``attrs``."""
     df = frames.build(columns, out_j, p["filter_period"])
+    head, tail = setup.attrs_parts
     df.attrs["musclepipe"] = {
-        "model": setup.model.number,
-        "model_name": setup.model.name,
-        "protocol": setup.protocol.name,
-        "end": setup.protocol.end.name.lower(),
-        "stimulation": setup.protocol.stimulation.name.lower(),
-        "reflex_phase": setup.protocol.reflex_phase.name.lower(),
+        **head,
         "frequency_hz": spec.frequency,  # already checked: an int
         "load_N": float(spec.load),
         "duration_s": setup.duration,
         "substeps": int(n_sub),
         "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
         "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
-        "relations": setup.relations.metadata(),
-        "simulator_version": SIMULATOR_VERSION,
+        **tail,
     }
+    if isinstance(tail["relations"], dict):  # user tables: each frame its own copy
+        df.attrs["musclepipe"]["relations"] = copy.deepcopy(tail["relations"])
     return df
+
+
+def _normalised(spec: RunSpec, relations: Relations) -> RunSpec:
+    """The spec with its frequency an allowed int and its load a float; the spec itself when it
+    already is (a RunSpec checks its types when made: no second round of checks per run)."""
+    f = check_frequency(spec.frequency, relations)
+    load = check_number("load", spec.load, "N")
+    if type(spec.frequency) is int and type(spec.load) is float and f == spec.frequency and load == spec.load:
+        return spec
+    return RunSpec(f, load, spec.overrides)
 
 
 def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:
@@ -315,8 +334,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
-    specs = [RunSpec(check_frequency(s.frequency, setup.relations), check_number("load", s.load, "N"), s.overrides)
-             for s in _check_specs(specs)]
+    specs = [_normalised(s, setup.relations) for s in _check_specs(specs)]
     params = [resolve(s.overrides) for s in specs]
     results: list[BatchResult | None] = [None] * len(specs)
     groups: dict[tuple[float, float], list[int]] = {}
