@@ -1,4 +1,5 @@
 import functools
+import signal
 import subprocess
 import sys
 
@@ -6,6 +7,12 @@ import pytest
 
 import musclepipe as mp
 from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource
+
+# Ctrl-C as a terminal delivers it.  A shell starts a background job (`make test &`, a CI runner
+# without job control) with SIGINT ignored, Python then installs no KeyboardInterrupt handler,
+# and the processes the tests start inherit the ignored signal: the tests of what Ctrl-C does
+# would test nothing.  A handler here is reset to the default in every child at exec.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 #: Every config the analysis stages read (`make reproduce` sweeps them all into one data directory).
 ANALYSIS_CONFIGS = (THESIS_CONFIG, QUICK_RELEASE_CONFIG, FIGURES_CONFIG)
