@@ -299,7 +299,9 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
 CHUNK_BYTES = 24 << 20
 
 
-def _chunk_runs(n_samples: int, n_columns: int) -> int:
+def chunk_runs(n_samples: int, n_columns: int) -> int:
+    """Runs per kernel call of :func:`simulate_batch` (whole LANES blocks within CHUNK_BYTES);
+    a summaries-only sweep cuts its chunks the same way (:mod:`musclepipe.pipeline.chunks`)."""
     blocks = CHUNK_BYTES // max(1, lanes.LANES * n_columns * n_samples * 8)
     return lanes.LANES * max(1, blocks)
 
@@ -350,7 +352,7 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
         # coincide, so no lane waits through another's finer steps
         idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
         n = _n_samples(setup.duration, dt)
-        size = _chunk_runs(n, len(columns))
+        size = chunk_runs(n, len(columns))
         for a in range(0, len(idx), size):
             part = idx[a:a + size]
             out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],

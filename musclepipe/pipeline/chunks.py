@@ -145,10 +145,10 @@ def _batches(runs: list[Run]):
     if first.output.traces:
         yield runs
         return
-    from musclepipe.numerics.solve import _chunk_runs
+    from musclepipe.numerics.solve import chunk_runs
 
     cols = kernel_columns(first.model, None, False)
-    size = _chunk_runs(n_samples(first), len(cols))
+    size = chunk_runs(n_samples(first), len(cols))
     for i in range(0, len(runs), size):
         yield runs[i:i + size]
 
