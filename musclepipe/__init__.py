@@ -5,7 +5,7 @@ The public names below are loaded on first use (PEP 562 module ``__getattr__``),
 first ``musclepipe.simulate`` imports the numerics layer.
 
 Layers (each subpackage's docstring says what it may import; ``tests/test_layers.py`` checks):
-``errors`` <- ``model`` <- ``numerics`` <- ``pipeline`` <- ``analysis`` <- ``cli``.
+``errors`` <- ``model`` <- ``numerics`` <- ``pipeline`` <- ``analysis`` <- ``studies`` <- ``cli``.
 """
 
 from __future__ import annotations

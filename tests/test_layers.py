@@ -1,4 +1,4 @@
-"""The package's layers, enforced: errors <- model <- numerics <- pipeline <- analysis <- cli.
+"""The package's layers, enforced: errors <- model <- numerics <- pipeline <- analysis <- studies <- cli.
 
 A module may import its own layer and the layers below it, never one above (each subpackage's
 docstring says what it holds and may import).  Every module is parsed with ``ast``; imports at
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "musclepipe"
-LAYERS = ("errors", "model", "numerics", "pipeline", "analysis", "cli")
+LAYERS = ("errors", "model", "numerics", "pipeline", "analysis", "studies", "cli")
 
 
 def module_name(path: Path) -> str:
