@@ -1,9 +1,12 @@
 """From the sweep dataset to the thesis's quantities and the comparison with its tables.
 
 ``analyze``: the saturation and ending points (§5.1, mid-ripple of the steady state) of every
-summarised run, read from ``DIR/summary`` in one dataset read (the workers computed them at full
+complete run, read from ``DIR/summary`` in one dataset read (the workers computed them at full
 resolution when the runs finished, :mod:`musclepipe.pipeline.summaries`), written to
-``DIR/processed/points.parquet``.  ``compare``: the thesis's Tables 5.1-5.5
+``DIR/processed/points.parquet`` with the digest of the dataset's state it was made from
+(:func:`musclepipe.pipeline.store.complete_state`).  ``compare`` recomputes that digest and
+refuses points that no longer match the dataset (runs removed, recomputed or added since, a
+damaged file quarantined, an ``analyze`` that failed after an earlier one succeeded).  ``compare``: the thesis's Tables 5.1-5.5
 (``musclepipe/model/data/thesis_tables.csv``) joined with the points of the runs that are the
 thesis's own (its parameters, protocol and duration).
 """
@@ -16,12 +19,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from musclepipe.analysis.tables import compare_rows
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import THESIS
-from musclepipe.pipeline import write_parquet
+from musclepipe.pipeline import read_metadata, write_parquet
+from musclepipe.pipeline.io import read_table
+from musclepipe.pipeline.store import complete_state
 from musclepipe.pipeline.summaries import read_summaries
 
 POINTS = Path("processed") / "points.parquet"
@@ -52,11 +58,18 @@ def _changed(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
 
 
 def analyze(data: str | Path) -> pd.DataFrame:
-    """One row per summarised run: its config and its saturation (N) and ending (mm) points."""
+    """One row per complete run: its config and its saturation (N) and ending (mm) points.  The
+    file records the digest of the runs it was made from (what :func:`compare` checks); an old
+    points file that no longer matches is removed when there is nothing to analyse."""
     data = Path(data)
+    done, digest = complete_state(data)  # before the read: a change meanwhile makes the file stale
     table = read_summaries(data)
+    if table is not None:
+        table = table.filter(pc.is_in(table.column("run_id"), pa.array(sorted(done), pa.string())))
     if table is None or table.num_rows == 0:
-        raise InputError(f"no run summaries under {str(data / 'summary')!r}; run `musclepipe sweep` first")
+        (data / POINTS).unlink(missing_ok=True)  # it describes runs that are gone
+        raise InputError(f"no complete runs under {str(data)!r} (summary rows under {str(data / 'summary')!r}, "
+                         f"with their traces where the sweep keeps them); run `musclepipe sweep` first")
     frame = table.to_pandas()
     points = frame[_CONFIG].copy()
     points = pd.concat([points, _protocol(frame.protocol)], axis=1)
@@ -64,10 +77,26 @@ def analyze(data: str | Path) -> pd.DataFrame:
     for c in _POINTS:
         points[c] = frame[c]
     points = points.sort_values("run_id", ignore_index=True)
-    out = data / POINTS
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_parquet(pa.Table.from_pandas(points, preserve_index=False), out)
+    write_parquet(pa.Table.from_pandas(points, preserve_index=False), data / POINTS,  # atomic, makes the folder
+                  {"inputs": {"digest": digest, "runs": len(done)}})
     return points
+
+
+def read_points(data: str | Path) -> pd.DataFrame:
+    """``DIR/processed/points.parquet``, refused (one-line :class:`InputError`) when it is missing
+    or when the dataset's complete runs are no longer those it was made from."""
+    path = Path(data) / POINTS
+    again = f"run `musclepipe analyze --data {data}` first"
+    if not path.exists():
+        raise InputError(f"{str(path)!r} not found; {again}")
+    table = read_table(path)
+    recorded = read_metadata(table).get("inputs", {})
+    done, digest = complete_state(Path(data))
+    if recorded.get("digest") != digest:
+        made = f"made from {recorded['runs']} complete runs" if "runs" in recorded else "made without a record of its runs"
+        raise InputError(f"{str(path)!r} is stale: {made}, the dataset now has {len(done)} with other "
+                         f"contents; {again}")
+    return table.to_pandas()
 
 
 def _thesis_run(points: pd.DataFrame, model: int, frequency: int) -> pd.Series | None:
@@ -80,10 +109,7 @@ def _thesis_run(points: pd.DataFrame, model: int, frequency: int) -> pd.Series |
 
 def compare(data: str | Path) -> pd.DataFrame:
     """Thesis | reproduced | deviation | tolerance | verdict for every table cell."""
-    path = Path(data) / POINTS
-    if not path.exists():
-        raise InputError(f"{str(path)!r} not found; run `musclepipe analyze --data {data}` first")
-    points = pd.read_parquet(path)
+    points = read_points(data)
     quantity_column = {"saturation_point": "saturation_point_N", "ending_point": "ending_point_mm"}
 
     def lookup(model, frequency, quantity):

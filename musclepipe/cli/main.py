@@ -168,8 +168,9 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
     from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import analyze as _analyze
-    from musclepipe.cli.sweep_commands import heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
 
+    _check_data(data)
     try:
         heal(data)  # damaged files to DIR/quarantine, one line each
         points = _analyze(data)
@@ -191,9 +192,12 @@ def compare(
 
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
-    from musclepipe.cli.sweep_commands import heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
     from musclepipe.pipeline.io import write_atomic
 
+    _check_data(data)
+    if out.is_dir():
+        _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
     try:
         heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
         rows = _compare(data)

@@ -40,6 +40,19 @@ def heal(data, full: bool = False) -> list:
     return problems
 
 
+def _check_data(data):
+    """``--data`` as a Path; one line and exit 2 when Arrow cannot take its name (not UTF-8)."""
+    from musclepipe.errors import InputError
+    from musclepipe.pipeline.store import check_data_dir
+
+    if data is None:
+        return None
+    try:
+        return check_data_dir(data)
+    except InputError as exc:
+        _fail(str(exc))
+
+
 def os_error_line(exc: OSError, command: str) -> str:
     """One line for an OSError met by a command: the path and what was being done (a
     :class:`~musclepipe.pipeline.io.WriteFailed` says both itself)."""
@@ -97,6 +110,7 @@ def sweep(
         _fail("--data DIR is required (where the runs go)")
     if data is not None and Path(data).exists() and not Path(data).is_dir():
         _fail(f"--data {data!r} is not a directory")
+    _check_data(data)
     if dry_run:
         _dry_run(cfg, runs, data)
         return
@@ -199,7 +213,7 @@ def status(
         traced_by_sweep,
     )
 
-    root = Path(data)
+    root = _check_data(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
     damaged = heal(root)

@@ -84,18 +84,38 @@ def process_pool(workers: int) -> Backend:
     return Backend(ex, f"process pool ({workers} workers)", workers, 2 * workers)
 
 
-def _probe(address: str) -> None:
-    """Fail fast (one line) when nothing listens at a tcp:// scheduler address."""
-    import socket
+#: the transports a ``--scheduler`` address may name: those a scheduler in another process
+#: listens on (``inproc://`` reaches only a scheduler inside this process, where there is none)
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def scheduler_address(address: str) -> tuple[str, int]:
+    """(host, port) of a ``--scheduler`` address, or a one-line :class:`InputError` (a port out
+    of range, an unclosed ``[``, another transport: ``urllib`` raises ``ValueError`` for the
+    first two and ``distributed`` for the third)."""
     from urllib.parse import urlsplit
 
-    u = urlsplit(address)
-    if u.scheme not in ("tcp", "tls", "ws", "wss") or not u.hostname or not u.port:
-        if u.scheme in ("tcp", "tls"):
-            raise InputError(f"--scheduler {address!r} is not an address like tcp://127.0.0.1:8786")
-        return  # another transport: let distributed try
+    example = "an address like tcp://127.0.0.1:8786"
     try:
-        socket.create_connection((u.hostname, u.port), timeout=10).close()
+        u = urlsplit(address)
+        host, port = u.hostname, u.port
+    except ValueError as exc:  # "Port out of range 0-65535", "Invalid IPv6 URL"
+        raise InputError(f"--scheduler {address!r} is not {example}: {exc}") from None
+    if u.scheme not in SCHEDULER_SCHEMES:
+        raise InputError(f"--scheduler {address!r}: the transport must be one of "
+                         f"{', '.join(s + '://' for s in SCHEDULER_SCHEMES)} ({example})")
+    if not host or not port:
+        raise InputError(f"--scheduler {address!r} is not {example} (it needs a host and a port)")
+    return host, port
+
+
+def _probe(address: str) -> None:
+    """Fail fast (one line) when the address is malformed or nothing listens there."""
+    import socket
+
+    host, port = scheduler_address(address)
+    try:
+        socket.create_connection((host, port), timeout=10).close()
     except OSError as exc:
         raise InputError(f"cannot connect to the Dask scheduler {address}: {exc.strerror or exc}") from None
 
@@ -107,6 +127,8 @@ def in_main_thread() -> bool:
 def dask(scheduler: str | None = None, local_workers: int | None = None, cluster=None) -> Backend:
     """A Dask client's executor: on ``cluster`` (an object, e.g. a LocalCluster the caller owns),
     at ``scheduler`` (an address), or on a new loopback LocalCluster of ``local_workers``."""
+    if cluster is None and scheduler is not None:
+        _probe(scheduler)  # a malformed address or no scheduler: one line, before distributed loads
     try:
         import logging
 
@@ -117,10 +139,9 @@ def dask(scheduler: str | None = None, local_workers: int | None = None, cluster
     if cluster is not None:
         client = Client(cluster)
     elif scheduler is not None:
-        _probe(scheduler)
         try:
             client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:  # ValueError: an address distributed refuses
             raise InputError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
     else:
         # workers started while SIGINT is ignored keep ignoring it (CPython installs its

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from musclepipe.errors import InputError
 from musclepipe.pipeline.expand import Run, canonical_json
 from musclepipe.pipeline.integrity import DamagedFile, check_file
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
@@ -29,6 +30,19 @@ RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
 
 #: hive partition schema of DIR/runs (pass it when reading, so the keys come back as integers)
 PARTITIONING_SCHEMA = pa.schema([("model", pa.int32()), ("frequency", pa.int32())])
+
+
+def check_data_dir(data: str | os.PathLike, option: str = "--data") -> Path:
+    """``data`` as a Path, or a one-line :class:`InputError` when its name is not UTF-8: Arrow
+    (every Parquet read and the dataset scans) takes text paths, so a byte that is not UTF-8
+    (``$'/tmp/x\\xff'``) would make every run fail as it is written.  Refused before any work."""
+    path = Path(os.fsdecode(data))
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(f"{option} {str(path)!r}: the data directory's path must be UTF-8 "
+                         f"(Parquet and Arrow take text paths); rename it") from None
+    return path
 
 
 def runs_dir(data: Path) -> Path:
@@ -165,6 +179,7 @@ def manifest_digest(run_ids) -> str:
 
 
 def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
+    check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
     digest = manifest_digest(r.run_id for r in runs)
     path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
     if path.exists() and check_file(path) is None:  # a damaged one is written again
@@ -197,6 +212,39 @@ def read_manifests(data: Path) -> list[dict]:
             m["_file"] = f.name
             out.append(m)
     return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))
+
+
+# ----------------------------------------------------------------------------- what a derived file read
+
+
+def complete_state(data: Path) -> tuple[set[str], str]:
+    """The complete runs of DIR (summarised, and traced where the sweep that summarised them
+    keeps traces: what ``status`` and ``sweep`` count) and a digest of that state: the sorted
+    complete run ids, and each summary file's name with the SHA-256 recorded when it was
+    written (its size and mtime where it has no sidecar).  A derived file (``processed/points.parquet``)
+    records the digest of the state it was made from; a reader recomputes it and refuses the file
+    when it differs (runs removed, recomputed, added, a damaged file quarantined), as a build tool
+    rebuilds a target whose inputs changed."""
+    import hashlib
+
+    from musclepipe.pipeline.integrity import read_record
+    from musclepipe.pipeline.summaries import summary_files, summary_index, traced_by_sweep
+
+    index = summary_index(data)  # unreadable summary files are left out: their runs are not complete
+    summarised = {i for ids in index.values() for i in ids}
+    done = summarised - (traced_by_sweep(data) - set(complete_ids(data))) if summarised else set()
+    lines = []
+    for f in summary_files(data):
+        if str(f) not in index:
+            continue
+        rec = read_record(f)
+        if rec is None:
+            st = f.stat()
+            lines.append(f"{f.name} {st.st_size} {st.st_mtime_ns}")
+        else:
+            lines.append(f"{f.name} {rec['size']} {rec['sha256']}")
+    lines += sorted(done)
+    return done, hashlib.sha256("\n".join(lines).encode()).hexdigest()
 
 
 # ----------------------------------------------------------------------------- reading
@@ -249,5 +297,5 @@ def runs_index(data: Path):
     return pd.DataFrame(rows)
 
 
-__all__ = ["dataset", "load_run", "runs_index", "complete_ids", "failed_ids", "read_manifests",
+__all__ = ["dataset", "load_run", "runs_index", "complete_ids", "complete_state", "failed_ids", "read_manifests",
            "canonical_json", "run_table", "write_json_atomic"]
