@@ -18,6 +18,7 @@ from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_sou
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
 from musclepipe.numerics.quantities import ending_point, saturation_point
+from musclepipe.pipeline.io import write_bytes_atomic
 from musclepipe.pipeline.provenance import git_state
 
 #: The configs whose runs the report reads (the findings, and what no CSV gives).
@@ -176,10 +177,10 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
     ]
     md_text = "\n".join(md)
-    (out / "REPORT.md").write_text(md_text)
+    write_bytes_atomic(out / "REPORT.md", md_text.encode())  # whole or not at all, like every output
     # the HTML embeds the figures: the same Markdown with each image's link replaced by its data URI
     embedded = {line: f"![{p.stem}]({_data_uri(p)})" for p, line in images.items()}
-    (out / "REPORT.html").write_text(_html("\n".join(embedded.get(line, line) for line in md)))
+    write_bytes_atomic(out / "REPORT.html", _html("\n".join(embedded.get(line, line) for line in md)).encode())
     return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": len(figs),
             "fails": int((rows.verdict == "fail").sum())}
 

@@ -154,13 +154,17 @@ def tables(
         text = claims_markdown(ledger) if claims else tables_markdown(data)
     except MusclepipeError as exc:
         _fail(str(exc))
-    if claims and csv is not None:
-        csv.parent.mkdir(parents=True, exist_ok=True)
-        ledger.to_csv(csv, index=False)
+    from musclepipe.cli.sweep_commands import os_error_line
+    from musclepipe.pipeline.io import write_atomic, write_bytes_atomic
+
+    try:  # each file whole or not at all
+        if claims and csv is not None:
+            write_atomic(csv, lambda tmp: ledger.to_csv(tmp, index=False))
+        if out is not None:
+            write_bytes_atomic(out, text.encode())
+    except OSError as exc:
+        _fail(os_error_line(exc, "tables"), 1)
     typer.echo(text, nl=False)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
 
 
 @app.command()

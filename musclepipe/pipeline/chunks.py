@@ -214,7 +214,7 @@ def _record_failure(data: Path, chunk: Chunk, r: Run, error: str, prov: dict, o:
             "sweep": _sweep_info(chunk, r), "provenance": dict(prov, finished=now_iso()),
         })
     except OSError as exc:
-        o.update(status="error", error=f"cannot write the failure record of {r.run_id}: {exc.strerror or exc}")
+        o.update(status="error", error=f"cannot write the failure record {FAILED}/{r.run_id}.json: {exc.strerror or exc}")
 
 
 def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, share: float, t0: float) -> int:

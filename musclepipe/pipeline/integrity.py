@@ -52,13 +52,15 @@ class Problem:
     path: Path  # where it was
     reason: str
     moved_to: Path | None  # in DIR/quarantine, or None (not moved: read-only, or gone)
+    rebuilt: bool = False  # a manifest written again at once, from the runs' records
 
     def line(self, data: Path) -> str:
         """One line for the user."""
         rel = _relative(data, self.path)
         if self.moved_to is None:
             return f"damaged {rel}: {self.reason}; left in place (could not move it)"
-        healed = _HEALED_BY.get(Path(rel).parts[0], _HEALED_BY["runs"])
+        healed = ("rebuilt from the config its runs record" if self.rebuilt
+                  else _HEALED_BY.get(Path(rel).parts[0], _HEALED_BY["runs"]))
         return f"damaged {rel}: {self.reason}; moved to {_relative(data, self.moved_to)}; {healed}"
 
 
@@ -129,9 +131,11 @@ def _json_problem(path: Path, size: int) -> str | None:
     if size == 0:
         return "zero-byte file"
     try:
-        json.loads(Path(path).read_bytes())
+        doc = json.loads(Path(path).read_bytes())
     except ValueError:
         return f"not valid JSON ({size} bytes)"
+    if Path(path).parent.name == "sweeps" and not (isinstance(doc, dict) and isinstance(doc.get("runs"), list)):
+        return f"not a sweep manifest (JSON without a list of runs, {size} bytes)"
     return None
 
 
@@ -201,14 +205,28 @@ def heal(data: str | os.PathLike, full: bool = False, move: bool = True) -> list
         reason = check_file(path, full=full)
         if reason is None:
             continue
-        moved = None
+        moved, rebuilt = None, False
         if move:
             try:
                 moved = quarantine(data, path, reason)
             except OSError:
                 moved = None
-        out.append(Problem(path, reason, moved))
+        if moved is not None and path.parent.name == "sweeps":
+            rebuilt = _rebuild(data, path)
+        out.append(Problem(path, reason, moved, rebuilt))
     return out
+
+
+def _rebuild(data: Path, path: Path) -> bool:
+    """A quarantined manifest written again from the runs' records, where their config is
+    unchanged (:func:`musclepipe.pipeline.store.rebuild_manifest`): ``status`` lists the sweep
+    at once instead of "no sweeps"."""
+    from musclepipe.pipeline.store import rebuild_manifest
+
+    try:
+        return rebuild_manifest(data, path.name) is not None
+    except OSError:  # a full or read-only disk: the next sweep of its config writes it
+        return False
 
 
 __all__ = ["check_file", "quarantine", "heal", "dataset_files", "read_record", "Problem", "DamagedFile",

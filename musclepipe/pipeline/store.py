@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from musclepipe.errors import InputError
+from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
 from musclepipe.pipeline.integrity import DamagedFile, check_file
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
@@ -198,6 +198,52 @@ def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
     return path
 
 
+def _sweep_contexts(data: Path):
+    """The sweep contexts (name, config, config_sha256, overrides) recorded in the metadata of
+    the summary files, each once: what a lost manifest is rebuilt from."""
+    from musclepipe.pipeline.summaries import summary_files
+
+    seen = set()
+    for f in summary_files(data):
+        try:
+            sweep = read_metadata(f).get("sweep") or {}
+        except (OSError, ValueError, pa.ArrowException):
+            continue  # a damaged file: its context is in another one, or lost with it
+        key = canonical_json(sweep)
+        if sweep.get("config") and key not in seen:
+            seen.add(key)
+            yield sweep
+
+
+def rebuild_manifest(data: Path, name: str) -> Path | None:
+    """Write again the manifest ``sweeps/<name>`` (``<sweep>.<digest>.json``) that was lost or
+    damaged, from the runs: the summary files record the config (path, SHA-256) and overrides of
+    the sweep that wrote them; that config, unchanged on disk, expands to the same runs (their
+    digest is the manifest's name).  Returns the path, or None when it cannot be rebuilt (the
+    config is gone or changed: the next ``sweep`` of it writes the manifest again)."""
+    from musclepipe.pipeline.chunks import now_iso
+    from musclepipe.pipeline.config import load_config
+    from musclepipe.pipeline.expand import expand
+
+    try:
+        sweep_name, digest, _ = name.rsplit(".", 2)
+    except ValueError:
+        return None
+    for ctx in _sweep_contexts(data):
+        if ctx.get("name") != sweep_name or not Path(ctx["config"]).is_file():
+            continue
+        try:
+            config = load_config(ctx["config"], ctx.get("overrides") or [])
+            if config.source_sha256 != ctx.get("config_sha256"):
+                continue  # edited since: its runs may be other runs
+            runs = expand(config)
+        except (MusclepipeError, OSError):
+            continue
+        if manifest_digest(r.run_id for r in runs) == digest and config.name == sweep_name:
+            return write_manifest(data, config, runs, now_iso())
+    return None
+
+
 def read_manifests(data: Path) -> list[dict]:
     root = Path(data) / SWEEPS
     out = []
@@ -209,6 +255,8 @@ def read_manifests(data: Path) -> list[dict]:
                 m = json.loads(f.read_text())
             except (OSError, ValueError):
                 continue
+            if not (isinstance(m, dict) and isinstance(m.get("runs"), list)):
+                continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)
     return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))
