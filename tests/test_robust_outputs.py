@@ -151,14 +151,17 @@ def test_a_bad_scheduler_address_is_one_line_exit_2_before_any_work(tmp_path, te
 
 @pytest.mark.parametrize("command", ["sweep", "status", "analyze", "compare"])
 def test_a_data_path_that_is_not_utf8_is_refused_in_one_line(tmp_path, template, command):  # noqa: F811
-    cfg, _ = template
+    cfg, src = template
     d = os.fsdecode(os.path.join(os.fsencode(tmp_path), b"x\xff"))
+    if command != "sweep":  # a dataset there (copied under that name): Arrow cannot open its files
+        shutil.copytree(src, d)
+        before = sorted(os.listdir(d))
     args = ["sweep", cfg, "--jobs", "1"] if command == "sweep" else [command]
     r = invoke(*args, "--data", d)
     assert_exit(r, 2)
     (line,) = r.stderr.splitlines()
     assert "must be UTF-8" in line and "\\udcff" in line
-    assert not os.path.exists(d)
+    assert sorted(os.listdir(d)) == before if command != "sweep" else not os.path.exists(d)
 
 
 def test_run_sweep_refuses_a_data_path_that_is_not_utf8(tmp_path):
