@@ -200,10 +200,17 @@ def test_verify_finds_a_flipped_byte_quarantines_it_and_sweep_recomputes_it(data
 
 
 def test_a_zero_byte_sweep_manifest_is_reported_and_written_again(data):
+    """Its config changed since (so it cannot be rebuilt at once, tests/test_robust_outputs.py):
+    the next sweep of the config writes it."""
     cfg, d = data
     (manifest,) = (d / "sweeps").glob("*.json")
     manifest.write_bytes(b"")
-    r = invoke("status", "--data", d)
+    text = cfg.read_text()  # the module's config: put back below
+    try:
+        cfg.write_text(text + "\n# edited\n")
+        r = invoke("status", "--data", d)
+    finally:
+        cfg.write_text(text)
     assert_exit(r, 0)
     assert "no sweeps" not in r.output
     assert f"damaged sweeps/{manifest.name}: zero-byte file" in r.stderr

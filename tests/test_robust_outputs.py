@@ -116,8 +116,12 @@ def test_a_manifest_whose_config_changed_is_not_rebuilt(data):
     cfg, d = data
     (manifest,) = (d / "sweeps").glob("*.json")
     manifest.write_bytes(b"")
-    cfg.write_text(cfg.read_text().replace("duration = 0.2", "duration = 0.3"))  # other runs now
-    r = invoke("status", "--data", d)
+    text = cfg.read_text()  # the module's config, which every copy's summaries name: put back below
+    try:
+        cfg.write_text(text.replace("duration = 0.2", "duration = 0.3"))  # other runs now
+        r = invoke("status", "--data", d)
+    finally:
+        cfg.write_text(text)
     assert "the next `musclepipe sweep` of its config writes it again" in r.stderr
     assert not manifest.exists()
 
