@@ -154,13 +154,17 @@ def tables(
         text = claims_markdown(ledger) if claims else tables_markdown(data)
     except MusclepipeError as exc:
         _fail(str(exc))
-    if claims and csv is not None:
-        csv.parent.mkdir(parents=True, exist_ok=True)
-        ledger.to_csv(csv, index=False)
+    from musclepipe.cli.sweep_commands import os_error_line
+    from musclepipe.pipeline.io import write_atomic, write_bytes_atomic
+
+    try:  # each file whole or not at all
+        if claims and csv is not None:
+            write_atomic(csv, lambda tmp: ledger.to_csv(tmp, index=False))
+        if out is not None:
+            write_bytes_atomic(out, text.encode())
+    except OSError as exc:
+        _fail(os_error_line(exc, "tables"), 1)
     typer.echo(text, nl=False)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
 
 
 @app.command()
@@ -168,8 +172,9 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
     from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import analyze as _analyze
-    from musclepipe.cli.sweep_commands import heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
 
+    _check_data(data)
     try:
         heal(data)  # damaged files to DIR/quarantine, one line each
         points = _analyze(data)
@@ -191,9 +196,12 @@ def compare(
 
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
-    from musclepipe.cli.sweep_commands import heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
     from musclepipe.pipeline.io import write_atomic
 
+    _check_data(data)
+    if out.is_dir():
+        _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
     try:
         heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
         rows = _compare(data)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
 from musclepipe.pipeline.integrity import DamagedFile, check_file
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
@@ -29,6 +30,19 @@ RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
 
 #: hive partition schema of DIR/runs (pass it when reading, so the keys come back as integers)
 PARTITIONING_SCHEMA = pa.schema([("model", pa.int32()), ("frequency", pa.int32())])
+
+
+def check_data_dir(data: str | os.PathLike, option: str = "--data") -> Path:
+    """``data`` as a Path, or a one-line :class:`InputError` when its name is not UTF-8: Arrow
+    (every Parquet read and the dataset scans) takes text paths, so a byte that is not UTF-8
+    (``$'/tmp/x\\xff'``) would make every run fail as it is written.  Refused before any work."""
+    path = Path(os.fsdecode(data))
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(f"{option} {str(path)!r}: the data directory's path must be UTF-8 "
+                         f"(Parquet and Arrow take text paths); rename it") from None
+    return path
 
 
 def runs_dir(data: Path) -> Path:
@@ -165,6 +179,7 @@ def manifest_digest(run_ids) -> str:
 
 
 def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
+    check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
     digest = manifest_digest(r.run_id for r in runs)
     path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
     if path.exists() and check_file(path) is None:  # a damaged one is written again
@@ -183,6 +198,52 @@ def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
     return path
 
 
+def _sweep_contexts(data: Path):
+    """The sweep contexts (name, config, config_sha256, overrides) recorded in the metadata of
+    the summary files, each once: what a lost manifest is rebuilt from."""
+    from musclepipe.pipeline.summaries import summary_files
+
+    seen = set()
+    for f in summary_files(data):
+        try:
+            sweep = read_metadata(f).get("sweep") or {}
+        except (OSError, ValueError, pa.ArrowException):
+            continue  # a damaged file: its context is in another one, or lost with it
+        key = canonical_json(sweep)
+        if sweep.get("config") and key not in seen:
+            seen.add(key)
+            yield sweep
+
+
+def rebuild_manifest(data: Path, name: str) -> Path | None:
+    """Write again the manifest ``sweeps/<name>`` (``<sweep>.<digest>.json``) that was lost or
+    damaged, from the runs: the summary files record the config (path, SHA-256) and overrides of
+    the sweep that wrote them; that config, unchanged on disk, expands to the same runs (their
+    digest is the manifest's name).  Returns the path, or None when it cannot be rebuilt (the
+    config is gone or changed: the next ``sweep`` of it writes the manifest again)."""
+    from musclepipe.pipeline.chunks import now_iso
+    from musclepipe.pipeline.config import load_config
+    from musclepipe.pipeline.expand import expand
+
+    try:
+        sweep_name, digest, _ = name.rsplit(".", 2)
+    except ValueError:
+        return None
+    for ctx in _sweep_contexts(data):
+        if ctx.get("name") != sweep_name or not Path(ctx["config"]).is_file():
+            continue
+        try:
+            config = load_config(ctx["config"], ctx.get("overrides") or [])
+            if config.source_sha256 != ctx.get("config_sha256"):
+                continue  # edited since: its runs may be other runs
+            runs = expand(config)
+        except (MusclepipeError, OSError):
+            continue
+        if manifest_digest(r.run_id for r in runs) == digest and config.name == sweep_name:
+            return write_manifest(data, config, runs, now_iso())
+    return None
+
+
 def read_manifests(data: Path) -> list[dict]:
     root = Path(data) / SWEEPS
     out = []
@@ -194,9 +255,44 @@ def read_manifests(data: Path) -> list[dict]:
                 m = json.loads(f.read_text())
             except (OSError, ValueError):
                 continue
+            if not (isinstance(m, dict) and isinstance(m.get("runs"), list)):
+                continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)
     return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))
+
+
+# ----------------------------------------------------------------------------- what a derived file read
+
+
+def complete_state(data: Path) -> tuple[set[str], str]:
+    """The complete runs of DIR (summarised, and traced where the sweep that summarised them
+    keeps traces: what ``status`` and ``sweep`` count) and a digest of that state: the sorted
+    complete run ids, and each summary file's name with the SHA-256 recorded when it was
+    written (its size and mtime where it has no sidecar).  A derived file (``processed/points.parquet``)
+    records the digest of the state it was made from; a reader recomputes it and refuses the file
+    when it differs (runs removed, recomputed, added, a damaged file quarantined), as a build tool
+    rebuilds a target whose inputs changed."""
+    import hashlib
+
+    from musclepipe.pipeline.integrity import read_record
+    from musclepipe.pipeline.summaries import summary_files, summary_index, traced_by_sweep
+
+    index = summary_index(data)  # unreadable summary files are left out: their runs are not complete
+    summarised = {i for ids in index.values() for i in ids}
+    done = summarised - (traced_by_sweep(data) - set(complete_ids(data))) if summarised else set()
+    lines = []
+    for f in summary_files(data):
+        if str(f) not in index:
+            continue
+        rec = read_record(f)
+        if rec is None:
+            st = f.stat()
+            lines.append(f"{f.name} {st.st_size} {st.st_mtime_ns}")
+        else:
+            lines.append(f"{f.name} {rec['size']} {rec['sha256']}")
+    lines += sorted(done)
+    return done, hashlib.sha256("\n".join(lines).encode()).hexdigest()
 
 
 # ----------------------------------------------------------------------------- reading
@@ -249,5 +345,5 @@ def runs_index(data: Path):
     return pd.DataFrame(rows)
 
 
-__all__ = ["dataset", "load_run", "runs_index", "complete_ids", "failed_ids", "read_manifests",
+__all__ = ["dataset", "load_run", "runs_index", "complete_ids", "complete_state", "failed_ids", "read_manifests",
            "canonical_json", "run_table", "write_json_atomic"]
