@@ -1,7 +1,8 @@
 """The ``musclepipe`` command: a thin layer over :mod:`musclepipe.numerics.solve` and friends.
 
-Bad input prints one line (``error: ...``) to stderr and exits with code 2; a diverged run exits
-with code 1.  Nothing is written in either case.
+Bad input prints one line (``error: ...``) to stderr and exits with code 2 (a usage error too:
+:func:`musclepipe.cli.options.run_app`); a diverged run exits with code 1.  Nothing is written in
+either case.  Conventions (short flags, typed options, tables, progress, units): docs/cli.md.
 """
 
 from __future__ import annotations
@@ -9,18 +10,44 @@ from __future__ import annotations
 import enum
 import gc
 import sys
+import warnings
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
+from musclepipe.cli.options import (
+    FREQUENCY_METAVAR,
+    MODEL_METAVAR,
+    check_frequency,
+    parse_frequency,
+    parse_load,
+    parse_model,
+    run_app,
+)
+from musclepipe.cli.tabular import Format, emit_markdown, emit_table, format_option
 from musclepipe.errors import InputError, MusclepipeError, SimulationDiverged
 from musclepipe.model.catalogue import MODELS, End
-from musclepipe.model.parameters import THESIS, unknown_name_error
+from musclepipe.model.parameters import THESIS, implausible, unknown_name_error
 from musclepipe.model.protocols import ReflexPhase
+from musclepipe.model.units import ImplausibleValue
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from musclepipe import __version__
+
+        typer.echo(f"musclepipe {__version__} (Python {sys.version.split()[0]})")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
+                                       help="print the version and exit")) -> None:
+    """Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis (docs/cli.md)."""
 
 
 class EndChoice(str, enum.Enum):
@@ -39,8 +66,10 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def parse_sets(items: List[str]) -> dict[str, str]:
-    """``NAME=VALUE`` pairs from ``--set``; values are checked by :func:`parameters.resolve`."""
+def parse_sets(items: List[str], strict: bool = False) -> dict[str, str]:
+    """``NAME=VALUE`` pairs from ``--set`` (``VALUE`` a bare number in the parameter's unit or one
+    with a unit, ``30mm``); values are checked by :func:`parameters.resolve`.  A bare number outside
+    the parameter's plausible range warns in one line, or is an error with ``strict``."""
     out: dict[str, str] = {}
     names = {p.name for p in THESIS}
     for item in items:
@@ -49,26 +78,34 @@ def parse_sets(items: List[str]) -> dict[str, str]:
         name, value = (s.strip() for s in item.split("=", 1))
         if name not in names:
             raise unknown_name_error(name)
+        why = implausible(name, value)
+        if why and strict:
+            raise InputError(f"{why} (--strict)")
+        if why:
+            warnings.warn(ImplausibleValue(why), stacklevel=2)
         out[name] = value
     return out
 
 
 @app.command()
 def run(
-    model: str = typer.Option(..., "--model", "-m", help="thesis model, 1-9"),
-    frequency: str = typer.Option(..., "--frequency", "-f", help="stimulation frequency: 20, 40, 60, 80 or 100 Hz"),
-    load: str = typer.Option("0", "--load", "-l", help="external force ef on Body3, N"),
-    out: Path = typer.Option(..., "--out", "-o", help="Parquet file to write"),
-    duration: Optional[str] = typer.Option(None, "--duration", "-d", help="simulated seconds (default: the thesis's for the model)"),
-    sets: List[str] = typer.Option([], "--set", "-s", help="parameter override NAME=VALUE (repeatable; see `musclepipe params`)"),
+    model: int = typer.Option(..., "--model", "-m", parser=parse_model, metavar=MODEL_METAVAR, help="thesis model, 1-9"),
+    frequency: int = typer.Option(..., "--frequency", "-f", parser=parse_frequency,
+                                  metavar=FREQUENCY_METAVAR,
+                                  help="stimulation frequency, Hz: the thesis's fv/fl tables exist at these five only (others with --relations)"),
+    load: float = typer.Option(0.0, "--load", "-l", parser=parse_load, metavar="FLOAT", help="external force ef on Body3, N"),
+    out: Path = typer.Option(..., "--out", "-o", help="file to write: .parquet, .csv or .mat (MATLAB; metadata as a struct)"),
+    duration: Optional[str] = typer.Option(None, "--duration", "-T", metavar="SECONDS", help="simulated seconds (default: the thesis's for the model)"),
+    sets: List[str] = typer.Option([], "--set", "-s", metavar="NAME=VALUE", help="parameter override NAME=VALUE, VALUE in the unit of `musclepipe params` or with a unit: 30mm, 0.03m (repeatable)"),
+    strict: bool = typer.Option(False, "--strict", help="a bare --set number outside its parameter's plausible range is an error, not a warning"),
     twitch: bool = typer.Option(False, "--twitch", help="single twitch at t = 0 instead of a tetanus"),
     end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
     reflex_phase: PhaseChoice = typer.Option(PhaseChoice.product, "--reflex-phase", help="how f + Ia drives the stimulus (Models 7-8)"),
-    substeps: Optional[str] = typer.Option(None, "--substeps", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
+    substeps: Optional[str] = typer.Option(None, "--substeps", metavar="N", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
     relations: Optional[Path] = typer.Option(None, "--relations", help="fv/fl tables (.toml or .csv) replacing the thesis's at the frequencies they give (docs/extending.md)"),
 ) -> None:
-    """Simulate one model and write one row per sample (1e-4 s) to a Parquet file.
+    """Simulate one model and write one row per sample (1e-4 s) to a Parquet, CSV or MATLAB file.
 
     Ctrl-C (or SIGTERM) ends it within about a second with exit 130 (143) and nothing written;
     a run that would not fit in memory is refused before it starts (``MUSCLEPIPE_MEMORY_BUDGET``).
@@ -78,8 +115,9 @@ def run(
     with interruptible() as stopped:
         try:
             outputs = RunOutputs(out, rrd)  # every path checked before any work
-            message = _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps,
-                           relations)
+            check_frequency(frequency, relations)
+            message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
+                           reflex_phase, substeps, relations)
         except SimulationDiverged as exc:
             _fail(str(exc), 1)
         except MusclepipeError as exc:
@@ -97,7 +135,7 @@ def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_ph
 
     with limits.holding(RUN_MEMORY_FACTOR):
         df = simulate(
-            model, frequency, load=load, duration=duration, overrides=parse_sets(sets), twitch=twitch,
+            model, frequency, load=load, duration=duration, overrides=sets, twitch=twitch,
             end=None if end is None else End[end.name.upper()],
             reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
         )
@@ -113,26 +151,23 @@ RUN_MEMORY_FACTOR = 1.25
 
 
 @app.command()
-def params() -> None:
-    """Print the thesis parameter set: name, value, unit, source."""
-    from rich.console import Console
-    from rich.table import Table
+def params(fmt: Format = format_option()) -> None:
+    """Print the thesis parameter set: name, value, unit, plausible range, source."""
+    def span(p) -> str:
+        return "-" if p.plausible is None else f"{p.plausible[0]:g} - {p.plausible[1]:g}"
 
-    table = Table(title="thesis parameters (Zeren 2007)")
-    for col in ("name", "value", "unit", "source", "description"):
-        table.add_column(col)
-    for p in THESIS:
-        table.add_row(p.name, f"{p.value:g}", p.unit, p.source, p.description)
-    Console(width=160).print(table)
+    emit_table("thesis parameters (Zeren 2007)", ("name", "value", "unit", "plausible", "source", "description"),
+               [(p.name, f"{p.value:g}", p.unit, span(p), p.source, p.description) for p in THESIS], fmt, width=180)
 
 
 @app.command()
-def models() -> None:
+def models(fmt: Format = format_option()) -> None:
     """List the nine models and their parts."""
+    rows = []
     for m in MODELS.values():
         parts = [n for n in ("fv", "fl", "spindle", "reflex", "hard_stop") if getattr(m, n)]
-        typer.echo(f"{m.number}  {m.name:<24} end={m.end.name.lower():<15} parts={'+'.join(parts) or '-':<26} "
-                   f"duration={m.duration_s:g} s  ({m.results})")
+        rows.append((m.number, m.name, m.end.name.lower(), "+".join(parts) or "-", f"{m.duration_s:g}", m.results))
+    emit_table("Zeren (2007)'s nine models", ("model", "name", "end", "parts", "duration (s)", "results"), rows, fmt)
 
 
 @app.command()
@@ -141,23 +176,29 @@ def tables(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
     csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
     data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
+    fmt: Format = format_option(),
 ) -> None:
-    """Reproduce Tables 5.1-5.5 (or the claims) from the runs in DIR, beside the thesis's values."""
+    """Reproduce Tables 5.1-5.5 (or the claims) from the runs in DIR, beside the thesis's values.
+
+    On a terminal the tables are drawn (rich); piped, or with --format markdown, they are Markdown."""
     from musclepipe.analysis.tables import (
         claims_frame,
         claims_markdown,
         tables_markdown,
     )
 
+    from musclepipe.cli.progress import busy
+
     try:
-        ledger = claims_frame(data) if claims else None
-        text = claims_markdown(ledger) if claims else tables_markdown(data)
+        with busy("tables: reading the runs"):
+            ledger = claims_frame(data) if claims else None
+            text = claims_markdown(ledger) if claims else tables_markdown(data)
     except MusclepipeError as exc:
         _fail(str(exc))
     if claims and csv is not None:
         csv.parent.mkdir(parents=True, exist_ok=True)
         ledger.to_csv(csv, index=False)
-    typer.echo(text, nl=False)
+    emit_markdown(text, fmt)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text)
@@ -276,10 +317,18 @@ def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", hel
                                       help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
             ) -> None:
     """Re-draw the thesis's chapter-5 figures from the runs in DIR (PNG, thesis axes and units)."""
-    from musclepipe.analysis.figures import render_all
+    from musclepipe.analysis.figures import FIGURE_CONFIGS, FIGURES, as_source, render, render_quick_release
+    from musclepipe.cli.progress import Steps
 
     try:
-        paths = render_all(out, data)
+        source = as_source(data, FIGURE_CONFIGS)  # what render_all does, one figure at a time for the bar
+        paths = []
+        with Steps("figures", len(FIGURES) + 1) as bar:
+            for fig in FIGURES:
+                paths.append(render(fig, out, source))
+                bar.advance(f"Fig {fig.number}")
+            paths += render_quick_release(out, source)
+            bar.advance("quick release")
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(paths)} figures to {out}")
@@ -303,12 +352,13 @@ def main() -> None:
     """The console script.  Heavy libraries (numba, pandas, pyarrow, matplotlib, rerun, dask) are
     imported inside the commands that use them, so ``--help`` and light commands start fast."""
     try:
-        app()
+        code = run_app(app)  # a usage error is one line too
     finally:
         # Exempt every object alive now from the collections at interpreter exit: with numba and
         # pandas loaded they take ~0.16 s (benchmarks/bench_cli.py).  atexit handlers still run;
         # the operating system frees the memory.
         gc.freeze()
+    sys.exit(code)
 
 
 if __name__ == "__main__":

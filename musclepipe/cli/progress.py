@@ -72,3 +72,45 @@ class SweepProgress:
         if self._p is not None:
             self._p.stop()
             self._p = None
+
+
+class Steps:
+    """A bar over ``total`` named steps (``figures``: one per figure) on stderr, silent when
+    stderr is not a terminal: ``with Steps("figures", n) as s: ... s.advance(name)``."""
+
+    def __init__(self, name: str, total: int, console: Console | None = None) -> None:
+        if console is None:
+            from rich.console import Console
+
+            console = Console(stderr=True)
+        self.console, self.name, self.total = console, name, total
+        self._p: Progress | None = None
+
+    def __enter__(self) -> "Steps":
+        if self.console.is_terminal:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._p = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                               TimeElapsedColumn(), console=self.console, transient=True)
+            self._p.start()
+            self._task = self._p.add_task(self.name, total=self.total)
+        return self
+
+    def advance(self, what: str = "") -> None:
+        if self._p is not None:
+            self._p.update(self._task, advance=1, description=f"{self.name} {what}".strip())
+
+    def __exit__(self, *exc) -> None:
+        if self._p is not None:
+            self._p.stop()
+
+
+def busy(text: str, console: Console | None = None):
+    """A spinner with ``text`` on stderr while a step of unknown length runs (a terminal only)."""
+    import contextlib
+
+    if console is None:
+        from rich.console import Console
+
+        console = Console(stderr=True)
+    return console.status(text) if console.is_terminal else contextlib.nullcontext()

@@ -4,8 +4,8 @@ Every output path is checked before the simulation starts (issue 12): its folder
 (``run`` does not create folders: a typo in ``--out`` should not plant a tree of directories
 somewhere; ``sweep`` owns its data directory and makes that), be a folder one can write to, and
 the path must be UTF-8 (Parquet and rerun take text paths; a byte that is not UTF-8 cannot reach
-them).  Then the Parquet file goes to a temporary name beside ``--out``, the recording is written,
-and only then the Parquet file is renamed into place: an error or a signal at any point leaves
+them).  Then the samples file (Parquet, CSV or MATLAB .mat, by ``--out``'s suffix) goes to a temporary
+name beside ``--out``, the recording is written, and only then that file is renamed into place: an error or a signal at any point leaves
 neither file (an existing one is left as it was).
 """
 
@@ -25,7 +25,12 @@ def _show(path: Path) -> str:
 
 
 def _check_path(option: str, path: Path, suffix: str) -> None:
-    if path.suffix != suffix:
+    if suffix == "frame":  # --out: any format musclepipe.pipeline.export writes
+        from musclepipe.pipeline.export import FORMATS
+
+        if path.suffix not in FORMATS:
+            raise InputError(f"{option} {_show(path)} must end in {', '.join(FORMATS)} (Parquet, CSV or MATLAB)")
+    elif path.suffix != suffix:
         raise InputError(f"{option} {_show(path)} must end in {suffix}")
     try:
         str(path).encode("utf-8")
@@ -42,22 +47,23 @@ def _check_path(option: str, path: Path, suffix: str) -> None:
 
 
 class RunOutputs:
-    """The Parquet file (``--out``) and the optional recording (``--rrd``) of one run."""
+    """The samples (``--out``: .parquet, .csv or .mat, :mod:`musclepipe.pipeline.export`) and the
+    optional recording (``--rrd``) of one run."""
 
     def __init__(self, out: Path, rrd: Path | None) -> None:
-        _check_path("--out", out, ".parquet")
+        _check_path("--out", out, "frame")
         if rrd is not None:
             _check_path("--rrd", rrd, ".rrd")
         self.out, self.rrd = out, rrd
 
     def write(self, df, metadata: dict) -> None:
-        from musclepipe.pipeline.io import write_parquet
+        from musclepipe.pipeline.export import write_frame
 
-        tmp = self.out.with_name(f".{self.out.name}.{os.getpid()}.tmp.parquet")
+        tmp = self.out.with_name(f".{self.out.name}.{os.getpid()}.tmp{self.out.suffix}")
         rrd_written = False
         step = f"cannot write --out {_show(self.out)}"
         try:
-            write_parquet(df, tmp, metadata, sidecar=False)  # a user's file: no dataset sidecar
+            write_frame(df, tmp, metadata)  # in the format --out's suffix names
             if self.rrd is not None:
                 from musclepipe.analysis.recording import write_recording
 

@@ -14,6 +14,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from musclepipe.errors import InputError
+from musclepipe.model import units
 from musclepipe.model.validate import check_mapping, check_real
 
 
@@ -27,7 +28,26 @@ class Parameter:
     positive: bool = False  # must be > 0 (masses, stiffnesses of bodies that divide)
     nonnegative: bool = False
     integer: bool = False
+    #: (low, high) in ``unit`` within which a bare number is taken as meant; None: the unit's
+    #: range in :data:`PLAUSIBLE_BY_UNIT` (or none).  Outside it a bare number is warned about
+    #: (:func:`musclepipe.model.units.implausible`): ``pe_rest_length=30`` is 30 m.
+    plausible_range: tuple[float, float] | None = None
 
+    @property
+    def plausible(self) -> tuple[float, float] | None:
+        return self.plausible_range or PLAUSIBLE_BY_UNIT.get(self.unit)
+
+
+#: Plausible bare values per unit for a muscle of this model's scale (a rat's, §4.3.1: 20 g, 4 cm):
+#: a length is under 1 m, a stiffness 1 N/m - 10 MN/m (1 N/m is softer than a rubber band), a mass
+#: under 10 kg, a time under 100 s.  They only decide when to warn; nothing is refused by them.
+PLAUSIBLE_BY_UNIT: Mapping[str, tuple[float, float]] = MappingProxyType({
+    "m": (1e-5, 1.0),
+    "kg": (1e-4, 10.0),
+    "N/m": (1.0, 1e7),
+    "N*s/m": (1e-3, 1e5),
+    "s": (1e-6, 100.0),
+})
 
 _P = Parameter
 
@@ -51,7 +71,8 @@ THESIS: tuple[Parameter, ...] = (
     _P("twitch_tau2", 0.034, "s", "eq. 4.1 [13]", "time constant of the second twitch exponential", positive=True),
     # --- velocity filter (§4.3.2.2, Appendix A-C) ---
     _P("filter_taps", 500.0, "1", "Appendix B", "taps of the equal-weight moving average on the CE velocity", positive=True, integer=True),
-    _P("filter_period", 1e-4, "s", "Appendix C", "zero-order-hold sample period (also the output sample period)", positive=True),
+    _P("filter_period", 1e-4, "s", "Appendix C", "zero-order-hold sample period (also the output sample period)", positive=True,
+       plausible_range=(1e-6, 1e-2)),
     # --- quick release (§4.3.9) ---
     _P("release_time", 1.0, "s", "§4.3.9", "Model 9: Body3 is held until this time, then released", nonnegative=True),
     # --- muscle spindle (§4.3.2.5, SPEC §6) ---
@@ -83,7 +104,26 @@ def check_number(label: str, raw: object, unit: str, positive: bool = False, non
 
 
 def _check_value(p: Parameter, raw: object) -> float:
-    return check_number(f"parameter {p.name}=", raw, p.unit, p.positive, p.nonnegative, p.integer)
+    """A bare number in the parameter's unit, or text with a unit (``'30mm'``) converted to it."""
+    label = f"parameter {p.name}="
+    value = units.convert(label, raw, p.unit) if units.has_unit(raw) else raw  # type: ignore[arg-type]
+    return check_number(label, value, p.unit, p.positive, p.nonnegative, p.integer)
+
+
+def check_value(name: str, raw: object) -> float:
+    """The value of parameter ``name`` from user input (a bare number or ``'30mm'``)."""
+    if name not in BY_NAME:
+        raise unknown_name_error(name)
+    return _check_value(BY_NAME[name], raw)
+
+
+def implausible(name: str, raw: object) -> str | None:
+    """One line if ``raw`` (a bare number, or one with a unit) is outside parameter ``name``'s
+    plausible range -- a bare one probably typed in another unit -- else None
+    (:func:`musclepipe.model.units.implausible`)."""
+    p = BY_NAME[name]
+    typed = str(raw).strip() if units.has_unit(raw) else None
+    return units.implausible(name, _check_value(p, raw), p.unit, p.plausible, typed)
 
 
 def unknown_name_error(name: str) -> InputError:

@@ -264,7 +264,7 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
         "frequency_hz": f,
         "load_N": float(load),
         "duration_s": dur,
-        "overrides": {k: float(v) for k, v in dict(overrides or {}).items()},
+        "overrides": {k: p[k] for k in dict(overrides or {})},  # resolved ("30mm" -> 0.03)
         "parameters": dict(p),
         "method": method,
         "rtol": rtol,

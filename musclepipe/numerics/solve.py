@@ -227,7 +227,7 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "load_N": float(spec.load),
         "duration_s": setup.duration,
         "substeps": int(n_sub),
-        "overrides": {k: float(v) for k, v in dict(spec.overrides).items()},
+        "overrides": {k: p[k] for k in spec.overrides},  # resolved: "30mm" is recorded as 0.03
         "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
         **tail,
     }

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import difflib
 import math
+import warnings
 
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import End, get_model
-from musclepipe.model.parameters import BY_NAME, check_number, resolve
+from musclepipe.model.parameters import BY_NAME, check_number, implausible, resolve
 from musclepipe.model.protocols import ReflexPhase
+from musclepipe.model.units import ImplausibleValue, has_unit
 from musclepipe.numerics.solve import check_frequency
 from musclepipe.pipeline.errors import ConfigError
 
@@ -191,11 +193,17 @@ def _substeps(v):
 
 
 def param_check(name: str):
-    """The check of one model parameter's values (``musclepipe params`` lists them)."""
+    """The check of one model parameter's values (``musclepipe params`` lists them): a number in
+    the parameter's unit, or a string with a unit (``"30mm"``, :mod:`musclepipe.model.units`).
+    A bare number outside the plausible range warns (:class:`~musclepipe.model.units.ImplausibleValue`)."""
     def check(v):
-        if not is_number(v):
-            raise InputError(f"expected a number ({BY_NAME[name].unit}), got {type_name(v)} {v!r}")
-        return resolve({name: v})[name] + 0.0
+        if not (is_number(v) or has_unit(v)):
+            raise InputError(f"expected a number ({BY_NAME[name].unit}) or one with a unit, got {type_name(v)} {v!r}")
+        value = resolve({name: v})[name] + 0.0
+        why = implausible(name, v)
+        if why:
+            warnings.warn(ImplausibleValue(why), stacklevel=2)
+        return value
     return check
 
 

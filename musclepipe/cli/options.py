@@ -1,0 +1,123 @@
+"""Typed options shared by the commands, and how problems with them are shown (docs/cli.md).
+
+``-m`` is a model 1-9, ``-f`` one of the frequencies the fv/fl tables have (the thesis's five
+unless ``--relations`` gives others), ``-l`` a load in N: typed (typer ``parser`` functions), so
+``--help`` shows ``[1-9]``, ``[20|40|60|80|100]``, ``FLOAT`` and a wrong value is refused before
+any work, in one line that says why.  Short flags have one meaning in every command: ``-d`` is ``--data``,
+``-o`` ``--out``, ``-j`` ``--jobs``, ``-s`` ``--set``; ``run``'s duration is ``--duration`` / ``-T``.
+
+A usage error (a missing or unknown option, a value of the wrong type) is one line ``error: ...``
+on stderr with exit 2, like every other bad input, instead of click's boxed usage text
+(:func:`run_app`); an :class:`~musclepipe.model.units.ImplausibleValue` warning is one line
+``warning: ...`` (:func:`one_line_warnings`).
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import click
+
+from musclepipe.model.relations import FREQUENCIES_HZ
+
+#: why -f takes only these: the thesis gives its force-velocity and force-length tables
+#: (§4.3.2.2-4.3.2.3, Tables 4.1-4.2) at these frequencies only, and does not interpolate.
+FREQUENCY_REASON = ("the thesis gives fv/fl tables only at 20, 40, 60, 80 and 100 Hz (§4.3.2.2-4.3.2.3); "
+                    "for another frequency give its tables with --relations FILE (docs/extending.md)")
+
+
+def _five() -> str:
+    return ", ".join(str(f) for f in FREQUENCIES_HZ)
+
+
+MODEL_METAVAR = "[1-9]"
+FREQUENCY_METAVAR = "[" + "|".join(str(f) for f in FREQUENCIES_HZ) + "]"
+
+
+def parse_model(value) -> int:
+    """``-m``: a thesis model number 1-9 (typer ``parser``: a ValueError is click's one-line error)."""
+    if isinstance(value, int):
+        return value
+    text = str(value).strip()
+    if text.isdigit() and 1 <= int(text) <= 9:
+        return int(text)
+    raise ValueError(f"model {value!r} is not one of 1-9 (`musclepipe models` lists them)")
+
+
+def parse_frequency(value) -> int:
+    """``-f``: a whole number of Hz.  Which ones a run may use depends on its fv/fl tables
+    (``--relations``), so membership is checked by :func:`check_frequency` once those are known."""
+    if isinstance(value, int):
+        return value
+    try:
+        f = float(str(value).strip())
+    except ValueError:
+        raise ValueError(f"frequency {value!r} is not a number of Hz: {FREQUENCY_REASON}") from None
+    if f != f or abs(f) == float("inf") or f != int(f):
+        raise ValueError(f"frequency {value!r} Hz is not one of {_five()}: {FREQUENCY_REASON}")
+    return int(f)
+
+
+def check_frequency(frequency: int, relations) -> None:
+    """Without ``--relations``, a frequency outside the thesis's five is refused with the reason
+    (with it, the simulator checks against the file's tables and names the file)."""
+    if relations is None and frequency not in FREQUENCIES_HZ:
+        from musclepipe.errors import InputError
+
+        raise InputError(f"frequency '{frequency}' Hz is not one of {_five()}: {FREQUENCY_REASON}")
+
+
+def parse_load(value) -> float:
+    """``-l``: a finite load in N."""
+    from musclepipe.errors import InputError
+    from musclepipe.model.parameters import check_number
+
+    if isinstance(value, float):
+        return value
+    try:
+        return check_number("load", value, "N")
+    except InputError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def one_line_warnings(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` for the console: ``warning: ...`` on one line of stderr."""
+    print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
+def strict_warnings() -> None:
+    """``--strict``: an implausible bare number is an error, not a warning."""
+    from musclepipe.model.units import ImplausibleValue
+
+    warnings.simplefilter("error", ImplausibleValue)
+
+
+#: a usage error -> the line that helps (the short flags changed in issue 14)
+_HINTS = {"No such option: -d": " (-d is --data in every command; run's duration is --duration / -T)"}
+
+
+def run_app(app) -> int:
+    """Run the typer ``app``; a usage error (click's, vendored by typer) becomes one line
+    ``error: ...`` and exit 2, as every other bad input does."""
+    import typer
+
+    warnings.showwarning = one_line_warnings
+    try:
+        result = app(standalone_mode=False)
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:  # Ctrl-C at a prompt
+        print("error: aborted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
+            raise  # not a usage error: a bug, shown as one
+        # typer's value coercion (pydantic) prefixes a parser's ValueError with "Value error, "
+        message = exc.format_message().replace("Value error, ", "").replace("\n", " ")
+        ctx = getattr(exc, "ctx", None)
+        where = f"{ctx.command_path}: " if ctx is not None and getattr(ctx, "command_path", "") else ""
+        if message.strip():  # empty: no arguments, the help is already printed
+            print(f"error: {where}{message}{_HINTS.get(message, '')}", file=sys.stderr)
+        return exc.exit_code
+    return result if isinstance(result, int) else 0
