@@ -16,6 +16,7 @@ from typing import List, Optional
 
 import typer
 
+from musclepipe.cli.export_command import register as _register_export
 from musclepipe.cli.options import (
     FREQUENCY_METAVAR,
     MODEL_METAVAR,
@@ -346,6 +347,7 @@ def _register_sweep_commands() -> None:
 
 
 _register_sweep_commands()
+_register_export(app)  # `musclepipe export` (musclepipe.cli.export_command)
 
 
 def main() -> None:

@@ -19,7 +19,9 @@ import warnings
 
 import click
 
-from musclepipe.model.relations import FREQUENCIES_HZ
+#: the thesis's frequencies, :data:`musclepipe.model.relations.FREQUENCIES_HZ` (a test checks they
+#: agree): written out because that module imports numpy, which ``--help`` should not pay for
+FREQUENCIES_HZ = (20, 40, 60, 80, 100)
 
 #: why -f takes only these: the thesis gives its force-velocity and force-length tables
 #: (§4.3.2.2-4.3.2.3, Tables 4.1-4.2) at these frequencies only, and does not interpolate.

@@ -67,7 +67,7 @@ def _count(label: str, raw: Optional[str], minimum: int = 1) -> Optional[int]:
 def sweep(
     config: str = typer.Argument(..., metavar="CONFIG", help="sweep config (TOML), e.g. configs/thesis.toml"),
     overrides: Optional[List[str]] = typer.Argument(None, metavar="OVERRIDE", help="KEY=VALUE in Hydra's grammar (see above)"),
-    data: Optional[str] = typer.Option(None, "--data", "-d", metavar="DIR", help="data directory (results under DIR/runs)"),
+    data: Optional[str] = typer.Option(None, "--data", "-d", metavar="DIR", help="data directory (results under DIR/runs) [required unless --dry-run]"),
     jobs: Optional[str] = typer.Option(None, "--jobs", "-j", metavar="N", help="local worker processes (default: all cores)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="list the expanded runs (and, with --data, which are done); write nothing"),
     force: bool = typer.Option(False, "--force", help="recompute runs that are already complete"),
@@ -75,10 +75,15 @@ def sweep(
     dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
     chunk_size: Optional[str] = typer.Option(None, "--chunk-size", metavar="N", help="runs per simulate_batch call (default: automatic)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", metavar="FILE", help="also write the sweep's complete runs to a rerun recording (every 10th sample)"),
+    strict: bool = typer.Option(False, "--strict", help="a parameter value outside its plausible range is an error, not a warning"),
 ) -> None:
     from musclepipe.errors import InputError
     from musclepipe.pipeline import expand, load_config
 
+    if strict:
+        from musclepipe.cli.options import strict_warnings
+
+        strict_warnings()
     try:
         cfg = load_config(config, overrides or [])
         runs = expand(cfg)

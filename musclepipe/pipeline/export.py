@@ -6,7 +6,8 @@ x.mat`` and ``musclepipe export --data DIR --run RUN_ID --out x.mat`` give them 
 
 * ``.parquet``: :func:`musclepipe.pipeline.io.write_parquet` (the metadata in the schema).
 * ``.mat`` (``scipy.io.savemat``, MATLAB 5 format, compressed): one column vector per signal,
-  named as the frame's columns (``time_s``, ``se_force_N``, ...: valid MATLAB names), and
+  named as the frame's columns (``time_s``, ``se_force_N``, ...: valid MATLAB names; a text
+  column with one value, a sweep's ``run_id``, is that one string), and
   ``metadata``, a struct of the run's metadata (model, protocol, ``parameters`` as a nested
   struct, ...; a missing value (None) is an empty matrix).
 * ``.csv``: one header row of column names, then one row per sample; the metadata as JSON on a
@@ -76,9 +77,11 @@ def write_frame(df, path: str | Path, metadata: dict | None = None) -> None:
         arrays = {}
         for c in df.columns:
             col = df[c]
-            # a dictionary column (a sweep's run_id) as text; numbers as they are
-            arrays[str(c)] = col.astype(str).to_numpy() if col.dtype == object or str(col.dtype) == "category" \
-                else np.ascontiguousarray(col.to_numpy())
+            if col.dtype == object or str(col.dtype) == "category":  # text (a sweep's run_id)
+                values = col.astype(str).unique()
+                arrays[str(c)] = str(values[0]) if len(values) == 1 else col.astype(str).to_numpy()
+            else:
+                arrays[str(c)] = np.ascontiguousarray(col.to_numpy())
         if "metadata" in arrays:
             raise InputError("a column named 'metadata' would hide the run's metadata in the .mat file")
         arrays["metadata"] = _mat_value(json.loads(json.dumps(meta, default=str)))
