@@ -33,7 +33,7 @@ wheel-check: setup
 	cp -r $(CURDIR)/configs "$$tmp/configs"; \
 	"$$tmp/venv/bin/musclepipe" sweep configs/thesis.toml models=1,5,9 --data data > /dev/null; \
 	"$$tmp/venv/bin/musclepipe" tables --data data > tables.md && grep -q "5.5" tables.md; \
-	"$$tmp/venv/bin/musclepipe" run -m 4 -f 100 -l 5 -d 0.5 -o m4.parquet; \
+	"$$tmp/venv/bin/musclepipe" run -m 4 -f 100 -l 5 -T 0.5 -o m4.parquet; \
 	echo "wheel-check: $$(ls "$$tmp"/dist) installs and runs outside the checkout"
 
 # sweeps -> analyze / claims / figures / quick release / compare -> report: each stage reads the

@@ -4,7 +4,7 @@ Wall time of fresh processes, best of N (interpreter start included), as a user 
 
 * ``python -c "import musclepipe"`` (target <= 0.3 s, issue 10 item 7);
 * ``musclepipe --help`` (target <= 0.3 s);
-* ``musclepipe run -m 4 -f 100 -d 2 -o FILE`` with numba's cache warm (target <= 0.6 s);
+* ``musclepipe run -m 4 -f 100 -T 2 -o FILE`` with numba's cache warm (target <= 0.6 s);
 
 then where a ``run`` spends its time, in one fresh process (import of each heavy library, the
 numerics layer with its numba cache load, the simulation, the Parquet write, and the
@@ -95,7 +95,7 @@ def main() -> None:
     work = tempfile.mkdtemp(prefix="bench_cli_")  # outside the checkout, as a user runs it
     try:
         out = os.path.join(work, "m4.parquet")
-        run = [CLI, "run", "-m", "4", "-f", "100", "-d", "2", "-o", out]
+        run = [CLI, "run", "-m", "4", "-f", "100", "-T", "2", "-o", out]
         subprocess.run(run, cwd=work, check=True, capture_output=True)  # warms numba's cache
         # the floor of any numba command: a fresh interpreter that imports numba and calls a
         # one-line cache=True function (its machine code loaded from the cache, numba's CPU

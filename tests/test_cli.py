@@ -63,8 +63,8 @@ def test_params_lists_every_parameter():
     (["-m", "1", "-f", "100", "-s", "pe_damping=soft"], "pe_damping='soft' is not a number"),
     (["-m", "1", "-f", "100", "-s", "muscle_mas=0.02"], "did you mean muscle_mass"),
     (["-m", "1", "-f", "100", "-s", "muscle_mass"], "is not NAME=VALUE"),
-    (["-m", "1", "-f", "100", "-d", "0"], "duration '0' must be > 0"),
-    (["-m", "1", "-f", "100", "-d", "-1"], "duration '-1' must be > 0"),
+    (["-m", "1", "-f", "100", "-T", "0"], "duration '0' must be > 0"),
+    (["-m", "1", "-f", "100", "--duration", "-1"], "duration '-1' must be > 0"),
 ])
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, needle):
     out = tmp_path / "x.parquet"
@@ -87,7 +87,7 @@ def test_divergence_is_a_clear_error_and_writes_nothing(tmp_path):
 
 def test_existing_file_is_kept_on_bad_input(tmp_path):
     out = tmp_path / "keep.parquet"
-    assert _run("run", "-m", "1", "-f", "100", "-d", "0.1", "-o", str(out)).returncode == 0
+    assert _run("run", "-m", "1", "-f", "100", "-T", "0.1", "-o", str(out)).returncode == 0
     before = out.read_bytes()
     assert _run("run", "-m", "1", "-f", "70", "-o", str(out)).returncode == 2
     assert out.read_bytes() == before
@@ -108,7 +108,7 @@ def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
     from musclepipe.analysis.recording import read_back
 
     rrd = tmp_path / "m4.rrd"
-    r = _run("run", "-m", "4", "-f", "100", "-l", "5", "-d", "0.2", "-o", str(tmp_path / "m4.parquet"), "--rrd", str(rrd))
+    r = _run("run", "-m", "4", "-f", "100", "-l", "5", "-T", "0.2", "-o", str(tmp_path / "m4.parquet"), "--rrd", str(rrd))
     assert r.returncode == 0, r.stderr
     df = pq.read_table(tmp_path / "m4.parquet").to_pandas()
     got = read_back(rrd)

@@ -107,7 +107,7 @@ CHILD = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
 def test_run_stops_on_a_signal_with_one_line_and_nothing_written(tmp_path, sig, code, word):
     out = tmp_path / "x.parquet"
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, "run", "-m", "1", "-f", "100", "-d", "1", "--substeps",
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, "run", "-m", "1", "-f", "100", "-T", "1", "--substeps",
                              "1000000", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)  # in the kernel by now (~1000 s of work)
     proc.send_signal(sig)

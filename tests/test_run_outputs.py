@@ -18,7 +18,7 @@ import musclepipe.analysis.recording as recording
 from musclepipe.cli.main import app
 
 CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-RUN = ["run", "-m", "1", "-f", "100", "-d", "0.02"]
+RUN = ["run", "-m", "1", "-f", "100", "-T", "0.02"]
 
 
 def _run(*args, env=None):
@@ -78,7 +78,7 @@ def test_a_failed_write_leaves_an_existing_file_as_it_was(tmp_path, monkeypatch)
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(recording, "write_recording", disk_full)
-    r = CliRunner().invoke(app, ["run", "-m", "2", "-f", "20", "-d", "0.02", "-o", str(out), "--rrd",
+    r = CliRunner().invoke(app, ["run", "-m", "2", "-f", "20", "-T", "0.02", "-o", str(out), "--rrd",
                                  str(tmp_path / "x.rrd")])
     assert r.exit_code == 2
     assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["x.parquet"]

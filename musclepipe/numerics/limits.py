@@ -85,7 +85,7 @@ def holding(factor: float):
     """Within this block the memory checks count ``factor`` times each call's results: for a
     caller that also converts them (``musclepipe run`` writes Parquet and reads the points
     from the frame: peak 1.06 x the results at 200 s, ``/usr/bin/time -f %M musclepipe run -m 1
-    -f 100 -d 200 -o x.parquet`` against ``-d 1``)."""
+    -f 100 -T 200 -o x.parquet`` against ``-T 1``)."""
     token = _factor.set(factor)
     try:
         yield
