@@ -1,6 +1,34 @@
 """musclepipe: Zeren (2007)'s nine Simulink muscle models as a verified, fast simulator.
 
-The public names below are loaded on first use (PEP 562 module ``__getattr__``), so that
+One run, its thesis quantities (§5.1) and a run with a parameter changed (a value may carry a
+unit, :mod:`musclepipe.model.units`):
+
+>>> import musclepipe as mp
+>>> df = mp.simulate(4, 100, load=5.0)          # Model 4, 100 Hz, 5 N on Body3, 2 s (the thesis's)
+>>> len(df), list(df.columns[:3])
+(20001, ['time_s', 'total_length_mm', 'ce_length_mm'])
+>>> round(mp.saturation_point(df), 2), round(mp.ending_point(df), 2)    # N, mm
+(4.98, 27.89)
+>>> stiff = mp.simulate(4, 100, load=5.0, overrides={"se_stiffness": "3 N/mm"})
+>>> stiff.attrs["musclepipe"]["parameters"]["se_stiffness"]             # N/m inside
+3000.0
+
+Many runs of one model at once (a parameter study; examples/parameter_study.ipynb), a sweep
+config from Python, and the usual panels:
+
+>>> results = mp.simulate_batch(4, [mp.RunSpec(100, 5.0, {"se_stiffness": k}) for k in (750, 1500, 3000)])
+>>> [round(mp.saturation_point(r.frame), 2) for r in results]
+[5.0, 4.98, 4.97]
+>>> fig = mp.plot([r.frame for r in results])  # force, lengths, velocity (+ Ia for Models 7-8)
+
+``mp.sweep(config, data, overrides)`` runs a sweep config as ``musclepipe sweep`` does
+(:mod:`musclepipe.pipeline.sweep`); ``mp.THESIS`` holds the parameters (``musclepipe params``
+prints them).  Classes, reached as attributes and kept out of
+``help(musclepipe)`` and ``from musclepipe import *``: ``RunSpec``, ``BatchResult``, ``Model``,
+``End``, ``Parameter``, ``Protocol``, ``ReflexPhase``, ``Stimulation``, ``Relations`` and the
+errors ``InputError`` (bad input, one line), ``SimulationDiverged``, ``MusclepipeError``.
+
+The public names are loaded on first use (PEP 562 module ``__getattr__``), so that
 ``import musclepipe`` and ``musclepipe --help`` do not pay for numba, pandas and scipy; the
 first ``musclepipe.simulate`` imports the numerics layer.
 
@@ -42,9 +70,14 @@ _EXPORTS = {
     "auto_substeps": "musclepipe.numerics.solve",
     "simulate": "musclepipe.numerics.solve",
     "simulate_batch": "musclepipe.numerics.solve",
+    "sweep": "musclepipe.pipeline.sweep",
+    "plot": "musclepipe.analysis.plotting",
 }
 
-__all__ = list(_EXPORTS)
+#: what ``from musclepipe import *`` gives and ``help(musclepipe)`` documents: the functions and
+#: data a notebook calls.  The classes stay attributes (``mp.RunSpec``): pydoc would print each
+#: dataclass's and enum's generated methods, ~1,500 lines that hide the functions.
+__all__ = [n for n in _EXPORTS if not n[:1].isupper() or n.isupper()]
 
 
 def __getattr__(name: str):

@@ -167,9 +167,9 @@ def test_lazy_package_keeps_its_public_names():
     import importlib
 
     names = set(mp.__all__)
-    assert {"simulate", "simulate_batch", "RunSpec", "MODELS", "THESIS", "InputError", "saturation_point"} <= names
-    assert names <= set(dir(mp))
-    for name in names:
+    assert {"simulate", "simulate_batch", "sweep", "plot", "MODELS", "THESIS", "saturation_point"} <= names
+    assert names <= set(mp._EXPORTS) <= set(dir(mp))  # the classes (RunSpec, ...) are attributes too
+    for name in mp._EXPORTS:
         module = importlib.import_module(mp._EXPORTS[name])
         assert getattr(mp, name) is getattr(module, name), name
     with pytest.raises(AttributeError, match="no attribute 'simulat'"):

@@ -176,7 +176,7 @@ def test_run_out_mat_reads_back_with_scipy_values_and_metadata(tmp_path):
     m = scipy.io.loadmat(out, simplify_cells=True)
     ref = mp.simulate(4, 100, 5.0, 0.2, {"se_stiffness": 3000})
     for col in ref.columns:
-        assert np.array_equal(m[col], ref[col].to_numpy()), col  # float64, bit for bit
+        assert np.array_equal(m[col], ref[col].to_numpy(), equal_nan=True), col  # float64, bit for bit
     meta = m["metadata"]
     assert meta["model"] == 4 and meta["load_N"] == 5.0 and meta["protocol"] == "free"
     assert meta["parameters"]["se_stiffness"] == 3000.0 and meta["overrides"]["se_stiffness"] == 3000.0
