@@ -226,11 +226,9 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
 def compare(
     data: Path = typer.Option(..., "--data", "-d", help="data directory (after `musclepipe analyze`)"),
     out: Path = typer.Option(Path("reports/comparison.csv"), "--out", "-o", help="CSV to write"),
+    fmt: Format = format_option(),
 ) -> None:
     """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
-    from rich.console import Console
-    from rich.table import Table
-
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
     from musclepipe.cli.sweep_commands import heal, os_error_line
@@ -244,14 +242,13 @@ def compare(
         _fail(os_error_line(exc, "compare"), 1)
     except MusclepipeError as exc:
         _fail(str(exc))
-    table = Table(title="Zeren 2007, Tables 5.1-5.5: thesis vs reproduced")
-    for col in ("table", "model", "f (Hz)", "quantity", "thesis", "reproduced", "deviation", "tolerance", "verdict"):
-        table.add_column(col)
+    cells = []
     for r in rows.itertuples():
         rep = "-" if r.reproduced is None or r.reproduced != r.reproduced else f"{r.reproduced:.4f}"
-        table.add_row(str(r.table), str(r.model), str(r.frequency_hz), f"{r.quantity} ({r.unit})", f"{r.thesis:g}",
-                      rep, f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict)
-    Console(width=140).print(table)
+        cells.append((r.table, r.model, r.frequency_hz, f"{r.quantity} ({r.unit})", f"{r.thesis:g}", rep,
+                      f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict))
+    emit_table("Zeren 2007, Tables 5.1-5.5: thesis vs reproduced", ("table", "model", "f (Hz)", "quantity", "thesis",
+               "reproduced", "deviation", "tolerance", "verdict"), cells, fmt, width=140)
     bad = rows[rows.verdict.isin(FAILING)]
     for r in rows[rows.verdict.isin(FAILING + (KNOWN_DEVIATION,))].itertuples():
         typer.echo(f"{r.verdict}: Table {r.table}, {r.frequency_hz} Hz: {r.reason}", err=True)

@@ -9,9 +9,10 @@ the same run (the same run id in a sweep).
 Why pint rather than a table of our own: the parameters carry eight kinds of unit (m, kg, s, g,
 N/m, N*s/m, N/g, Hz/mm) and a person types many spellings of each (``mm``, ``um``, ``µm``,
 ``N/mm``, ``kN/m``, ``N s/m``, ``ms``); pint parses all of them, knows their dimensions (so ``30 N``
-for a length is refused by name) and is well kept.  Its cost, ~0.1 s to import and ~0.3 s to build
-the registry (measured in docs/cli.md), is paid only by a value that has a unit: a bare number
-never imports it, so ``musclepipe --help`` and every unit-less run start as before.
+for a length is refused by name) and is well kept.  Its cost, importing it and building the registry
+take about as long as importing pandas (measured in docs/cli.md), is paid only by a value that
+has a unit: a bare number never imports it, so ``musclepipe --help`` and every unit-less run
+start as before.
 
 A bare number outside its parameter's plausible range (:attr:`Parameter.plausible
 <musclepipe.model.parameters.Parameter.plausible>`: a length over 1 m, a stiffness below 1 N/m)
