@@ -2,19 +2,15 @@
 
 What must hold:
 
-* our inversion recovers the implemented fv to <= 5 % rms (of fv(0)) at every frequency, on the
-  thesis protocol and on our wide protocol, both per sample and over velocity bins;
-* the velocity range it reports is the one the runs really explore (the simulator's own filtered
-  CE velocity over the same samples), non-trivial on the thesis protocol and >= 50 cm/s wide on
-  ours;
-* the reconstruction matches the simulator's hidden signals (tendon force, CE length, velocity,
-  filtered velocity, CE force) although it only sees time, total length and the force record;
-* the thesis's eleven method variants are all computed on every frequency, and are far worse
-  (>= 15 % rms, >= 20x ours), as the thesis found;
+* the thesis's eleven method variants are all computed on every frequency, and miss the
+  implemented fv by >= 15 % rms, as the thesis found;
+* they are scored on each frequency's own fv table (``table_vmax``: where that table reaches
+  zero), never on its extrapolation; the earlier 44 cm/s scaling is kept beside, with the points it
+  read past the table's end counted;
 * the derivative method is -min(np.gradient(total length)) after the release;
 * the fits recover known slopes; Fmax is computed (Table 5.5), not hard-coded;
-* each piece of model knowledge matters (ablations are >= 10x worse than the full inversion);
-* the report files are written with the required columns;
+* the report files are written with the required columns, the thesis methods' table without the
+  round trip (tests/test_quickrelease_roundtrip.py), and the notes say what each method is given;
 * configs/quick-release.toml holds the wide protocol's hold length that Brent's method finds.
 
 The runs come from the session's swept dataset (``source``, tests/conftest.py).
@@ -27,7 +23,6 @@ import pandas as pd
 import pytest
 
 from musclepipe.analysis import quickrelease as qr
-from musclepipe.model.relations import fv
 from musclepipe.numerics.quantities import ending_point
 from musclepipe.numerics.solve import simulate
 
@@ -47,89 +42,52 @@ def _row(table, method, f):
     return r.iloc[0]
 
 
-@pytest.mark.parametrize("method", qr.OURS_METHODS)
-@pytest.mark.parametrize("f", FREQS)
-def test_ours_recovers_fv_within_target(table, method, f):
-    r = _row(table, method, f)
-    assert r.n_points > 1000
-    assert r.fv_rms_error <= TARGET, r.fv_rms_error
-    assert r.fv_rms_error_binned <= TARGET, r.fv_rms_error_binned
-
-
-def test_reported_velocity_range_is_real(table, source):
-    """The range is the simulator's own filtered CE velocity over the used samples, not an artefact."""
-    for protocol, method in (("thesis", "ours-thesis-protocol"), ("wide", "ours-wide-protocol")):
-        runs = qr.thesis_runs(source) if protocol == "thesis" else qr.wide_protocol(source)
-        for f in FREQS:
-            true_v = []
-            for run in (x for x in runs if x.frequency == f):
-                rec = qr.reconstruct_run(run)
-                k = qr.release_index(run.frame)
-                true_v.append(run.frame["ce_velocity_filtered_cm_s"].to_numpy()[k:][rec["used"].to_numpy()])
-            true_v = np.concatenate(true_v)
-            r = _row(table, method, f)
-            assert abs(r.v_min_cm_s - true_v.min()) < 0.05
-            assert abs(r.v_max_cm_s - true_v.max()) < 0.05
-            assert r.v_range_cm_s == pytest.approx(r.v_max_cm_s - r.v_min_cm_s)
-    # the thesis protocol explores a real but small range; ours a wide one, both directions
-    assert _row(table, "ours-thesis-protocol", 100).v_max_cm_s > 5.0
-    assert _row(table, "ours-thesis-protocol", 20).v_max_cm_s > 0.2
-    for f in FREQS:
-        r = _row(table, "ours-wide-protocol", f)
-        assert r.v_min_cm_s < -25.0 and r.v_max_cm_s > 25.0, (f, r.v_min_cm_s, r.v_max_cm_s)
-        assert r.v_range_cm_s >= 5 * _row(table, "ours-thesis-protocol", f).v_range_cm_s
-
-
-def test_thesis_protocol_is_capped_by_the_damper(table, source):
-    for f in FREQS:
-        cap = qr.damper_cap(source, f)
-        vmax = _row(table, "ours-thesis-protocol", f).v_max_cm_s
-        assert 0.8 * cap < vmax < 1.05 * cap, (f, cap, vmax)
-
-
-#: Largest reconstruction errors allowed on the used samples of every run (measured maxima over
-#: all 95 runs: 5e-6 N, 6e-6 mm, 0.075 cm/s, 0.022 cm/s, 0.3 % of the peak drive -- the residue
-#: of the CE force's jump at each stimulus, which 1e-4 s samples cannot resolve).
-HIDDEN_TOL = {"se_force_N": 1e-4, "ce_length_mm": 1e-4, "ce_velocity_cm_s": 0.15, "ce_velocity_filtered_cm_s": 0.05}
-FCE_TOL = 0.01  # fraction of the peak drive gain*h(0)*max fl
-
-
-@pytest.mark.parametrize("protocol", ["thesis", "wide"])
-def test_reconstruction_matches_hidden_signals(protocol, source):
-    """Only time, total length and the force record go in; the simulator's internals come out."""
-    runs = qr.thesis_runs(source) if protocol == "thesis" else qr.wide_protocol(source)
-    for run in runs:
-        f = run.frequency
-        obs = qr.observed_signals(run.frame, run.load)
-        assert list(obs.columns) == ["time_s", "total_length_mm", "force_N"]
-        k = qr.release_index(run.frame)
-        assert np.all(obs["force_N"].to_numpy()[k:] == run.load)  # no hidden tendon force after release
-        params = run.frame.attrs["musclepipe"]["parameters"]
-        rec = qr.reconstruct(obs, f, run.load, params)
-        truth = run.frame.iloc[k:]
-        u = rec["used"].to_numpy()
-        assert u.sum() > 100
-        for col, t in HIDDEN_TOL.items():
-            err = np.max(np.abs(rec[col].to_numpy()[u] - truth[col].to_numpy()[u]))
-            assert err < t, (f, run.load, col, err)
-        peak = params["newtons_per_gram"] * qr.twitch_g(params, np.array(0.0)) * max(qr.FL_FACTOR[f])
-        err = np.max(np.abs(rec["ce_force_N"].to_numpy()[u] - truth["ce_force_N"].to_numpy()[u]))
-        assert err < FCE_TOL * peak, (f, run.load, err, peak)
-        e = (rec["fv_estimate"].to_numpy()[u] - truth["fv_factor"].to_numpy()[u]) / fv(f, 0.0)
-        assert np.sqrt(np.mean(e * e)) < 0.01, (f, run.load)
-
-
-def test_thesis_methods_computed_and_much_worse(table):
-    th = table[table.method.isin(qr.THESIS_METHODS)]
-    assert set(th.method) == set(qr.THESIS_METHODS) and len(qr.THESIS_METHODS) == 11
-    assert len(th) == 11 * len(FREQS)
-    assert (th.n_points == len(qr.LOAD_FRACTIONS)).all()  # every fit converged on every load
-    assert th.fv_rms_error.notna().all()
-    worst_ours = table[table.method.isin(qr.OURS_METHODS)].fv_rms_error.max()
-    assert th.fv_rms_error.min() >= 0.15
-    assert th.fv_rms_error.min() >= 20 * worst_ours
+def test_thesis_methods_computed_and_far_off(table):
+    assert set(table.method) == set(qr.THESIS_METHODS) and len(qr.THESIS_METHODS) == 11
+    assert len(table) == 11 * len(FREQS)
+    assert (table.n_points == len(qr.LOAD_FRACTIONS)).all()  # every fit converged on every load
+    assert table.fv_rms_error.notna().all()
+    assert table.fv_rms_error.min() >= 0.15
     # the derivative method reads Body3's recoil: faster than the CE can ever shorten (Vmax)
     assert _row(table, "derivative", 100).v_max_cm_s > 44.0
+
+
+#: Where each thesis fv table reaches zero (§4.3.2.2: Vmax = 44 cm/s at 100 Hz; the lower
+#: frequencies' tables end earlier), read off the tables as printed.
+V0_THESIS = {100: 44.0, 80: 38.5, 60: 33.0, 40: 27.5, 20: 22.0}
+
+
+def test_table_vmax():
+    from musclepipe.model.relations import Relations
+
+    for f, v0 in V0_THESIS.items():
+        assert qr.table_vmax(f) == v0
+    fl = ((0.5, 1.5), (1.0, 1.0))
+    crossing = Relations(fv={50: ((-10.0, 0.0, 10.0, 20.0), (1.2, 1.0, 0.5, -0.5))}, fl={50: fl})
+    assert qr.table_vmax(50, crossing) == pytest.approx(15.0)  # between the nodes, linearly
+    never = Relations(fv={50: ((-10.0, 0.0, 10.0), (1.2, 1.0, 0.5))}, fl={50: fl})
+    assert qr.table_vmax(50, never) == 10.0  # stops at the last node, never on the extrapolation
+
+
+def test_thesis_methods_scored_on_their_own_table(table, source):
+    """F/Fmax against fv_f(V0(f) v/Vmax)/fv_f(0), recomputed here with np.interp on the printed
+    table; no point is read past the table; the 44 cm/s scaling reads the 20 Hz table past 22
+    cm/s (negative there) for every point with v/Vmax > 1/2."""
+    from musclepipe.model.relations import FV_FACTOR, FV_VELOCITY_CM_S
+
+    pts = qr.thesis_points(qr.thesis_runs(source))
+    for (m, f), g in pts.groupby(["method", "frequency_hz"]):
+        x, y = np.array(FV_VELOCITY_CM_S[f]), np.array(FV_FACTOR[f])
+        v = g.v_norm.to_numpy() * V0_THESIS[f]
+        assert (v <= x[-1] + 1e-12).all() and (v >= x[0]).all()
+        expected = np.sqrt(np.mean((g.f_norm.to_numpy() - np.interp(v, x, y) / np.interp(0.0, x, y)) ** 2))
+        r = _row(table, m, f)
+        assert r.fv_rms_error == pytest.approx(expected, rel=1e-12)
+        assert r.vmax_table_cm_s == V0_THESIS[f]
+        assert r.n_beyond_table_vmax44 == int((g.v_norm.to_numpy() * 44.0 > V0_THESIS[f]).sum())
+    at20 = pts[pts.frequency_hz == 20]
+    assert (at20[at20.v_norm > 0.5].fv_norm_at_v44 < 0).all() and (at20.v_norm > 0.5).any()
+    assert table[table.frequency_hz == 100].n_beyond_table_vmax44.sum() == 0
 
 
 def test_derivative_method_is_min_gradient(source):
@@ -193,13 +151,6 @@ def test_wide_protocol_holds_the_ce_at_lo(source):
         assert abs(ending_point(qr.runs._run(source, f, 0.0, wide[0].overrides)) - 40.0) < 0.01
 
 
-def test_each_piece_of_model_knowledge_matters(table):
-    ours = _row(table, "ours-thesis-protocol", 100).fv_rms_error
-    for name in qr.ABLATIONS:
-        err = _row(table, f"ablation-{name}-thesis-protocol", 100).fv_rms_error
-        assert err >= 10 * ours and err > 0.1, (name, err)
-
-
 def test_diagnosis_numbers(source):
     d = qr.diagnosis(source).set_index("frequency_hz")
     assert d.loc[100, "ce_ratio_release"] == pytest.approx(0.7426, abs=2e-3)  # on the ascending limb
@@ -211,19 +162,21 @@ def test_diagnosis_numbers(source):
 
 
 def test_write_report(tmp_path, table, source):
-    """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote our
-    per-frequency errors."""
+    """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote the
+    thesis methods' errors and say what each method is given."""
     paths = qr.write_report(tmp_path, source)
     csv = pd.read_csv(paths["csv"])
     assert list(csv.columns) == list(qr.COLUMNS)
     pd.testing.assert_frame_equal(csv, table, check_dtype=False, check_exact=False, rtol=1e-9, atol=0)
     pd.testing.assert_frame_equal(pd.read_csv(paths["diagnosis"]), qr.diagnosis(source), check_dtype=False,
                                   check_exact=False, rtol=1e-9, atol=0)
-    assert {"ours-thesis-protocol", "ours-wide-protocol"} <= set(csv.method)
-    non_thesis = set(csv.method) - set(qr.THESIS_METHODS)
-    assert all(m.startswith(("ours", "ablation-")) for m in non_thesis)
+    assert set(csv.method) == set(qr.THESIS_METHODS)  # the round trip is not a method
     text = paths["notes"].read_text()
     assert "**Diagnosis.**" in text and "nan" not in text.replace("nanometre", "")
-    for r in table[table.method.isin(qr.OURS_METHODS)].itertuples():
-        assert f"| {r.method} | {r.frequency_hz} | {r.n_points} |" in text
-        assert f"| {100 * r.fv_rms_error:.3f} % | {100 * r.fv_rms_error_binned:.3f} % |" in text
+    for m in qr.THESIS_METHODS:
+        cells = " | ".join(f"{100 * _row(table, m, f).fv_rms_error:.1f} %" for f in FREQS)
+        assert f"| {m} | {cells} |" in text
+    assert "## What each method is given" in text
+    for name, given in qr.GIVEN.items():
+        assert f"* **{name}**: {given}." in text
+    assert "musclepipe identify" in qr.diagnosis_paragraph(table, src=source)

@@ -9,7 +9,7 @@ from html.parser import HTMLParser
 
 import pytest
 
-from musclepipe.analysis.claims import CLAIMS, KNOWN_FAILURES
+from musclepipe.analysis.claims import CLAIMS, KNOWN_DEVIATIONS
 from musclepipe.analysis.figures import FIGURES, render
 from musclepipe.analysis.report import write_report
 from musclepipe.numerics.quantities import saturation_point
@@ -110,7 +110,9 @@ def report(tmp_path_factory, source):
 def test_report_markdown_holds_tables_claims_findings_figures_provenance(report):
     _, md, _ = report
     assert md.count("| 5.") == 25  # every cell of Tables 5.1-5.5
-    assert "| inconsistent |" in md and "| fail |" in md
+    assert "| inconsistent |" in md and "| fail |" not in md  # a known deviation is not a failure
+    assert next(line for line in md.splitlines() if line.startswith("| m7_5N_ia_by_frequency |")).endswith(
+        "| known_deviation |")
     for c in CLAIMS:
         assert f"| {c.name} |" in md
     for title in FINDINGS:
@@ -140,7 +142,7 @@ def test_report_html_sections_tables_and_numbers(report):
     assert cells[("5.4", "80")][8] == "inconsistent" and cells[("5.5", "60")][8] == "known_deviation"
     assert sum(row[8] == "pass" for row in comparison[1:]) == 23
     verdicts = {row[0]: row[-1] for row in claims[1:]}
-    assert verdicts == {c.name: "fail" if c.name in KNOWN_FAILURES else "pass" for c in CLAIMS}
+    assert verdicts == {c.name: "known_deviation" if c.name in KNOWN_DEVIATIONS else "pass" for c in CLAIMS}
     findings = [li for li in p.texts("li") if li.startswith(tuple(FINDINGS))]
     assert [next(t for t in FINDINGS if li.startswith(t)) for li in findings] == FINDINGS  # one item each, in order
     gain = saturation_point(simulate(1, 100, overrides={"newtons_per_gram": 9.81e-3}))

@@ -3,8 +3,11 @@
 Each claim reads the runs the statement is about from the sweep dataset (a
 :class:`~musclepipe.analysis.runs.RunSource` over ``configs/thesis.toml``, which holds every one
 of them) and returns the measured value, the expectation, the tolerance and a verdict.  Statements read off figures get 1 % or half a unit of
-the last printed digit, whichever is larger.  A claim we do not reproduce stays ``fail`` with
-its explanation in ``KNOWN_FAILURES``; its tolerance is not loosened.
+the last printed digit, whichever is larger.  A claim we do not reproduce but understand is
+``known_deviation``, as a cell of ``musclepipe compare`` is: its tolerance is not loosened; instead
+:data:`KNOWN_DEVIATIONS` measures the mechanism we name and pins it to a band, and the reason the
+ledger prints is formatted from those measurements.  Outside the band, or for any other failing
+claim, the verdict is ``fail`` (and ``musclepipe tables --claims`` exits 1).
 """
 
 from __future__ import annotations
@@ -28,6 +31,15 @@ class Verdict:
     expected: str
     tolerance: str
     passed: bool
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """What a known deviation's check measured: ``within`` its pinned band or not, and the reason,
+    formatted from the numbers it measured."""
+
+    within: bool
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -206,12 +218,39 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("m9_oscillation_period", "§5.9, Fig 5.48", _m9_period),
 )
 
-#: Claims we do not reproduce, and why (measured, not assumed).
-KNOWN_FAILURES = {
-    "m7_5N_ia_by_frequency": (
-        "at 60 Hz and 5 N the muscle nearly balances the load (CE ~38.7 mm) and the 60 Hz ripple "
-        "carries the spindle SE length about +-0.05 mm across its 2 mm reference, so Ia is "
-        "intermittently non-zero (max ~16 Hz) in both spindle-length readings; the thesis's "
-        "Fig. 5.31 shows zero"
-    ),
+#: The m7 claim's pinned band: at 60 Hz Ia may reach this rate (Hz), and the spindle SE length
+#: may exceed its 2 mm reference by this much (mm), and no more (`musclepipe tables --claims`
+#: measured 15.9 Hz and +0.069 mm).
+M7_60HZ_IA_MAX_HZ = 25.0
+M7_60HZ_SE_EXCESS_MM = 0.1
+
+
+def _m7_ia_5n_deviation(src: RunSource) -> Deviation:
+    """Why ``m7_5N_ia_by_frequency`` fails, measured: Ia is as the thesis says at 20, 40, 80 and
+    100 Hz; at 60 Hz and 5 N the muscle nearly balances the load and the stimulus ripple carries
+    the spindle SE length a little above its 2 mm reference, so Ia fires intermittently, where
+    the thesis's Fig. 5.31 shows zero.  Within the band only while that is the whole story."""
+    mx = {f: float(src.frame(7, f, 5.0).ia_rate_hz.max()) for f in FREQUENCIES_HZ}
+    df = src.frame(7, 60, 5.0)
+    ref = 1e3 * df.attrs["musclepipe"]["parameters"]["reflex_reference_length"]  # d = 0 there (SPEC §7)
+    last = df.time_s > df.time_s.iloc[-1] - 1.0  # the last second: the held state
+    ce = float(df.ce_length_mm[last].mean())
+    se = df.spindle_se_length_mm[last].to_numpy()
+    firing = float(np.mean(df.ia_rate_hz[last].to_numpy() > 1e-9))
+    others = all(mx[f] < 1e-9 for f in (80, 100)) and all(mx[f] > 1.0 for f in (20, 40))
+    excess = float(se.max()) - ref
+    within = others and 0.0 < mx[60] <= M7_60HZ_IA_MAX_HZ and 0.0 < excess <= M7_60HZ_SE_EXCESS_MM
+    reason = (f"at 60 Hz and 5 N the muscle nearly balances the load (CE {ce:.2f} mm, mean of the last second) and "
+              f"the 60 Hz ripple carries the spindle SE length over {se.min():.3f}-{se.max():.3f} mm, "
+              f"{excess:+.3f} mm past its {ref:g} mm reference, so Ia fires {100 * firing:.0f} % "
+              f"of that second (max {mx[60]:.1f} Hz) where the thesis's Fig. 5.31 shows zero; 20, 40, 80, 100 Hz "
+              f"{'are' if others else 'are NOT'} as the thesis says (band: Ia <= {M7_60HZ_IA_MAX_HZ:g} Hz, "
+              f"<= {M7_60HZ_SE_EXCESS_MM:g} mm past the reference)")
+    return Deviation(within, reason)
+
+
+#: Claims we do not reproduce but understand: name -> the check that measures why
+#: (verdict ``known_deviation`` while it is ``within`` its band, else ``fail``).
+KNOWN_DEVIATIONS: dict[str, Callable[[RunSource], Deviation]] = {
+    "m7_5N_ia_by_frequency": _m7_ia_5n_deviation,
 }

@@ -3,7 +3,7 @@ from the sweep dataset (:class:`~musclepipe.analysis.runs.RunSource` over ``conf
 
 from __future__ import annotations
 
-from musclepipe.analysis.claims import CLAIMS, CLAIMS_CONFIGS, KNOWN_FAILURES
+from musclepipe.analysis.claims import CLAIMS, CLAIMS_CONFIGS, KNOWN_DEVIATIONS as KNOWN_CLAIM_DEVIATIONS
 from musclepipe.analysis.runs import THESIS_CONFIG, as_source
 from musclepipe.model.thesis import KNOWN_DEVIATIONS, reference_tables
 from musclepipe.numerics.quantities import ending_point, saturation_point
@@ -13,7 +13,7 @@ _Q = {"saturation_point": saturation_point, "ending_point": ending_point}
 #: Verdict of a cell outside its tolerance but inside the pinned band of
 #: :data:`musclepipe.model.thesis.KNOWN_DEVIATIONS` (explained there); beyond the band it is ``fail``.
 KNOWN_DEVIATION = "known_deviation"
-#: Verdicts that make ``musclepipe compare`` exit non-zero.
+#: Verdicts that make ``musclepipe compare`` and ``musclepipe tables --claims`` exit non-zero.
 FAILING = ("fail", "missing")
 
 
@@ -68,18 +68,29 @@ def tables_markdown(source=None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def claim_verdict(claim, src) -> dict:
+    """One claim checked on ``src``: its verdict (``pass``; ``known_deviation`` when it fails the way
+    :data:`musclepipe.analysis.claims.KNOWN_DEVIATIONS` measures and pins; else ``fail``) and the
+    explanation (the measured reason of a known deviation, also when it left its band)."""
+    v = claim.check(src)
+    verdict, explanation = ("pass" if v.passed else "fail"), ""
+    known = KNOWN_CLAIM_DEVIATIONS.get(claim.name)
+    if not v.passed and known is not None:
+        d = known(src)
+        verdict = KNOWN_DEVIATION if d.within else "fail"
+        explanation = d.reason if d.within else f"outside the pinned band of the deviation we understand: {d.reason}"
+    return dict(name=claim.name, source=claim.source, expected=v.expected, measured=v.measured, tolerance=v.tolerance,
+                verdict=verdict, explanation=explanation)
+
+
 def claims_frame(source=None):
-    """The claims ledger: name, source, expected, measured, tolerance, verdict, explanation; each
-    claim checked once on the runs of ``source`` (a RunSource or a data directory, default ``data``)."""
+    """The claims ledger: name, source, expected, measured, tolerance, verdict (as
+    :func:`claim_verdict`; ``fail`` rows are in :data:`FAILING`), explanation; each claim checked
+    once on the runs of ``source`` (a RunSource or a data directory, default ``data``)."""
     import pandas as pd
 
     src = as_source(source, CLAIMS_CONFIGS)
-    rows = []
-    for c in CLAIMS:
-        v = c.check(src)
-        rows.append(dict(name=c.name, source=c.source, expected=v.expected, measured=v.measured, tolerance=v.tolerance,
-                         verdict="pass" if v.passed else "fail", explanation=KNOWN_FAILURES.get(c.name, "")))
-    return pd.DataFrame(rows)
+    return pd.DataFrame([claim_verdict(c, src) for c in CLAIMS])
 
 
 def claims_markdown(ledger=None) -> str:
@@ -90,6 +101,6 @@ def claims_markdown(ledger=None) -> str:
     notes = []
     for c in ledger.itertuples():
         lines.append(f"| {c.name} | {c.source} | {c.expected} | {c.measured} | {c.tolerance} | {c.verdict} |")
-        if c.explanation:
-            notes.append(f"- `{c.name}` fails: {c.explanation}.")
+        if c.verdict != "pass":
+            notes.append(f"- `{c.name}` {c.verdict}: {c.explanation or 'not explained'}.")
     return "\n".join(lines + [""] + notes) + "\n"

@@ -142,7 +142,7 @@ def tables(
     csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
     data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
 ) -> None:
-    """Reproduce Tables 5.1-5.5 (or the claims) from the runs in DIR, beside the thesis's values."""
+    """Reproduce Tables 5.1-5.5 (or the claims; exit 1 if a claim fails) from the runs in DIR, beside the thesis's values."""
     from musclepipe.analysis.tables import (
         claims_frame,
         claims_markdown,
@@ -161,6 +161,10 @@ def tables(
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text)
+    if claims:  # as `compare`: exit 1 on a failing claim, a known deviation (explained, pinned) does not
+        from musclepipe.cli.claims_exit import claims_exit
+
+        claims_exit(ledger)
 
 
 @app.command()

@@ -21,7 +21,9 @@ def diagnosis(src=None) -> pd.DataFrame:
     middle point (where the thesis's best method reads its slope): CE velocity, filtered
     velocity, fv actually applied and fv at the unfiltered velocity, and the damper's and PE's
     share of the CE force; the share of the first swing of total length that is tendon recoil;
-    the derivative method's velocity; the post-release oscillation period.
+    the derivative method's velocity; the post-release oscillation period; and the range of the
+    filtered CE velocity (what fv sees) after the release over all the protocol's loads at that
+    frequency -- the part of the fv table the thesis protocol explores at all.
     """
     rows = []
     runs = thesis_runs(source(src))
@@ -51,6 +53,8 @@ def diagnosis(src=None) -> pd.DataFrame:
         swing = x[k] - x[e[1]]
         ce_short = L[k] - L[e[1]]
         period = float(np.mean(np.diff(t[[i for j, i in enumerate(e) if j % 2 == 0][:4]])))
+        vf_all = np.concatenate([x.frame.ce_velocity_filtered_cm_s.to_numpy()[release_index(x.frame):]
+                                 for x in runs if x.frequency == f])
         rows.append(dict(
             frequency_hz=f, load_N=r.load, fmax_N=r.fmax, ce_length_release_mm=Lr, ce_ratio_release=Lr / 40.0,
             fl_release_rel_peak=float(fl(f, Lr / 40.0) / max(FL_FACTOR[f])), pe_force_release_N=pe_r,
@@ -64,6 +68,7 @@ def diagnosis(src=None) -> pd.DataFrame:
             first_swing_mm=swing, tendon_share_of_first_swing=1.0 - ce_short / swing,
             derivative_velocity_cm_s=derivative_velocity(df), oscillation_period_ms=period * 1e3,
             filter_delay_ms=0.5 * (p["filter_taps"] - 1) * p["filter_period"] * 1e3,
+            explored_vf_min_cm_s=float(vf_all.min()), explored_vf_max_cm_s=float(vf_all.max()),
         ))
     return pd.DataFrame(rows)
 

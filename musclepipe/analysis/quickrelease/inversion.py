@@ -1,23 +1,34 @@
-"""Our quick-release analysis (SPEC §8): invert the documented model to recover fv.
+"""The simulator's quick-release round trip (SPEC §8): invert the documented model exactly.
 
-Signals used: the total length, the force record (the catch force during the hold -- the
-thesis's Fig 5.50 scope, from which it reads Fmax -- and the load ef after the release) and the
-documented parameters, tables, twitch (eq. 4.1) and stimulus train.  Body3's equation gives the
-tendon force (tr = ef - m3 x3''); the tendon stiffness gives Body2's position x2; the CE, PE and
-damper forces cancel in the momentum of Body1 + Body2, so m (x1 + x2)'' = k (x3 - (x1 + x2))
-gives x1 + x2 by filtering the total length through Body1's oscillator (no derivative); hence
-the CE length and velocity.  Body2's equation gives the muscle tension, from which the PE and
-damper forces are subtracted to leave the CE force; dividing by the twitch drive
-gain*h(tau)*fl(L/Lo) leaves fv.  The velocity fv sees is the documented 500-tap moving average
-of the reconstructed CE velocity, so the pairs (filtered velocity, fv) are compared with the
-implemented table directly.  The hold phase (the filter's history) follows from the catch force
-and the left/right symmetry of the held muscle.
+**A verification utility, not a method.**  :func:`reconstruct` is handed every true parameter of
+the run (``frame.attrs``), the fl table, the twitch law (eq. 4.1), the stimulus times and the
+500-tap filter, and it differentiates noise-free samples on the solver's own grid.  That it
+recovers the implemented fv shows that our equations invert as documented -- it is the named
+round-trip test of the simulator (``tests/test_quickrelease_roundtrip.py``) -- not that fv can be
+measured: told k_SE 1 % high, or given 1 nm of length noise, it fails (:func:`sensitivity`).  It
+stays in the package because the notes and the figures show it as that check; the method an
+experimenter can use (measured length and force, parameters unknown) is ``musclepipe identify``
+(``docs/identify.md``), and the thesis's methods are compared in
+:func:`~.scoring.quick_release_table`.
 
-:func:`sensitivity` measures what a wrong parameter or a noisy length costs the inversion.
+The inversion: Body3's equation gives the tendon force (tr = ef - m3 x3''); the tendon stiffness
+gives Body2's position x2; the CE, PE and damper forces cancel in the momentum of Body1 + Body2,
+so m (x1 + x2)'' = k (x3 - (x1 + x2)) gives x1 + x2 by filtering the total length through Body1's
+oscillator (no derivative); hence the CE length and velocity.  Body2's equation gives the muscle
+tension, from which the PE and damper forces are subtracted to leave the CE force; dividing by
+the twitch drive gain*h(tau)*fl(L/Lo) leaves fv.  The velocity fv sees is the documented 500-tap
+moving average of the reconstructed CE velocity, so the pairs (filtered velocity, fv) are compared
+with the implemented table directly.  The hold phase (the filter's history) follows from the
+catch force and the left/right symmetry of the held muscle.
+
+:func:`roundtrip_table` scores it per frequency and protocol (with :data:`ABLATIONS`, what each
+piece of model knowledge is worth); :func:`sensitivity` what a wrong parameter or a noisy length
+costs it.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Mapping, Sequence
 
@@ -204,6 +215,53 @@ def binned_relation(samples: pd.DataFrame, frequency: int) -> pd.DataFrame:
                          v_mean_cm_s=float(v[sel].mean()), fv_estimate=float(s["fv_estimate"].to_numpy()[sel].mean()),
                          fv_true=float(s["fv_true"].to_numpy()[sel].mean())))
     return pd.DataFrame(rows)
+
+
+#: The round trip's rows (besides the ablations): the two protocols.
+ROUNDTRIP_METHODS = ("roundtrip-thesis-protocol", "roundtrip-wide-protocol")
+#: What the round trip must reach (tests/test_quickrelease_roundtrip.py): rms fv error <= 5 % of fv(0).
+TARGET_RMS = 0.05
+ROUNDTRIP_COLUMNS = ("method", "protocol", "frequency_hz", "n_points", "v_range_cm_s", "v_min_cm_s", "v_max_cm_s",
+                     "fv_rms_error", "fv_rms_error_binned", "fmax_N")
+
+
+def _roundtrip_rows(name: str, protocol: str, runs: Sequence[Release], **flags) -> list[dict]:
+    s = ours_samples(runs, **flags)
+    rows = []
+    for f in dict.fromkeys(r.frequency for r in runs):
+        sf = s[s.frequency_hz == f]
+        fv0 = float(fv(f, 0.0))
+        rel = binned_relation(s, f)
+        rows.append(dict(
+            method=name, protocol=protocol, frequency_hz=int(f), n_points=int(len(sf)),
+            v_min_cm_s=float(sf.vf_cm_s.min()), v_max_cm_s=float(sf.vf_cm_s.max()),
+            fv_rms_error=rms((sf.fv_estimate - sf.fv_true) / fv0),
+            fv_rms_error_binned=rms((rel.fv_estimate - rel.fv_true) / fv0),
+            fmax_N=float(next(r.fmax for r in runs if r.frequency == f)),
+        ))
+    return rows
+
+
+@functools.lru_cache(maxsize=1)
+def _roundtrip(src) -> pd.DataFrame:
+    rows = []
+    for protocol, runs in (("thesis", thesis_runs(src)), ("wide", wide_protocol(src))):
+        rows += _roundtrip_rows(f"roundtrip-{protocol}-protocol", protocol, runs)
+    for protocol, runs in (("thesis", thesis_runs(src)), ("wide", wide_protocol(src))):
+        for name, flags in ABLATIONS.items():
+            rows += _roundtrip_rows(f"ablation-{name}-{protocol}-protocol", protocol, runs, **flags)
+    df = pd.DataFrame(rows)
+    df["v_range_cm_s"] = df["v_max_cm_s"] - df["v_min_cm_s"]
+    return df[list(ROUNDTRIP_COLUMNS)]
+
+
+def roundtrip_table(src=None) -> pd.DataFrame:
+    """The round trip per protocol and frequency (runs of ``src``: a RunSource or a data directory),
+    and its ablations: fv_rms_error over every used sample, fv estimate against the implemented fv
+    at the reconstructed filtered velocity, as a fraction of fv(0); fv_rms_error_binned the same
+    over velocity bins (uniform weight over the range); v_min/max_cm_s the filtered CE velocity
+    over the used samples (the range the protocol explores)."""
+    return _roundtrip(source(src)).copy()
 
 
 def rms(x) -> float:

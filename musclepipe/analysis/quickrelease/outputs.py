@@ -1,11 +1,13 @@
-"""The quick-release files: the method table and the diagnosis (CSV, read back by
-``musclepipe report --quick-release DIR``) and the notes (Markdown)."""
+"""The quick-release files: the thesis methods' table and the diagnosis (CSV, read back by
+``musclepipe report --quick-release DIR``), the simulator's round trip (CSV; a test of our code,
+not a method) and the notes (Markdown)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from musclepipe.analysis.quickrelease.diagnosis import diagnosis
+from musclepipe.analysis.quickrelease.inversion import roundtrip_table
 from musclepipe.analysis.quickrelease.prose import notes_markdown
 from musclepipe.analysis.quickrelease.runs import source
 from musclepipe.analysis.quickrelease.scoring import quick_release_table
@@ -14,11 +16,12 @@ from musclepipe.analysis.quickrelease.scoring import quick_release_table
 #: What :func:`write_report` writes (``musclepipe report --quick-release DIR`` reads the CSVs).
 TABLE_CSV = "quick_release.csv"
 DIAGNOSIS_CSV = "quick_release_diagnosis.csv"
+ROUNDTRIP_CSV = "quick_release_roundtrip.csv"
 NOTES_MD = "quick_release_notes.md"
 
 
 def write_report(directory: str | Path = "reports", data=None) -> dict[str, Path]:
-    """Write the method table, the diagnosis and the notes into ``directory``, from the runs of
+    """Write the thesis methods' table, the diagnosis, the round trip and the notes into ``directory``, from the runs of
     ``data`` (a data directory swept with ``configs/quick-release.toml``, default ``data``, or a
     RunSource)."""
     src = source(data)
@@ -29,6 +32,9 @@ def write_report(directory: str | Path = "reports", data=None) -> dict[str, Path
     table.to_csv(csv, index=False, float_format="%.10g")
     diag = d / DIAGNOSIS_CSV
     diagnosis(src).to_csv(diag, index=False, float_format="%.10g")
+    rt = roundtrip_table(src)
+    trip = d / ROUNDTRIP_CSV
+    rt.to_csv(trip, index=False, float_format="%.10g")
     md = d / NOTES_MD
-    md.write_text(notes_markdown(table, src=src))
-    return {"csv": csv, "diagnosis": diag, "notes": md}
+    md.write_text(notes_markdown(table, roundtrip=rt, src=src))
+    return {"csv": csv, "diagnosis": diag, "roundtrip": trip, "notes": md}

@@ -9,9 +9,14 @@
   scope), ``poly3`` (cubic) and ``exp2`` a*exp(b*t)+c*exp(d*t);
 * ``derivative``: the maximum negative derivative of the total length (np.gradient).
 
-Each gives one velocity per load; the thesis then plots F/Fmax (Fmax = saturation point of the
-hold) against v/Vmax (Vmax = the largest initial slope of the method) and compares with the
-implemented fv, normalised as fv(v)/fv(0) against v/44 cm/s (SPEC §3).
+What they are given: the total-length record (Body3's position) after the release, the load ef
+and Fmax (the saturation point of the hold's force record) -- data only, no parameter of the
+model.  Each gives one velocity per load; the thesis then plots F/Fmax against v/Vmax (Vmax = the
+largest initial slope of the method) and compares with the implemented fv.  We score that against
+each frequency's own table, fv(v/Vmax * V0(f))/fv(0), V0(f) = the velocity at which that table
+reaches zero (:func:`table_vmax`: 44 cm/s at 100 Hz, 22 cm/s at 20 Hz, §4.3.2.2).  Scaling every
+frequency by 44 cm/s instead reads the 20 Hz table (which ends at 22 cm/s) on its linear
+extrapolation, where it is negative; ``fv_norm_at_v44`` keeps that reading for comparison.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from scipy.optimize import OptimizeWarning, curve_fit
 from scipy.signal import find_peaks
 
 from musclepipe.analysis.quickrelease.runs import Release, release_index
-from musclepipe.model.relations import VMAX_CM_S, fv
+from musclepipe.model.relations import THESIS_RELATIONS, VMAX_CM_S, Relations, fv
 
 POINTS = 4  # the thesis fits the first four point pairs
 FIT_FORMS: tuple[str, ...] = ("exp1", "exp", "power", "poly3", "exp2")
@@ -172,12 +177,27 @@ def thesis_method_velocities(run: Release) -> dict[str, float]:
     return out
 
 
+def table_vmax(frequency: int, relations: Relations = THESIS_RELATIONS) -> float:
+    """V0(f), cm/s: the smallest shortening velocity at which the fv table of ``frequency`` reaches
+    zero (linear between its nodes); the last node when it never does, so that scoring reads the
+    table and never its extrapolation.  The thesis's tables: 44, 38.5, 33, 27.5, 22 cm/s at 100,
+    80, 60, 40, 20 Hz (§4.3.2.2 ii gives Vmax = 44 cm/s for the 100 Hz table)."""
+    v, y = (np.asarray(a, float) for a in relations.fv[frequency])
+    for i in range(1, len(v)):
+        if v[i] > 0.0 and y[i] <= 0.0:
+            return float(v[i - 1] + (v[i] - v[i - 1]) * y[i - 1] / (y[i - 1] - y[i])) if y[i - 1] > 0.0 else float(v[i])
+    return float(v[-1])
+
+
 THESIS_METHODS: tuple[str, ...] = tuple(f"{n}-{f}" for n in ("upper", "middle") for f in FIT_FORMS) + ("derivative",)
 
 
 def thesis_points(runs: Sequence[Release]) -> pd.DataFrame:
     """One row per (run, thesis method): load, Fmax, velocity, its normalisation and the
-    implemented fv at the normalised velocity (``runs``: e.g. :func:`thesis_runs`)."""
+    implemented fv at the normalised velocity (``runs``: e.g. :func:`thesis_runs`):
+    ``fv_norm_at_v`` on the frequency's own table (v_norm * :func:`table_vmax`), ``fv_norm_at_v44``
+    at v_norm * 44 cm/s at every frequency (the earlier reading; ``beyond_table_44`` marks the
+    points it took off the table's end), ``fv_norm_at_v_absolute`` at v itself (cm/s)."""
     rows = []
     for r in runs:
         for m, v in thesis_method_velocities(r).items():
@@ -186,6 +206,10 @@ def thesis_points(runs: Sequence[Release]) -> pd.DataFrame:
     vmax = df.groupby(["method", "frequency_hz"])["v_cm_s"].transform("max")
     df["f_norm"] = df["load_N"] / df["fmax_N"]
     df["v_norm"] = df["v_cm_s"] / vmax
-    df["fv_norm_at_v"] = [float(fv(f, vn * VMAX_CM_S) / fv(f, 0.0)) for f, vn in zip(df.frequency_hz, df.v_norm)]
+    v0 = df["frequency_hz"].map(lambda f: table_vmax(int(f)))
+    df["vmax_table_cm_s"] = v0
+    df["fv_norm_at_v"] = [float(fv(f, vn * w) / fv(f, 0.0)) for f, vn, w in zip(df.frequency_hz, df.v_norm, v0)]
+    df["fv_norm_at_v44"] = [float(fv(f, vn * VMAX_CM_S) / fv(f, 0.0)) for f, vn in zip(df.frequency_hz, df.v_norm)]
+    df["beyond_table_44"] = df["v_norm"] * VMAX_CM_S > v0 + 1e-12
     df["fv_norm_at_v_absolute"] = [float(fv(f, v) / fv(f, 0.0)) for f, v in zip(df.frequency_hz, df.v_cm_s)]
     return df
