@@ -179,7 +179,7 @@ def tables(
     data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
     fmt: Format = format_option(),
 ) -> None:
-    """Reproduce Tables 5.1-5.5 (or the claims) from the runs in DIR, beside the thesis's values.
+    """Reproduce Tables 5.1-5.5 (or the claims; exit 1 if a claim fails) from the runs in DIR, beside the thesis's values.
 
     On a terminal the tables are drawn (rich); piped, or with --format markdown, they are Markdown."""
     from musclepipe.analysis.tables import (
@@ -207,6 +207,10 @@ def tables(
     except OSError as exc:
         _fail(os_error_line(exc, "tables"), 1)
     emit_markdown(text, fmt)
+    if claims:  # as `compare`: exit 1 on a failing claim, a known deviation (explained, pinned) does not
+        from musclepipe.cli.claims_exit import claims_exit
+
+        claims_exit(ledger)
 
 
 @app.command()
