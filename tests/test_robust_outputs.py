@@ -192,3 +192,27 @@ def test_a_failure_record_that_cannot_be_written_is_named(tmp_path):
     line = next(ln for ln in r.stderr.splitlines() if ln.startswith("error "))
     assert f"failed/{run_id}.json" in line and ".parquet" not in line, line
     assert os.strerror(errno.ENOTDIR) in line or os.strerror(errno.EEXIST) in line, line
+
+
+# ----------------------------------------------------------------------------- atomic outputs
+
+
+@pytest.mark.parametrize("option", ["--out", "--csv"])
+def test_tables_outputs_on_a_full_disk_are_one_line_and_leave_nothing(tmp_path, monkeypatch, option):
+    import pandas as pd
+
+    from musclepipe.analysis import tables
+
+    # the tables' text and ledger as if the runs were there (the writing is what is tested)
+    monkeypatch.setattr(tables, "tables_markdown", lambda data: "| table |\n")
+    monkeypatch.setattr(tables, "claims_frame", lambda data: pd.DataFrame({"name": ["x"], "explanation": [""]}))
+    monkeypatch.setattr(tables, "claims_markdown", lambda ledger: "| claim |\n")
+    out = tmp_path / "reports"
+    target = out / ("t.md" if option == "--out" else "c.csv")
+    with full_disk(out, monkeypatch):
+        r = invoke("tables", *(["--claims"] if option == "--csv" else []), option, target)
+        assert_exit(r, 1)
+        (line,) = r.stderr.splitlines()
+        assert line.startswith("error: tables: cannot write ") and target.name in line
+        assert "No space left on device" in line
+        assert sorted(p.name for p in out.rglob("*") if p.name != "filler") == []
