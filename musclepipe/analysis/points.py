@@ -67,7 +67,10 @@ def analyze(data: str | Path) -> pd.DataFrame:
     if table is not None:
         table = table.filter(pc.is_in(table.column("run_id"), pa.array(sorted(done), pa.string())))
     if table is None or table.num_rows == 0:
-        (data / POINTS).unlink(missing_ok=True)  # it describes runs that are gone
+        try:
+            (data / POINTS).unlink(missing_ok=True)  # it describes runs that are gone
+        except OSError:
+            pass  # a read-only disk: compare refuses it anyway (its digest no longer matches)
         raise InputError(f"no complete runs under {str(data)!r} (summary rows under {str(data / 'summary')!r}, "
                          f"with their traces where the sweep keeps them); run `musclepipe sweep` first")
     frame = table.to_pandas()
