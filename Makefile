@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare bench clean
+.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -73,9 +73,17 @@ compare: sweep-thesis
 	$(MP) analyze --data $(DATA)
 	$(MP) compare --data $(DATA) --out reports/comparison.csv
 
+# REPORT.html and the web viewer in headless Chromium (installed with apt-get where missing, as on
+# CI): screenshots under reports/screenshots, fails on literal Markdown in the rendered text or a
+# port `musclepipe view` leaves served after SIGTERM (scripts/browser_check.py).  Run after `make reproduce`.
+browser-check: setup
+	@command -v chromium > /dev/null || { $$(command -v sudo) apt-get update -q && $$(command -v sudo) apt-get install -y -q chromium; }
+	CI=1 $(BIN)/python scripts/browser_check.py --report reports/REPORT.html --out reports/screenshots \
+		$$(test -f reports/thesis.rrd && echo --rrd reports/thesis.rrd)
+
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py
 	$(BIN)/python benchmarks/bench_cli.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.* reports/comparison.csv reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.*
+	rm -rf $(VENV) reports/tables.md reports/claims.* reports/comparison.csv reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.* reports/screenshots

@@ -9,6 +9,7 @@ from html.parser import HTMLParser
 
 import pytest
 
+from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
 from musclepipe.analysis.claims import CLAIMS, KNOWN_FAILURES
 from musclepipe.analysis.figures import FIGURES, render
 from musclepipe.analysis.report import write_report
@@ -16,7 +17,8 @@ from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import simulate
 
 BLOCKS = {"p", "li", "h1", "h2", "h3", "h4", "td", "th", "pre", "blockquote"}
-SECTIONS = ["Tables 5.1-5.5: thesis vs reproduced", "Claims ledger (SPEC §9)", "Findings", "Figures", "Provenance"]
+SECTIONS = ["Contents", "Summary", "Tables 5.1-5.5: thesis vs reproduced", "Claims ledger (SPEC §9)", "Findings",
+            "Figures", "Provenance"]
 FINDINGS = ["Gain.", "Typo in Table 5.4.", "Reflex-frequency artefact.", "Model-5 ambiguity.", "Quick release."]
 
 
@@ -98,11 +100,18 @@ def test_the_literal_markdown_check_finds_what_a_home_made_converter_leaves():
     assert literal_markdown("<p><strong>Gain.</strong> a - b, x # y</p><ul><li>one</li></ul>") == []
 
 
+#: The figures the report fixture draws: two of Model 1's section, Fig 5.19 of Model 2's.
+DRAWN = ("5.1", "5.4", "5.19")
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, source):
     out = tmp_path_factory.mktemp("report")
     figs = out / "figures"
-    render(next(f for f in FIGURES if f.number == "5.1"), figs, source)
+    drawn = [f for f in FIGURES if f.number in DRAWN]
+    for f in drawn:
+        render(f, figs, source)
+    captions_frame(drawn, source, quick_release=False).to_csv(figs / CAPTIONS_CSV, index=False)
     r = write_report(out, figs, command="pytest", data=source)
     return r, r["md"].read_text(), r["html"].read_text()
 
@@ -117,7 +126,7 @@ def test_report_markdown_holds_tables_claims_findings_figures_provenance(report)
         assert f"**{title}**" in md
     m = re.search(r"(\d+) stimuli with that form against (\d+) with the integrated", md)
     assert m and int(m.group(1)) != int(m.group(2))  # the artefact, measured
-    assert "![fig_5_1](figures/fig_5_1.png)" in md and "commit:" in md and "numba" in md
+    assert "![Figure 1](figures/fig_5_1.png)" in md and "commit:" in md and "numba" in md
 
 
 def test_report_html_has_no_literal_markdown(report):
@@ -147,8 +156,8 @@ def test_report_html_sections_tables_and_numbers(report):
     assert f"saturates at {gain:.4f} N" in findings[0]
     assert set(FINDINGS) <= set(p.inline["strong"]) and "Diagnosis." in p.inline["strong"]
     assert "Force-length:" in p.inline["em"] and "--reflex-phase integrated" in p.inline["code"]
-    # the figure is embedded: its data URI holds the PNG's bytes
-    assert r["figures"] == 1 and len(p.images) == 1
+    # the figures are embedded: their data URIs hold the PNGs' bytes
+    assert r["figures"] == len(DRAWN) and len(p.images) == len(DRAWN)
     head, b64 = p.images[0].split(",", 1)
     assert head == "data:image/png;base64"
     assert base64.b64decode(b64) == (r["md"].parent / "figures" / "fig_5_1.png").read_bytes()
@@ -180,3 +189,72 @@ def test_report_with_a_missing_csv_is_a_one_line_error(tmp_path):
                         "--comparison", str(tmp_path / "nope.csv")], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe compare" in r.stderr
     assert not (tmp_path / "REPORT.md").exists()
+
+
+class Anchors(HTMLParser):
+    """The ids of the headings and the hrefs of the links of a page."""
+
+    def __init__(self, page: str):
+        super().__init__()
+        self.ids, self.hrefs = {}, []
+        self._heading = None
+        self.feed(page)
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag in ("h2", "h3") and "id" in a:
+            self._heading = a["id"]
+            self.ids[a["id"]] = ""
+        elif tag == "a":
+            self.hrefs.append(a.get("href", ""))
+
+    def handle_endtag(self, tag):
+        if tag in ("h2", "h3"):
+            self._heading = None
+
+    def handle_data(self, data):
+        if self._heading:
+            self.ids[self._heading] += data
+
+
+def test_report_opens_with_linked_contents_of_every_section(report):
+    _, _, page = report
+    a = Anchors(page)
+    headings = [h for h in a.ids.values() if h != "Contents"]
+    assert headings[:2] == ["Summary", "Tables 5.1-5.5: thesis vs reproduced"]
+    assert "Model 1: isometric contraction" in headings and "Model 2: force-velocity" in headings
+    links = [h for h in a.hrefs if h.startswith("#")]
+    # one link per heading but Contents itself, in page order, each to a heading's id
+    assert [h[1:] for h in links] == [i for i, text in a.ids.items() if text != "Contents"]
+    assert page.index(">Contents<") < page.index(">Summary<")
+
+
+def test_every_figure_has_a_numbered_caption_in_its_models_section(report):
+    _, md, _ = report
+    caps = re.findall(r"^\*\*Figure (\d+)\.\*\* (.+)$", md, flags=re.M)
+    assert [int(n) for n, _ in caps] == list(range(1, len(DRAWN) + 1))
+    for (_, text), number in zip(caps, DRAWN):
+        assert f"redraws thesis Fig. {number}." in text
+    m1, m2 = md.index("### Model 1: isometric contraction"), md.index("### Model 2: force-velocity")
+    assert m1 < md.index("fig_5_1.png") < md.index("fig_5_4.png") < m2 < md.index("fig_5_19.png")
+    # Fig 5.4's sentence: the b = 0 run's ripple, from its run
+    assert re.search(r"ripples by [0-9.]+ N peak to peak \(b = 0\)", caps[1][1])
+
+
+def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
+    """The computed sentence matches the runs: the frequencies whose CE length passes below 0 mm,
+    the lowest length, and the PE balance L = Lo_pe - mean F_ce / k_pe that explains it (SPEC §1:
+    PE 196 N/m, natural length 40 mm; Model 2 has no force-length relation)."""
+    _, md, _ = report
+    text = re.search(r"^\*\*Figure 3\.\*\* (.+)$", md, flags=re.M).group(1)
+    runs = {f: source.frame(2, f, 0.0, duration=5.0) for f in (20, 40, 60, 80, 100)}
+    below = [f for f, df in runs.items() if df.ce_length_mm.min() < 0]
+    assert below == [60, 80, 100]  # SPEC §10: below 0 mm at 60, 80 and 100 Hz
+    lowest = min(runs, key=lambda f: runs[f].ce_length_mm.min())
+    assert f"below 0 mm at 100 Hz, 80 Hz and 60 Hz (lowest {runs[lowest].ce_length_mm.min():.1f} mm at {lowest} Hz)" in text
+    last = runs[100][runs[100].time_s >= 4.0]
+    predicted = 40.0 - last.ce_force_N.mean() / 196.0 * 1e3
+    assert f"resting length of {predicted:.1f} mm" in text
+    assert f"the run's mean there is {last.ce_length_mm.mean():.1f} mm" in text
+    assert abs(predicted - last.ce_length_mm.mean()) < 1.0  # the explanation holds: PE balances the CE
+    assert "no force-length relation" in text

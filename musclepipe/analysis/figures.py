@@ -171,9 +171,14 @@ def render(fig: Figure, out_dir: Path, source=None) -> Path:
 
 def render_all(out_dir: str | Path, source=None) -> list[Path]:
     """Every figure: the catalogue above and the quick-release Figs 5.56-5.62, from the runs of
-    ``source`` (a RunSource or a data directory, default ``data``)."""
+    ``source`` (a RunSource or a data directory, default ``data``), and their captions
+    (:func:`~musclepipe.analysis.captions.captions_frame`) as ``out_dir/captions.csv`` for the report."""
+    from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
+
     source = as_source(source, FIGURE_CONFIGS)
-    return [render(fig, Path(out_dir), source) for fig in FIGURES] + render_quick_release(out_dir, source)
+    paths = [render(fig, Path(out_dir), source) for fig in FIGURES] + render_quick_release(out_dir, source)
+    captions_frame(FIGURES, source).to_csv(Path(out_dir) / CAPTIONS_CSV, index=False)
+    return paths
 
 
 #: Drawn by :func:`render_quick_release` rather than from the catalogue.

@@ -1,11 +1,13 @@
 """reports/REPORT.md and a self-contained REPORT.html (the same Markdown rendered by markdown-it-py,
-figures embedded as data URIs): comparison, claims, findings, figures,
+figures embedded as data URIs), laid out as a short paper: linked contents, summary, the Tables
+5.1-5.5 comparison, the claims ledger, the findings, the figures in one section per model, each
+with a numbered caption (what it shows, the thesis figure it redraws, what to see, computed:
+:mod:`musclepipe.analysis.captions`), the study sections (:mod:`musclepipe.analysis.report_parts`),
 provenance.  Every number in it is computed when the report is written, from the CSVs of the
 stages before it where given and from the sweep dataset (``--data``) otherwise."""
 
 from __future__ import annotations
 
-import base64
 import platform
 import sys
 from datetime import datetime, timezone
@@ -14,6 +16,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from musclepipe.analysis.captions import CAPTIONS_CSV
+from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
@@ -94,14 +98,16 @@ def _comparison_frame(path: Path | None, src) -> pd.DataFrame:
 
 def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,
                  comparison: str | Path | None = None, claims: str | Path | None = None,
-                 quick_release: str | Path | None = None, data=None) -> dict:
+                 quick_release: str | Path | None = None, data=None, studies=None) -> dict:
     """Write REPORT.md and REPORT.html into ``out``.
 
     comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
     quick_release: the folder where ``python -m musclepipe.analysis.quickrelease`` wrote its CSVs.  What is
     not given is computed from the runs of ``data`` (a data directory swept with ``configs/thesis.toml``
     and ``configs/quick-release.toml``, default ``data``, or a RunSource; slower, same numbers), and
-    so are the findings.
+    so are the findings.  studies: the study sections to add (default
+    :data:`~musclepipe.analysis.report_parts.STUDY_SECTIONS`; each reads its files under ``out``).
+    The figures' captions come from ``figures_dir/captions.csv`` (``musclepipe figures`` writes it).
     """
     out = Path(out)
     from musclepipe.analysis import quickrelease as qr
@@ -127,15 +133,23 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             versions[p] = "not installed"
-    figs = sorted(figures_dir.glob("fig_5_*.png"), key=lambda p: [int(x) for x in p.stem.split("_")[1:]])
+    figs = {".".join(p.stem.split("_")[1:]): p for p in
+            sorted(figures_dir.glob("fig_5_*.png"), key=lambda p: [int(x) for x in p.stem.split("_")[1:]])}
+    cap_path = figures_dir / CAPTIONS_CSV
+    captions = pd.read_csv(cap_path, dtype={"number": str}) if cap_path.is_file() else None
+    fig_md, n_figs = figure_sections(figs, captions, out)
     notes = [f"- **{r.verdict}** Table {r.table}, {r.frequency_hz} Hz: {r.reason}" for r in rows.itertuples()
              if r.verdict in ("fail", "inconsistent", KNOWN_DEVIATION)]
     fails = claims[claims.verdict == "fail"]
-    images = {p: f"![{p.stem}]({p.relative_to(out) if p.is_relative_to(out) else p})" for p in figs}
-    md = [
-        "# musclepipe report: Zeren (2007) reproduced",
+    n_pass = int((rows.verdict == "pass").sum())
+    body = [
+        "## Summary",
         "",
-        f"Written {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by `{command or 'musclepipe report'}`.",
+        f"Zeren's nine Simulink Hill-type muscle models (MSc thesis, 2007) re-implemented and run again: "
+        f"{n_pass} of the {len(rows)} cells of Tables 5.1-5.5 reproduce within their tolerance, "
+        f"{int((claims.verdict == 'pass').sum())} of {len(claims)} claims of the thesis's text hold, and "
+        f"{n_figs} of its chapter-5 figures are redrawn from the runs, each with what to see in it. "
+        "Every number on this page is computed from the sweep dataset when the page is written.",
         "",
         "## Tables 5.1-5.5: thesis vs reproduced",
         "",
@@ -143,7 +157,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         *notes,
         "",
-        f"{int((rows.verdict == 'pass').sum())} of {len(rows)} cells pass, "
+        f"{n_pass} of {len(rows)} cells pass, "
         f"{int((rows.verdict == 'fail').sum())} fail, {int((rows.verdict == 'inconsistent').sum())} inconsistent "
         f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
         "pinned: it fails as soon as it drifts).",
@@ -161,8 +175,11 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Figures",
         "",
-        *images.values(),
+        "The thesis's chapter-5 figures, redrawn from the swept runs with its axes and units (dashed lines: the "
+        "thesis's table values), by the model whose section of the thesis shows them.",
         "",
+        *fig_md,
+        *study_sections(out, STUDY_SECTIONS if studies is None else studies, n_figs),
         "## Provenance",
         "",
         f"- commit: {_git()}; simulator version {src.frame(1, 100).attrs['musclepipe']['simulator_version']} "
@@ -175,33 +192,22 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "then `report --comparison --claims --quick-release`)",
         "",
     ]
+    md = [
+        "# musclepipe report: Zeren (2007) reproduced",
+        "",
+        f"Written {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by `{command or 'musclepipe report'}`.",
+        "",
+        "## Contents",
+        "",
+        *contents(body),
+        "",
+        *body,
+    ]
     md_text = "\n".join(md)
     (out / "REPORT.md").write_text(md_text)
-    # the HTML embeds the figures: the same Markdown with each image's link replaced by its data URI
-    embedded = {line: f"![{p.stem}]({_data_uri(p)})" for p, line in images.items()}
-    (out / "REPORT.html").write_text(_html("\n".join(embedded.get(line, line) for line in md)))
-    return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": len(figs),
+    (out / "REPORT.html").write_text(html(md_text, out))
+    return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": n_figs,
             "fails": int((rows.verdict == "fail").sum())}
-
-
-#: The HTML page's whole stylesheet (inline, so that REPORT.html is one self-contained file).
-STYLE = ("body{font-family:sans-serif;max-width:960px;margin:auto;line-height:1.4} "
-         "table{border-collapse:collapse;font-size:12px} td,th{border:1px solid #ccc;padding:2px 6px} "
-         "code{font-size:90%;background:#f4f4f4;padding:0 2px} img{display:block;max-width:100%}")
-
-
-def _data_uri(png: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()
-
-
-def _html(md_text: str) -> str:
-    """REPORT.md rendered by markdown-it-py (CommonMark and pipe tables; raw HTML in the text is
-    escaped, not passed through), in a page with the inline :data:`STYLE`."""
-    from markdown_it import MarkdownIt
-
-    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md_text)
-    return ("<!doctype html><html><head><meta charset='utf-8'><title>musclepipe report</title>"
-            f"<style>{STYLE}</style></head><body>{body}</body></html>")
 
 
 if __name__ == "__main__":  # pragma: no cover

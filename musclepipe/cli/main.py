@@ -256,21 +256,6 @@ def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="pro
 
 
 @app.command()
-def view(
-    file: Path = typer.Argument(..., help="a .rrd recording (musclepipe run/sweep --rrd)"),
-    web: bool = typer.Option(False, "--web", help="serve the web viewer on http://127.0.0.1:9090 instead (headless machines)"),
-) -> None:
-    """Open a recording in the rerun viewer."""
-    from musclepipe.analysis.recording import view as _view
-
-    try:
-        code = _view(file, web=web)
-    except MusclepipeError as exc:
-        _fail(str(exc))
-    raise typer.Exit(int(code or 0))
-
-
-@app.command()
 def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs"),
             data: Path = typer.Option(Path("data"), "--data", "-d",
                                       help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
@@ -297,6 +282,9 @@ def _register_sweep_commands() -> None:
 
 
 _register_sweep_commands()
+from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
+
+_register_view(app)
 
 
 def main() -> None:

@@ -30,7 +30,15 @@ DEFAULT_GROUPS = ("forces", "lengths", "velocities", "spindle_velocity", "ia", "
 #: Above this many runs there are no per-run tabs (the per-model overlays remain).
 MAX_RUN_TABS = 24
 #: A view with more series than this shows no legend (hovering still names each series).
-MAX_LEGEND_SERIES = 12
+MAX_LEGEND_SERIES = 24
+#: Colours of the runs overlaid in a model's tab, in run order (matplotlib's tab10, then tab20's light ones).
+RUN_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+              (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (255, 187, 120),
+              (152, 223, 138), (255, 152, 150), (197, 176, 213), (196, 156, 148), (247, 182, 210), (199, 199, 199),
+              (219, 219, 141), (158, 218, 229))
+#: Overlaid runs: with at least this many, an axis spans the 10th-90th percentile of the runs' own
+#: extremes, so that one divergent run (b = 0: CE velocity +-1000 cm/s) does not flatten the rest.
+ROBUST_RANGE_RUNS = 5
 
 
 @dataclass(frozen=True)
@@ -39,29 +47,31 @@ class Signal:
     group: str
     label: str
     color: tuple[int, int, int]
-    needs: str | None = None  # model flag the signal needs: "spindle", "fv", "fl"
+    needs: str | None = None  # model flag the signal needs: "spindle", "reflex", "fv", "fl"
+    overlay: bool = True  # a view of its own in a model's tab of overlaid runs
 
 
 SIGNALS = (
     Signal("se_force_N", "forces", "SE force", (31, 119, 180)),
-    Signal("se_left_force_N", "forces", "left SE force", (23, 190, 207)),
+    Signal("se_left_force_N", "forces", "left SE force", (23, 190, 207), overlay=False),
     Signal("ce_force_N", "forces", "CE force", (214, 39, 40)),
-    Signal("spindle_force_N", "forces", "spindle force", (44, 160, 44), "spindle"),
+    Signal("spindle_force_N", "forces", "spindle force", (44, 160, 44), "spindle", overlay=False),
     Signal("total_length_mm", "lengths", "total length", (31, 119, 180)),
     Signal("ce_length_mm", "lengths", "CE length", (214, 39, 40)),
     Signal("spindle_se_length_mm", "lengths", "spindle SE length", (44, 160, 44), "spindle"),
     Signal("ce_velocity_cm_s", "velocities", "CE velocity", (255, 127, 14)),
-    Signal("ce_velocity_filtered_cm_s", "velocities", "CE velocity filtered", (214, 39, 40)),
+    Signal("ce_velocity_filtered_cm_s", "velocities", "CE velocity filtered", (214, 39, 40), overlay=False),
     Signal("spindle_se_velocity_filtered_mm_s", "spindle_velocity", "spindle SE velocity filtered",
-           (44, 160, 44), "spindle"),
-    Signal("ia_rate_hz", "ia", "Ia firing rate", (148, 103, 189), "spindle"),
-    Signal("stimulus_frequency_hz", "ia", "stimulus frequency", (127, 127, 127)),
+           (44, 160, 44), "spindle", overlay=False),
+    # the Ia panel only where Ia feeds back (Models 7-8): elsewhere the stimulus frequency is a flat line
+    Signal("ia_rate_hz", "ia", "Ia firing rate", (148, 103, 189), "reflex"),
+    Signal("stimulus_frequency_hz", "ia", "stimulus frequency", (127, 127, 127), "reflex", overlay=False),
     Signal("fv_factor", "factors", "fv factor", (148, 103, 189), "fv"),
     Signal("fl_factor", "factors", "fl factor", (140, 86, 75), "fl"),
-    Signal("work_ce_J", "energy", "CE work", (214, 39, 40)),
-    Signal("work_load_J", "energy", "load work", (31, 119, 180)),
-    Signal("dissipated_J", "energy", "dissipated", (255, 127, 14)),
-    Signal("stored_energy_change_J", "energy", "stored energy change", (44, 160, 44)),
+    Signal("work_ce_J", "energy", "CE work", (214, 39, 40), overlay=False),
+    Signal("work_load_J", "energy", "load work", (31, 119, 180), overlay=False),
+    Signal("dissipated_J", "energy", "dissipated", (255, 127, 14), overlay=False),
+    Signal("stored_energy_change_J", "energy", "stored energy change", (44, 160, 44), overlay=False),
 )
 
 
@@ -84,6 +94,8 @@ class RunLayout:
     short: str  # within its model's tab: "100 Hz, ef 5 N"
     model: int | None
     groups: dict[str, list[Signal]] = field(default_factory=dict)  # group -> signals recorded
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # column -> (finite min, max)
+    release_s: float | None = None  # Model 9: when the held end is let go (a marker in the lengths and forces)
 
 
 def describe(meta: dict, index: int) -> tuple[str, str, str, int | None]:
@@ -131,10 +143,31 @@ def recorded_signals(df: pd.DataFrame, model: int | None, groups: Sequence[str])
     return {g: out[g] for g in groups if g in out}
 
 
-def _shade(rgb: tuple[int, int, int], j: int, n: int) -> list[int]:
-    """Run j of n in one overlay: the signal's colour, mixed with up to 60 % white."""
-    f = 0.0 if n <= 1 else 0.6 * j / (n - 1)
-    return [round(c + (255 - c) * f) for c in rgb]
+def signal_ranges(df: pd.DataFrame, groups: dict[str, list[Signal]], rows: slice) -> dict[str, tuple[float, float]]:
+    """Column -> (min, max) of its finite samples, for the overlays' axis ranges."""
+    out = {}
+    for sigs in groups.values():
+        for s in sigs:
+            x = np.asarray(df[s.column].to_numpy()[rows], dtype=np.float64)
+            x = x[np.isfinite(x)]
+            if len(x):
+                out[s.column] = (float(x.min()), float(x.max()))
+    return out
+
+
+def axis_range(members: list["RunLayout"], column: str) -> tuple[float, float] | None:
+    """The y range of an overlay of ``column``: every run's extremes, or with
+    :data:`ROBUST_RANGE_RUNS` runs or more the 10th percentile of their minima to the 90th of their
+    maxima (one divergent run of a model's 16 is left off-scale), padded by 5 %."""
+    spans = np.array([r.ranges[column] for r in members if column in r.ranges])
+    if not len(spans):
+        return None
+    if len(spans) >= ROBUST_RANGE_RUNS:
+        lo, hi = float(np.quantile(spans[:, 0], 0.1)), float(np.quantile(spans[:, 1], 0.9))
+    else:
+        lo, hi = float(spans[:, 0].min()), float(spans[:, 1].max())
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi) * 0.05, 1e-3)
+    return lo - pad, hi + pad
 
 
 # ----------------------------------------------------------------------------- styles and blueprint
@@ -148,41 +181,77 @@ def _by_model(runs: list[RunLayout]) -> dict[int | None, list[RunLayout]]:
 
 
 def send_styles(rec, runs: list[RunLayout]) -> None:
+    """Each scope's series names and signal colours (static; a model's overlays recolour per run in
+    the blueprint), and the release marker's style."""
     import rerun as rr
 
-    single = len(runs) == 1
-    for members in _by_model(runs).values():
-        for j, r in enumerate(members):
-            for group, sigs in r.groups.items():
-                names = [s.label if single else f"{s.label} · {r.short}" for s in sigs]
-                colors = [_shade(s.color, j, len(members)) for s in sigs]
-                rec.log(f"{ROOT}/{r.name}/{group}", rr.SeriesLines(names=names, colors=colors), static=True)
+    for r in runs:
+        for group, sigs in r.groups.items():
+            rec.log(f"{ROOT}/{r.name}/{group}", rr.SeriesLines(names=[s.label for s in sigs],
+                                                               colors=[s.color for s in sigs]), static=True)
+        if r.release_s is not None:
+            rec.log(f"{ROOT}/{r.name}/release", rr.SeriesPoints(names=["release"], colors=[(0, 0, 0)],
+                                                                markers=["cross"], marker_sizes=[6.0]), static=True)
+
+
+def _scope_grid(name: str, members: list[RunLayout]):
+    """A grid of the thesis's scopes, each a view of the members' scope entities (one run: its own tab)."""
+    import rerun.blueprint as rrb
+
+    views = []
+    for group, title in GROUPS.items():
+        paths = [f"{ROOT}/{r.name}/{group}" for r in members if group in r.groups]
+        paths += [f"{ROOT}/{r.name}/release" for r in members if r.release_s is not None and group == "lengths"]
+        if paths:
+            n_series = sum(len(r.groups.get(group, ())) for r in members)
+            views.append(rrb.TimeSeriesView(name=title, origin=ROOT, contents=paths,
+                                            plot_legend=rrb.PlotLegend(visible=n_series <= MAX_LEGEND_SERIES)))
+    return rrb.Grid(*views, grid_columns=2, name=name)
+
+
+def _overlay_grid(name: str, members: list[RunLayout]):
+    """A model's runs overlaid: one view per signal, each run's entity in that view showing only
+    that signal, in the run's colour and named by the run (the legend), the y axis robust to a
+    divergent run (:func:`axis_range`)."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    views = []
+    for sig in SIGNALS:
+        if not sig.overlay:
+            continue
+        having = [(j, r) for j, r in enumerate(members) if sig in r.groups.get(sig.group, ())]
+        if not having:
+            continue
+        overrides = {}
+        for j, r in having:
+            sigs = r.groups[sig.group]
+            color = RUN_COLORS[j % len(RUN_COLORS)]
+            overrides[f"{ROOT}/{r.name}/{sig.group}"] = rr.SeriesLines(
+                colors=[color] * len(sigs), names=[r.short] * len(sigs), visible_series=[s is sig for s in sigs])
+        unit = GROUPS[sig.group].rsplit(" (", 1)[-1].rstrip(")") if "(" in GROUPS[sig.group] else "-"
+        lo_hi = axis_range([r for _, r in having], sig.column)
+        views.append(rrb.TimeSeriesView(
+            name=f"{sig.label} ({unit})", origin=ROOT, contents=list(overrides), overrides=overrides,
+            axis_y=None if lo_hi is None else rrb.ScalarAxis(range=lo_hi),
+            plot_legend=rrb.PlotLegend(visible=len(having) <= MAX_LEGEND_SERIES)))
+    return rrb.Grid(*views, grid_columns=2, name=name)
 
 
 def blueprint(runs: list[RunLayout]):
-    """The viewer layout (see the module docstring)."""
+    """The viewer layout (see the package docstring)."""
     import rerun.blueprint as rrb
 
-    def grid(name: str, members: list[RunLayout]):
-        views = []
-        for group, title in GROUPS.items():
-            paths = [f"{ROOT}/{r.name}/{group}" for r in members if group in r.groups]
-            if paths:
-                n_series = sum(len(r.groups.get(group, ())) for r in members)
-                views.append(rrb.TimeSeriesView(  # a legend of many overlaid runs would hide the plot
-                    name=title, origin=ROOT, contents=paths,
-                    plot_legend=rrb.PlotLegend(visible=n_series <= MAX_LEGEND_SERIES)))
-        return rrb.Grid(*views, grid_columns=2, name=name)
-
     if len(runs) == 1:
-        root = grid(runs[0].label, runs)
+        root = _scope_grid(runs[0].label, runs)
     else:
         tabs = []
         for model, members in _by_model(runs).items():
             title = "other runs" if model is None else f"Model {model}: {get_model(model).name}"
-            tabs.append(grid(f"{title} ({len(members)} run{'s' if len(members) > 1 else ''})", members))
+            title = f"{title} ({len(members)} run{'s' if len(members) > 1 else ''})"
+            tabs.append(_scope_grid(title, members) if len(members) == 1 else _overlay_grid(title, members))
         if len(runs) <= MAX_RUN_TABS:
-            tabs += [grid(r.label, [r]) for r in runs]
+            tabs += [_scope_grid(r.label, [r]) for r in runs]
         root = rrb.Tabs(*tabs, active_tab=0)
     return rrb.Blueprint(root, rrb.TimePanel(timeline=TIMELINE), auto_layout=False, auto_views=False,
                          collapse_panels=False)

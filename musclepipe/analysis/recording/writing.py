@@ -23,7 +23,9 @@ from musclepipe.analysis.recording.layout import (
     describe,
     recorded_signals,
     send_styles,
+    signal_ranges,
 )
+from musclepipe.numerics.quantities import hold_end
 from musclepipe.pipeline.io import temp_name
 
 
@@ -91,6 +93,7 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
                     name = f"{name}_{i}"
             used.add(name)
             run = RunLayout(name, label, short, model, recorded_signals(df, model, groups))
+            run.ranges = signal_ranges(df, run.groups, rows)
             runs.append(run)
             base = f"{ROOT}/{name}"
             info = {k: v for k, v in meta.items() if k in ("run_id", "model", "frequency_hz", "load_N")}
@@ -103,6 +106,14 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
                 values = np.column_stack([np.asarray(df[s.column].to_numpy()[rows], dtype=np.float64)
                                           for s in sigs])
                 rec.send_columns(f"{base}/{group}", indexes=[times], columns=rr.Scalars.columns(scalars=values))
+            release = hold_end(meta)
+            if release is not None and "total_length_mm" in df.columns:  # Model 9: a marker where it is let go
+                t = df["time_s"].to_numpy()
+                i = min(int(np.searchsorted(t, release)), len(t) - 1)
+                run.release_s = float(t[i])
+                rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t[i] * 1e9)), "ns"))
+                rec.log(f"{base}/release", rr.Scalars(float(df["total_length_mm"].iloc[i])))
+                rec.reset_time()
         if not runs:
             raise RecordingError("no runs to record")
         send_styles(rec, runs)
