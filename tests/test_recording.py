@@ -51,11 +51,12 @@ SCOPES = {  # entity -> DataFrame columns, in series order
     "factors": ["fv_factor", "fl_factor"],
 }
 SPINDLE_ONLY = {"spindle_force_N", "spindle_se_length_mm", "spindle_se_velocity_filtered_mm_s", "ia_rate_hz"}
+REFLEX_ONLY = {"ia_rate_hz", "stimulus_frequency_hz"}  # the Ia panel: Models 7-8 only
 
 
 def expected_columns(model: int, group: str) -> list[str]:
     m = mp.get_model(model)
-    cols = [c for c in SCOPES[group] if m.spindle or c not in SPINDLE_ONLY]
+    cols = [c for c in SCOPES[group] if (m.spindle or c not in SPINDLE_ONLY) and (m.reflex or c not in REFLEX_ONLY)]
     return [c for c in cols if (c != "fv_factor" or m.fv) and (c != "fl_factor" or m.fl)]
 
 
@@ -137,9 +138,9 @@ def test_what_each_model_has_and_how_it_is_named(sweep_rrd):
         rb = ch.to_record_batch()
         if ch.is_static and "SeriesLines:names" in rb.schema.names:
             names[ch.entity_path] = rb.column(rb.schema.names.index("SeriesLines:names")).to_pylist()[0]
-    assert names["/runs/m4_f100_ef5/forces"] == ["SE force · 100 Hz, ef 5 N", "left SE force · 100 Hz, ef 5 N",
-                                                  "CE force · 100 Hz, ef 5 N"]
-    assert names["/runs/m7_f40_ef10/ia"] == ["Ia firing rate · 40 Hz, ef 10 N", "stimulus frequency · 40 Hz, ef 10 N"]
+    assert names["/runs/m4_f100_ef5/forces"] == ["SE force", "left SE force", "CE force"]
+    assert names["/runs/m7_f40_ef10/ia"] == ["Ia firing rate", "stimulus frequency"]
+    assert "/runs/m4_f100_ef5/ia" not in names  # no reflex: no Ia panel
     assert set(names) == set(got)  # every series is styled, once
 
 
@@ -162,7 +163,7 @@ def test_the_blueprint_is_laid_out_like_the_thesis_scopes(sweep_rrd):
     bp1 = blueprint_of(one)
     assert bp1["containers"] == ["Model 4, 100 Hz, ef 5 N"]
     assert sorted(name for name, _ in bp1["views"]) == sorted(
-        ["Forces (N)", "Lengths (mm)", "CE velocity (cm/s)", "Ia (Hz)", "fv / fl factors"])
+        ["Forces (N)", "Lengths (mm)", "CE velocity (cm/s)", "fv / fl factors"])
 
 
 def test_rerun_rrd_verify_passes(sweep_rrd):
@@ -220,13 +221,13 @@ def test_the_file_appears_whole_or_not_at_all(tmp_path, run):
 
 
 def test_a_two_second_run_records_well_under_a_second(tmp_path, run):
-    df = run(4, 100, 5.0)  # 2 s: 20,001 samples x 10 series (Model 4 has no spindle)
+    df = run(4, 100, 5.0)  # 2 s: 20,001 samples x 9 series (Model 4: no spindle, no reflex)
     write_recording(df, tmp_path / "warm.rrd")
     t0 = time.perf_counter()
     path = write_recording(df, tmp_path / "m4.rrd")
     elapsed = time.perf_counter() - t0
     assert elapsed < 0.5, elapsed  # measured ~0.02 s
-    assert sum(v.size for v in read_back(path).values()) == 20001 * 10
+    assert sum(v.size for v in read_back(path).values()) == 20001 * 9
 
 
 # ----------------------------------------------------------------------------- viewer
@@ -246,7 +247,10 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
         def __init__(self, cmd):
             started.append(cmd)
 
-        def wait(self):
+        def wait(self, timeout=None):
+            return 0
+
+        def poll(self):
             return 0
 
     monkeypatch.setattr(recording.viewer.subprocess, "Popen", FakeViewer)
@@ -259,7 +263,60 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
     assert view(path, web=True) == 0
     exe = recording.rerun_cli()
     assert len(exe) == 1 and os.path.basename(exe[0]).lower().startswith("rerun")  # the binary, not python
-    assert started[-1] == [*exe, "--web-viewer", "--bind", "127.0.0.1", str(path)]
+    assert started[-1] == [*exe, "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "9090", "--port", "9876",
+                           str(path)]
     monkeypatch.setenv("DISPLAY", ":0")
     assert view(path) == 0
     assert started[-1] == viewer_command(path) == [*exe, str(path)]
+
+
+def blueprint_rows(path) -> dict:
+    """Entity path -> {component: last value} of the file's blueprint store."""
+    reader = RrdReader(path)
+    (bp,) = reader.blueprints()
+    rows: dict[str, dict] = {}
+    for ch in reader.stream(store=bp).collect().stream():
+        rb = ch.to_record_batch()
+        for name in rb.schema.names:
+            if ":" in name:
+                rows.setdefault(ch.entity_path, {})[name] = rb.column(rb.schema.names.index(name)).to_pylist()[-1]
+    return rows
+
+
+def test_a_models_runs_are_overlaid_one_colour_per_run_with_a_legend_and_a_robust_axis(tmp_path, run):
+    """Model 1's tab: a view per signal, every run a colour of its own named by the run (the
+    legend), the CE-velocity axis not blown up by the b = 0 run; Ia only for Model 7; a release
+    marker for Model 9."""
+    m1 = [run(1, 100, 0.0, 0.3, o) for o in ((), (("pe_damping", 0.0),), (("muscle_mass", 0.2),),
+                                             (("pe_rest_length", 0.03),), (("pe_damping", 500.0),),
+                                             (("se_stiffness", 1000.0),))]
+    frames = [*m1, run(7, 40, 10.0, 0.3), run(7, 100, 5.0, 0.3), run(9, 100, 1.0, 1.2), run(9, 100, 2.0, 1.2)]
+    path = write_recording(frames, tmp_path / "m.rrd")
+    rows = blueprint_rows(path)
+    views = {e: r["ViewBlueprint:display_name"][0] for e, r in rows.items() if "ViewBlueprint:display_name" in r}
+    overrides = [(e.split("/")[2], e.split("/overrides")[1].split("/visualizers")[0], r) for e, r in rows.items()
+                 if "/ViewContents/overrides/" in e and "SeriesLines:colors" in r]
+    se = [(ent, r) for v, ent, r in overrides if views[f"/view/{v}"] == "SE force (N)" and ent.startswith("/runs/m1_")]
+    assert len(se) == len(m1)
+    colours = {r["SeriesLines:colors"][r["SeriesLines:visible_series"].index(True)] for _, r in se}
+    assert len(colours) == len(m1)  # a colour per run
+    assert {r["SeriesLines:names"][0] for _, r in se} >= {"100 Hz, ef 0 N", "100 Hz, ef 0 N, pe_damping=0"}
+    for _, r in se:  # only the SE force of each run's forces entity shows in this view
+        assert r["SeriesLines:visible_series"] == [True, False, False]
+    b0 = frames[1].ce_velocity_cm_s
+    assert b0.abs().max() > 300  # the b = 0 run does blow up
+    (vel,) = {v for v, ent, r in overrides if views[f"/view/{v}"] == "CE velocity (cm/s)" and ent.startswith("/runs/m1_")}
+    lo, hi = rows[f"/view/{vel}/ScalarAxis"]["ScalarAxis:range"][0]
+    others = [f.ce_velocity_cm_s for i, f in enumerate(m1) if i != 1]
+    assert lo <= min(v.min() for v in others) and hi >= max(v.max() for v in others)  # every other run in view
+    assert hi - lo < 0.25 * (b0.max() - b0.min())
+    names = set(views.values())
+    assert "Ia firing rate (Hz)" in names and "Ia (Hz)" in names  # Model 7's overlay and its own tab
+    ia_views = [v for v, ent, r in overrides if views[f"/view/{v}"] == "Ia firing rate (Hz)"]
+    assert ia_views and all(ent.startswith("/runs/m7_") for v, ent, r in overrides if v in ia_views)
+    got = read_back(path, with_time=True)
+    (t_ns, marker), = [v for k, v in got.items() if k.startswith("/runs/m9_f100_ef1") and k.endswith("/release")]
+    m9 = frames[8]
+    assert len(t_ns) == 1 and abs(t_ns[0] / 1e9 - 1.0) < 2e-3  # at the release (1 s)
+    i = int(np.argmin(np.abs(m9.time_s.to_numpy() - t_ns[0] / 1e9)))
+    assert marker[0, 0] == m9.total_length_mm.iloc[i]

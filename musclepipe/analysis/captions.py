@@ -78,9 +78,9 @@ def _saturation(fig, runs) -> str:
 
     ref = reference_tables()
     parts = []
-    for label, df in runs[:: max(1, len(runs) // 3)] if len(runs) > 3 else runs:
+    for label, df in runs:
         row = ref[(ref.table == fig.thesis_table) & (ref.frequency_hz == int(df.attrs["musclepipe"]["frequency_hz"]))]
-        thesis = f", Table {fig.thesis_table}: {row.value.item():g} N" if len(row) else ""
+        thesis = f" (Table {fig.thesis_table}: {row.value.item():g} N)" if len(row) else ""
         parts.append(f"{saturation_point(df):.2f} N at {label}{thesis}")
     return f"The force levels off at its saturation point (mid-ripple of the last window): {_list(parts)}."
 
@@ -119,11 +119,8 @@ def _ending(fig, runs) -> str:
     parts = []
     for label, df in runs:
         e = ending_point(df)
-        end = df.ce_length_mm.iloc[-1]
-        reach = df.time_s[(df.ce_length_mm - end).abs() > 0.05 * max(1.0, abs(40 - end))]
-        parts.append(f"{e:.2f} mm ({label}, within 5 % of its end after {reach.iloc[-1] if len(reach) else 0:.2f} s)"
-                     if np.isfinite(e) else f"{end:.2f} mm at the end ({label})")
-    return f"The CE length settles at {_list(parts)}."
+        parts.append(f"{e:.2f} mm ({label})" if np.isfinite(e) else f"{df.ce_length_mm.iloc[-1]:.2f} mm at the end ({label})")
+    return f"The CE length settles at (ending point: mid-ripple of the last window) {_list(parts)}."
 
 
 def _ia(fig, runs) -> str:
@@ -175,7 +172,8 @@ def quick_release_captions(source: RunSource) -> dict[str, str]:
     from musclepipe.analysis import quickrelease as qr
     from musclepipe.model.relations import VMAX_CM_S, fv
 
-    pts = qr.thesis_points(qr.thesis_runs(source))
+    runs = qr.thesis_runs(source)
+    pts = qr.thesis_points(runs)
     out = {}
 
     def gap(g, f):
@@ -183,12 +181,20 @@ def quick_release_captions(source: RunSource) -> dict[str, str]:
 
     for i, f in enumerate((100, 80, 60, 40, 20)):
         sel = pts[(pts.frequency_hz == f) & pts.method.str.match("upper|middle")]
-        parts = [f"{gap(g, f):.2f} ({m})" for m, g in sel.groupby("method")]
+        gaps = sorted((gap(g, f), m) for m, g in sel.groupby("method"))
         out[f"5.{56 + i}"] = (f"The largest gap between a method's F/Fmax and the implemented fv at the same V/Vmax is "
-                              f"{_list(parts)}: the points are what the method measures, not the fv the model uses.")
+                              f"{gaps[0][0]:.2f} ({gaps[0][1]}) to {gaps[-1][0]:.2f} ({gaps[-1][1]}) over its "
+                              f"{len(gaps)} methods: the points are what a method measures, not the fv the model uses.")
     der = pts[pts.method == "derivative"]
-    out["5.61"] = ("The derivative falls to its most negative value within milliseconds of the release; that minimum "
-                   "is the velocity the derivative method reads.")
+    lows = []
+    for r in (r for r in runs if r.frequency == 100):
+        post = r.frame[(r.frame.time_s >= 0.99) & (r.frame.time_s <= 1.2)]
+        d = np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0
+        lows.append((post.time_s.to_numpy()[np.argmin(d)] - 1.0, d.min()))
+    lows = np.array(lows)
+    out["5.61"] = (f"At 100 Hz the derivative reaches its most negative value {1e3 * lows[:, 0].min():.0f}-"
+                   f"{1e3 * lows[:, 0].max():.0f} ms after the release ({lows[:, 1].min():.1f} to {lows[:, 1].max():.1f} "
+                   f"cm/s over {len(lows)} loads); that minimum is the velocity the derivative method reads.")
     out["5.62"] = (f"The derivative method's largest gap to the implemented fv is "
                    f"{max(gap(g, f) for f, g in der.groupby('frequency_hz')):.2f} of Fmax over "
                    f"{der.frequency_hz.nunique()} frequencies.")

@@ -163,7 +163,8 @@ def axis_range(members: list["RunLayout"], column: str) -> tuple[float, float] |
     if not len(spans):
         return None
     if len(spans) >= ROBUST_RANGE_RUNS:
-        lo, hi = float(np.quantile(spans[:, 0], 0.1)), float(np.quantile(spans[:, 1], 0.9))
+        lo = float(np.quantile(spans[:, 0], 0.1, method="higher"))  # an actual run's extreme, not one interpolated
+        hi = float(np.quantile(spans[:, 1], 0.9, method="lower"))
     else:
         lo, hi = float(spans[:, 0].min()), float(spans[:, 1].max())
     pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi) * 0.05, 1e-3)
