@@ -1,7 +1,8 @@
 """What a reader sees, checked in a real headless browser (Chromium): `make browser-check`.
 
-1. REPORT.html: screenshots of the top, the figures and Model 2's section
-   (``OUT/report*.png``), and the text Chromium renders (``--dump-dom``) searched for Markdown
+1. REPORT.html: a screenshot of its first 16,000 px (``OUT/report-full.png``) cut into
+   1200 x 3000 pages (``OUT/report-N.png``: a screenshot at ``#anchor`` comes out blank in headless
+   Chromium, so sections are cropped from the tall one), and the text Chromium renders (``--dump-dom``) searched for Markdown
    left unrendered: ``**``, backticks, ``](``, and lines that start with "- ", "* ", "#" or "|".
    Any hit fails the check.
 2. With ``--rrd FILE``: ``musclepipe view FILE --web`` on two free ports; the link it prints
@@ -33,8 +34,8 @@ from pathlib import Path
 
 MARKS = ("**", "`", "](")
 LINE_MARKERS = re.compile(r"^\s*([-*+] |#{1,6} |\|)")
-#: The sections screenshotted besides the top (anchors of REPORT.html's headings).
-ANCHORS = ("figures", "model-2-force-velocity")
+#: The report's screenshot: width, height captured, height of each page cut from it.
+WIDTH, TALL, PAGE = 1200, 16000, 3000
 
 
 def chromium() -> str:
@@ -89,11 +90,15 @@ def check_report(html: Path, out: Path) -> list[str]:
     if dom.returncode != 0 or "<body" not in dom.stdout:
         return [f"chromium --dump-dom {html} failed: {dom.stderr.strip().splitlines()[-1:]}"]
     problems += literal_markdown(dom.stdout)
-    for name, fragment in (("report", ""), *((f"report-{a}", f"#{a}") for a in ANCHORS)):
-        png = out / f"{name}.png"
-        r = _browser([f"--screenshot={png}", "--window-size=1200,3000", url + fragment], 120)
-        if r.returncode != 0 or not png.is_file():
-            problems.append(f"no screenshot of {html}{fragment}: {r.stderr.strip().splitlines()[-1:]}")
+    png = out / "report-full.png"
+    r = _browser([f"--screenshot={png}", f"--window-size={WIDTH},{TALL}", url], 180)
+    if r.returncode != 0 or not png.is_file():
+        return problems + [f"no screenshot of {html}: {r.stderr.strip().splitlines()[-1:]}"]
+    from PIL import Image  # matplotlib's dependency
+
+    with Image.open(png) as im:
+        for i, top in enumerate(range(0, im.height, PAGE), start=1):
+            im.crop((0, top, WIDTH, min(top + PAGE, im.height))).save(out / f"report-{i}.png")
     return problems
 
 
