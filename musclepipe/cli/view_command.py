@@ -4,25 +4,30 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 
-from musclepipe.analysis.recording.viewer import GRPC_PORT, WEB_PORT
 from musclepipe.errors import MusclepipeError
+
+# the defaults are the viewer module's (imported in the command: it brings pandas, and --help stays fast)
 
 
 def view(
     file: Path = typer.Argument(..., help="a .rrd recording (musclepipe run/sweep --rrd)"),
     web: bool = typer.Option(False, "--web", help="serve the web viewer instead of opening the native one "
                                                   "(headless machines); prints the link that loads the recording"),
-    port: int = typer.Option(WEB_PORT, "--port", "-p", min=1, max=65535, help="web viewer's HTTP port (with --web)"),
-    grpc_port: int = typer.Option(GRPC_PORT, "--grpc-port", min=1, max=65535,
-                                  help="port of the gRPC server holding the recording (with --web)"),
+    port: Optional[int] = typer.Option(None, "--port", min=1, max=65535,
+                                       help="web viewer's HTTP port (with --web; default 9090)"),
+    grpc_port: Optional[int] = typer.Option(None, "--grpc-port", min=1, max=65535,
+                                            help="port of the gRPC server holding the recording (with --web; "
+                                                 "default 9876)"),
     open_browser: bool = typer.Option(False, "--open", help="with --web: also open the link in a browser"),
 ) -> None:
     """Open a recording in the rerun viewer (native, or with --web served on 127.0.0.1 until Ctrl-C
     or SIGTERM, which stop the viewer too)."""
     from musclepipe.analysis.recording import view as _view
+    from musclepipe.analysis.recording.viewer import GRPC_PORT, WEB_PORT
 
     def announce(url: str) -> None:
         typer.echo(f"serving {file} at {url}  (Ctrl-C to stop)")
@@ -32,7 +37,8 @@ def view(
             webbrowser.open(url)
 
     try:
-        code = _view(file, web=web, port=port, grpc_port=grpc_port, announce=announce)
+        code = _view(file, web=web, port=WEB_PORT if port is None else port,
+                     grpc_port=GRPC_PORT if grpc_port is None else grpc_port, announce=announce)
     except MusclepipeError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
