@@ -12,6 +12,11 @@
    open, so Chromium's ``--virtual-time-budget`` never runs out and ``--screenshot`` alone fires
    at the page's load event, before the wasm has started: the viewer is shown in an iframe of a
    page whose load event a deliberately slow image holds back for ``--viewer-wait`` seconds.
+   What it shows on this machine (rerun 0.41, Chromium with SwiftShader, 2 loaded cores): the
+   viewer's UI drawn by the software rasterizer, connected to the printed proxy (recording id and
+   application id shown) but with 0 rows ingested after 150 s, the same with the page opened
+   directly and captured over the DevTools protocol; the check therefore asserts only the link,
+   the screenshot and the ports, not the plotted data.
 
 Exit status 1 with one line per problem; 0 with the screenshots' paths.
 """

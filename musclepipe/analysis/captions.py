@@ -120,7 +120,7 @@ def _ending(fig, runs) -> str:
     for label, df in runs:
         e = ending_point(df)
         parts.append(f"{e:.2f} mm ({label})" if np.isfinite(e) else f"{df.ce_length_mm.iloc[-1]:.2f} mm at the end ({label})")
-    return f"The CE length settles at (ending point: mid-ripple of the last window) {_list(parts)}."
+    return f"The CE length settles at its ending point (mid-ripple of the last window): {_list(parts)}."
 
 
 def _ia(fig, runs) -> str:
