@@ -188,12 +188,13 @@ QUICK_RELEASE_FIGURES = tuple(f"5.{n}" for n in range(56, 63))
 def draw_quick_release(source=None) -> dict:
     """Figs 5.56-5.62 (number -> matplotlib figure): the quick-release force-velocity points of
     the thesis's methods (upper / middle points with their fits, the derivative method) against
-    the implemented fv, with our inversion (:mod:`musclepipe.analysis.quickrelease`) for
-    comparison.  ``source``: a RunSource or a data directory (default ``data``)."""
+    each frequency's own fv table on its V0 (:func:`quickrelease.table_vmax`, as they are scored), with
+    the round trip of the documented model (handed the true parameters: a check of the simulator, not
+    a method).  ``source``: a RunSource or a data directory (default ``data``)."""
     import numpy as np
 
     from musclepipe.analysis import quickrelease as qr
-    from musclepipe.model.relations import VMAX_CM_S, fv
+    from musclepipe.model.relations import fv
 
     runs = qr.thesis_runs(as_source(source, FIGURE_CONFIGS))
     pts = qr.thesis_points(runs)
@@ -202,7 +203,8 @@ def draw_quick_release(source=None) -> dict:
     figures = {}
 
     def implemented(ax, f):
-        ax.plot(x, fv(f, VMAX_CM_S * x) / fv(f, 0.0), "k-", lw=1.2, label="implemented fv (normalised)")
+        # each frequency's own table, on V0(f) (where it reaches zero), as the methods are scored
+        ax.plot(x, fv(f, qr.table_vmax(f) * x) / fv(f, 0.0), "k-", lw=1.2, label="implemented fv (on its own V0)")
 
     def finish(fig, ax, number, title, xlabel="V / Vmax", ylabel="F / Fmax", **legend):
         ax.set_xlabel(xlabel)
@@ -220,7 +222,8 @@ def draw_quick_release(source=None) -> dict:
         for method, g in sel.groupby("method"):
             ax.plot(g.v_norm, g.f_norm, "o-" if method.startswith("middle") else "s--", ms=3, lw=0.7, label=method)
         o = ours[ours.frequency_hz == f]
-        ax.plot(o.vf_cm_s / VMAX_CM_S, o.fv_estimate / fv(f, 0.0), ".", ms=1, color="0.5", label="ours (inversion)")
+        ax.plot(o.vf_cm_s / qr.table_vmax(f), o.fv_estimate / fv(f, 0.0), ".", ms=1, color="0.5",
+                label="round trip (true parameters)")
         ax.set_xlim(-0.05, 1.05)
         ax.set_ylim(-0.05, 1.1)
         finish(fig, ax, number, f"): quick release after curve fitting, {f} Hz", fontsize=6, ncol=2)
