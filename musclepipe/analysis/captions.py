@@ -20,8 +20,8 @@ CAPTIONS_CSV = "captions.csv"
 #: The thesis's quick-release figures (drawn from the quick-release analysis, not the catalogue).
 QUICK_RELEASE_SHOWS = {
     **{f"5.{56 + i}": f"Model 9: quick-release force-velocity points at {f} Hz from the thesis's upper- and "
-                      "middle-point methods with their fits, against the implemented fv (normalised) and our "
-                      "inversion" for i, f in enumerate((100, 80, 60, 40, 20))},
+                      "middle-point methods with their fits, against the implemented fv on its own V0 and the "
+                      "round trip of the documented model (true parameters)" for i, f in enumerate((100, 80, 60, 40, 20))},
     "5.61": "Model 9: the output of the thesis's derivative block, d(total length)/dt after the release at 100 Hz",
     "5.62": "Model 9: force-velocity points from the maximum negative derivative, every frequency",
 }
