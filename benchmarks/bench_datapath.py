@@ -73,6 +73,23 @@ def simulate_batch_alone(runs, columns, per_call: int = 96) -> float:
 SB_CPU: list[float] = []  # CPU s of each simulate_batch_alone
 
 
+def summarize_batch_alone(runs, per_call: int = 2000) -> tuple[float, float]:
+    """The summaries-only sweep's numerics in this process: summarize_batch (kernel + rows, no
+    frames) on the runs, per_call at a time (the sweep's chunk size); (wall, CPU) s."""
+    from musclepipe.numerics.batch_summary import summarize_batch
+    from musclepipe.numerics.solve import RunSpec
+
+    r0 = runs[0]
+    c0, t0 = time.process_time(), time.perf_counter()
+    for i in range(0, len(runs), per_call):
+        part = runs[i:i + per_call]
+        res = summarize_batch(r0.model, [RunSpec(r.frequency, r.load, dict(r.overrides)) for r in part],
+                              r0.duration, substeps=r0.substeps)
+        assert all(b.row is not None for b in res)
+        del res
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
 def traces_layout(root: Path) -> dict:
     """One file per run against one per chunk of 16 runs, for 160 Model-4 runs of 2 s."""
     import pyarrow as pa
@@ -139,6 +156,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--big", action="store_true", help="also the 100,000-run sweep (~1 min)")
     ap.add_argument("--root", type=Path, default=None)
+    ap.add_argument("--no-layout", action="store_true", help="skip the trace layout comparison")
     args = ap.parse_args()
     root = args.root or Path(tempfile.mkdtemp(prefix="bench-datapath-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -163,11 +181,14 @@ def main() -> None:
     del big
     summary_cols = [c for c in kernel_columns(4, None, False)]
     sb2, sb9, sweeps, analyzes, e2e, analyze_in, per_run = [], [], [], [], [], [], []
-    e2e_cpu, sb2_cpu, sb9_cpu = [], [], []
+    e2e_cpu, sb2_cpu, sb9_cpu, sum_b, sum_b_cpu = [], [], [], [], []
     out_sweep = ""
     for i in range(args.repeats):
         sb2.append(simulate_batch_alone(runs, ["se_force_N", "ce_length_mm"]))
         sb9.append(simulate_batch_alone(runs, summary_cols))
+        w, c = summarize_batch_alone(runs)
+        sum_b.append(w)
+        sum_b_cpu.append(c)
         d = root / f"d{i}"
         shutil.rmtree(d, ignore_errors=True)
         w_s, out_sweep = run_cli("sweep", ROOT / "configs" / "model4-10k.toml", "--data", d, "--jobs", "2")
@@ -192,9 +213,10 @@ def main() -> None:
         shutil.rmtree(d, ignore_errors=True)
         w, out_big = run_cli("sweep", ROOT / "configs" / "model4-100k.toml", "--data", d, "--jobs", "2")
         big_wall.append(w)
+        sb_big = sb2[-1] * n_big / n  # simulate_batch 2 columns, one core, scaled to the big sweep
         big_bytes = sum(p.stat().st_size for p in summary_files(d)) / n_big
         shutil.rmtree(d, ignore_errors=True)
-    layout = traces_layout(root)
+    layout = {} if args.no_layout else traces_layout(root)
     load_end = os.getloadavg()[0]
 
     print("| measurement (configs/model4-10k.toml: 10,000 Model-4 runs of 2 s) | value |")
@@ -203,6 +225,10 @@ def main() -> None:
     print(f"| `simulate_batch` alone, one core, the summary's {len(summary_cols)} columns | {rng(sb9)} |")
     print(f"| `musclepipe sweep configs/model4-10k.toml --jobs 2` (summaries only), wall | {rng(sweeps)} |")
     print(f"| `musclepipe analyze` (command, interpreter start included), wall | {rng(analyzes)} |")
+    print(f"| `summarize_batch` alone (kernel + summary rows, no frames), one core, wall / CPU | "
+          f"{rng(sum_b)} / {rng(sum_b_cpu)} |")
+    print(f"| summarize_batch / simulate_batch 2 columns, wall in the same repeat | "
+          f"{rng([a / b for a, b in zip(sum_b, sb2)], 'x')} |")
     print(f"| sweep + analyze, end to end on 2 cores | {rng(e2e)} |")
     ratios2 = [a / b for a, b in zip(e2e, sb2)]
     ratios9 = [a / b for a, b in zip(e2e, sb9)]
@@ -218,9 +244,11 @@ def main() -> None:
     print(f"| expand configs/model4-100k.toml ({n_big:,} runs) | {expand_100k:.2f} s |")
     if big_wall:
         print(f"| `musclepipe sweep configs/model4-100k.toml --jobs 2`, wall | {rng(big_wall)} |")
+        print(f"| same / (simulate_batch 2 columns of the last repeat x 10) | {big_wall[0] / sb_big:.2f}x |")
         print(f"| same, summary bytes per run | {big_bytes:.0f} B |")
-    print("\n| traces, 160 Model-4 runs of 2 s | layout | bytes | files | write | load one run |")
-    print("|---|---|---|---|---|---|")
+    if layout:
+        print("\n| traces, 160 Model-4 runs of 2 s | layout | bytes | files | write | load one run |")
+        print("|---|---|---|---|---|---|")
     for label, row in layout.items():
         for lay, v in row.items():
             print(f"| {label} | {lay} | {v['bytes'] / 1e6:.2f} MB | {v['files']} | {v['write_s']:.2f} s | "

@@ -50,6 +50,12 @@ def _times(n_samples: int, dt: float) -> pd.Series:
         return shared
 
 
+def sample_clock(n_samples: int, dt: float) -> np.ndarray:
+    """The frames' ``time_s`` (k * dt, k < n_samples) as a read-only array (the shared one while
+    :data:`MAX_SHARED_BYTES` allows): for code that reads the kernel's output without a frame."""
+    return _times(n_samples, dt).to_numpy()
+
+
 @functools.lru_cache(maxsize=64)
 def _column_index(columns: tuple[str, ...]) -> pd.Index:
     return pd.Index(("time_s",) + columns)

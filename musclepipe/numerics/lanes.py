@@ -245,7 +245,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     filter_taps.
     """
     has_fl = len(parts.fl) > 0
-    cols, scale, out, status, fail_time, stop = outp
+    cols, scale, out, status, fail_time, stop, last_cols, last_scale, last = outp
     n_samples = runs.n_samples
     R = P.shape[1]
     S, D, E, e0 = prologue(P, runs.n_sub, runs.n_fine, parts)
@@ -258,16 +258,21 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     fv_stride = tabs.fv.shape[2]
     geo = Geometry(NFIX + 2 * taps, fl_stride, NFIX + 2 * taps + tabs.fl.shape[1] * fl_stride, fv_stride)
     ncols = cols.shape[0]
+    nlast = last_cols.shape[0]
     need_energy = False  # the work, dissipation and energy columns need the energy states
     need_fl = False  # the CE force and fl columns need fl at the sample hit
     for ci in range(ncols):
         need_energy = need_energy or NEEDS_ENERGY[cols[ci]]
         need_fl = need_fl or (has_fl and NEEDS_FL[cols[ci]])
+    for ci in range(nlast):
+        need_energy = need_energy or NEEDS_ENERGY[last_cols[ci]]
+        need_fl = need_fl or (has_fl and NEEDS_FL[last_cols[ci]])
     # the leading state rows the vector steps change (the mechanics, the pole, the work terms)
     saved = SAVED_ENERGY if need_energy else (SAVED_SPINDLE if len(parts.spindle) > 0 else SAVED_MECHANICS)
     W = np.zeros((geo.fv0 + tabs.fv.shape[1] * fv_stride) * LANES)
     kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
-    B = np.zeros(kb * max(1, ncols) * LANES)  # the output block: the kept columns of kb samples
+    # the output block: the kept columns of kb samples (and room for the last-sample columns)
+    B = np.zeros(max(kb * max(1, ncols), nlast) * LANES)
     flat = out.reshape(-1)  # flat unsigned indices: unit-stride stores, not scatters
     for r in range(R):
         status[r] = STATUS_OK
@@ -338,6 +343,13 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
                     flush(B, kk + 1, flat, n_samples, b, nl, k0, scale)
                     k0 = k + 1
             if k == n_samples - 1:
+                # the last-sample columns, through the block (flushed above): the same numbers
+                # as those columns' last sample in out
+                for ci in range(nlast):
+                    gather(W, nl, last_cols[ci], B, ci, parts)
+                for j in range(nl):
+                    for ci in range(nlast):
+                        last[b + j, ci] = B[at(ci, j)] * last_scale[ci]
                 break
             # --- the vector path: every lane without an inner event, its own step count
             if has_fl:
@@ -370,3 +382,4 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
                 status[b + j] = STATUS_DIVERGED
                 fail_time[b + j] = W[at(ROW.fail, j)]
                 out[b + j, :, int(W[at(ROW.failk, j)]):] = np.nan
+                last[b + j, :] = np.nan

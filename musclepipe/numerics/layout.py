@@ -115,7 +115,10 @@ class Output(NamedTuple):
     """What a kernel call writes: the kept kernel columns and their unit scales, out (R,
     len(cols), n_samples), and per run its status and the time it diverged.  stop: one int64
     the caller sets non-zero from another thread to end the call at the next sample hit (a
-    signal, :mod:`musclepipe.numerics.watch`); the runs' status is then STATUS_STOPPED."""
+    signal, :mod:`musclepipe.numerics.watch`); the runs' status is then STATUS_STOPPED.
+    last_cols, last_scale, last (R, len(last_cols)): columns of which only the last sample is
+    kept (a summary reads the energy terms and the stimulus count there only), written once
+    per run instead of every sample; empty for a frame."""
 
     cols: np.ndarray
     scale: np.ndarray
@@ -123,6 +126,9 @@ class Output(NamedTuple):
     status: np.ndarray
     fail_time: np.ndarray
     stop: np.ndarray
+    last_cols: np.ndarray
+    last_scale: np.ndarray
+    last: np.ndarray
 
 
 class Geometry(NamedTuple):

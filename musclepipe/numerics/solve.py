@@ -190,7 +190,9 @@ _BY_LAYOUT = operator.itemgetter(*layout.PARAMETERS)  # a run's parameters in th
 
 
 def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
-                 columns: tuple[str, ...]):
+                 columns: tuple[str, ...], last_columns: tuple[str, ...] = ()):
+    """One kernel call: (out, status, fail_time, substeps, last) of the runs (last: the
+    ``last_columns`` at the last sample, (R, len(last_columns)))."""
     R = len(specs)
     prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
     freqs = [check_frequency(s.frequency, setup.relations) for s in specs]
@@ -203,7 +205,10 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     output = layout.Output(cols=np.array([_FRAME[c][0] for c in columns], dtype=np.int64),
                            scale=np.array([_FRAME[c][1] for c in columns], dtype=np.float64),
                            out=out, status=np.zeros(R, dtype=np.int64), fail_time=np.zeros(R),
-                           stop=np.zeros(1, dtype=np.int64))
+                           stop=np.zeros(1, dtype=np.int64),
+                           last_cols=np.array([_FRAME[c][0] for c in last_columns], dtype=np.int64),
+                           last_scale=np.array([_FRAME[c][1] for c in last_columns], dtype=np.float64),
+                           last=np.zeros((R, len(last_columns))))
     m, pr = setup.model, setup.protocol
     parts = layout.Parts(fl=kernel.flag(m.fl), spindle=kernel.flag(m.spindle), fv=m.fv, stop=m.hard_stop,
                          reflex=m.reflex)
@@ -212,16 +217,14 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     tabs = kernel_tables(setup.relations, freqs)
     steps = float(n_samples) * float(np.max(runs.n_fine)) * min(R, lanes.LANES)  # an upper bound per block
     watch.call_watched(lambda: lanes.run_lanes(prm, runs, tabs, parts, proto, output), output.stop, steps)
-    return out, output.status, output.fail_time, nsub
+    return out, output.status, output.fail_time, nsub, output.last
 
 
-def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
-           columns: tuple[str, ...]) -> pd.DataFrame:
-    """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.numerics.frames`)
-    with the run's model, protocol and parameters in ``attrs``."""
-    df = frames.build(columns, out_j, p["filter_period"])
+def run_attrs(setup: _Setup, spec: RunSpec, p: dict, n_sub: int) -> dict:
+    """A run's ``attrs["musclepipe"]``: model, protocol, its config and every parameter (the
+    relations' metadata shared, not copied: :func:`_frame` copies user tables per frame)."""
     head, tail = setup.attrs_parts
-    df.attrs["musclepipe"] = {
+    return {
         **head,
         "frequency_hz": spec.frequency,  # already checked: an int
         "load_N": float(spec.load),
@@ -231,6 +234,15 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
         **tail,
     }
+
+
+def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
+           columns: tuple[str, ...]) -> pd.DataFrame:
+    """The run's samples (the kernel's output rows out_j, no copy: :mod:`musclepipe.numerics.frames`)
+    with the run's model, protocol and parameters in ``attrs``."""
+    df = frames.build(columns, out_j, p["filter_period"])
+    df.attrs["musclepipe"] = run_attrs(setup, spec, p, n_sub)
+    tail = setup.attrs_parts[1]
     if isinstance(tail["relations"], dict):  # user tables: each frame its own copy
         df.attrs["musclepipe"]["relations"] = copy.deepcopy(tail["relations"])
     return df
@@ -246,7 +258,7 @@ def _normalised(spec: RunSpec, relations: Relations) -> RunSpec:
     return RunSpec(f, load, spec.overrides)
 
 
-def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:
+def diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:
     changed = ", ".join(f"{k}={v}" for k, v in dict(spec.overrides).items()) or "thesis parameters"
     return (f"model {setup.model.number} diverged (NaN/inf state) at t={t:.4f} s "
             f"with frequency={spec.frequency} Hz, load={spec.load} N, {changed}, "
@@ -286,9 +298,9 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     columns = check_columns(columns)
     n = _n_samples(setup.duration, p["filter_period"])
     limits.check_memory(f"duration {setup.duration:g} s", len(columns), n, p["filter_taps"])
-    out, status, fail, nsub = _kernel_call(setup, [spec], [p], substeps, n, columns)
+    out, status, fail, nsub, _ = _kernel_call(setup, [spec], [p], substeps, n, columns)
     if status[0] != kernel.STATUS_OK:
-        raise SimulationDiverged(_diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
+        raise SimulationDiverged(diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
     return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
 
 
@@ -333,35 +345,55 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     returns; the kernel calls themselves are chunked by :data:`CHUNK_BYTES`), raises
     :class:`InputError` before anything runs.
     """
+    setup, specs, params, substeps, columns = prepare_batch(model, specs, duration, twitch, end, reflex_phase,
+                                                            substeps, relations, columns)
+    results: list[BatchResult | None] = [None] * len(specs)
+    # every result is kept until the call returns: all of them must fit, with one call's work
+    for part, out, status, fail, nsub, _ in kernel_calls(setup, specs, params, substeps, columns, keep_all=True):
+        for j, i in enumerate(part):
+            if status[j] == kernel.STATUS_OK:
+                frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
+                results[i] = BatchResult(specs[i], frame)
+            else:
+                results[i] = BatchResult(specs[i], None, diverged_message(setup, specs[i], float(fail[j]),
+                                                                          int(nsub[j])))
+    return results  # type: ignore[return-value]
+
+
+def prepare_batch(model, specs, duration, twitch, end, reflex_phase, substeps, relations, columns=None):
+    """:func:`simulate_batch`'s checks of its input: (setup, normalised specs, their resolved
+    parameters, substeps, columns); bad input raises :class:`InputError` before anything runs."""
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
     specs = [_normalised(s, setup.relations) for s in _check_specs(specs)]
-    params = [resolve(s.overrides) for s in specs]
-    results: list[BatchResult | None] = [None] * len(specs)
+    return setup, specs, [resolve(s.overrides) for s in specs], substeps, columns
+
+
+def kernel_calls(setup: _Setup, specs: list[RunSpec], params: list[dict], substeps, columns: tuple[str, ...],
+                 last_columns: tuple[str, ...] = (), *, keep_all: bool = False):
+    """The kernel calls of a batch (:func:`simulate_batch`'s grouping and chunking), one
+    (spec indices, out, status, fail_time, substeps, last) per call.  keep_all: the caller keeps
+    every call's output until the end (the memory check counts all of them; else one call's)."""
     groups: dict[tuple[float, float], list[int]] = {}
     for i, p in enumerate(params):
         groups.setdefault((p["filter_period"], p["filter_taps"]), []).append(i)
-    # every result is kept until the call returns: all of them must fit, with one call's work
-    samples = sum(len(idx) * float(_n_samples(setup.duration, dt)) for (dt, _), idx in groups.items())
+    sizes = {key: _n_samples(setup.duration, key[0]) for key in groups}
+    if keep_all:
+        samples = sum(len(idx) * float(sizes[key]) for key, idx in groups.items())
+    else:
+        samples = max((min(len(idx), chunk_runs(sizes[key], len(columns))) * float(sizes[key])
+                       for key, idx in groups.items()), default=0.0)
     limits.check_memory(f"{len(specs)} runs of {setup.duration:g} s", len(columns), samples,
                         max((taps for _, taps in groups), default=1.0),
                         hint="pass fewer columns or runs per call, or a shorter duration")
-    for (dt, _), idx in groups.items():
+    for key, idx in groups.items():
         # runs with the same stimulus train and step counts side by side: their fine windows
         # coincide, so no lane waits through another's finer steps
         idx = sorted(idx, key=lambda i: (specs[i].frequency, auto_substeps(params[i]), fine_window(params[i])))
-        n = _n_samples(setup.duration, dt)
+        n = sizes[key]
         size = chunk_runs(n, len(columns))
         for a in range(0, len(idx), size):
             part = idx[a:a + size]
-            out, status, fail, nsub = _kernel_call(setup, [specs[i] for i in part], [params[i] for i in part],
-                                                   substeps, n, columns)
-            for j, i in enumerate(part):
-                if status[j] == kernel.STATUS_OK:
-                    frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
-                    results[i] = BatchResult(specs[i], frame)
-                else:
-                    msg = _diverged_message(setup, specs[i], float(fail[j]), int(nsub[j]))
-                    results[i] = BatchResult(specs[i], None, msg)
-    return results  # type: ignore[return-value]
+            yield (part, *_kernel_call(setup, [specs[i] for i in part], [params[i] for i in part], substeps, n,
+                                       columns, last_columns))

@@ -83,36 +83,42 @@ def plan_chunks(runs: list[Run], data_dir: str, force: bool, context: dict, work
 
 
 def _simulate(runs: list[Run]):
-    """simulate_batch over runs of one group -> [(run, frame, error)], and seconds spent.
+    """simulate_batch over runs of one group -> [(run, frame, error)], and seconds spent; for a
+    summaries-only group, summarize_batch -> [(run, summary row, error)] (no frames: the rows
+    straight from the kernel's output, the same bits as ``summarize`` of the frames).
 
     If the batch call rejects its input (InputError, or anything unexpected), each run is tried
     alone, so one bad combination fails one run, not its chunk."""
-    from musclepipe.numerics.solve import simulate_batch
-
     first = runs[0]
-    # the kernel then computes and keeps only these: the summary's and the traces'
-    cols = kernel_columns(first.model, first.output.columns, first.output.traces)
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
-              substeps=first.substeps, columns=None if cols is None else [c for c in cols if c != "time_s"],
-              relations=unpack_relations(first.relations))
+              substeps=first.substeps, relations=unpack_relations(first.relations))
+    if first.output.traces:
+        from musclepipe.numerics.solve import simulate_batch as batch
+
+        # the kernel then computes and keeps only these: the summary's and the traces'
+        cols = kernel_columns(first.model, first.output.columns, True)
+        kw["columns"] = None if cols is None else [c for c in cols if c != "time_s"]
+    else:
+        from musclepipe.numerics.batch_summary import summarize_batch as batch
 
     def call(rs):
         from musclepipe.numerics.solve import RunSpec
 
         specs = [RunSpec(r.frequency, r.load, dict(r.overrides)) for r in rs]
-        return simulate_batch(first.model, specs, first.duration, **kw)
+        return [(b.frame if first.output.traces else b.row, b.error)
+                for b in batch(first.model, specs, first.duration, **kw)]
 
     t0 = time.perf_counter()
     try:
         res = call(runs)
-        return [(r, b.frame, _clean(b.error)) for r, b in zip(runs, res)], time.perf_counter() - t0
+        return [(r, value, _clean(error)) for r, (value, error) in zip(runs, res)], time.perf_counter() - t0
     except Exception:  # noqa: BLE001 - isolate the culprit below
         pass
     out = []
     for r in runs:
         try:
-            b = call([r])[0]
-            out.append((r, b.frame, _clean(b.error)))
+            value, error = call([r])[0]
+            out.append((r, value, _clean(error)))
         except InputError as exc:
             out.append((r, None, f"invalid run: {exc}"))
         except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
@@ -145,10 +151,12 @@ def _batches(runs: list[Run]):
     if first.output.traces:
         yield runs
         return
+    from musclepipe.model.catalogue import get_model
+    from musclepipe.numerics.batch_summary import summary_columns
     from musclepipe.numerics.solve import chunk_runs
 
-    cols = kernel_columns(first.model, None, False)
-    size = chunk_runs(n_samples(first), len(cols))
+    full, _ = summary_columns(get_model(first.model).reflex, first.end == "held_then_free")
+    size = chunk_runs(n_samples(first), len(full))
     for i in range(0, len(runs), size):
         yield runs[i:i + size]
 
@@ -175,7 +183,11 @@ def run_chunk(chunk: Chunk) -> list[dict]:
             o = {"run_id": r.run_id, "status": "ok", "simulate_s": sim_s / len(batch), "bytes": 0}
             outcomes.append(o)
             if frame is not None:
-                if r.run_id not in chunk.summarised:
+                if r.run_id in chunk.summarised:
+                    pass
+                elif not traces:  # a summaries-only chunk: the row itself (_simulate)
+                    rows.append(dict(frame, run_id=r.run_id))
+                else:
                     rows.append(summary_row(frame, r.run_id))
                 if traces:
                     kept.append((r, frame, o))
