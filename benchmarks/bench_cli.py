@@ -114,6 +114,28 @@ def main() -> None:
         print("| command | wall s | target s |\n|---|---|---|")
         for k, v in rows.items():
             print(f"| {k} | {v:.3f} | {TARGETS.get(k, '-')} |")
+        # what a `run` is made of, each piece alone in a fresh process (best of N): the floor
+        # of a run whose kernel is numba's, with and without pandas
+        pieces = {
+            "interpreter (python -c pass)": "pass",
+            "import numba": "import numba",
+            "import musclepipe.numerics.lanes (numba + its CPU target + the eager dispatcher), no pandas":
+                "import musclepipe.numerics.lanes",
+            "import pandas, then a 2-s Model-4 simulate (the kernel loaded from the cache)":
+                "import pandas; from musclepipe.numerics.solve import simulate; simulate(4, 100, 0.0, 2.0)",
+            "import pandas": "import pandas",
+            "import pyarrow.parquet (no pandas)": "import pyarrow.parquet",
+            "import typer": "import typer",
+        }
+        alone = {k: best_of([PY, "-c", v], work, args.repeats) for k, v in pieces.items()}
+        print("\n| one piece alone, fresh process | wall s |\n|---|---|")
+        for k, v in alone.items():
+            print(f"| {k} | {v:.3f} |")
+        keys = list(alone)
+        numerics = alone[keys[3]] - alone[keys[4]] + alone[keys[0]]  # the simulate process without its pandas
+        print(f"| the numerics alone: the simulate process less import pandas | {numerics:.3f} |")
+        print(f"| floor of a pandas-free run: that + pyarrow.parquet + typer (each less the interpreter) | "
+              f"{numerics + alone[keys[5]] + alone[keys[6]] - 2 * alone[keys[0]]:.3f} |")
         phases = subprocess.run([PY, "-c", _PHASES.format(out=out)], cwd=work, capture_output=True, text=True,
                                 check=True).stdout.split()
         print("\n| inside one `run`-like process | s |\n|---|---|")

@@ -5,6 +5,8 @@ Measured in one run, on the same 10,000 runs (configs/model4-10k.toml: Model 4, 
 
 * ``simulate_batch`` alone, one core, in this process (96 runs a call, results dropped), with
   the two columns the saturation/ending points need and with the summary's nine columns;
+  ``summarize_batch`` (the summaries-only sweep's numerics: kernel + rows, no frames), and the
+  rows made as before it, through frames (``simulate_batch`` + ``summary_row``);
 * ``musclepipe sweep configs/model4-10k.toml --data D --jobs 2`` then ``musclepipe analyze --data D``
   (subprocesses, interpreter start included): end to end, against ``simulate_batch`` alone;
 * ``analyze`` of the 10,000 summaries in this process; bytes of summaries per run;
@@ -71,6 +73,23 @@ def simulate_batch_alone(runs, columns, per_call: int = 96) -> float:
 
 
 SB_CPU: list[float] = []  # CPU s of each simulate_batch_alone
+
+
+def frames_path_alone(runs, columns, per_call: int = 96) -> float:
+    """The summary rows as the sweep made them before summarize_batch: simulate_batch with the
+    summary's columns, then summary_row of each frame; CPU s."""
+    from musclepipe.numerics.solve import RunSpec, simulate_batch
+    from musclepipe.pipeline.summaries import summary_row
+
+    r0 = runs[0]
+    c0 = time.process_time()
+    for i in range(0, len(runs), per_call):
+        part = runs[i:i + per_call]
+        res = simulate_batch(r0.model, [RunSpec(r.frequency, r.load, dict(r.overrides)) for r in part], r0.duration,
+                             substeps=r0.substeps, columns=columns)
+        rows = [summary_row(b.frame, r.run_id) for r, b in zip(part, res)]
+        del res, rows
+    return time.process_time() - c0
 
 
 def summarize_batch_alone(runs, per_call: int = 2000) -> tuple[float, float]:
@@ -181,11 +200,12 @@ def main() -> None:
     del big
     summary_cols = [c for c in kernel_columns(4, None, False)]
     sb2, sb9, sweeps, analyzes, e2e, analyze_in, per_run = [], [], [], [], [], [], []
-    e2e_cpu, sb2_cpu, sb9_cpu, sum_b, sum_b_cpu = [], [], [], [], []
+    e2e_cpu, sb2_cpu, sb9_cpu, sum_b, sum_b_cpu, old_cpu = [], [], [], [], [], []
     out_sweep = ""
     for i in range(args.repeats):
         sb2.append(simulate_batch_alone(runs, ["se_force_N", "ce_length_mm"]))
         sb9.append(simulate_batch_alone(runs, summary_cols))
+        old_cpu.append(frames_path_alone(runs, summary_cols))
         w, c = summarize_batch_alone(runs)
         sum_b.append(w)
         sum_b_cpu.append(c)
@@ -229,6 +249,11 @@ def main() -> None:
           f"{rng(sum_b)} / {rng(sum_b_cpu)} |")
     print(f"| summarize_batch / simulate_batch 2 columns, wall in the same repeat | "
           f"{rng([a / b for a, b in zip(sum_b, sb2)], 'x')} |")
+    print(f"| summary rows through frames (simulate_batch + summary_row, the path before), one core, CPU | "
+          f"{rng(old_cpu)} |")
+    print(f"| CPU: rows through frames / summarize_batch / simulate_batch 2 columns, same repeat | "
+          f"{rng([a / b for a, b in zip(old_cpu, sb2_cpu)], 'x')} / "
+          f"{rng([a / b for a, b in zip(sum_b_cpu, sb2_cpu)], 'x')} / 1 |")
     print(f"| sweep + analyze, end to end on 2 cores | {rng(e2e)} |")
     ratios2 = [a / b for a, b in zip(e2e, sb2)]
     ratios9 = [a / b for a, b in zip(e2e, sb9)]
