@@ -34,6 +34,7 @@ _EXPORTS = {
     "THESIS_RELATIONS": "musclepipe.model.relations",
     "load_relations": "musclepipe.model.relations",
     "summarize": "musclepipe.numerics.summary",
+    "summarize_batch": "musclepipe.numerics.batch_summary",
     "ending_point": "musclepipe.numerics.quantities",
     "saturation_point": "musclepipe.numerics.quantities",
     "SIMULATOR_VERSION": "musclepipe.numerics.solve",

@@ -9,9 +9,11 @@ files itself (:func:`run_chunk`): one summary file for the chunk (:mod:`.summari
 the sweep keeps traces, one trace file per run; it returns a few numbers per run.
 
 A summaries-only chunk holds up to ``MAX_SUMMARY_CHUNK_RUNS`` runs (one file, so few files and
-few bytes of Parquet footers per run); the worker simulates it ``simulate_batch`` call by call,
-one kernel call's worth of runs each (:func:`_batches`), and keeps only the rows, so each call
-writes the output buffer the previous one used (:mod:`musclepipe.numerics.buffers`).  A run that diverges,
+few bytes of Parquet footers per run); the worker computes its rows with
+:func:`musclepipe.numerics.batch_summary.summarize_batch` (straight from the kernel's output, no
+DataFrame per run; the kernel keeps the energy terms and the stimulus count at the last sample
+only), one kernel call's worth of runs at a time (:func:`_batches`), so each call writes the
+output buffer the previous one used (:mod:`musclepipe.numerics.buffers`).  A run that diverges,
 or that ``simulate_batch`` rejects as a combination (an :class:`~musclepipe.errors.InputError`
 for one run of a chunk: the chunk is then retried run by run), is recorded in
 ``DIR/failed/<run_id>.json``.
