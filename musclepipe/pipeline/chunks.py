@@ -185,12 +185,8 @@ def run_chunk(chunk: Chunk) -> list[dict]:
             o = {"run_id": r.run_id, "status": "ok", "simulate_s": sim_s / len(batch), "bytes": 0}
             outcomes.append(o)
             if frame is not None:
-                if r.run_id in chunk.summarised:
-                    pass
-                elif not traces:  # a summaries-only chunk: the row itself (_simulate)
-                    rows.append(dict(frame, run_id=r.run_id))
-                else:
-                    rows.append(summary_row(frame, r.run_id))
+                if r.run_id not in chunk.summarised:  # a summaries-only chunk has the row itself
+                    rows.append(summary_row(frame, r.run_id) if traces else dict(frame, run_id=r.run_id))
                 if traces:
                     kept.append((r, frame, o))
             else:
