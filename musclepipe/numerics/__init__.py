@@ -2,7 +2,8 @@
 
 Holds the numba kernel's parts (``kernel``: right-hand side, RK4 step, spindle, fl, energy), the
 loop over sample hits that runs several runs side by side (``lanes``), the entry points
-``simulate`` and ``simulate_batch`` (``solve``), the DataFrames over the kernel's output
+``simulate`` and ``simulate_batch`` (``solve``), the summary rows of a batch straight from the
+kernel's arrays, no DataFrame per run (``batch_summary``: the summaries-only sweeps), the DataFrames over the kernel's output
 (``frames``, ``buffers``), the derived quantities (``quantities``: saturation and ending points,
 §5.1), the independent scipy reference solver (``reference``) and ``musclepipe compile``
 (``warmup``).  On import, ``jitcache`` clears numba's cache files of the kernel modules when
