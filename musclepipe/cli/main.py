@@ -297,6 +297,8 @@ def _register_sweep_commands() -> None:
 
 
 _register_sweep_commands()
+from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (issue 15)
+_register_sensitivity(app)
 
 
 def main() -> None:

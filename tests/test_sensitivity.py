@@ -1,0 +1,192 @@
+"""Global sensitivity analysis (issue 15): known indices, physics the simulator must obey,
+intervals that shrink like 1/sqrt(N), divergent runs reported, bad input in one line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from musclepipe.cli.main import app
+from musclepipe.studies.sensitivity import StudyConfig, run_study, study_from_dict
+
+# Ishigami & Homma (1990), a = 7, b = 0.1, X ~ U(-pi, pi)^3: the indices in closed form
+# (Sobol' & Levitan 1999; SALib's documentation lists the same numbers)
+A, B = 7.0, 0.1
+V = A**2 / 8 + B * math.pi**4 / 5 + B**2 * math.pi**8 / 18 + 0.5
+V1 = 0.5 * (1 + B * math.pi**4 / 5) ** 2
+V2 = A**2 / 8
+V13 = B**2 * math.pi**8 * (1 / 18 - 1 / 50)
+S1_TRUE = np.array([V1 / V, V2 / V, 0.0])
+ST_TRUE = np.array([(V1 + V13) / V, V2 / V, V13 / V])
+
+
+def ishigami(x):
+    return {"y": np.sin(x[:, 0]) + A * np.sin(x[:, 1]) ** 2 + B * x[:, 2] ** 4 * np.sin(x[:, 0])}
+
+
+def _ishigami_cfg(n, **kw):
+    return StudyConfig(name="ishigami", parameters=tuple((f"x{i}", -math.pi, math.pi) for i in (1, 2, 3)),
+                       outputs=("y",), samples=n, seed=1, **kw)
+
+
+def test_ishigami_indices_within_their_intervals(tmp_path):
+    r = run_study(_ishigami_cfg(1024), tmp_path, function=ishigami)
+    t = pd.read_csv(tmp_path / "indices.csv")  # the file the report reads, not the frame in memory
+    assert list(t.columns[:6]) == ["output", "parameter", "S1", "S1_conf", "ST", "ST_conf"]
+    assert list(t["parameter"]) == ["x1", "x2", "x3"]
+    assert np.all(np.abs(t["S1"] - S1_TRUE) <= t["S1_conf"]), t
+    assert np.all(np.abs(t["ST"] - ST_TRUE) <= t["ST_conf"]), t
+    s2 = pd.read_csv(tmp_path / "s2.csv").set_index(["parameter_1", "parameter_2"])
+    s13 = s2.loc[("x1", "x3")]
+    assert abs(s13["S2"] - V13 / V) <= s13["S2_conf"], s2
+    assert abs(s2.loc[("x1", "x2"), "S2"]) <= s2.loc[("x1", "x2"), "S2_conf"]
+    assert (tmp_path / "indices.png").stat().st_size > 10_000
+    assert r.excluded.empty and (t["blocks_dropped"] == 0).all() and (t["blocks_used"] == 1024).all()
+
+
+def test_intervals_shrink_like_one_over_sqrt_n(tmp_path):
+    conf = {}
+    for n in (256, 4096):
+        t = run_study(_ishigami_cfg(n), tmp_path / str(n), function=ishigami, plot=False).indices
+        conf[n] = np.r_[t["S1_conf"], t["ST_conf"]].mean()
+    ratio = conf[256] / conf[4096]
+    assert 3.0 < ratio < 5.3, (conf, ratio)  # sqrt(4096 / 256) = 4
+
+
+def test_points_with_no_value_are_left_out_by_block_and_listed(tmp_path):
+    def holes(x):
+        y = ishigami(x)["y"].copy()
+        y[x[:, 0] > 2.9] = np.nan  # a "diverged" region
+        return {"y": y}
+
+    cfg = _ishigami_cfg(256)
+    r = run_study(cfg, tmp_path, function=holes, plot=False)
+    ex = pd.read_csv(tmp_path / "excluded.csv")
+    assert len(ex) > 0 and (ex["x1"] > 2.9).all()
+    blocks = ex["block"].nunique()
+    assert (r.indices["blocks_dropped"] == blocks).all() and (r.indices["blocks_used"] == 256 - blocks).all()
+    assert r.indices[["S1", "ST"]].notna().all().all()
+
+
+# ----------------------------------------------------------------------------- the simulator
+
+M1 = {"sensitivity": {
+    "name": "m1-physics", "model": 1, "frequency": 100, "method": "sobol", "samples": 32, "seed": 3,
+    "outputs": ["saturation_point_N", "ending_point_mm"],
+    "parameters": {"newtons_per_gram": {"relative": 0.2}, "se_stiffness": {"relative": 0.2},
+                   "pe_damping": {"relative": 0.2}, "load_mass": {"relative": 0.2}}}}
+
+
+@pytest.fixture(scope="module")
+def m1_study(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sens")
+    cfg = study_from_dict(M1)
+    r = CliRunner().invoke(app, ["sensitivity", str(_toml(d / "m1.toml", M1)), "--data", str(d / "data"),
+                                 "--out", str(d / "out"), "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    return cfg, d
+
+
+def _toml(path, raw):
+    lines = ["[sensitivity]"]
+    for k, v in raw["sensitivity"].items():
+        if k != "parameters":
+            lines.append(f"{k} = {v!r}".replace("'", '"'))
+    lines.append("[sensitivity.parameters]")
+    for k, v in raw["sensitivity"]["parameters"].items():
+        lines.append(f"{k} = " + (f"{{relative = {v['relative']}}}" if isinstance(v, dict) else str(list(v))))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_model1_saturation_point_scales_exactly_with_the_gain(m1_study):
+    """Model 1 is linear in the CE force from a state at rest (SPEC §2, §5.1), so the saturation
+    point is newtons_per_gram times a function of the rest.  Saltelli's design pairs each base
+    point A_j with AB_j, which differs from it in one parameter only: along the gain's pairs the
+    saturation point must scale as the gain does."""
+    cfg, d = m1_study
+    pts = pd.read_csv(d / "out" / "points.csv")
+    block, i = 2 * 4 + 2, cfg.names.index("newtons_per_gram")
+    a, ab = pts.iloc[0::block].reset_index(drop=True), pts.iloc[1 + i::block].reset_index(drop=True)
+    others = [n for n in cfg.names if n != "newtons_per_gram"]
+    assert np.array_equal(a[others].to_numpy(), ab[others].to_numpy())
+    gain_ratio = ab["newtons_per_gram"] / a["newtons_per_gram"]
+    assert np.abs(gain_ratio - 1).max() > 0.05  # the pairs do change the gain
+    np.testing.assert_allclose(ab["saturation_point_N"] / a["saturation_point_N"], gain_ratio, rtol=1e-9)
+
+
+def test_model1_ending_point_follows_from_the_saturation_point(m1_study):
+    """Isometric geometry (SPEC §9): end = 40 - 2 sat / k_SE mm (k_SE in N/mm).  So the indices
+    of the ending point are those of 40 - 2 sat / k_SE, computed from the saturation points and
+    the sampled tendon stiffness through the same analysis; and load_mass, which the fixed end of
+    Model 1 never moves, has no effect on either."""
+    cfg, d = m1_study
+    pts = pd.read_csv(d / "out" / "points.csv")
+    derived = 40 - 2 * pts["saturation_point_N"] / (pts["se_stiffness"] / 1000)
+    assert np.abs(derived - pts["ending_point_mm"]).max() < 0.1  # the thesis's tables: <= 0.1 mm
+    fn_cfg = StudyConfig(name="derived", parameters=cfg.parameters, outputs=("ending_point_mm",), samples=cfg.samples,
+                         seed=cfg.seed)
+    from musclepipe.studies.sensitivity.design import sample
+    from musclepipe.studies.sensitivity.study import design_of
+
+    x = sample(design_of(cfg))
+    assert np.allclose(x, pts[cfg.names].to_numpy())  # the same design
+    by_point = dict(zip(map(tuple, pts[cfg.names].to_numpy()), derived))
+    got = run_study(fn_cfg, d / "derived", function=lambda x: {"ending_point_mm": np.array(
+        [by_point[tuple(row)] for row in x])}, plot=False).indices.set_index("parameter")
+    sim = pd.read_csv(d / "out" / "indices.csv")
+    sim_end = sim[sim["output"] == "ending_point_mm"].set_index("parameter")
+    for col in ("S1", "ST"):
+        np.testing.assert_allclose(sim_end[col], got[col], atol=0.01)
+    for out in ("saturation_point_N", "ending_point_mm"):
+        lm = sim[(sim["output"] == out) & (sim["parameter"] == "load_mass")].iloc[0]
+        assert lm["ST"] == 0.0 and abs(lm["S1"]) <= lm["S1_conf"]
+    gain = sim[(sim["output"] == "saturation_point_N") & (sim["parameter"] == "newtons_per_gram")].iloc[0]
+    assert gain["S1"] > 0.5  # +-20 % on the gain moves sat +-20 %: the largest share
+
+
+def test_divergent_runs_are_recorded_and_left_out(tmp_path):
+    raw = {"sensitivity": {"name": "diverge", "model": 4, "frequency": 100, "duration": 0.2, "substeps": 1,
+                           "samples": 8, "outputs": ["saturation_point_N"],
+                           "parameters": {"pe_damping": [49, 600], "se_stiffness": {"relative": 0.2}}}}
+    r = CliRunner().invoke(app, ["sensitivity", str(_toml(tmp_path / "d.toml", raw)), "--data", str(tmp_path / "data"),
+                                 "--out", str(tmp_path / "out"), "--jobs", "1"])
+    assert r.exit_code == 0, r.output
+    ex = pd.read_csv(tmp_path / "out" / "excluded.csv")
+    assert len(ex) > 0 and ex["reason"].str.contains("diverged").all(), ex
+    assert set(ex["run_id"]) <= {p.stem for p in (tmp_path / "data" / "failed").glob("*.json")}
+    assert "left out of the indices of saturation_point_N" in r.stderr
+    t = pd.read_csv(tmp_path / "out" / "indices.csv")
+    assert (t["blocks_dropped"] == ex["block"].nunique()).all() and (t["blocks_dropped"] > 0).all()
+
+
+# ----------------------------------------------------------------------------- bad input
+
+GOOD = {"name": "x", "model": 1, "frequency": 100, "samples": 8, "outputs": ["saturation_point_N"],
+        "parameters": {"se_stiffness": [1200, 1800], "pe_damping": [39, 59]}}
+BAD = [
+    ({"parameters": {"se_stifness": [1200, 1800], "pe_damping": [39, 59]}}, "unknown parameter 'se_stifness'; did you mean se_stiffness"),
+    ({"outputs": ["saturation_point"]}, "unknown output 'saturation_point'; did you mean saturation_point_N"),
+    ({"parameters": {"se_stiffness": [1800, 1200], "pe_damping": [39, 59]}}, "low must be below high"),
+    ({"parameters": {"muscle_mass": [0, 0.03], "pe_damping": [39, 59]}}, "leaves the parameter's domain"),
+    ({"parameters": {"pe_damping": [39, 59]}}, "needs at least 2"),
+    ({"samples": 1000}, "not a power of 2 (Sobol sampling needs one); the nearest is 1024"),
+    ({"samples": 5}, "the nearest is 4"),
+    ({"outputs": ["release_velocity_cm_s"]}, "measured for model(s) 9 only"),
+    ({"method": "sobel"}, "did you mean sobol"),
+]
+
+
+@pytest.mark.parametrize("change, needle", BAD, ids=[b[1][:30] for b in BAD])
+def test_bad_input_one_line_exit_2(tmp_path, change, needle):
+    raw = {"sensitivity": {**GOOD, **change}}
+    r = CliRunner().invoke(app, ["sensitivity", str(_toml(tmp_path / "c.toml", raw)), "--data", str(tmp_path / "data"),
+                                 "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], r.stderr
+    assert not (tmp_path / "data").exists() and not (tmp_path / "out").exists()
