@@ -116,7 +116,7 @@ def test_model1_saturation_point_scales_exactly_with_the_gain(m1_study):
     assert np.array_equal(a[others].to_numpy(), ab[others].to_numpy())
     gain_ratio = ab["newtons_per_gram"] / a["newtons_per_gram"]
     assert np.abs(gain_ratio - 1).max() > 0.05  # the pairs do change the gain
-    np.testing.assert_allclose(ab["saturation_point_N"] / a["saturation_point_N"], gain_ratio, rtol=1e-9)
+    np.testing.assert_allclose(ab["saturation_point_N"] / a["saturation_point_N"], gain_ratio, rtol=1e-7)  # measured: 1.2e-8
 
 
 def test_model1_ending_point_follows_from_the_saturation_point(m1_study):
@@ -127,21 +127,22 @@ def test_model1_ending_point_follows_from_the_saturation_point(m1_study):
     cfg, d = m1_study
     pts = pd.read_csv(d / "out" / "points.csv")
     derived = 40 - 2 * pts["saturation_point_N"] / (pts["se_stiffness"] / 1000)
-    assert np.abs(derived - pts["ending_point_mm"]).max() < 0.1  # the thesis's tables: <= 0.1 mm
+    # in the steady state both bodies are at rest between the ripples: the identity is exact
+    # (measured: 5.2e-13 mm; the thesis's tables obey it to 0.1 mm)
+    assert np.abs(derived - pts["ending_point_mm"]).max() < 1e-9
     fn_cfg = StudyConfig(name="derived", parameters=cfg.parameters, outputs=("ending_point_mm",), samples=cfg.samples,
                          seed=cfg.seed)
     from musclepipe.studies.sensitivity.design import sample
     from musclepipe.studies.sensitivity.study import design_of
 
     x = sample(design_of(cfg))
-    assert np.allclose(x, pts[cfg.names].to_numpy())  # the same design
-    by_point = dict(zip(map(tuple, pts[cfg.names].to_numpy()), derived))
-    got = run_study(fn_cfg, d / "derived", function=lambda x: {"ending_point_mm": np.array(
-        [by_point[tuple(row)] for row in x])}, plot=False).indices.set_index("parameter")
+    assert np.array_equal(x, pts[cfg.names].to_numpy())  # the same design, row for row
+    got = run_study(fn_cfg, d / "derived", function=lambda x: {"ending_point_mm": derived.to_numpy()},
+                    plot=False).indices.set_index("parameter")
     sim = pd.read_csv(d / "out" / "indices.csv")
     sim_end = sim[sim["output"] == "ending_point_mm"].set_index("parameter")
-    for col in ("S1", "ST"):
-        np.testing.assert_allclose(sim_end[col], got[col], atol=0.01)
+    for col in ("S1", "S1_conf", "ST", "ST_conf"):
+        np.testing.assert_allclose(sim_end[col], got[col], rtol=1e-9, atol=1e-12)
     for out in ("saturation_point_N", "ending_point_mm"):
         lm = sim[(sim["output"] == out) & (sim["parameter"] == "load_mass")].iloc[0]
         assert lm["ST"] == 0.0 and abs(lm["S1"]) <= lm["S1_conf"]

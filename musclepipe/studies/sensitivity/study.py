@@ -194,7 +194,8 @@ def write_study(cfg, out: Path, x, ev: Evaluation, indices, s2, excluded, plot: 
     if cfg.method == "sobol" and cfg.second_order:
         files["s2.csv"] = s2
     for name, frame in files.items():
-        write_atomic(out / name, lambda tmp, frame=frame: frame.to_csv(tmp, index=False, float_format="%.9g"))
+        # shortest round-trip floats: points.csv analysed again gives the same indices
+        write_atomic(out / name, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
     names = list(files)
     if plot:
         from musclepipe.studies.sensitivity.plot import plot_indices
