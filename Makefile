@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare bench clean
+.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity bench clean
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,7 +45,7 @@ MP := $(BIN)/musclepipe
 
 reproduce: setup
 	$(MP) compile
-	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare
+	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare sensitivity
 	$(MP) report --data $(DATA) --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
 		--quick-release reports
 
@@ -72,6 +72,10 @@ quick-release: sweep-quick-release
 compare: sweep-thesis
 	$(MP) analyze --data $(DATA)
 	$(MP) compare --data $(DATA) --out reports/comparison.csv
+
+# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md)
+sensitivity: setup
+	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA) --out reports/sensitivity
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

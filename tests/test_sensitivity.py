@@ -191,3 +191,15 @@ def test_bad_input_one_line_exit_2(tmp_path, change, needle):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], r.stderr
     assert not (tmp_path / "data").exists() and not (tmp_path / "out").exists()
+
+
+def test_report_section_reads_the_indices_file(tmp_path):
+    from musclepipe.analysis.sensitivity_section import sensitivity_section
+
+    assert "Not run" in sensitivity_section(tmp_path / "none").markdown
+    cols = ["output", "parameter", "S1", "S1_conf", "ST", "ST_conf", "blocks_used", "blocks_dropped"]
+    pd.DataFrame([["y", "a", 0.70, 0.05, 0.75, 0.04, 64, 0], ["y", "b", 0.20, 0.05, 0.24, 0.03, 64, 0],
+                  ["y", "c", 0.00, 0.004, 0.001, 0.002, 64, 0]], columns=cols).to_csv(tmp_path / "indices.csv", index=False)
+    md = sensitivity_section(tmp_path, tmp_path).markdown
+    assert "`y` is driven most by `a` (ST 0.75 ± 0.04, S1 0.70), then `b` (ST 0.24 ± 0.03)" in md
+    assert "interactions carry 10% of the variance" in md and "ST below 0.02 (95 %) for `c`" in md

@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
+from musclepipe.analysis.sensitivity_section import sensitivity_section  # issue 15
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
 from musclepipe.numerics.quantities import ending_point, saturation_point
@@ -132,6 +133,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
              if r.verdict in ("fail", "inconsistent", KNOWN_DEVIATION)]
     fails = claims[claims.verdict == "fail"]
     images = {p: f"![{p.stem}]({p.relative_to(out) if p.is_relative_to(out) else p})" for p in figs}
+    sens = sensitivity_section(out / "sensitivity", out)  # `musclepipe sensitivity ... --out OUT/sensitivity`
     md = [
         "# musclepipe report: Zeren (2007) reproduced",
         "",
@@ -159,6 +161,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         *[f"- **{title}.** {text}" for title, text in findings(src)],
         f"- **Quick release.** {qr_para}",
         "",
+        *sens.markdown.splitlines(),
         "## Figures",
         "",
         *images.values(),

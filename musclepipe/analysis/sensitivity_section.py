@@ -14,6 +14,8 @@ from pathlib import Path
 import pandas as pd
 
 CASE = ("model", "frequency_hz", "load_N")
+#: a total index whose 95 % upper bound is below this is reported as negligible
+NEGLIGIBLE = 0.02
 COMMAND = "musclepipe sensitivity configs/sensitivity-thesis.toml --data data --out reports/sensitivity"
 
 
@@ -31,8 +33,8 @@ def _case(key, cols) -> str:
 
 def findings(indices: pd.DataFrame) -> list[str]:
     """One sentence per case and output: the parameter with the largest total index, its S1,
-    the share of variance in interactions (1 - sum S1), and the parameters whose ST interval
-    reaches zero (no measurable effect)."""
+    the share of variance in interactions (1 - sum S1), and the parameters whose ST is
+    negligible (upper end of its interval below :data:`NEGLIGIBLE`)."""
     cols = [c for c in CASE if c in indices.columns]
     groups = indices.groupby(cols + ["output"], sort=False) if cols else indices.groupby(["output"], sort=False)
     out = []
@@ -46,15 +48,16 @@ def findings(indices: pd.DataFrame) -> list[str]:
         top = g.sort_values("ST", ascending=False)
         first = top.iloc[0]
         second = top.iloc[1] if len(top) > 1 else None
-        null = sorted(g.loc[g["ST"] - g["ST_conf"] <= 0.0, "parameter"])
+        null = sorted(g.loc[g["ST"] + g["ST_conf"] < NEGLIGIBLE, "parameter"])
         inter = 1.0 - float(g["S1"].clip(lower=0).sum())
         text = (f"{where + ': ' if where else ''}`{output}` is driven most by `{first.parameter}` "
-                f"(ST {first.ST:.2f} ± {first.ST_conf:.2f}, S1 {first.S1:.2f})")
+                f"(ST {first.ST:.2f} ± {first.ST_conf:.2f}, S1 {first.S1:.2f}"
+                f"{'; its interval reaches 0: not resolved at this N' if first.ST - first.ST_conf <= 0 else ''})")
         if second is not None:
             text += f", then `{second.parameter}` (ST {second.ST:.2f} ± {second.ST_conf:.2f})"
         text += f"; interactions carry {max(inter, 0.0):.0%} of the variance (1 − ΣS1)"
         if null:
-            text += f"; no measurable effect of {', '.join(f'`{p}`' for p in null)}"
+            text += f"; ST below {NEGLIGIBLE:g} (95 %) for {', '.join(f'`{p}`' for p in null)}"
         dropped = int(g["blocks_dropped"].max()) if "blocks_dropped" in g else 0
         if dropped:
             text += f" ({dropped} of {dropped + int(g['blocks_used'].max())} base samples left out: runs without a value)"
@@ -89,6 +92,7 @@ def sensitivity_section(folder: str | Path, relative_to: str | Path | None = Non
             rel = fig.resolve().relative_to(Path(relative_to).resolve())
         line = f"![sensitivity indices]({rel})"
     body = findings(indices) if method == "sobol" else _morris(indices)
+    body += _no_pull(folder / "points.csv")
     md = "\n".join(["## Sensitivity", "", head, "", *[f"- {b}" for b in body], "", line, ""])
     return Section(md, figure, line)
 
@@ -100,3 +104,22 @@ def _morris(indices: pd.DataFrame) -> list[str]:
         out.append(f"`{output}`: largest mu* `{top.parameter}` ({top.mu_star:.3g} ± {top.mu_star_conf:.3g}, "
                    f"sigma {top.sigma:.3g}).")
     return out
+
+
+def _no_pull(points_csv: Path) -> list[str]:
+    """Where points of the design do not pull at all (saturation point <= 0), say how many: their
+    build-up time is undefined, and the indices of the other quantities include them."""
+    if not points_csv.is_file():
+        return []
+    p = pd.read_csv(points_csv)
+    if "saturation_point_N" not in p:
+        return []
+    cols = [c for c in CASE if c in p.columns]
+    bad = p.assign(no_pull=p["saturation_point_N"] <= 0).groupby(cols, sort=False)["no_pull"].agg(["sum", "size"])
+    bad = bad[bad["sum"] > 0]
+    if bad.empty:
+        return []
+    where = "; ".join(f"{_case(k if isinstance(k, tuple) else (k,), cols)}: {int(r['sum'])} of {int(r['size'])}"
+                      for k, r in bad.iterrows())
+    return [f"Points whose saturation point is <= 0 (no net pull; their build-up time is undefined and their "
+            f"blocks are left out of its indices): {where}."]

@@ -87,7 +87,7 @@ def simulate_design(cfg: StudyConfig, x: np.ndarray, data, *, jobs=None, schedul
                   dask_cluster=dask_cluster, chunk_size=chunk_size, progress=progress)
     if s.interrupted:
         raise KeyboardInterrupt
-    outputs = sorted(set(cfg.outputs))
+    outputs = sorted(set(cfg.outputs) | {"saturation_point_N"})  # the saturation point explains NaNs
     table = read_summaries(Path(data), columns=["run_id", "points_reason", *outputs])
     rows = table.to_pandas().set_index("run_id") if table is not None else pd.DataFrame(columns=outputs)
     failed = {r.run_id: err for r, err in s.failed}
@@ -102,10 +102,12 @@ def simulate_design(cfg: StudyConfig, x: np.ndarray, data, *, jobs=None, schedul
                 for o in cfg.outputs_for(m):
                     out[o] = t[o].to_numpy(dtype=float)
                 reason = []
-                for rid, pr, ok in zip(ids, t["points_reason"].tolist(),
-                                       out[list(cfg.outputs_for(m))].notna().all(axis=1).tolist()):
+                for rid, pr, sat, ok in zip(ids, t["points_reason"].tolist(), t["saturation_point_N"].tolist(),
+                                            out[list(cfg.outputs_for(m))].notna().all(axis=1).tolist()):
                     if ok:
                         reason.append("")
+                    elif sat <= 0:  # build-up time and release quantities are relative to it
+                        reason.append("saturation point <= 0 (no net pull): no build-up time or release quantities")
                     elif rid in failed:
                         reason.append(str(failed[rid]))
                     elif rid not in rows.index:
