@@ -203,3 +203,16 @@ def test_report_section_reads_the_indices_file(tmp_path):
     md = sensitivity_section(tmp_path, tmp_path).markdown
     assert "`y` is driven most by `a` (ST 0.75 ± 0.04, S1 0.70), then `b` (ST 0.24 ± 0.03)" in md
     assert "interactions carry 10% of the variance" in md and "ST below 0.02 (95 %) for `c`" in md
+
+
+def test_morris_on_a_linear_function_gives_its_slopes(tmp_path):
+    """y = 3 x1 - 0.5 x2 + 0 x3 on [0, 1]^3: every elementary effect of x_i is its slope (x in
+    units of the range), so mu* = |slope| and sigma = 0 exactly."""
+    cfg = StudyConfig(name="lin", parameters=tuple((f"x{i}", 0.0, 1.0) for i in (1, 2, 3)), outputs=("y",),
+                      method="morris", samples=20, seed=2)
+    run_study(cfg, tmp_path, function=lambda x: {"y": 3 * x[:, 0] - 0.5 * x[:, 1]})
+    t = pd.read_csv(tmp_path / "indices.csv").set_index("parameter")
+    assert {"mu_star", "mu_star_conf", "sigma"} <= set(t.columns)
+    np.testing.assert_allclose(t["mu_star"], [3.0, 0.5, 0.0], atol=1e-9)
+    np.testing.assert_allclose(t["sigma"], 0.0, atol=1e-9)
+    assert (tmp_path / "indices.png").is_file() and not (tmp_path / "s2.csv").exists()
