@@ -73,9 +73,10 @@ compare: sweep-thesis
 	$(MP) analyze --data $(DATA)
 	$(MP) compare --data $(DATA) --out reports/comparison.csv
 
-# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md)
+# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md),
+# runs in their own data directory: `analyze` (running beside it) then reads the same rows every time
 sensitivity: setup
-	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA) --out reports/sensitivity
+	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA)/sensitivity --out reports/sensitivity
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

@@ -16,7 +16,7 @@ import pandas as pd
 CASE = ("model", "frequency_hz", "load_N")
 #: a total index whose 95 % upper bound is below this is reported as negligible
 NEGLIGIBLE = 0.02
-COMMAND = "musclepipe sensitivity configs/sensitivity-thesis.toml --data data --out reports/sensitivity"
+COMMAND = "musclepipe sensitivity configs/sensitivity-thesis.toml --data data/sensitivity --out reports/sensitivity"
 
 
 @dataclass(frozen=True)
