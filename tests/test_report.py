@@ -16,7 +16,7 @@ from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import simulate
 
 BLOCKS = {"p", "li", "h1", "h2", "h3", "h4", "td", "th", "pre", "blockquote"}
-SECTIONS = ["Tables 5.1-5.5: thesis vs reproduced", "Claims ledger (SPEC §9)", "Findings", "Figures", "Provenance"]
+SECTIONS = ["Tables 5.1-5.5: thesis vs reproduced", "Claims ledger (SPEC §9)", "Findings", "Sensitivity", "Figures", "Provenance"]
 FINDINGS = ["Gain.", "Typo in Table 5.4.", "Reflex-frequency artefact.", "Model-5 ambiguity.", "Quick release."]
 
 
