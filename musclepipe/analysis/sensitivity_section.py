@@ -71,7 +71,8 @@ def sensitivity_section(folder: str | Path, relative_to: str | Path | None = Non
     folder = Path(folder)
     csv = folder / "indices.csv"
     if not csv.is_file():
-        return Section(f"## Sensitivity\n\nNot run: `{COMMAND}` writes `{csv}`.\n", None)
+        return Section(f"## Sensitivity\n\nNot run here (no `{csv.parent.name}/indices.csv` beside the report): "
+                       f"`{COMMAND}` writes it.\n", None)
     indices = pd.read_csv(csv)
     study = {}
     if (folder / "study.json").is_file():
