@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare bench clean browser-check
+.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,7 +45,7 @@ MP := $(BIN)/musclepipe
 
 reproduce: setup
 	$(MP) compile
-	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare
+	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare sensitivity
 	$(MP) report --data $(DATA) --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
 		--quick-release reports
 
@@ -80,6 +80,11 @@ browser-check: setup
 	@command -v chromium > /dev/null || { $$(command -v sudo) apt-get update -q && $$(command -v sudo) apt-get install -y -q chromium; }
 	CI=1 $(BIN)/python scripts/browser_check.py --report reports/REPORT.html --out reports/screenshots \
 		$$(test -f reports/thesis.rrd && echo --rrd reports/thesis.rrd)
+
+# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md),
+# runs in their own data directory: `analyze` (running beside it) then reads the same rows every time
+sensitivity: setup
+	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA)/sensitivity --out reports/sensitivity
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

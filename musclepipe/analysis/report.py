@@ -19,6 +19,7 @@ import pandas as pd
 from musclepipe.analysis.captions import CAPTIONS_CSV
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
+from musclepipe.analysis.sensitivity_section import sensitivity_study  # issue 15
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
 from musclepipe.numerics.quantities import ending_point, saturation_point
@@ -95,6 +96,10 @@ def _comparison_frame(path: Path | None, src) -> pd.DataFrame:
         "reproduced": rows.reproduced.map("{:.4f}".format), "deviation": rows.deviation_pct.map("{:+.3f} %".format),
         "tolerance": rows.tolerance_pct.map("±{:.3f} %".format), "verdict": rows.verdict,
     }), rows
+
+
+#: The studies' sections, each read from its output folder under the report's (None when it did not run).
+DEFAULT_STUDIES = (sensitivity_study,)
 
 
 def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,
@@ -180,7 +185,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "thesis's table values), by the model whose section of the thesis shows them.",
         "",
         *fig_md,
-        *study_sections(out, STUDY_SECTIONS if studies is None else studies, n_figs),
+        *study_sections(out, [*DEFAULT_STUDIES, *STUDY_SECTIONS] if studies is None else studies, n_figs),
         "## Provenance",
         "",
         f"- commit: {_git()}; simulator version {src.frame(1, 100).attrs['musclepipe']['simulator_version']} "

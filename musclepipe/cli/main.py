@@ -345,6 +345,8 @@ _register_export(app)  # `musclepipe export` (musclepipe.cli.export_command)
 from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
 
 _register_view(app)
+from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (issue 15)
+_register_sensitivity(app)
 
 
 def main() -> None:
