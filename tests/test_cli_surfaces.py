@@ -215,3 +215,21 @@ def test_export_a_sweeps_run_and_refuse_a_summaries_only_one(tmp_path):
     _one_error_line(_cli("export", "-d", data, "--run", q.run_id, "-o", tmp_path / "q.mat"), "summary row only")
     _one_error_line(_cli("export", "-d", data, "--run", "ffff", "-o", tmp_path / "q.mat"), "no run 'ffff'")
     assert not (tmp_path / "q.mat").exists()
+
+
+def test_progress_shows_on_a_terminal_only():
+    import io
+
+    from rich.console import Console
+
+    from musclepipe.cli.progress import Steps, busy
+
+    for tty in (True, False):
+        buf = io.StringIO()
+        console = Console(file=buf, force_terminal=tty, width=80)
+        with Steps("figures", 2, console=console) as bar:
+            bar.advance("Fig 5.1")
+            bar.advance("Fig 5.2")
+        with busy("tables: reading the runs", console=console):
+            pass
+        assert ("figures" in buf.getvalue()) is tty, buf.getvalue()

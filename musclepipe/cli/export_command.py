@@ -44,14 +44,16 @@ def export(
     out: Path = typer.Option(..., "--out", "-o", help="file to write: .mat (MATLAB; metadata as a struct), .csv or .parquet"),
 ) -> None:
     """Write one run of a sweep to a MATLAB .mat, CSV or Parquet file, with its metadata."""
+    from musclepipe.cli.progress import busy
     from musclepipe.cli.run_output import RunOutputs
     from musclepipe.pipeline.store import load_run
 
     try:
         outputs = RunOutputs(out, None)  # the path checked before any work
         run_id = find_run(data, run)
-        df = load_run(data, run_id)
-        outputs.write(df, {"command": " ".join(["musclepipe", *sys.argv[1:]])})
+        with busy(f"export: run {run_id} to {out}"):
+            df = load_run(data, run_id)
+            outputs.write(df, {"command": " ".join(["musclepipe", *sys.argv[1:]])})
     except OSError as exc:  # a damaged run file (load_run) or an unreadable folder
         from musclepipe.cli.sweep_commands import os_error_line
 

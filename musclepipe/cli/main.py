@@ -210,11 +210,13 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
     from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import analyze as _analyze
+    from musclepipe.cli.progress import busy
     from musclepipe.cli.sweep_commands import heal, os_error_line
 
     try:
         heal(data)  # damaged files to DIR/quarantine, one line each
-        points = _analyze(data)
+        with busy("analyze: reading the runs"):
+            points = _analyze(data)
     except OSError as exc:  # a full or read-only disk: the points file is written whole or not at all
         _fail(os_error_line(exc, "analyze"), 1)
     except MusclepipeError as exc:
@@ -231,12 +233,14 @@ def compare(
     """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
+    from musclepipe.cli.progress import busy
     from musclepipe.cli.sweep_commands import heal, os_error_line
     from musclepipe.pipeline.io import write_atomic
 
     try:
         heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
-        rows = _compare(data)
+        with busy("compare: reading the points"):
+            rows = _compare(data)
         write_atomic(out, lambda tmp: rows.to_csv(tmp, index=False))  # whole or not at all
     except OSError as exc:  # a full or read-only disk, or an unreadable points file
         _fail(os_error_line(exc, "compare"), 1)
@@ -269,11 +273,13 @@ def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
+    from musclepipe.cli.progress import busy
     from musclepipe.cli.sweep_commands import os_error_line
 
     try:
-        r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison,
-                         claims=claims, quick_release=quick_release, data=data)
+        with busy("report: writing REPORT.md and REPORT.html"):
+            r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]),
+                             comparison=comparison, claims=claims, quick_release=quick_release, data=data)
     except OSError as exc:  # a full or read-only disk
         _fail(os_error_line(exc, "report"), 1)
     except MusclepipeError as exc:
@@ -288,8 +294,11 @@ def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="pro
 
     from musclepipe.numerics.warmup import compile_all
 
+    from musclepipe.cli.progress import busy
+
     t0 = time.perf_counter()
-    variants = compile_all(jobs)
+    with busy(f"compile: every kernel variant, {jobs} at a time"):
+        variants = compile_all(jobs)
     typer.echo(f"compiled {len(variants)} kernel variants (models {', '.join(str(v[0]) for v in variants)}) "
                f"in {time.perf_counter() - t0:.1f} s")
 
