@@ -55,6 +55,8 @@ def test_other_units_convert_to_the_parameters_unit(name, typed, si):
     ("pe_rest_length", "30 N", "does not convert to m"),
     ("pe_rest_length", "30 parsecs per fortnight", "does not convert to m"),
     ("pe_rest_length", "thirty mm", "is not a number with a unit"),
+    ("pe_rest_length", "mm", "is not a number with a unit"),
+    ("pe_rest_length", "1/0 m", "is not a number with a unit"),
     ("muscle_mass", "-20 g", "must be > 0"),
     ("reflex_velocity_gain", "4.3 Hz", "takes a bare number"),
 ])

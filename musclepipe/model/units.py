@@ -31,6 +31,8 @@ from musclepipe.errors import InputError
 
 #: A number with nothing after it (what ``float`` reads, without pint)
 _BARE = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*$")
+#: what a value with a unit starts with: its number
+_LEADING_NUMBER = re.compile(r"[+-]?(\d|\.\d)")
 
 
 class ImplausibleValue(UserWarning, InputError):
@@ -57,15 +59,17 @@ def convert(label: str, raw: str, unit: str) -> float:
     :class:`InputError` line naming ``label``, what was typed and the unit it must convert to."""
     import pint
 
-    ureg = _registry()
     text = raw.strip().replace("µ", "u").replace("·", "*")
+    if not _LEADING_NUMBER.match(text):  # "mm" alone would be pint's 1 mm
+        raise InputError(f"{label}{raw!r} is not a number with a unit (e.g. 30mm, 0.03 m; this parameter is in {unit})")
+    ureg = _registry()
     try:
         target = ureg.Unit("dimensionless" if unit == "1" else unit)
     except (pint.PintError, ValueError, TypeError, AttributeError, SyntaxError):
         raise InputError(f"{label}{raw!r}: this parameter takes a bare number in {unit} (no unit to convert)") from None
     try:
         q = ureg.Quantity(text)
-    except (pint.PintError, ValueError, TypeError, AttributeError, SyntaxError, KeyError):
+    except (pint.PintError, ValueError, TypeError, AttributeError, SyntaxError, KeyError, ZeroDivisionError):
         raise InputError(f"{label}{raw!r} is not a number with a unit (e.g. 30mm, 0.03 m; this parameter is in {unit})") from None
     if not isinstance(q, ureg.Quantity) or not math.isfinite(float(getattr(q, "magnitude", math.nan))):
         raise InputError(f"{label}{raw!r} is not a number with a unit (this parameter is in {unit})")
