@@ -75,15 +75,31 @@ def sweep(
     dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
     chunk_size: Optional[str] = typer.Option(None, "--chunk-size", metavar="N", help="runs per simulate_batch call (default: automatic)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", metavar="FILE", help="also write the sweep's complete runs to a rerun recording (every 10th sample)"),
+    max_runs: Optional[str] = typer.Option(None, "--max-runs", metavar="N", help="refuse a sweep of more runs than N (default 1,000,000; docs/limits.md)"),
 ) -> None:
+    from musclepipe.pipeline.interrupts import StopRequest
+
+    # Ctrl-C and SIGTERM, any number, from here to the exit: noted, not raised (.interrupts)
+    stop = StopRequest()
+    with stop.installed(ignore_after_stop=True):
+        _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd, max_runs)
+
+
+def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd,
+           max_runs) -> None:
     from musclepipe.errors import InputError
     from musclepipe.pipeline import expand, load_config
+    from musclepipe.pipeline.expand import MAX_RUNS
 
+    limit = _count("--max-runs", max_runs) or MAX_RUNS
     try:
-        cfg = load_config(config, overrides or [])
-        runs = expand(cfg)
+        with stop.raising():  # reading and expanding write nothing: a signal may stop them anywhere
+            cfg = load_config(config, overrides or [])
+            runs = expand(cfg, max_runs=limit)
     except InputError as exc:
         _fail(str(exc))
+    except KeyboardInterrupt:
+        _fail("interrupted: stopped before any run started, nothing was written", 130)
     n_jobs = _count("--jobs", jobs)
     n_dask = _count("--dask-local", dask_local)
     n_chunk = _count("--chunk-size", chunk_size)
@@ -98,11 +114,15 @@ def sweep(
     if data is not None and Path(data).exists() and not Path(data).is_dir():
         _fail(f"--data {data!r} is not a directory")
     if dry_run:
-        _dry_run(cfg, runs, data)
+        try:
+            with stop.raising():
+                _dry_run(cfg, runs, data)
+        except KeyboardInterrupt:
+            _fail("interrupted", 130)
         return
     if rrd is not None and rrd.suffix != ".rrd":
         _fail(f"--rrd {str(rrd)!r} must end in .rrd")
-    _run(cfg, runs, data, n_jobs, force, scheduler, n_dask, n_chunk, rrd)
+    _run(cfg, runs, data, n_jobs, force, scheduler, n_dask, n_chunk, rrd, stop)
 
 
 def _record(runs, data, rrd: Path) -> None:
@@ -138,7 +158,7 @@ def _dry_run(cfg, runs, data) -> None:
             typer.echo(f"{r.run_id}  {r.describe()}{labels}")
 
 
-def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=None) -> None:
+def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=None, stop=None) -> None:
     from musclepipe.cli.progress import SweepProgress
     from musclepipe.errors import InputError
     from musclepipe.pipeline import run_sweep
@@ -150,7 +170,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
         _fail(os_error_line(exc, "sweep"), 1)
     try:
         s = run_sweep(cfg, runs, data, jobs=jobs, force=force, scheduler=scheduler, dask_local=dask_local,
-                      chunk_size=chunk_size, progress=progress, heal=False)  # healed above, with its lines
+                      chunk_size=chunk_size, progress=progress, heal=False, stop=stop)  # healed above, with its lines
     except InputError as exc:
         _fail(str(exc))
     rate = f", {s.computed / s.wall_s:.1f} runs/s" if s.computed and s.wall_s > 0 else ""

@@ -175,6 +175,8 @@ def load_config(path: str | Path, overrides=()) -> SweepConfig:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ConfigError(f"{p}: {_TOO_DEEP}") from None
     return config_from_dict(raw, overrides, path=str(p), source_sha256=hashlib.sha256(raw_bytes).hexdigest(),
                             default_name=p.stem)
 
@@ -182,6 +184,7 @@ def load_config(path: str | Path, overrides=()) -> SweepConfig:
 def config_from_dict(raw: dict, overrides=(), *, path: str | None = None, source_sha256: str | None = None,
                      default_name: str = "sweep") -> SweepConfig:
     where = f"{path}: " if path else ""
+    check_nesting(raw, where)  # before anything recursive (deepcopy, validation) walks it
     parsed = parse_overrides(list(overrides))
     raw = copy.deepcopy(raw)
     try:
@@ -194,6 +197,24 @@ def config_from_dict(raw: dict, overrides=(), *, path: str | None = None, source
         if str(exc).startswith("override "):
             raise
         raise ConfigError(f"{where}{exc}") from None
+
+
+#: Deepest nesting of tables and arrays a config may have (the deepest meaningful one,
+#: [[sweep.grid]] set = {x = [..]}, is 5 deep).  Deeper ones are refused before Python's
+#: recursion limit can turn them into a RecursionError traceback.
+MAX_NESTING = 32
+_TOO_DEEP = f"tables or arrays are nested too deeply (at most {MAX_NESTING} levels; dotted keys count)"
+
+
+def check_nesting(raw, where: str = "") -> None:
+    """Refuse a parsed config nested more than :data:`MAX_NESTING` deep, without recursion."""
+    stack = [(raw, 1)]
+    while stack:
+        obj, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise ConfigError(f"{where}{_TOO_DEEP}")
+        items = obj.values() if isinstance(obj, dict) else obj
+        stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list)))
 
 
 def _check_top(raw: dict) -> None:

@@ -6,16 +6,20 @@ One loop serves every executor: it keeps at most ``backend.window`` chunks in fl
 * **Failures.**  A run that fails is recorded by the worker (``DIR/failed/<run_id>.json``) and
   the sweep goes on; a chunk whose worker died (OOM kill, a lost Dask worker) is reported as
   lost runs, which the next sweep computes.
-* **Interrupts.**  Ctrl-C / SIGTERM: nothing more is submitted, queued chunks are cancelled,
-  running ones finish (each is well under a second), and the summary says what is missing.
-  SIGKILL: nothing to do, every file is atomic; pool workers get SIGKILL with their parent.
+* **Interrupts.**  Ctrl-C / SIGTERM, any number, at any moment (:mod:`.interrupts`): a signal
+  only sets a flag, which the loop reads between waits of :data:`POLL_S`, so no
+  ``KeyboardInterrupt`` lands inside the pool's own locks.  After the first, nothing more is
+  submitted, queued chunks are cancelled, running ones may finish for :data:`GRACE_S`; then,
+  or at once on a second signal, the pool's workers are killed (every file is atomic: a killed
+  writer leaves a temporary file, removed here once it is dead).  The summary counts the runs
+  that are complete on disk.  SIGKILL: nothing to do; pool workers get SIGKILL with their parent.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import os
-import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +37,7 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: 
 )
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
+from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.provenance import provenance
 from musclepipe.pipeline.store import remove_stale_temp_files, write_manifest
 from musclepipe.pipeline.summaries import complete_runs, drop_rewritten, summarised_ids
@@ -63,33 +68,66 @@ class Summary:
         return not (self.failed or self.errors or self.missing or self.interrupted)
 
 
-def _drive(backend: executors.Backend, chunks: list[Chunk], in_flight: dict, count) -> None:
+#: seconds that running chunks may take to finish after the first signal (a second one, or
+#: the end of the grace, kills the pool's workers): long enough for a thesis chunk (~0.1-1 s)
+GRACE_S = 2.0
+#: seconds between two looks at the stop flag while chunks run
+POLL_S = 0.05
+
+
+def _drive(backend: executors.Backend, chunks: list[Chunk], in_flight: dict, count, stop: StopRequest) -> None:
     """The sweep loop: submit chunks (at most ``backend.window`` in flight, in ``in_flight``)
-    and ``count(chunk, outcomes, error)`` each as it completes."""
+    and ``count(chunk, outcomes, error)`` each as it completes, until done or ``stop``."""
     queue = iter(chunks)
+    # a chunk computed here may be cut short by the first signal; a pool's submit never is
+    guard = stop.raising if backend.in_process else contextlib.nullcontext
 
     def top_up():
-        while len(in_flight) < backend.window:
+        while len(in_flight) < backend.window and not stop.requested:
             chunk = next(queue, None)
             if chunk is None:
                 return
             try:
-                in_flight[backend.executor.submit(run_chunk, chunk)] = chunk
+                with guard():
+                    in_flight[backend.executor.submit(run_chunk, chunk)] = chunk
             except RuntimeError as exc:  # a broken pool (a worker was killed) takes no more work
                 count(chunk, None, f"{type(exc).__name__}: {exc}")
 
     top_up()
-    while in_flight:
-        finished, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
-        for f in finished:
-            chunk = in_flight.pop(f)
-            try:
-                outcomes = f.result()
-            except Exception as exc:  # noqa: BLE001 - a worker died (OOM kill, KilledWorker, ...)
-                count(chunk, None, f"{type(exc).__name__}: {exc}")
-            else:
-                count(chunk, outcomes, None)
+    while in_flight and not stop.requested:
+        finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+        _collect(finished, in_flight, count)
         top_up()
+
+
+def _collect(finished, in_flight: dict, count) -> None:
+    for f in finished:
+        chunk = in_flight.pop(f)
+        if f.cancelled():
+            continue
+        try:
+            outcomes = f.result()
+        except Exception as exc:  # noqa: BLE001 - a worker died (OOM kill, KilledWorker, ...)
+            count(chunk, None, f"{type(exc).__name__}: {exc}")
+        else:
+            count(chunk, outcomes, None)
+
+
+def _wind_down(backend: executors.Backend, in_flight: dict, count, stop: StopRequest) -> None:
+    """After a stop request: let the chunks in flight finish until ``GRACE_S`` after the first
+    signal or a second signal, then kill the workers (a pool's workers ignore signals; a chunk
+    with absurd substeps could run for minutes).  Only a backend that cannot be killed (Dask)
+    has its queued chunks cancelled: a local pool fails its pending futures when its workers
+    die, and Python 3.11's pool then raises InvalidStateError in its own thread (a traceback)
+    for one that was cancelled; its queue holds at most ``window`` chunks anyway."""
+    if backend.killer is None:
+        for f in in_flight:
+            f.cancel()
+    deadline = (stop.first_at or time.monotonic()) + GRACE_S
+    while in_flight and not stop.hurry and time.monotonic() < deadline:
+        finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+        _collect(finished, in_flight, count)
+    backend.kill()
 
 
 @dataclass
@@ -126,13 +164,10 @@ class _Counter:
             self.progress.advance(ok, bad)
 
 
-def _raise_interrupt(signum, frame):  # SIGTERM -> the same clean stop as Ctrl-C
-    raise KeyboardInterrupt
-
-
 def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike, *, jobs: int | None = None,
               force: bool = False, scheduler: str | None = None, dask_local: int | None = None,
-              dask_cluster=None, chunk_size: int | None = None, progress=None, heal: bool = True) -> Summary:
+              dask_cluster=None, chunk_size: int | None = None, progress=None, heal: bool = True,
+              stop: StopRequest | None = None) -> Summary:
     """Run what is missing of ``runs`` into ``data_dir``; return a :class:`Summary`.
 
     ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.integrity.heal`,
@@ -140,7 +175,19 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     ``Summary.quarantined``.  The CLI heals (and reports) before it calls this.
 
     ``progress`` is an object with ``start(total, done)``, ``advance(ok, failed)`` and
-    ``stop()`` (see :mod:`.progress`), or None."""
+    ``stop()`` (see :mod:`.progress`), or None.
+
+    ``stop``: the :class:`~musclepipe.pipeline.interrupts.StopRequest` that SIGINT and SIGTERM
+    set (the CLI's, installed for the whole command); by default one installed for this call.
+    A stop ends the sweep with ``Summary.interrupted``; it is never raised."""
+    stop = StopRequest() if stop is None else stop
+    with stop.installed():
+        return _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+                          progress, heal, stop)
+
+
+def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size, progress,
+               heal, stop: StopRequest) -> Summary:
     t_start = time.perf_counter()
     data = Path(data_dir).resolve()
     summary = Summary(config.name, len(runs))
@@ -153,73 +200,86 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     summarised = summarised_ids(data)
     done = complete_runs(data, runs, summarised)
     todo = runs if force else [r for r in runs if r.run_id not in done]
-    backend = None
-    old_term = None
-    in_flight: dict = {}  # future -> chunk
+    summary.cached = len(runs) - len(todo)
+    held: list = []  # the backend, once there is one
     try:
-        if todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
-            backend = executors.dask(scheduler, dask_local, dask_cluster)  # before anything is written
-        try:
-            (data / ("runs" if any(r.output.traces for r in runs) else "summary")).mkdir(parents=True, exist_ok=True)
-            summary.manifest = str(write_manifest(data, config, runs, now_iso()))
-            remove_stale_temp_files(data)
-        except OSError as exc:
-            raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
-        summary.cached = len(runs) - len(todo)
-        if not todo:
-            summary.wall_s = time.perf_counter() - t_start
-            return summary
-        if hasattr(signal, "SIGTERM") and executors.in_main_thread():
-            old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
-        workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), len(todo))
-        chunks = plan_chunks(todo, str(data), force, {}, workers, chunk_size)
-        if backend is None:
-            if progress is not None:
-                progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
-            warm_up({r.model for r in todo})  # forked workers inherit the loaded kernels
-            workers = min(workers, len(chunks))
-            backend = executors.inline() if workers == 1 else executors.process_pool(workers)
-        summary.executor = backend.name
-        context = {
-            "sweep": {"name": config.name, "config": None if config.path is None else str(Path(config.path).resolve()),
-                      "config_sha256": config.source_sha256, "overrides": list(config.overrides)},
-            "provenance": provenance(backend.name),
-        }
-        # rows already written are not written again (a traced sweep over summarised runs)
-        if force:
-            summarised = drop_rewritten(data, {r.run_id for r in todo})
-        chunks = [Chunk(c.data_dir, c.runs, c.force, context, frozenset(r.run_id for r in c.runs) & summarised)
-                  for c in chunks]
-        count = _Counter(summary, {r.run_id: r for r in todo}, progress)
-        if progress is not None:
-            progress.start(len(runs), summary.cached)
-        try:
-            _drive(backend, chunks, in_flight, count)
-        except KeyboardInterrupt:
-            summary.interrupted = True
-            if progress is not None:
-                progress.note("interrupted: finishing running chunks")
-            for f in in_flight:
-                f.cancel()
-    except KeyboardInterrupt:
-        summary.interrupted = True
+        if not stop.requested:
+            _execute(config, runs, todo, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+                     progress, summarised, summary, stop, held)
+    except KeyboardInterrupt:  # the first signal, in work done in this process (stop.raising)
+        stop.interrupted()
     finally:
         if progress is not None:
             progress.stop()
-        if backend is not None:
-            try:
-                backend.close()
-            except KeyboardInterrupt:
-                summary.interrupted = True
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
-    done = complete_runs(data, runs)
-    if not force:  # chunks that finished while an interrupt was being handled count too
-        summary.computed = max(summary.computed, sum(r.run_id in done for r in runs) - summary.cached)
-    failed_ids = {r.run_id for r, _ in summary.failed}
-    summary.missing = sum(1 for r in runs if r.run_id not in done and r.run_id not in failed_ids)
+        for backend in held:
+            backend.close()
+        if stop.requested:
+            remove_stale_temp_files(data)  # what killed workers were writing
+    summary.interrupted = stop.requested
+    if todo or summary.interrupted:
+        _count_on_disk(summary, data, runs, todo, force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
+
+
+def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+             progress, summarised, summary: Summary, stop: StopRequest, held: list) -> None:
+    """Write the manifest, start the executor (appended to ``held``) and run the chunks."""
+    backend = None
+    if todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
+        backend = executors.dask(scheduler, dask_local, dask_cluster)  # before anything is written
+        held.append(backend)
+    try:
+        (data / ("runs" if any(r.output.traces for r in runs) else "summary")).mkdir(parents=True, exist_ok=True)
+        summary.manifest = str(write_manifest(data, config, runs, now_iso()))
+        remove_stale_temp_files(data)
+    except OSError as exc:
+        raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
+    if not todo or stop.requested:
+        return
+    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), len(todo))
+    chunks = plan_chunks(todo, str(data), force, {}, workers, chunk_size)
+    if backend is None:
+        if progress is not None:
+            progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
+        with stop.raising():  # loading (or compiling) kernels writes nothing of ours
+            warm_up({r.model for r in todo})  # forked workers inherit the loaded kernels
+        workers = min(workers, len(chunks))
+        backend = executors.inline() if workers == 1 else executors.process_pool(workers)
+        held.append(backend)
+    summary.executor = backend.name
+    context = {
+        "sweep": {"name": config.name, "config": None if config.path is None else str(Path(config.path).resolve()),
+                  "config_sha256": config.source_sha256, "overrides": list(config.overrides)},
+        "provenance": provenance(backend.name),
+    }
+    # rows already written are not written again (a traced sweep over summarised runs)
+    if force:
+        summarised = drop_rewritten(data, {r.run_id for r in todo})
+    chunks = [Chunk(c.data_dir, c.runs, c.force, context, frozenset(r.run_id for r in c.runs) & summarised)
+              for c in chunks]
+    count = _Counter(summary, {r.run_id: r for r in todo}, progress)
+    if progress is not None:
+        progress.start(len(runs), summary.cached)
+    in_flight: dict = {}  # future -> chunk
+    try:
+        _drive(backend, chunks, in_flight, count, stop)
+    except KeyboardInterrupt:  # the first signal, in a chunk computed in this process
+        stop.interrupted()
+    if stop.requested:
+        if progress is not None:
+            progress.note("interrupted: finishing running chunks")
+        _wind_down(backend, in_flight, count, stop)
+
+
+def _count_on_disk(summary: Summary, data: Path, runs: list[Run], todo: list[Run], force: bool) -> None:
+    """``computed`` and ``missing`` from the runs complete on disk now: chunks that finished
+    while a stop was handled, or in a worker killed before it could report, count too."""
+    done = complete_runs(data, runs)
+    if not force:
+        summary.computed = sum(r.run_id in done for r in todo)
+    failed_ids = {r.run_id for r, _ in summary.failed}
+    summary.missing = sum(1 for r in runs if r.run_id not in done and r.run_id not in failed_ids)
 
 
 def _cpu_count() -> int:

@@ -51,6 +51,15 @@ class Backend:
     #: how to shut the executor down: a local pool lets running chunks finish and drops queued
     #: ones; Dask cancels what is left (a cancelled task's files are whole or absent anyway)
     shutdown: dict = field(default_factory=lambda: {"wait": True, "cancel_futures": True})
+    #: stops what still runs, at once (after an interrupt's grace): a local pool's workers
+    #: are killed; None: nothing to kill (in-process, or Dask, which cancels on close)
+    killer: Callable[[], None] | None = None
+    #: chunks run in this thread (a signal may cut one short)
+    in_process: bool = False
+
+    def kill(self) -> None:
+        if self.killer is not None:
+            self.killer()
 
     def close(self) -> None:
         try:
@@ -61,7 +70,7 @@ class Backend:
 
 
 def inline() -> Backend:
-    return Backend(InlineExecutor(), "in-process", 1, 1)
+    return Backend(InlineExecutor(), "in-process", 1, 1, in_process=True)
 
 
 def _worker_init() -> None:
@@ -80,8 +89,19 @@ def _worker_init() -> None:
 
 def process_pool(workers: int) -> Backend:
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    others = set(multiprocessing.active_children())
     ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
-    return Backend(ex, f"process pool ({workers} workers)", workers, 2 * workers)
+
+    def kill() -> None:
+        """SIGKILL the pool's workers (they ignore SIGINT and SIGTERM) and reap them; the pool
+        then sees them die, fails what they ran and shuts down without waiting on a queue."""
+        mine = [p for p in multiprocessing.active_children() if p not in others]
+        for p in mine:
+            p.kill()
+        for p in mine:
+            p.join(5)
+
+    return Backend(ex, f"process pool ({workers} workers)", workers, 2 * workers, killer=kill)
 
 
 def _probe(address: str) -> None:

@@ -25,6 +25,7 @@ from musclepipe.model.parameters import resolve
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics.solve import SIMULATOR_VERSION, auto_substeps, fine_window
 from musclepipe.pipeline.config import Output, SweepConfig, unpack_relations
+from musclepipe.pipeline.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -141,11 +142,40 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
                        output=output, relations=relations)
 
 
-def expand(config: SweepConfig) -> list[Run]:
+#: Most runs a sweep may have unless the caller raises it (``--max-runs``): expanded, a run
+#: holds ~1.5 kB in the sweeping process and takes ~10 us to make, so 10^6 runs are ~1.5 GB and
+#: ~15 s before the first kernel call (docs/limits.md; ``python benchmarks/bench_expand.py``);
+#: the thesis's sweeps have a few hundred, a fine 2-D sensitivity map 10^4-10^5.
+MAX_RUNS = 1_000_000
+
+
+def count_runs(config: SweepConfig) -> int:
+    """The sweep's runs, counted from its axes (each grid's product of axis lengths, overrides
+    applied), without making one: at least :func:`expand`'s length (grids may share runs)."""
+    return sum(g.size for g in config.grids)
+
+
+def check_run_count(config: SweepConfig, max_runs: int = MAX_RUNS) -> int:
+    """:func:`count_runs`, or a one-line :class:`ConfigError` (naming the axes) above ``max_runs``."""
+    n = count_runs(config)
+    if n > max_runs:
+        big = max(config.grids, key=lambda g: g.size)
+        axes = " x ".join(f"{name} {len(v):,}" for name, v in big.axes() if len(v) > 1) or "1"
+        where = f"{config.path}: " if config.path else ""
+        grid = f"; its largest grid: {axes}" if len(config.grids) > 1 else f" ({axes})"
+        raise ConfigError(f"{where}sweep {config.name} has {n:,} runs{grid}: more than the limit of {max_runs:,} "
+                          f"(--max-runs {n} raises it; docs/limits.md)")
+    return n
+
+
+def expand(config: SweepConfig, max_runs: int = MAX_RUNS) -> list[Run]:
     """Every run of the sweep, once each (a run named by several grids keeps its first place).
 
-    The cyclic garbage collector is paused meanwhile: the runs are new objects without cycles,
-    and its passes over a growing heap cost half the time of a 100,000-run expansion."""
+    The runs are counted first (:func:`check_run_count`): a sweep of more than ``max_runs``
+    is refused before one is made.  The cyclic garbage collector is paused meanwhile: the runs
+    are new objects without cycles, and its passes over a growing heap cost half the time of a
+    100,000-run expansion."""
+    check_run_count(config, max_runs)
     enabled = gc.isenabled()
     gc.disable()
     try:

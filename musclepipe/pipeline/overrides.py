@@ -53,6 +53,53 @@ def _one_line(text: str, exc: Exception) -> OverrideError:
     return OverrideError(f"override {text!r} does not parse: {msg}")
 
 
+#: Deepest nesting of brackets (``[``, ``(``, ``{``, so ``choice(choice(..))`` too) and most
+#: key parts an override may have: the deepest meaningful one, ``loads=choice(range(0,5,1))``,
+#: is 2 deep.  Checked on the text before Hydra's recursive parser sees it (900 levels made a
+#: RecursionError traceback of 134 kB).
+MAX_NESTING = 32
+MAX_KEY_PARTS = 8
+
+
+def _shown(text: str, limit: int = 60) -> str:
+    """An override as quoted in a message: at most ``limit`` characters of it."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + f"... ({len(text):,} characters)"
+
+
+def nesting(text: str) -> int:
+    """The deepest bracket nesting of ``text`` outside quoted strings (Hydra's quotes, with
+    backslash escapes)."""
+    depth = deepest = 0
+    quote = None
+    escaped = False
+    for ch in text:
+        if quote is not None:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == quote:
+                quote = None
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "([{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in ")]}":
+            depth -= 1
+    return deepest
+
+
+def _check_size(text: str) -> None:
+    key = text.split("=", 1)[0]
+    if key.count(".") + 1 > MAX_KEY_PARTS:
+        raise OverrideError(f"override {_shown(text)}: the key has {key.count('.') + 1:,} dotted parts "
+                            f"(at most {MAX_KEY_PARTS})")
+    if nesting(text) > MAX_NESTING:
+        raise OverrideError(f"override {_shown(text)}: nested {nesting(text):,} deep (at most {MAX_NESTING} "
+                            "levels of brackets or choice()/range())")
+
+
 def _plain(text: str, v, top: bool = False):
     """A value from Hydra -> plain Python: a sweep becomes a list (ranges expanded here)."""
     from hydra.core.override_parser.types import ChoiceSweep, Glob, RangeSweep, Sweep
@@ -104,12 +151,15 @@ def parse_overrides(texts) -> list[Override]:
     for text in texts:
         s = text.strip()
         if "=" not in s and not s.startswith("~"):
-            raise OverrideError(f"override {text!r} is not KEY=VALUE (or ~KEY to delete)")
+            raise OverrideError(f"override {_shown(text)} is not KEY=VALUE (or ~KEY to delete)")
+        _check_size(s)
         try:
             (ov,) = parser.parse_overrides([s])
             value = ov.value()
         except HydraException as exc:
             raise _one_line(text, exc) from None
+        except RecursionError:  # not reached within MAX_NESTING; kept as the boundary's guard
+            raise OverrideError(f"override {_shown(text)}: nested too deeply") from None
         key = ov.key_or_group
         if ov.package is not None:
             raise OverrideError(f"override {text!r}: packages (KEY@PACKAGE) are not supported")
