@@ -171,6 +171,8 @@ def load_config(path: str | Path, overrides=()) -> SweepConfig:
         text = raw_bytes.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"{p}: not UTF-8 text") from None
+    if _LONG_DOTTED_KEY.search(text):  # tomllib takes time quadratic in a dotted key's length
+        raise ConfigError(f"{p}: {_TOO_DEEP}")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -204,6 +206,13 @@ def config_from_dict(raw: dict, overrides=(), *, path: str | None = None, source
 #: recursion limit can turn them into a RecursionError traceback.
 MAX_NESTING = 32
 _TOO_DEEP = f"tables or arrays are nested too deeply (at most {MAX_NESTING} levels; dotted keys count)"
+#: Dotted parts of a key that are refused from the text, before tomllib sees it: its time is
+#: quadratic in a dotted key's length (a 10,000-part key: 9 s on a loaded machine), so the
+#: shorter ones (MAX_NESTING to this) are parsed and refused by check_nesting.  The scan does not
+#: tell strings from keys: text of 256 dotted words anywhere is refused too (a limit, documented).
+MAX_DOTTED_PARTS = 256
+_LONG_DOTTED_KEY = re.compile(r"""(?:(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')[ \t]*\.[ \t]*){%d}"""
+                              % MAX_DOTTED_PARTS)
 
 
 def check_nesting(raw, where: str = "") -> None:
