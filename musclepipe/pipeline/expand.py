@@ -143,9 +143,9 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
 
 
 #: Most runs a sweep may have unless the caller raises it (``--max-runs``): expanded, a run
-#: holds ~1.5 kB in the sweeping process and takes ~10 us to make, so 10^6 runs are ~1.5 GB and
-#: ~15 s before the first kernel call (docs/limits.md; ``python benchmarks/bench_expand.py``);
-#: the thesis's sweeps have a few hundred, a fine 2-D sensitivity map 10^4-10^5.
+#: holds ~1 kB in the sweeping process (a dry run's listing ~3.4 kB) and takes 10-100 us to
+#: make, so 10^6 runs are 1-3 GB and 10-100 s before the first kernel call (docs/limits.md);
+#: the thesis's sweeps have a few hundred runs, a fine 2-D sensitivity map 10^4-10^5.
 MAX_RUNS = 1_000_000
 
 
