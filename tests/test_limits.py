@@ -119,3 +119,25 @@ def test_run_stops_on_a_signal_with_one_line_and_nothing_written(tmp_path, sig, 
     assert stderr == f"error: {word}: stopped, nothing was written\n"
     assert stdout == ""
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("signals, code", [((signal.SIGINT, signal.SIGINT), 130),
+                                           ((signal.SIGINT, signal.SIGTERM, signal.SIGINT), 130)],
+                         ids=["2xSIGINT", "SIGINT-SIGTERM-SIGINT"])
+def test_run_stops_on_a_burst_of_signals_with_one_exit_code(tmp_path, signals, code):
+    """A second (third) signal 0.05 s after the first must neither kill the command (-2, -15) nor
+    raise a traceback while the run's files are removed: the first one decides the exit."""
+    out = tmp_path / "x.parquet"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, "run", "-m", "1", "-f", "100", "-T", "1", "--substeps",
+                             "1000000", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    for sig in signals:
+        proc.send_signal(sig)
+        time.sleep(0.05)
+    try:
+        stdout, stderr = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+    assert proc.returncode == code, stderr
+    assert stderr == "error: interrupted: stopped, nothing was written\n"
+    assert list(tmp_path.iterdir()) == []

@@ -108,8 +108,16 @@ def interruptible():
     try:
         yield stopped
     except KeyboardInterrupt:
+        _ignore_signals()  # a second Ctrl-C must not raise while the run's files are removed
         stopped.code, stopped.name = 130, "interrupted"
     except Terminated:
+        _ignore_signals()
         stopped.code, stopped.name = 143, "terminated"
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if not stopped.code:  # stopped: both stay ignored until the exit (finalisation would put SIG_DFL back)
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _ignore_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
