@@ -297,6 +297,8 @@ def _register_sweep_commands() -> None:
 
 
 _register_sweep_commands()
+from musclepipe.cli.identify_command import register as _register_identify  # noqa: E402 (docs/identify.md)
+_register_identify(app)
 
 
 def main() -> None:

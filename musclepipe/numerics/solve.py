@@ -58,11 +58,15 @@ def check_columns(columns: object) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a batch: base frequency (Hz), load ef (N) and parameter overrides."""
+    """One run of a batch: base frequency (Hz), load ef (N), parameter overrides and, optionally,
+    this run's own fv/fl tables (``relations``, a :class:`Relations`; None: the call's).  Per-run
+    tables let one batch carry runs that differ only in a table, as the columns of a
+    finite-difference Jacobian over fv nodes do (:mod:`musclepipe.studies.identify`)."""
 
     frequency: float
     load: float = 0.0
     overrides: Mapping[str, object] = field(default_factory=dict)
+    relations: Relations | None = None
 
     def __post_init__(self) -> None:
         # types here, ranges at use: the allowed frequencies depend on the relations of the call
@@ -71,6 +75,12 @@ class RunSpec:
         if self.overrides is None:  # a mapping, as the annotation says; {} for none
             raise InputError("RunSpec overrides None is not a mapping of parameter names to values (use {})")
         object.__setattr__(self, "overrides", check_mapping("RunSpec overrides", self.overrides))
+        if self.relations is not None and not isinstance(self.relations, Relations):
+            raise InputError(f"RunSpec relations {self.relations!r} is not a Relations (or None: the call's)")
+
+    def tables(self, call: Relations) -> Relations:
+        """The relations this run uses: its own, else the call's."""
+        return call if self.relations is None else self.relations
 
 
 @dataclass(frozen=True)
@@ -193,7 +203,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
                  columns: tuple[str, ...]):
     R = len(specs)
     prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
-    freqs = [check_frequency(s.frequency, setup.relations) for s in specs]
+    freqs = [check_frequency(s.frequency, s.tables(setup.relations)) for s in specs]
     nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
     runs = layout.Runs(
         load=np.array([s.load for s in specs], dtype=np.float64), frequency=np.array(freqs, dtype=np.float64),
@@ -209,7 +219,7 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
                          reflex=m.reflex)
     proto = layout.Protocol(end_mode=int(pr.end), single_twitch=pr.stimulation is Stimulation.SINGLE_TWITCH,
                             integrated_phase=pr.reflex_phase is ReflexPhase.INTEGRATED)
-    tabs = kernel_tables(setup.relations, freqs)
+    tabs = kernel_tables([s.tables(setup.relations) for s in specs], freqs)
     steps = float(n_samples) * float(np.max(runs.n_fine)) * min(R, lanes.LANES)  # an upper bound per block
     watch.call_watched(lambda: lanes.run_lanes(prm, runs, tabs, parts, proto, output), output.stop, steps)
     return out, output.status, output.fail_time, nsub
@@ -231,7 +241,9 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
         "parameters": dict(p),  # resolve()'s dict: every parameter, in THESIS order
         **tail,
     }
-    if isinstance(tail["relations"], dict):  # user tables: each frame its own copy
+    if spec.relations is not None:  # the run's own tables
+        df.attrs["musclepipe"]["relations"] = spec.relations.metadata()
+    elif isinstance(tail["relations"], dict):  # user tables: each frame its own copy
         df.attrs["musclepipe"]["relations"] = copy.deepcopy(tail["relations"])
     return df
 
@@ -239,11 +251,11 @@ def _frame(setup: _Setup, spec: RunSpec, p: dict, out_j: np.ndarray, n_sub: int,
 def _normalised(spec: RunSpec, relations: Relations) -> RunSpec:
     """The spec with its frequency an allowed int and its load a float; the spec itself when it
     already is (a RunSpec checks its types when made: no second round of checks per run)."""
-    f = check_frequency(spec.frequency, relations)
+    f = check_frequency(spec.frequency, spec.tables(relations))
     load = check_number("load", spec.load, "N")
     if type(spec.frequency) is int and type(spec.load) is float and f == spec.frequency and load == spec.load:
         return spec
-    return RunSpec(f, load, spec.overrides)
+    return RunSpec(f, load, spec.overrides, spec.relations)
 
 
 def _diverged_message(setup: _Setup, spec: RunSpec, t: float, n_sub: int) -> str:

@@ -102,18 +102,20 @@ def fv_nodes(x: Sequence[float], y: Sequence[float]) -> np.ndarray:
     return t
 
 
-def kernel_tables(relations: Relations, frequencies: Sequence[int]) -> Tables:
-    """The runs' tables (one per run, by its frequency), padded to the longest.  Each table's
-    arrays are computed once per process (a Relations holds its tables as tuples of floats): the
-    pieces' start ratios cost more than simulating a short run."""
-    fl = [_fl_pieces(*relations.fl[f]) for f in frequencies]
-    fv = [_fv_nodes(*relations.fv[f]) for f in frequencies]
+def kernel_tables(relations: Relations | Sequence[Relations], frequencies: Sequence[int]) -> Tables:
+    """The runs' tables (one per run, by its frequency, from ``relations`` or from each run's own
+    entry of a sequence of them), padded to the longest.  Each table's arrays are computed once
+    per process (a Relations holds its tables as tuples of floats): the pieces' start ratios cost
+    more than simulating a short run."""
+    rels = [relations] * len(frequencies) if isinstance(relations, Relations) else list(relations)
+    fl = [_fl_pieces(*r.fl[f]) for r, f in zip(rels, frequencies)]
+    fv = [_fv_nodes(*r.fv[f]) for r, f in zip(rels, frequencies)]
     R = len(frequencies)
     fla = np.zeros((R, len(FL_FIELDS), max(a.shape[1] for a in fl)))
     fva = np.zeros((R, len(FV_FIELDS), max(a.shape[1] for a in fv)))
     for r in range(R):
         fla[r, :, :fl[r].shape[1]] = fl[r]
         fva[r, :, :fv[r].shape[1]] = fv[r]
-    bounds = np.array([(relations.fl[f][0][0], relations.fl[f][0][-1]) for f in frequencies], dtype=np.float64)
+    bounds = np.array([(r.fl[f][0][0], r.fl[f][0][-1]) for r, f in zip(rels, frequencies)], dtype=np.float64)
     return Tables(fla, np.array([a.shape[1] - 1 for a in fl], dtype=np.int64), bounds.reshape(R, 2), fva,
                   np.array([a.shape[1] for a in fv], dtype=np.int64))

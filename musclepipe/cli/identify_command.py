@@ -1,0 +1,58 @@
+"""``musclepipe identify``: fv and the muscle's parameters from quick-release trials (a thin layer
+over :mod:`musclepipe.studies.identify`; docs/identify.md).  Bad input: one line, exit 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def identify(
+    trials: Optional[Path] = typer.Argument(None, help="CSV or Parquet: trial, frequency_hz, load_N, release_time_s, time_s, total_length_mm, force_N"),
+    out: Path = typer.Option(..., "--out", "-o", help="directory for fv.csv, parameters.csv, correlation.csv, summary.txt, fit.png"),
+    prior: Optional[Path] = typer.Option(None, "--prior", help="PRIORS.toml: free parameters, nominal values, bounds, fv form"),
+    data: Optional[Path] = typer.Option(None, "--data", help="take the thesis protocol's trials from this quick-release sweep dataset instead"),
+    frequency: int = typer.Option(100, "--frequency", "-f", help="with --data: the frequency's trials"),
+    rate_hz: float = typer.Option(1000.0, "--rate-hz", help="with --data: resample (decimate) to this rate"),
+    length_noise_um: float = typer.Option(1.0, "--length-noise-um", help="with --data: Gaussian length noise added (um)"),
+    force_noise: float = typer.Option(0.01, "--force-noise", help="with --data: Gaussian force noise added (fraction of Fmax)"),
+    seed: int = typer.Option(0, "--seed", help="with --data: noise seed; also the multi-start seed"),
+    noise_length_mm: Optional[float] = typer.Option(None, "--noise-length-mm", help="length noise sd (default: estimated from the hold)"),
+    noise_force_n: Optional[float] = typer.Option(None, "--noise-force-n", help="force noise sd (default: estimated from the hold)"),
+    starts: int = typer.Option(3, "--starts", help="multi-start: the prior's nominal point and STARTS-1 random points"),
+) -> None:
+    """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
+    measured total length and tendon force, by output-error least squares over all trials."""
+    from musclepipe.errors import MusclepipeError
+
+    try:
+        from musclepipe.errors import InputError
+        from musclepipe.studies.identify import identify as run_identify, load_prior, read_trials
+        from musclepipe.studies.identify.outputs import summary_lines, write_outputs
+        from musclepipe.studies.identify.sweepdata import trials_from_sweep
+
+        if (trials is None) == (data is None):
+            raise InputError("give either TRIALS or --data DIR (not both)")
+        if (noise_length_mm is None) != (noise_force_n is None):
+            raise InputError("give both --noise-length-mm and --noise-force-n, or neither")
+        if starts < 1:
+            raise InputError(f"--starts {starts} must be >= 1")
+        pr = load_prior(prior) if prior is not None else None
+        tr = (read_trials(trials) if trials is not None else
+              trials_from_sweep(data, frequency, rate_hz=rate_hz, length_noise_um=length_noise_um,
+                                force_noise_frac=force_noise, seed=seed))
+        noise = None if noise_length_mm is None else (noise_length_mm, noise_force_n)
+        res = run_identify(tr, pr, noise=noise, starts=starts, seed=seed)
+        paths = write_outputs(res, out)
+    except MusclepipeError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2)
+    for line in summary_lines(res):
+        typer.echo(line, err=line.startswith("warning"))
+    typer.echo(f"wrote {', '.join(p.name for p in paths)} to {out}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("identify")(identify)

@@ -1,0 +1,13 @@
+"""fv identified from quick-release trials, the muscle's parameters unknown (issue 13).
+
+``identify(trials)`` fits Model 9 (§4.3.9) to measured total length and tendon force by weighted
+output-error least squares (:mod:`.fit`), ``write_outputs`` writes fv.csv, parameters.csv,
+correlation.csv, summary.txt and fit.png (:mod:`.outputs`).  ``docs/identify.md`` says what the
+method is given and how well it does.
+"""
+
+from musclepipe.studies.identify.fit import Identification, identify
+from musclepipe.studies.identify.prior import Prior, default_prior, load_prior
+from musclepipe.studies.identify.trials import Trial, read_trials
+
+__all__ = ["Identification", "Prior", "Trial", "default_prior", "identify", "load_prior", "read_trials"]

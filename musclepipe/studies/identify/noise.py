@@ -1,0 +1,62 @@
+"""Noise levels of the length and force sensors, from the data alone.
+
+Length: during the hold the clamp fixes the total length (§4.3.9), so its spread before the
+release (pre-stimulus rest included) is the sensor's noise.  Force: pre-stimulus rest when the
+data have at least :data:`MIN_REST` samples of it; else the steady tetanus of the late hold,
+which is periodic at the stimulus frequency (SPEC §2): a trend plus the harmonics of f below the
+Nyquist frequency is fitted by linear least squares and the residual's spread, corrected for
+the fitted degrees of freedom, is the noise.  Pooled over trials (one sensor each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from musclepipe.studies.identify.trials import Trial
+
+MIN_REST = 50
+LATE_HOLD_S = 0.4  # the last 0.4 s of the hold: past the ~0.2 s buildup (§5.1)
+
+
+def _pooled(sq: float, dof: int) -> float:
+    return float(np.sqrt(sq / dof)) if dof > 0 else float("nan")
+
+
+def length_noise(trials: list[Trial]) -> float:
+    sq, dof = 0.0, 0
+    for t in trials:
+        held = t.length_mm[t.time_s < t.release_time_s]
+        sq += float(np.sum((held - held.mean()) ** 2))
+        dof += held.size - 1
+    return _pooled(sq, dof)
+
+
+def _periodic_residual(t: np.ndarray, y: np.ndarray, frequency: float) -> tuple[float, int]:
+    rate = 1.0 / np.median(np.diff(t))
+    k_max = int(np.floor((0.5 * rate - 1e-9) / frequency))
+    tc = t - t.mean()
+    cols = [np.ones_like(t), tc]
+    for k in range(1, k_max + 1):
+        w = 2 * np.pi * k * frequency * t
+        cols += [np.cos(w), np.sin(w)]
+    A = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    r = y - A @ coef
+    return float(r @ r), y.size - A.shape[1]
+
+
+def force_noise(trials: list[Trial]) -> float:
+    rest = [t.force_N[t.time_s < 0] for t in trials]
+    if sum(r.size for r in rest) >= MIN_REST * len(trials):
+        return _pooled(sum(float(np.sum((r - r.mean()) ** 2)) for r in rest), sum(r.size - 1 for r in rest))
+    sq, dof = 0.0, 0
+    for t in trials:
+        w = (t.time_s >= max(0.0, t.release_time_s - LATE_HOLD_S)) & (t.time_s < t.release_time_s)
+        s, d = _periodic_residual(t.time_s[w], t.force_N[w], t.frequency_hz)
+        sq, dof = sq + s, dof + d
+    return _pooled(sq, dof)
+
+
+def estimate(trials: list[Trial]) -> tuple[float, float]:
+    """(length noise mm, force noise N), from the data."""
+    return length_noise(trials), force_noise(trials)

@@ -1,0 +1,83 @@
+"""Synthetic experiments on a hidden muscle, to test the estimator on truth it is not given.
+
+:func:`hidden_muscle` draws a muscle (issue 13 item 3): fv/fv(0) at every node but 0 moved by 5-15 %
+(random sign) from the thesis table and fv(0) by up to 10 %; k_SE, b, k_PE and the muscle mass
+scaled by U(0.8, 1.2), the load mass by U(0.95, 1.05).  :func:`thesis_trials` runs the thesis's
+protocol on it (§4.3.9: held at 50 mm, released at 1 s, loads 0.05..0.95 of the isometric force
+measured in the hold) and returns what a rig would record: noisy samples at 1 kHz, off the
+solver's grid, as plain :class:`~musclepipe.studies.identify.trials.Trial` arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from musclepipe.model.relations import THESIS_RELATIONS, Relations
+from musclepipe.numerics.quantities import saturation_point
+from musclepipe.numerics.solve import RunSpec, simulate_batch
+from musclepipe.model.parameters import resolve
+from musclepipe.studies.identify.trials import Trial, measured
+
+LOAD_FRACTIONS = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)  # the thesis's loads, fractions of Fmax
+SCALED = {"se_stiffness": 0.2, "pe_damping": 0.2, "pe_stiffness": 0.2, "muscle_mass": 0.2, "load_mass": 0.05}
+
+
+@dataclass(frozen=True)
+class Muscle:
+    frequency: int
+    nodes: tuple[float, ...]
+    ratios: tuple[float, ...]  # the hidden fv/fv(0) at the nodes
+    fv0: float
+    parameters: dict
+    filter_taps: int = 500
+
+    @property
+    def relations(self) -> Relations:
+        f = self.frequency
+        return Relations(fv={f: (self.nodes, tuple(self.fv0 * r for r in self.ratios))},
+                         fl={f: THESIS_RELATIONS.fl[f]}, source="hidden muscle")
+
+    def overrides(self) -> dict:
+        return {**self.parameters, "filter_taps": float(self.filter_taps)}
+
+
+def hidden_muscle(rng: np.random.Generator, frequency: int = 100, filter_taps: int = 500) -> Muscle:
+    x, y = THESIS_RELATIONS.fv[frequency]
+    fv0 = float(THESIS_RELATIONS.fv_factor(frequency, 0.0))
+    r = np.array(y) / fv0
+    move = rng.uniform(0.05, 0.15, r.size) * rng.choice([-1.0, 1.0], r.size)
+    ratios = np.where(np.array(x) == 0.0, 1.0, r * (1 + move) + np.where(r == 0, move, 0.0))
+    p = resolve()
+    params = {k: p[k] * rng.uniform(1 - w, 1 + w) for k, w in SCALED.items()}
+    return Muscle(frequency, tuple(x), tuple(float(v) for v in ratios), fv0 * rng.uniform(0.9, 1.1), params,
+                  filter_taps)
+
+
+def run_protocol(muscle: Muscle, loads, hold_ce_m: float | None = None, release_s: float = 1.0,
+                 duration: float = 1.2, columns=("total_length_mm", "se_force_N")):
+    """The muscle's Model 9 frames at the loads (N)."""
+    ov = {**muscle.overrides(), "release_time": release_s}
+    if hold_ce_m is not None:
+        ov["ce_initial_length"] = hold_ce_m
+    specs = [RunSpec(muscle.frequency, float(q), ov) for q in loads]
+    res = simulate_batch(9, specs, duration=duration, columns=columns, relations=muscle.relations)
+    return [r.frame for r in res]
+
+
+def isometric_force(muscle: Muscle, hold_ce_m: float | None = None, release_s: float = 1.0) -> float:
+    """The saturation point of the hold (Table 5.5's measure), as the experimenter measures it."""
+    frame = run_protocol(muscle, [0.0], hold_ce_m, release_s, duration=release_s + 0.05, columns=("se_force_N",))[0]
+    return saturation_point(frame)
+
+
+def thesis_trials(muscle: Muscle, rng: np.random.Generator, fractions=LOAD_FRACTIONS, length_noise_mm: float = 1e-3,
+                  force_noise_frac: float = 0.01, rate_hz: float = 1000.0, offset_s: float = 3.5e-4,
+                  duration: float = 1.2) -> list[Trial]:
+    """Noisy trials of the thesis protocol on ``muscle`` (module doc); noise in 1 um and 1 % of
+    the measured isometric force by default."""
+    fmax = isometric_force(muscle)
+    frames = run_protocol(muscle, [q * fmax for q in fractions], duration=duration)
+    return [measured(fr, f"load{j}", rng, rate_hz, length_noise_mm, force_noise_frac * fmax, offset_s)
+            for j, fr in enumerate(frames)]
