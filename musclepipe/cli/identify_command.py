@@ -21,7 +21,7 @@ def identify(
     seed: int = typer.Option(0, "--seed", help="with --data: noise seed; also the multi-start seed"),
     noise_length_mm: Optional[float] = typer.Option(None, "--noise-length-mm", help="length noise sd (default: estimated from the hold)"),
     noise_force_n: Optional[float] = typer.Option(None, "--noise-force-n", help="force noise sd (default: estimated from the hold)"),
-    starts: int = typer.Option(3, "--starts", help="multi-start: the prior's nominal point and STARTS-1 random points"),
+    starts: int = typer.Option(2, "--starts", help="multi-start: the prior's nominal point and STARTS-1 random points"),
 ) -> None:
     """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
     measured total length and tendon force, by output-error least squares over all trials."""

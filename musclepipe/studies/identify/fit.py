@@ -12,7 +12,9 @@ explains the data down to the noise measured in the hold.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +22,7 @@ from scipy import optimize, stats
 
 from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify.forward import Forward, Simulated
+from musclepipe.studies.identify.fvform import NodeForm
 from musclepipe.studies.identify.prior import Prior, default_prior
 from musclepipe.studies.identify.trials import Trial, check_trials
 
@@ -92,6 +95,24 @@ def _solve(fw: Forward, x0: np.ndarray, max_nfev: int):
     return res
 
 
+def _one_start(fw: Forward, x0: np.ndarray, max_nfev: int):
+    """One start's staged fit: (result, cost, simulate_batch calls)."""
+    for window in WINDOWS_S:  # continuation: the hold, then ever more of the release
+        fw.set_window(window)
+        res = _solve(fw, x0, max_nfev)
+        x0 = res.x
+    # nodes outside the explored velocities are set by slopes at its edges alone and can be
+    # caught far off in an early stage: once more from the prior's values for them
+    lo, hi = fw.evaluate(res.x).vf_range
+    nodes = fw.form.nodes[fw.form.free] if isinstance(fw.form, NodeForm) else None
+    if nodes is not None and np.any((nodes < lo) | (nodes > hi)):
+        x1 = res.x.copy()
+        x1[:fw.n_fv] = np.where((nodes < lo) | (nodes > hi), fw.form.x0, x1[:fw.n_fv])
+        again = _solve(fw, x1, max_nfev)
+        res = again if again.cost < res.cost else res
+    return res, float(2 * res.cost), fw.calls
+
+
 def _covariance(J: np.ndarray, active: np.ndarray, s2: float) -> np.ndarray:
     p = J.shape[1]
     cov = np.full((p, p), np.nan)
@@ -104,7 +125,7 @@ def _covariance(J: np.ndarray, active: np.ndarray, s2: float) -> np.ndarray:
 
 
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
-             starts: int = 3, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH) -> Identification:
+             starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH) -> Identification:
     """fv/fv(0), the force scale and the free parameters from quick-release trials (module doc).
 
     ``noise``: (length mm, force N) standard deviations; default estimated from the data
@@ -119,19 +140,19 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
     fw = Forward(trials, prior, sig)
     rng = np.random.default_rng(seed)
-    best, costs = None, []
-    for k in range(max(1, starts)):
-        x0 = fw.x0.copy() if k == 0 else rng.uniform(fw.lower, fw.upper)
-        if k:  # fv unknowns start near the prior table: far-off tables are not a plausible muscle
-            x0[:fw.n_fv] = np.clip(fw.x0[:fw.n_fv] * rng.uniform(0.8, 1.2, fw.n_fv), fw.lower[:fw.n_fv], fw.upper[:fw.n_fv])
-        for window in WINDOWS_S:  # continuation: the hold, then ever more of the release
-            fw.set_window(window)
-            res = _solve(fw, x0, max_nfev)
-            x0 = res.x
-        costs.append(float(2 * res.cost))
-        if best is None or res.cost < best.cost:
-            best = res
-    x = best.x
+    x0s = [fw.x0.copy()]
+    for _ in range(max(1, starts) - 1):
+        x0 = rng.uniform(fw.lower, fw.upper)
+        # fv unknowns start near the prior table: far-off tables are not a plausible muscle
+        x0[:fw.n_fv] = np.clip(fw.x0[:fw.n_fv] * rng.uniform(0.8, 1.2, fw.n_fv), fw.lower[:fw.n_fv], fw.upper[:fw.n_fv])
+        x0s.append(x0)
+    # the starts run side by side: the kernel releases the GIL, so each core takes one
+    with ThreadPoolExecutor(max_workers=min(len(x0s), os.cpu_count() or 1)) as pool:
+        done = list(pool.map(lambda x0: _one_start(Forward(trials, prior, sig), x0, max_nfev), x0s))
+    costs = [c for _, c, _ in done]
+    best = min(done, key=lambda d: d[1])[0]
+    fw.calls = sum(n for _, _, n in done)
+    x = best.x.copy()
     fw.set_window(None)
     sim = fw.evaluate(x)
     active = fw.active(x, sim.vf_range)
