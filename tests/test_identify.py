@@ -3,6 +3,7 @@ tested on hidden muscles the estimator is not given (it gets plain arrays: time,
 and each trial's protocol).  The 20-seed coverage study is `python benchmarks/identify_coverage.py`
 (docs/identify.md); here two seeds with 3-sigma intervals, and a structure mismatch."""
 
+import re
 import subprocess
 import sys
 
@@ -13,7 +14,8 @@ import pytest
 import musclepipe as mp
 from musclepipe.model.relations import THESIS_RELATIONS, Relations
 from musclepipe.numerics.solve import RunSpec, simulate_batch
-from musclepipe.studies.identify import identify
+from musclepipe.errors import InputError
+from musclepipe.studies.identify import identify, read_trials
 from musclepipe.studies.identify.fit import Z95
 from musclepipe.studies.identify.outputs import write_outputs
 from musclepipe.studies.identify.synthetic import hidden_muscle, thesis_trials
@@ -68,11 +70,17 @@ def _set(col, row, value):
     ({"back": _set("time_s", 5, 0.0)}, "not strictly increasing"),
     ({"nan": _set("force_N", 7, np.nan)}, "NaN"),
 ])
-def test_bad_trials_one_line_exit_2(tmp_path, change, words):
-    r = _cli(str(_trials_csv(tmp_path, **change)), "--out", str(tmp_path / "o"))
+def test_bad_trials_one_line(tmp_path, change, words):
+    with pytest.raises(InputError, match=re.escape(words)) as e:
+        read_trials(_trials_csv(tmp_path, **change))
+    assert "\n" not in str(e.value)
+
+
+def test_bad_trials_cli_exit_2(tmp_path):
+    r = _cli(str(_trials_csv(tmp_path, nan=_set("force_N", 7, np.nan))), "--out", str(tmp_path / "o"))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "NaN" in lines[0], r.stderr
     assert not (tmp_path / "o").exists()
 
 
