@@ -44,10 +44,11 @@ def main() -> None:
         for name, truth in muscle.parameters.items():
             est, sd, _ = res.parameters[name]
             prow.append(abs(est - truth) <= Z95 * sd)
-        print(f"seed {seed}: residual/noise {res.ratio_to_noise:.4f}, {res.seconds:.0f} s", flush=True)
+        print(f"seed {seed}: residual/noise {res.ratio_to_noise:.4f}, explored {res.vf_range[0]:.3g} .. "
+              f"{res.vf_range[1]:.3g} cm/s, {res.seconds:.0f} s", flush=True)
+        if args.csv:  # after every seed: a long study cut short keeps what it measured
+            pd.DataFrame(rows).to_csv(args.csv, index=False)
     df = pd.DataFrame(rows)
-    if args.csv:
-        df.to_csv(args.csv, index=False)
     print(f"\n| measure ({args.seeds} seeds, {args.starts} starts) | value |\n|---|---|")
     print(f"| identified nodes (v != 0), all seeds | {len(df)} at {sorted(set(df.velocity_cm_s))} cm/s |")
     print(f"| rms error over identified nodes, in fv(0) | {np.sqrt(np.mean(df.error ** 2)):.2e} |")
