@@ -4,6 +4,7 @@ and each trial's protocol).  The 20-seed coverage study is `python benchmarks/id
 (docs/identify.md); here two seeds with 3-sigma intervals, and a structure mismatch."""
 
 import re
+from concurrent.futures import ThreadPoolExecutor
 import subprocess
 import sys
 
@@ -88,15 +89,16 @@ def test_bad_trials_cli_exit_2(tmp_path):
 def hidden_cases():
     """Two hidden muscles (seeds 101, 102), the thesis protocol at 100 Hz, 1 um and 1 % noise, 1 kHz
     off the solver's grid; each identified from the prior (one start: the pytest budget)."""
-    out = []
-    for seed in (101, 102):
+    def case(seed):
         rng = np.random.default_rng(seed)
         muscle = hidden_muscle(rng)
         trials = thesis_trials(muscle, rng)
         plain = [Trial(t.name, t.frequency_hz, t.load_N, t.release_time_s, t.time_s.copy(), t.length_mm.copy(),
                        t.force_N.copy()) for t in trials]
-        out.append((muscle, trials, identify(plain, starts=1, seed=seed)))
-    return out
+        return muscle, trials, identify(plain, starts=1, seed=seed)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the kernel releases the GIL: a core each
+        return list(pool.map(case, (101, 102)))
 
 
 def test_hidden_fv_within_2_percent_and_covered(hidden_cases):
