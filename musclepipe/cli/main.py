@@ -356,6 +356,8 @@ from musclepipe.cli.view_command import register as _register_view  # noqa: E402
 _register_view(app)
 from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (issue 15)
 _register_sensitivity(app)
+from musclepipe.cli.identify_command import register as _register_identify  # noqa: E402 (docs/identify.md)
+_register_identify(app)
 
 
 def main() -> None:
