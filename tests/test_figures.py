@@ -17,7 +17,7 @@ from musclepipe.analysis.figures import (
     render_quick_release,
 )
 from musclepipe.analysis.quickrelease import LOAD_FRACTIONS, THESIS_METHODS
-from musclepipe.model.relations import VMAX_CM_S, fv
+from musclepipe.model.relations import fv
 from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import simulate
 
@@ -91,17 +91,19 @@ def quick_release(source):
 
 
 def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release):
-    """Figs 5.56-5.60: the implemented fv (normalised), one line per upper/middle method with a
-    point per load at F/Fmax = the load fraction and V/Vmax peaking at 1, and our inversion's
-    samples on the implemented curve."""
+    """Figs 5.56-5.60: the implemented fv of each frequency on its own V0 (where its table reaches
+    zero, as the methods are scored), one line per upper/middle method with a point per load at
+    F/Fmax = the load fraction and V/Vmax peaking at 1, and the round trip's samples on the curve."""
     assert list(quick_release) == list(QUICK_RELEASE_FIGURES)
     for number, f in zip(("5.56", "5.57", "5.58", "5.59", "5.60"), (100, 80, 60, 40, 20)):
         lines = {line.get_label(): line for line in quick_release[number].axes[0].get_lines()}
-        x, y = _xy(lines.pop("implemented fv (normalised)"))
-        assert np.allclose(y, fv(f, VMAX_CM_S * x) / fv(f, 0.0), rtol=0, atol=1e-12) and x.max() == 1.0
-        vx, vy = _xy(lines.pop("ours (inversion)"))
+        v0 = {100: 44.0, 80: 38.5, 60: 33.0, 40: 27.5, 20: 22.0}[f]  # cm/s, read off the thesis's tables
+        x, y = _xy(lines.pop("implemented fv (on its own V0)"))
+        assert np.allclose(y, fv(f, v0 * x) / fv(f, 0.0), rtol=0, atol=1e-9) and x.max() == 1.0
+        assert abs(y[-1]) < 1e-9  # the curve reaches zero at V/Vmax = 1: its own table, not 44 cm/s
+        vx, vy = _xy(lines.pop("round trip (true parameters)"))
         assert len(vx) > 1000
-        assert np.sqrt(np.mean((vy - fv(f, VMAX_CM_S * vx) / fv(f, 0.0)) ** 2)) < 0.05
+        assert np.sqrt(np.mean((vy - fv(f, v0 * vx) / fv(f, 0.0)) ** 2)) < 0.05
         assert sorted(lines) == sorted(m for m in THESIS_METHODS if m != "derivative")
         for method, line in lines.items():
             v, fnorm = _xy(line)
@@ -122,7 +124,7 @@ def test_quick_release_derivative_figures(quick_release):
         assert np.array_equal(t, post.time_s.to_numpy())
         assert np.allclose(g, np.gradient(post.total_length_mm.to_numpy(), t) / 10.0, rtol=1e-12, atol=0)
     lines = {line.get_label(): line for line in quick_release["5.62"].axes[0].get_lines()}
-    lines.pop("implemented fv (normalised)")
+    lines.pop("implemented fv (on its own V0)")
     assert sorted(lines) == sorted(f"derivative method, {f} Hz" for f in (100, 80, 60, 40, 20))
     for line in lines.values():
         v, fnorm = _xy(line)

@@ -52,10 +52,16 @@ def test_a_huge_grid_is_counted_not_expanded_and_refused_in_a_second(tmp_path):
     cfg.write_text(BIG)
     assert count_runs(load_config(cfg)) == 11_250_000  # 9 x 5 x 1000 x 250, each axis's own length
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "sweep", cfg, "--data", tmp_path / "D", "--dry-run"],
+    # the child's own peak (RUSAGE_CHILDREN would be the largest child of the whole test session)
+    peak_file = tmp_path / "peak_kb"
+    child = ("import atexit, resource, sys; from musclepipe.cli.main import main; "
+             f"atexit.register(lambda: open({str(peak_file)!r}, 'w').write("
+             "str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))); "
+             "sys.argv = ['musclepipe', *sys.argv[1:]]; main()")
+    r = subprocess.run([sys.executable, "-c", child, "sweep", cfg, "--data", tmp_path / "D", "--dry-run"],
                        capture_output=True, text=True, timeout=120)
     wall = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # the largest child so far
+    peak_mb = int(peak_file.read_text()) / 1024
     assert r.returncode == 2 and r.stdout == "", (r.returncode, r.stdout[-500:], r.stderr[-2000:])
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
     assert "big.toml: sweep big has 11,250,000 runs" in r.stderr and "--max-runs 11250000" in r.stderr, r.stderr
