@@ -121,3 +121,11 @@ def test_checker_catches_a_planted_upward_import(source, module, is_package, exp
 ])
 def test_checker_accepts_imports_down_the_layers(source, module):
     assert violations(source, module, False, root_exports()) == []
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: module_name(p))
+def test_no_module_is_over_400_lines(path):
+    """Small modules, named for what they hold: a longer one must say why in its docstring."""
+    n = len(path.read_text().splitlines())
+    doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+    assert n <= 400 or "longer than 400 lines because" in doc, f"{module_name(path)}: {n} lines"

@@ -30,7 +30,12 @@ from musclepipe.model.protocols import (
 )
 from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations
 from musclepipe.numerics import buffers, frames, kernel, lanes, layout, limits, watch
+from musclepipe.numerics.steps import FINE_FACTOR, FINE_WINDOW_TAUS, auto_substeps, check_substeps, fine_window
 from musclepipe.numerics.tables import kernel_tables
+
+__all__ = ["COLUMNS", "SIMULATOR_VERSION", "BatchResult", "RunSpec", "FINE_FACTOR", "FINE_WINDOW_TAUS",
+           "auto_substeps", "check_columns", "check_frequency", "check_substeps", "chunk_runs", "fine_window",
+           "simulate", "simulate_batch"]
 
 SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
 
@@ -101,59 +106,6 @@ def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) 
         which = "the thesis's tables" if relations.is_thesis else f"the tables of {relations.source}"
         raise InputError(f"frequency {frequency!r} Hz is not one of {', '.join(str(x) for x in allowed)} ({which})")
     return int(f)
-
-
-def check_substeps(substeps: object) -> int | None:
-    if substeps is None:
-        return None
-    return int(check_real("substeps", substeps, "RK4 steps per sample interval", positive=True, integer=True,
-                          maximum=limits.MAX_SUBSTEPS, why_max="shorter steps add only round-off"))
-
-
-def auto_substeps(p: Mapping[str, float]) -> int:
-    """RK4 steps per sample interval so that |h * lambda| <= 1 for the fastest mode.
-
-    Rates (1/s): the PE damper on the Body1-Body2 relative mode (reduced mass M/4), the
-    tendon/PE oscillation of one body, Body3 on its tendon, and the spindle pole (free and in
-    contact with the Model 8 stop).  Thesis defaults give one step (h * lambda = 0.98).
-    """
-    M, k = p["muscle_mass"], p["se_stiffness"]
-    kspin = 0.5 * p["spindle_tissue_stiffness"]
-    rates = [
-        4.0 * p["pe_damping"] / M,
-        math.sqrt(2.0 * (k + 2.0 * p["pe_stiffness"]) / M),
-        math.sqrt(k / p["load_mass"]),
-    ]
-    if p["spindle_pe_damping"] > 0:
-        rates.append((p["spindle_pe_stiffness"] + kspin) / p["spindle_pe_damping"])
-    n = p["filter_period"] * max(rates) / 1.0 - 1e-12
-    if not n <= limits.MAX_SUBSTEPS:  # also NaN/inf from extreme overrides
-        raise InputError(f"these parameters need {n:.3g} RK4 steps per sample interval (the fastest mode, "
-                         f"auto_substeps), more than the maximum {limits.MAX_SUBSTEPS}: a heavier mass, a smaller "
-                         "stiffness or damping, or a shorter filter_period")
-    return max(1, math.ceil(n))
-
-
-#: RK4 steps are FINE_FACTOR times shorter right after each stimulus, for FINE_WINDOW_TAUS time
-#: constants of the fast mode (see :func:`fine_window`).
-FINE_FACTOR = 4
-FINE_WINDOW_TAUS = 5.0
-
-
-def fine_window(p: Mapping[str, float]) -> int:
-    """Sample intervals after each stimulus that get FINE_FACTOR x shorter RK4 steps.
-
-    The CE force jumps by ~23 N at every stimulus and excites the Body1-Body2 damper mode
-    (time constant M / (4 b) = 1e-4 s with thesis values).  Resolving its first five time
-    constants finely keeps saturation and ending points as close to the refined limit as ten
-    did (worst 3.3e-6 over 13 cases, `python benchmarks/fine_window.py`; 1.2e-5 with three,
-    3.4e-4 with none) and takes 1.18 RK4 steps per interval at 100 Hz instead of 1.33.
-    """
-    if p["pe_damping"] <= 0:
-        return 1
-    tau_fast = p["muscle_mass"] / (4.0 * p["pe_damping"])
-    # at most 2**62: a count of sample intervals (a longer window than the run is the whole run)
-    return max(1, math.ceil(min(FINE_WINDOW_TAUS * tau_fast / p["filter_period"], 2.0**62)))
 
 
 @dataclass(frozen=True)
