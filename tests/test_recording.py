@@ -72,8 +72,8 @@ def sweep_rrd(tmp_path_factory):
     return path, frames
 
 
-def blueprint_of(path) -> dict:
-    """From the file's blueprint store: views (name, queries), containers' names, time panel timeline."""
+def blueprint_rows(path) -> dict:
+    """Entity path -> {component: last value} of the file's blueprint store."""
     reader = RrdReader(path)
     (bp,) = reader.blueprints()
     rows: dict[str, dict] = {}
@@ -82,6 +82,12 @@ def blueprint_of(path) -> dict:
         for name in rb.schema.names:
             if ":" in name:
                 rows.setdefault(ch.entity_path, {})[name] = rb.column(rb.schema.names.index(name)).to_pylist()[-1]
+    return rows
+
+
+def blueprint_of(path) -> dict:
+    """From the file's blueprint store: views (name, queries), containers' names, time panel timeline."""
+    rows = blueprint_rows(path)
     def one(value):  # mono components come back as one-element lists
         return value[0] if isinstance(value, list) and len(value) == 1 else value
 
@@ -268,19 +274,6 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
     monkeypatch.setenv("DISPLAY", ":0")
     assert view(path) == 0
     assert started[-1] == viewer_command(path) == [*exe, str(path)]
-
-
-def blueprint_rows(path) -> dict:
-    """Entity path -> {component: last value} of the file's blueprint store."""
-    reader = RrdReader(path)
-    (bp,) = reader.blueprints()
-    rows: dict[str, dict] = {}
-    for ch in reader.stream(store=bp).collect().stream():
-        rb = ch.to_record_batch()
-        for name in rb.schema.names:
-            if ":" in name:
-                rows.setdefault(ch.entity_path, {})[name] = rb.column(rb.schema.names.index(name)).to_pylist()[-1]
-    return rows
 
 
 def test_a_models_runs_are_overlaid_one_colour_per_run_with_a_legend_and_a_robust_axis(tmp_path, run):
