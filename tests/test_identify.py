@@ -152,3 +152,62 @@ def test_structure_mismatch_warns():
     muscle = hidden_muscle(rng, filter_taps=300)
     res = identify(thesis_trials(muscle, rng), starts=1)
     assert not res.fits and res.warning().startswith("warning: the model does not fit")
+
+
+def test_data_path_thesis_runs_cli(tmp_path):
+    """``identify --data D``: a sweep of only the 100 Hz thesis-protocol runs of
+    configs/quick-release.toml (the thesis muscle, so the truth is the thesis table and values),
+    resampled to 1 kHz with 1 um and 1 % Fmax noise, identified through the CLI."""
+    import tomllib
+
+    cfg = tomllib.loads(open("configs/quick-release.toml", "rb").read().decode())["sweep"]
+    cfg["grid"] = [g for g in cfg["grid"] if g["frequencies"] == 100 and "set" not in g]
+    assert len(cfg["grid"]) == 1 and len(cfg["grid"][0]["loads"]) == 8  # ef = 0 and the seven loads
+    mp.sweep(cfg, tmp_path / "data", jobs=1)
+    out = tmp_path / "o"
+    r = _cli("--data", str(tmp_path / "data"), "--frequency", "100", "--out", str(out), "--starts", "1")
+    assert r.returncode == 0, r.stderr
+    summary = (out / "summary.txt").read_text()
+    assert "trials = 7" in summary
+    sig_l = float(re.search(r"noise_length_mm = (\S+)", summary).group(1))
+    sig_f = float(re.search(r"noise_force_N = (\S+)", summary).group(1))
+    assert abs(sig_l / 1e-3 - 1) < 0.05  # the 1 um added, estimated from ~1000 hold samples a trial
+    assert abs(sig_f / (0.01 * 7.77) - 1) < 0.05  # 1 % of Table 5.5's Fmax at 100 Hz
+    fv = pd.read_csv(out / "fv.csv")
+    x, y = THESIS_RELATIONS.fv[100]
+    truth = np.array(y) / THESIS_RELATIONS.fv_factor(100, 0.0)
+    ok = fv.identified.to_numpy() & (fv.velocity_cm_s.to_numpy() != 0)
+    assert list(fv.velocity_cm_s[ok]) == [5.5]
+    # the sweep's runs are integrated at the simulator's own RK4 step count (1 a sample), the fit
+    # at 2: a bias of ~0.3-0.8 sd (benchmarks/identify_mismatch.py), hence 3 sd, not the 95 % band
+    sd = (fv.ci_high - fv.fv_ratio).to_numpy() / Z95
+    assert np.all(np.abs(fv.fv_ratio.to_numpy()[ok] - truth[ok]) <= 3 * sd[ok])
+    par = pd.read_csv(out / "parameters.csv").set_index("name")
+    half = (par.ci_high - par.estimate) / Z95
+    assert np.all(np.abs(par.estimate - par.nominal) <= 4 * half), par  # the thesis's values are the truth
+
+
+def test_jacobian_matches_central_differences():
+    """The batched Jacobian (one simulate_batch call, a run per perturbed unknown and trial, each
+    with its own fv table) against central differences of single evaluations, column by column."""
+    from musclepipe.studies.identify.forward import Forward
+    from musclepipe.studies.identify.prior import default_prior
+
+    rng = np.random.default_rng(5)
+    muscle = hidden_muscle(rng)
+    trials = thesis_trials(muscle, rng, fractions=(0.2, 0.65))
+    fw = Forward(trials, default_prior(), (1e-3, 0.08))
+    fw.set_window(0.03)  # the hold and 30 ms of the release: cheap, and every kind of column
+    x = fw.x0 * np.concatenate([np.full(fw.n_fv, 0.97), [1.02], np.linspace(0.9, 1.1, len(fw.free))])
+    base = fw.evaluate(x)
+    J = fw.jacobian(x, base)
+    cols = np.flatnonzero(np.linalg.norm(J, axis=0) > 0)
+    assert {fw.n_fv, *range(fw.n_fv + 1, x.size)} <= set(cols)  # force scale and parameters reached
+    assert any(fw.names[j] == "fv@5.5" for j in cols)
+    for j in cols:
+        h = 1e-4 * abs(x[j])
+        up, down = x.copy(), x.copy()
+        up[j] += h
+        down[j] -= h
+        central = (fw.evaluate(up).residuals - fw.evaluate(down).residuals) / (2 * h)
+        assert np.linalg.norm(J[:, j] - central) <= 1e-3 * np.linalg.norm(central), fw.names[j]

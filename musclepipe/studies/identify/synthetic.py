@@ -6,6 +6,14 @@ scaled by U(0.8, 1.2), the load mass by U(0.95, 1.05).  :func:`thesis_trials` ru
 protocol on it (§4.3.9: held at 50 mm, released at 1 s, loads 0.05..0.95 of the isometric force
 measured in the hold) and returns what a rig would record: noisy samples at 1 kHz, off the
 solver's grid, as plain :class:`~musclepipe.studies.identify.trials.Trial` arrays.
+
+The data stand for a real muscle, i.e. the model's continuous-time solution, so they are
+integrated with :data:`TRUTH_SUBSTEPS` times the RK4 steps the simulator would pick by itself
+(:func:`~musclepipe.numerics.solve.auto_substeps`): finer than the estimator's own step count
+(the bounds' fastest corner, 2 steps a sample with the default prior).  With the simulator's
+own count (1 step a sample for most hidden muscles) the data carried that discretisation error,
+a model error of ~0.75 sd at fv(5.5 cm/s) that the intervals do not account for
+(``python benchmarks/identify_mismatch.py``; docs/identify.md).
 """
 
 from __future__ import annotations
@@ -16,11 +24,13 @@ import numpy as np
 
 from musclepipe.model.relations import THESIS_RELATIONS, Relations
 from musclepipe.numerics.quantities import saturation_point
-from musclepipe.numerics.solve import RunSpec, simulate_batch
+from musclepipe.numerics.solve import RunSpec, auto_substeps, simulate_batch
 from musclepipe.model.parameters import resolve
 from musclepipe.studies.identify.trials import Trial, measured
 
 LOAD_FRACTIONS = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)  # the thesis's loads, fractions of Fmax
+#: RK4 steps of the data, in multiples of auto_substeps (module doc): 4 x is converged to ~1e-6 fv(0)
+TRUTH_SUBSTEPS = 4
 SCALED = {"se_stiffness": 0.2, "pe_damping": 0.2, "pe_stiffness": 0.2, "muscle_mass": 0.2, "load_mass": 0.05}
 
 
@@ -56,28 +66,32 @@ def hidden_muscle(rng: np.random.Generator, frequency: int = 100, filter_taps: i
 
 
 def run_protocol(muscle: Muscle, loads, hold_ce_m: float | None = None, release_s: float = 1.0,
-                 duration: float = 1.2, columns=("total_length_mm", "se_force_N")):
-    """The muscle's Model 9 frames at the loads (N)."""
+                 duration: float = 1.2, columns=("total_length_mm", "se_force_N"), refine: int = TRUTH_SUBSTEPS):
+    """The muscle's Model 9 frames at the loads (N), with ``refine`` x the simulator's own RK4 step
+    count (module doc)."""
     ov = {**muscle.overrides(), "release_time": release_s}
     if hold_ce_m is not None:
         ov["ce_initial_length"] = hold_ce_m
     specs = [RunSpec(muscle.frequency, float(q), ov) for q in loads]
-    res = simulate_batch(9, specs, duration=duration, columns=columns, relations=muscle.relations)
+    substeps = int(refine) * auto_substeps(resolve(ov))
+    res = simulate_batch(9, specs, duration=duration, columns=columns, relations=muscle.relations, substeps=substeps)
     return [r.frame for r in res]
 
 
-def isometric_force(muscle: Muscle, hold_ce_m: float | None = None, release_s: float = 1.0) -> float:
+def isometric_force(muscle: Muscle, hold_ce_m: float | None = None, release_s: float = 1.0,
+                    refine: int = TRUTH_SUBSTEPS) -> float:
     """The saturation point of the hold (Table 5.5's measure), as the experimenter measures it."""
-    frame = run_protocol(muscle, [0.0], hold_ce_m, release_s, duration=release_s + 0.05, columns=("se_force_N",))[0]
+    frame = run_protocol(muscle, [0.0], hold_ce_m, release_s, duration=release_s + 0.05, columns=("se_force_N",),
+                         refine=refine)[0]
     return saturation_point(frame)
 
 
 def thesis_trials(muscle: Muscle, rng: np.random.Generator, fractions=LOAD_FRACTIONS, length_noise_mm: float = 1e-3,
                   force_noise_frac: float = 0.01, rate_hz: float = 1000.0, offset_s: float = 3.5e-4,
-                  duration: float = 1.2) -> list[Trial]:
+                  duration: float = 1.2, refine: int = TRUTH_SUBSTEPS) -> list[Trial]:
     """Noisy trials of the thesis protocol on ``muscle`` (module doc); noise in 1 um and 1 % of
     the measured isometric force by default."""
-    fmax = isometric_force(muscle)
-    frames = run_protocol(muscle, [q * fmax for q in fractions], duration=duration)
+    fmax = isometric_force(muscle, refine=refine)
+    frames = run_protocol(muscle, [q * fmax for q in fractions], duration=duration, refine=refine)
     return [measured(fr, f"load{j}", rng, rate_hz, length_noise_mm, force_noise_frac * fmax, offset_s)
             for j, fr in enumerate(frames)]
