@@ -160,7 +160,9 @@ def test_data_path_thesis_runs_cli(tmp_path):
     resampled to 1 kHz with 1 um and 1 % Fmax noise, identified through the CLI."""
     import tomllib
 
-    cfg = tomllib.loads(open("configs/quick-release.toml", "rb").read().decode())["sweep"]
+    from pathlib import Path
+
+    cfg = tomllib.loads((Path(__file__).parents[1] / "configs" / "quick-release.toml").read_text())["sweep"]
     cfg["grid"] = [g for g in cfg["grid"] if g["frequencies"] == 100 and "set" not in g]
     assert len(cfg["grid"]) == 1 and len(cfg["grid"][0]["loads"]) == 8  # ef = 0 and the seven loads
     mp.sweep(cfg, tmp_path / "data", jobs=1)
@@ -179,7 +181,7 @@ def test_data_path_thesis_runs_cli(tmp_path):
     ok = fv.identified.to_numpy() & (fv.velocity_cm_s.to_numpy() != 0)
     assert list(fv.velocity_cm_s[ok]) == [5.5]
     # the sweep's runs are integrated at the simulator's own RK4 step count (1 a sample), the fit
-    # at 2: a bias of ~0.3-0.8 sd (benchmarks/identify_mismatch.py), hence 3 sd, not the 95 % band
+    # at 2: a bias of a fraction of an sd (benchmarks/identify_mismatch.py), hence 3 sd, not 95 %
     sd = (fv.ci_high - fv.fv_ratio).to_numpy() / Z95
     assert np.all(np.abs(fv.fv_ratio.to_numpy()[ok] - truth[ok]) <= 3 * sd[ok])
     par = pd.read_csv(out / "parameters.csv").set_index("name")

@@ -12,7 +12,7 @@ integrated with :data:`TRUTH_SUBSTEPS` times the RK4 steps the simulator would p
 (:func:`~musclepipe.numerics.solve.auto_substeps`): finer than the estimator's own step count
 (the bounds' fastest corner, 2 steps a sample with the default prior).  With the simulator's
 own count (1 step a sample for most hidden muscles) the data carried that discretisation error,
-a model error of ~0.75 sd at fv(5.5 cm/s) that the intervals do not account for
+a model error of -0.38 sd at fv(5.5 cm/s) (seed 1001) that the intervals do not account for
 (``python benchmarks/identify_mismatch.py``; docs/identify.md).
 """
 
@@ -29,7 +29,8 @@ from musclepipe.model.parameters import resolve
 from musclepipe.studies.identify.trials import Trial, measured
 
 LOAD_FRACTIONS = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)  # the thesis's loads, fractions of Fmax
-#: RK4 steps of the data, in multiples of auto_substeps (module doc): 4 x is converged to ~1e-6 fv(0)
+#: RK4 steps of the data, in multiples of auto_substeps (module doc); the fit's 2 steps a sample
+#: against these: a bias <= 0.03 sd (benchmarks/identify_mismatch.py)
 TRUTH_SUBSTEPS = 4
 SCALED = {"se_stiffness": 0.2, "pe_damping": 0.2, "pe_stiffness": 0.2, "muscle_mass": 0.2, "load_mass": 0.05}
 
