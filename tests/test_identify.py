@@ -213,3 +213,26 @@ def test_jacobian_matches_central_differences():
         down[j] -= h
         central = (fw.evaluate(up).residuals - fw.evaluate(down).residuals) / (2 * h)
         assert np.linalg.norm(J[:, j] - central) <= 1e-3 * np.linalg.norm(central), fw.names[j]
+
+
+def test_synthetic_data_match_the_fit_model_at_the_truth():
+    """Noise-free data of a hidden muscle that needs 1 RK4 step a sample, the fit's forward model
+    (2 steps) at the true unknowns: the residual is the model error the intervals ignore.  Data at
+    the simulator's own step count leave 0.0048 noise units rms (a -0.38 sd bias at fv(5.5), seed
+    1001, benchmarks/identify_mismatch.py); the 4 x finer data 0.0002."""
+    from musclepipe.model.parameters import resolve
+    from musclepipe.numerics.solve import auto_substeps
+    from musclepipe.studies.identify.forward import Forward
+    from musclepipe.studies.identify.prior import default_prior
+
+    muscle = hidden_muscle(np.random.default_rng(1001))
+    assert auto_substeps(resolve(muscle.overrides())) == 1
+    trials = thesis_trials(muscle, np.random.default_rng(1001), fractions=(0.2, 0.65), length_noise_mm=0.0,
+                           force_noise_frac=0.0)
+    prior = default_prior()
+    fw = Forward(trials, prior, (1e-3, 0.08))
+    assert fw.substeps == 2
+    x = np.concatenate([np.asarray(muscle.ratios)[fw.form.free], [muscle.fv0 / fw.fv0],
+                        [muscle.parameters[p.name] / p.nominal for p in prior.free]])
+    r = fw.evaluate(x).residuals
+    assert np.sqrt(np.mean(r ** 2)) <= 1e-3
