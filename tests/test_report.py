@@ -7,11 +7,12 @@ import base64
 import re
 from html.parser import HTMLParser
 
+import pandas as pd
 import pytest
 
 from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
 from musclepipe.analysis.claims import CLAIMS, KNOWN_DEVIATIONS
-from musclepipe.analysis.figures import FIGURES, render
+from musclepipe.analysis.figures import FIGURES, QUICK_RELEASE_FIGURES, render
 from musclepipe.analysis.report import write_report
 from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import simulate
@@ -260,3 +261,18 @@ def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     assert f"the run's mean there is {last.ce_length_mm.mean():.1f} mm" in text
     assert abs(predicted - last.ce_length_mm.mean()) < 1.0  # the explanation holds: PE balances the CE
     assert "no force-length relation" in text
+
+
+def test_the_figures_command_writes_the_captions_the_report_reads(tmp_path, swept):
+    """`musclepipe figures` (as `make reproduce` runs it) leaves captions.csv beside the PNGs, one
+    row per catalogue figure, so the report numbers and captions each figure in its model section."""
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+
+    out = tmp_path / "figures"
+    r = CliRunner().invoke(app, ["figures", "--data", str(swept), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    caps = pd.read_csv(out / CAPTIONS_CSV, dtype={"number": str})
+    assert set(caps["number"]) == {f.number for f in FIGURES} | set(QUICK_RELEASE_FIGURES)
+    assert caps["sentence"].str.len().min() > 20  # a computed sentence for every figure

@@ -169,17 +169,29 @@ def render(fig: Figure, out_dir: Path, source=None) -> Path:
     return _save(draw(fig, source), Path(out_dir), fig.number)
 
 
-def render_all(out_dir: str | Path, source=None) -> list[Path]:
+def render_all(out_dir: str | Path, source=None, progress=None) -> list[Path]:
     """Every figure: the catalogue above and the quick-release Figs 5.56-5.62, from the runs of
     ``source`` (a RunSource or a data directory, default ``data``), and their captions
-    (:func:`~musclepipe.analysis.captions.captions_frame`) as ``out_dir/captions.csv`` for the report."""
+    (:func:`~musclepipe.analysis.captions.captions_frame`) as ``out_dir/captions.csv`` for the report.
+    ``progress(label)``, if given, is called after each step (the CLI's progress bar):
+    :data:`RENDER_STEPS` calls in all."""
     from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
 
+    step = progress or (lambda label: None)
     source = as_source(source, FIGURE_CONFIGS)
-    paths = [render(fig, Path(out_dir), source) for fig in FIGURES] + render_quick_release(out_dir, source)
+    paths = []
+    for fig in FIGURES:
+        paths.append(render(fig, Path(out_dir), source))
+        step(f"Fig {fig.number}")
+    paths += render_quick_release(out_dir, source)
+    step("quick release")
     captions_frame(FIGURES, source).to_csv(Path(out_dir) / CAPTIONS_CSV, index=False)
+    step("captions")
     return paths
 
+
+#: Progress steps of :func:`render_all`: one per catalogue figure, the quick-release set, the captions.
+RENDER_STEPS = len(FIGURES) + 2
 
 #: Drawn by :func:`render_quick_release` rather than from the catalogue.
 QUICK_RELEASE_FIGURES = tuple(f"5.{n}" for n in range(56, 63))

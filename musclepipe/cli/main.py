@@ -321,18 +321,12 @@ def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", hel
                                       help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
             ) -> None:
     """Re-draw the thesis's chapter-5 figures from the runs in DIR (PNG, thesis axes and units)."""
-    from musclepipe.analysis.figures import FIGURE_CONFIGS, FIGURES, as_source, render, render_quick_release
+    from musclepipe.analysis.figures import RENDER_STEPS, render_all
     from musclepipe.cli.progress import Steps
 
     try:
-        source = as_source(data, FIGURE_CONFIGS)  # what render_all does, one figure at a time for the bar
-        paths = []
-        with Steps("figures", len(FIGURES) + 1) as bar:
-            for fig in FIGURES:
-                paths.append(render(fig, out, source))
-                bar.advance(f"Fig {fig.number}")
-            paths += render_quick_release(out, source)
-            bar.advance("quick release")
+        with Steps("figures", RENDER_STEPS) as bar:
+            paths = render_all(out, data, progress=bar.advance)  # the PNGs and captions.csv for the report
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(paths)} figures to {out}")
