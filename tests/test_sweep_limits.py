@@ -8,7 +8,6 @@ override raised RecursionError (134 kB of stderr)."""
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import time
@@ -52,11 +51,12 @@ def test_a_huge_grid_is_counted_not_expanded_and_refused_in_a_second(tmp_path):
     cfg.write_text(BIG)
     assert count_runs(load_config(cfg)) == 11_250_000  # 9 x 5 x 1000 x 250, each axis's own length
     t0 = time.perf_counter()
-    # the child's own peak (RUSAGE_CHILDREN would be the largest child of the whole test session)
+    # the child's own peak: VmHWM of its address space (ru_maxrss would not do: RUSAGE_CHILDREN is
+    # the session's largest child, and Linux carries a process's ru_maxrss across fork and exec)
     peak_file = tmp_path / "peak_kb"
-    child = ("import atexit, resource, sys; from musclepipe.cli.main import main; "
+    child = ("import atexit, re, sys; from musclepipe.cli.main import main; "
              f"atexit.register(lambda: open({str(peak_file)!r}, 'w').write("
-             "str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))); "
+             "re.search(r'VmHWM:\\s+(\\d+) kB', open('/proc/self/status').read()).group(1))); "
              "sys.argv = ['musclepipe', *sys.argv[1:]]; main()")
     r = subprocess.run([sys.executable, "-c", child, "sweep", cfg, "--data", tmp_path / "D", "--dry-run"],
                        capture_output=True, text=True, timeout=120)
