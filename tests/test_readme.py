@@ -12,7 +12,7 @@ LINK = re.compile(r"\]\((docs/[^)#\s]+)(?:#[^)\s]*)?\)")
 
 
 def test_readme_is_at_most_15000_characters():
-    assert len(README) <= 15_000, len(README)
+    assert len(README.encode("utf-8")) <= 15_000, len(README.encode("utf-8"))  # bytes, as the landing check counts
 
 
 def test_readme_links_the_docs():
