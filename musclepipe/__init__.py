@@ -65,7 +65,7 @@ _EXPORTS = {
     "summarize_batch": "musclepipe.numerics.batch_summary",
     "ending_point": "musclepipe.numerics.quantities",
     "saturation_point": "musclepipe.numerics.quantities",
-    "SIMULATOR_VERSION": "musclepipe.numerics.solve",
+    "SIMULATOR_VERSION": "musclepipe.numerics.version",
     "BatchResult": "musclepipe.numerics.solve",
     "RunSpec": "musclepipe.numerics.solve",
     "auto_substeps": "musclepipe.numerics.solve",

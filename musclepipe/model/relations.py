@@ -258,3 +258,16 @@ def as_relations(relations: object) -> Relations:
     if isinstance(relations, (str, Path)):
         return load_relations(relations)
     raise InputError(f"relations {relations!r} is not a Relations or a path to a .toml/.csv file")
+
+
+def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) -> int:
+    """The base frequency (Hz) as an int, one of those the relations have tables for."""
+    try:
+        f = float(frequency)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        f = math.nan
+    allowed = relations.frequencies
+    if isinstance(frequency, bool) or not math.isfinite(f) or f not in allowed:
+        which = "the thesis's tables" if relations.is_thesis else f"the tables of {relations.source}"
+        raise InputError(f"frequency {frequency!r} Hz is not one of {', '.join(str(x) for x in allowed)} ({which})")
+    return int(f)

@@ -175,6 +175,8 @@ COLUMNS = (
     Column("stored_energy_change_J", "stored_energy_change_J", 1.0, energy=True),
     Column("stimulus_count", "stimulus_count", 1.0, "nstim"),
 )
+#: The DataFrame names of the sample columns, in order (``time_s`` is always there too).
+COLUMN_NAMES = tuple(c.name for c in COLUMNS)
 COL = _index("Col", [c.si_name for c in COLUMNS])
 NCOL = len(COLUMNS)
 

@@ -28,20 +28,20 @@ from musclepipe.model.protocols import (
     Stimulation,
     default_protocol,
 )
-from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations
+from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations, check_frequency
 from musclepipe.numerics import buffers, frames, kernel, lanes, layout, limits, watch
 from musclepipe.numerics.steps import FINE_FACTOR, FINE_WINDOW_TAUS, auto_substeps, check_substeps, fine_window
 from musclepipe.numerics.tables import kernel_tables
+from musclepipe.numerics.version import SIMULATOR_VERSION
 
 __all__ = ["COLUMNS", "SIMULATOR_VERSION", "BatchResult", "RunSpec", "FINE_FACTOR", "FINE_WINDOW_TAUS",
            "auto_substeps", "check_columns", "check_frequency", "check_substeps", "chunk_runs", "fine_window",
            "simulate", "simulate_batch"]
 
-SIMULATOR_VERSION = "3"  # bump when a change alters any simulated number
 
 #: Every sample column but ``time_s`` (always present), in DataFrame order; each one's kernel
 #: column and scale from SI (:data:`musclepipe.numerics.layout.COLUMNS`).
-COLUMNS = tuple(c.name for c in layout.COLUMNS)
+COLUMNS = layout.COLUMN_NAMES
 _FRAME = {c.name: (i, c.scale) for i, c in enumerate(layout.COLUMNS)}
 
 
@@ -93,19 +93,6 @@ class BatchResult:
     spec: RunSpec
     frame: pd.DataFrame | None  # None when the run failed
     error: str | None = None
-
-
-def check_frequency(frequency: object, relations: Relations = THESIS_RELATIONS) -> int:
-    """The base frequency (Hz) as an int, one of those the relations have tables for."""
-    try:
-        f = float(frequency)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        f = math.nan
-    allowed = relations.frequencies
-    if isinstance(frequency, bool) or not math.isfinite(f) or f not in allowed:
-        which = "the thesis's tables" if relations.is_thesis else f"the tables of {relations.source}"
-        raise InputError(f"frequency {frequency!r} Hz is not one of {', '.join(str(x) for x in allowed)} ({which})")
-    return int(f)
 
 
 @dataclass(frozen=True)

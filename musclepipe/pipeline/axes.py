@@ -24,7 +24,7 @@ from musclepipe.model.catalogue import End, get_model
 from musclepipe.model.parameters import BY_NAME, check_number, implausible, resolve
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.units import ImplausibleValue, has_unit
-from musclepipe.numerics.solve import check_frequency
+from musclepipe.model.relations import check_frequency
 from musclepipe.pipeline.errors import ConfigError
 
 #: keys of [sweep] that are axes (also allowed in [[sweep.grid]]), in expansion order

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from musclepipe.errors import InputError
 from musclepipe.model.parameters import BY_NAME
-from musclepipe.numerics.solve import COLUMNS
+from musclepipe.numerics.layout import COLUMN_NAMES as COLUMNS
 from musclepipe.pipeline.axes import (
     AXES,
     CHECKS,

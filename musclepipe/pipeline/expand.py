@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 from musclepipe.model.catalogue import End, get_model
 from musclepipe.model.parameters import resolve
 from musclepipe.model.protocols import ReflexPhase
-from musclepipe.numerics.solve import SIMULATOR_VERSION, auto_substeps, fine_window
+from musclepipe.numerics.steps import auto_substeps, fine_window
+from musclepipe.numerics.version import SIMULATOR_VERSION
 from musclepipe.pipeline.config import Output, SweepConfig, unpack_relations
 from musclepipe.pipeline.errors import ConfigError
 

@@ -47,7 +47,7 @@ def git_state() -> dict:
 def provenance(executor: str | None = None) -> dict:
     """Where a result comes from: versions, platform, git state, command line, executor, host."""
     from musclepipe import __version__
-    from musclepipe.numerics.solve import SIMULATOR_VERSION
+    from musclepipe.numerics.version import SIMULATOR_VERSION
 
     pkgs = ("numpy", "numba", "llvmlite", "pandas", "pyarrow", "scipy", "dask", "distributed")
     return {
