@@ -33,7 +33,7 @@ from musclepipe.model.parameters import THESIS, implausible, unknown_name_error
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.units import ImplausibleValue
 
-app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
 
 
