@@ -45,3 +45,13 @@ def swept(tmp_path_factory):
 def source(swept):
     """The analysis stages' RunSource over the session's swept data directory (frames cached)."""
     return RunSource(swept, ANALYSIS_CONFIGS)
+
+
+@pytest.fixture(scope="session")
+def table_row():
+    """The one row of a quick-release table for (method, frequency), asserting there is one."""
+    def row(table, method, f):
+        r = table[(table.method == method) & (table.frequency_hz == f)]
+        assert len(r) == 1, (method, f)
+        return r.iloc[0]
+    return row

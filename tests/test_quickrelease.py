@@ -36,20 +36,14 @@ def table(source) -> pd.DataFrame:
     return qr.quick_release_table(source)
 
 
-def _row(table, method, f):
-    r = table[(table.method == method) & (table.frequency_hz == f)]
-    assert len(r) == 1, (method, f)
-    return r.iloc[0]
-
-
-def test_thesis_methods_computed_and_far_off(table):
+def test_thesis_methods_computed_and_far_off(table, table_row):
     assert set(table.method) == set(qr.THESIS_METHODS) and len(qr.THESIS_METHODS) == 11
     assert len(table) == 11 * len(FREQS)
     assert (table.n_points == len(qr.LOAD_FRACTIONS)).all()  # every fit converged on every load
     assert table.fv_rms_error.notna().all()
     assert table.fv_rms_error.min() >= 0.15
     # the derivative method reads Body3's recoil: faster than the CE can ever shorten (Vmax)
-    assert _row(table, "derivative", 100).v_max_cm_s > 44.0
+    assert table_row(table, "derivative", 100).v_max_cm_s > 44.0
 
 
 #: Where each thesis fv table reaches zero (§4.3.2.2: Vmax = 44 cm/s at 100 Hz; the lower
@@ -69,7 +63,7 @@ def test_table_vmax():
     assert qr.table_vmax(50, never) == 10.0  # stops at the last node, never on the extrapolation
 
 
-def test_thesis_methods_scored_on_their_own_table(table, source):
+def test_thesis_methods_scored_on_their_own_table(table, source, table_row):
     """F/Fmax against fv_f(V0(f) v/Vmax)/fv_f(0), recomputed here with np.interp on the printed
     table; no point is read past the table; the 44 cm/s scaling reads the 20 Hz table past 22
     cm/s (negative there) for every point with v/Vmax > 1/2."""
@@ -81,7 +75,7 @@ def test_thesis_methods_scored_on_their_own_table(table, source):
         v = g.v_norm.to_numpy() * V0_THESIS[f]
         assert (v <= x[-1] + 1e-12).all() and (v >= x[0]).all()
         expected = np.sqrt(np.mean((g.f_norm.to_numpy() - np.interp(v, x, y) / np.interp(0.0, x, y)) ** 2))
-        r = _row(table, m, f)
+        r = table_row(table, m, f)
         assert r.fv_rms_error == pytest.approx(expected, rel=1e-12)
         assert r.vmax_table_cm_s == V0_THESIS[f]
         assert r.n_beyond_table_vmax44 == int((g.v_norm.to_numpy() * 44.0 > V0_THESIS[f]).sum())
@@ -128,11 +122,11 @@ def test_upper_and_middle_points(source):
     assert 0.040 < period < 0.048  # §5.9: 0.044 s at 100 Hz
 
 
-def test_fmax_is_computed_and_matches_table_5_5(table, source):
+def test_fmax_is_computed_and_matches_table_5_5(table, source, table_row):
     for f, ref in TABLE_55.items():
         got = qr.fmax(source, f)
         assert abs(got - ref) <= max(0.005 * ref, 0.005), (f, got, ref)
-        assert _row(table, "upper-poly3", f).fmax_N == pytest.approx(got)
+        assert table_row(table, "upper-poly3", f).fmax_N == pytest.approx(got)
 
 
 def test_wide_protocol_holds_the_ce_at_lo(source):
@@ -161,7 +155,7 @@ def test_diagnosis_numbers(source):
     assert (d["tendon_share_of_first_swing"] > 0.6).all()
 
 
-def test_write_report(tmp_path, table, source):
+def test_write_report(tmp_path, table, source, table_row):
     """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote the
     thesis methods' errors and say what each method is given."""
     paths = qr.write_report(tmp_path, source)
@@ -174,7 +168,7 @@ def test_write_report(tmp_path, table, source):
     text = paths["notes"].read_text()
     assert "**Diagnosis.**" in text and "nan" not in text.replace("nanometre", "")
     for m in qr.THESIS_METHODS:
-        cells = " | ".join(f"{100 * _row(table, m, f).fv_rms_error:.1f} %" for f in FREQS)
+        cells = " | ".join(f"{100 * table_row(table, m, f).fv_rms_error:.1f} %" for f in FREQS)
         assert f"| {m} | {cells} |" in text
     assert "## What each method is given" in text
     for name, given in qr.GIVEN.items():

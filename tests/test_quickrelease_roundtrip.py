@@ -36,22 +36,16 @@ def trip(source) -> pd.DataFrame:
     return qr.roundtrip_table(source)
 
 
-def _row(table, method, f):
-    r = table[(table.method == method) & (table.frequency_hz == f)]
-    assert len(r) == 1, (method, f)
-    return r.iloc[0]
-
-
 @pytest.mark.parametrize("method", qr.ROUNDTRIP_METHODS)
 @pytest.mark.parametrize("f", FREQS)
-def test_roundtrip_recovers_fv_within_target(trip, method, f):
-    r = _row(trip, method, f)
+def test_roundtrip_recovers_fv_within_target(trip, method, f, table_row):
+    r = table_row(trip, method, f)
     assert r.n_points > 1000
     assert r.fv_rms_error <= TARGET, r.fv_rms_error
     assert r.fv_rms_error_binned <= TARGET, r.fv_rms_error_binned
 
 
-def test_reported_velocity_range_is_real(trip, source):
+def test_reported_velocity_range_is_real(trip, source, table_row):
     """The range is the simulator's own filtered CE velocity over the used samples, not an artefact."""
     for protocol, method in (("thesis", "roundtrip-thesis-protocol"), ("wide", "roundtrip-wide-protocol")):
         runs = qr.thesis_runs(source) if protocol == "thesis" else qr.wide_protocol(source)
@@ -62,23 +56,23 @@ def test_reported_velocity_range_is_real(trip, source):
                 k = qr.release_index(run.frame)
                 true_v.append(run.frame["ce_velocity_filtered_cm_s"].to_numpy()[k:][rec["used"].to_numpy()])
             true_v = np.concatenate(true_v)
-            r = _row(trip, method, f)
+            r = table_row(trip, method, f)
             assert abs(r.v_min_cm_s - true_v.min()) < 0.05
             assert abs(r.v_max_cm_s - true_v.max()) < 0.05
             assert r.v_range_cm_s == pytest.approx(r.v_max_cm_s - r.v_min_cm_s)
     # the thesis protocol explores a real but small range; ours a wide one, both directions
-    assert _row(trip, "roundtrip-thesis-protocol", 100).v_max_cm_s > 5.0
-    assert _row(trip, "roundtrip-thesis-protocol", 20).v_max_cm_s > 0.2
+    assert table_row(trip, "roundtrip-thesis-protocol", 100).v_max_cm_s > 5.0
+    assert table_row(trip, "roundtrip-thesis-protocol", 20).v_max_cm_s > 0.2
     for f in FREQS:
-        r = _row(trip, "roundtrip-wide-protocol", f)
+        r = table_row(trip, "roundtrip-wide-protocol", f)
         assert r.v_min_cm_s < -25.0 and r.v_max_cm_s > 25.0, (f, r.v_min_cm_s, r.v_max_cm_s)
-        assert r.v_range_cm_s >= 5 * _row(trip, "roundtrip-thesis-protocol", f).v_range_cm_s
+        assert r.v_range_cm_s >= 5 * table_row(trip, "roundtrip-thesis-protocol", f).v_range_cm_s
 
 
-def test_thesis_protocol_is_capped_by_the_damper(trip, source):
+def test_thesis_protocol_is_capped_by_the_damper(trip, source, table_row):
     for f in FREQS:
         cap = qr.damper_cap(source, f)
-        vmax = _row(trip, "roundtrip-thesis-protocol", f).v_max_cm_s
+        vmax = table_row(trip, "roundtrip-thesis-protocol", f).v_max_cm_s
         assert 0.8 * cap < vmax < 1.05 * cap, (f, cap, vmax)
 
 
@@ -114,10 +108,10 @@ def test_reconstruction_matches_hidden_signals(protocol, source):
         assert np.sqrt(np.mean(e * e)) < 0.01, (f, run.load)
 
 
-def test_each_piece_of_model_knowledge_matters(trip):
-    ours = _row(trip, "roundtrip-thesis-protocol", 100).fv_rms_error
+def test_each_piece_of_model_knowledge_matters(trip, table_row):
+    ours = table_row(trip, "roundtrip-thesis-protocol", 100).fv_rms_error
     for name in qr.ABLATIONS:
-        err = _row(trip, f"ablation-{name}-thesis-protocol", 100).fv_rms_error
+        err = table_row(trip, f"ablation-{name}-thesis-protocol", 100).fv_rms_error
         assert err >= 10 * ours and err > 0.1, (name, err)
 
 
