@@ -62,12 +62,13 @@ from musclepipe.numerics.layout import (
     Parts,
     Protocol,
     Runs,
+    Span,
 )
 from musclepipe.numerics.output import flush, gather
 from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, fl_full, fv_held, fv_pick, ia_rate, spindle
 from musclepipe.numerics.working import LANES, at
 
-__all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "run_lanes"]
+__all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", "working_length"]
 
 #: The output block: samples of the kept columns buffered before a flush to each lane's rows.
 #: A flush writes one segment of every lane's row of every kept column, and each segment costs
@@ -227,9 +228,26 @@ def _hit(W, nl, k, dt, taps, parts, proto):
         W[at(ROW.qb, j)] = 1.0 if ev else (q2 if usual else q2f)
 
 
+@njit(cache=True, error_model="numpy")
+def _geometry(taps, tabs):
+    """Where the filter rings' and the tables' rows lie in W (:class:`~musclepipe.numerics.layout.Geometry`)."""
+    fl_stride = tabs.fl.shape[2]
+    return Geometry(NFIX + 2 * taps, fl_stride, NFIX + 2 * taps + tabs.fl.shape[1] * fl_stride, tabs.fv.shape[2])
+
+
+@njit(cache=True, error_model="numpy")
+def working_length(taps, tabs):
+    """Entries of the lanes' working array W (:class:`~musclepipe.numerics.layout.Span`) for
+    ``filter_taps`` taps and the tables ``tabs``."""
+    geo = _geometry(taps, tabs)
+    return (geo.fv0 + tabs.fv.shape[1] * geo.fv_stride) * LANES
+
+
 @njit(cache=True, error_model="numpy", nogil=True)  # nogil: a watching thread keeps signals live
-def run_lanes(P, runs, tabs, parts, proto, outp):
-    """Simulate R runs of one model for runs.n_samples sample hits each (t = k * filter_period).
+def run_lanes(P, runs, tabs, parts, proto, outp, span):
+    """Simulate R runs of one model over the sample hits k_begin <= k < k_end of
+    :class:`~musclepipe.numerics.layout.Span` ``span`` (t = k * filter_period) of their
+    runs.n_samples; ``Span(0, runs.n_samples, W, ring)`` is the whole run.
 
     P (len(PARAMETERS), R) parameters (:data:`musclepipe.numerics.layout.PAR`); runs:
     :class:`~musclepipe.numerics.layout.Runs` (n_fine steps in the first ``fine`` intervals after
@@ -237,16 +255,20 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     :func:`musclepipe.numerics.solve.fine_window`); tabs: the fv/fl tables
     (:class:`musclepipe.numerics.tables.Tables`); parts: :class:`~musclepipe.numerics.layout.Parts`;
     proto: :class:`~musclepipe.numerics.layout.Protocol`; outp:
-    :class:`~musclepipe.numerics.layout.Output`.  Writes out (R, len(cols), n_samples) = each kept
-    column * scale (the sample times, k * filter_period, are not written: the DataFrame shares
+    :class:`~musclepipe.numerics.layout.Output`.  Writes out (R, len(cols), k_end - k_begin) = each
+    kept column * scale (the sample times, k * filter_period, are not written: the DataFrame shares
     one array of them); status[r] = 1 and fail_time[r] when run r diverged (its samples from
     then on are NaN); every status is STATUS_STOPPED when outp.stop[0] was set during the
     call (the call returns at the next sample hit).  All runs share filter_period and
-    filter_taps.
+    filter_taps.  A span that starts past 0 resumes the state that the call before left in
+    span.W and span.ring (one block: R <= LANES; the caller checks); the samples are the same,
+    bit for bit, however the run is cut (tested).
     """
     has_fl = len(parts.fl) > 0
     cols, scale, out, status, fail_time, stop, last_cols, last_scale, last = outp
     n_samples = runs.n_samples
+    k_begin, k_end, W, cursor = span
+    n_out = k_end - k_begin  # samples per row of out
     R = P.shape[1]
     S, D, E, e0 = prologue(P, runs.n_sub, runs.n_fine, parts)
     init = (P, S, D, E, e0)
@@ -254,9 +276,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
     dt = P[PAR.filter_period, 0]
     BUFV = NFIX
     BUFS = NFIX + taps
-    fl_stride = tabs.fl.shape[2]
-    fv_stride = tabs.fv.shape[2]
-    geo = Geometry(NFIX + 2 * taps, fl_stride, NFIX + 2 * taps + tabs.fl.shape[1] * fl_stride, fv_stride)
+    geo = _geometry(taps, tabs)
     ncols = cols.shape[0]
     nlast = last_cols.shape[0]
     need_energy = False  # the work, dissipation and energy columns need the energy states
@@ -269,7 +289,6 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
         need_fl = need_fl or (has_fl and NEEDS_FL[last_cols[ci]])
     # the leading state rows the vector steps change (the mechanics, the pole, the work terms)
     saved = SAVED_ENERGY if need_energy else (SAVED_SPINDLE if len(parts.spindle) > 0 else SAVED_MECHANICS)
-    W = np.zeros((geo.fv0 + tabs.fv.shape[1] * fv_stride) * LANES)
     kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
     # the output block: the kept columns of kb samples (and room for the last-sample columns)
     B = np.zeros(max(kb * max(1, ncols), nlast) * LANES)
@@ -278,13 +297,15 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
         status[r] = STATUS_OK
         fail_time[r] = np.nan
     for b in range(0, R, LANES):
-        W[:] = 0.0
         nl = min(LANES, R - b)  # lanes holding a run of this block (the loops run over these)
-        for j in range(nl):
-            load_lane(W, j, b + j, init, runs, tabs, geo)
-        sl = 0
-        k0 = 0
-        for k in range(n_samples):
+        if k_begin == 0:  # a fresh start; else the state the last call left (one block)
+            W[:] = 0.0
+            for j in range(nl):
+                load_lane(W, j, b + j, init, runs, tabs, geo)
+            cursor[0] = 0
+        sl = cursor[0]
+        k0 = k_begin
+        for k in range(k_begin, k_end):
             if stop[0] != 0:  # asked to stop (a signal in the caller's thread): no run is complete
                 for r in range(R):
                     status[r] = STATUS_STOPPED
@@ -334,13 +355,13 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
             if nl == 1:  # straight to the run's rows
                 for ci in range(ncols):
                     gather(W, 1, cols[ci], B, ci, parts)
-                    flat[np.uint64((b * ncols + ci) * n_samples + k)] = B[at(ci, 0)] * scale[ci]
+                    flat[np.uint64((b * ncols + ci) * n_out + (k - k_begin))] = B[at(ci, 0)] * scale[ci]
             elif ncols > 0:
                 kk = k - k0
                 for ci in range(ncols):
                     gather(W, nl, cols[ci], B, kk * ncols + ci, parts)
-                if kk == kb - 1 or k == n_samples - 1:
-                    flush(B, kk + 1, flat, n_samples, b, nl, k0, scale)
+                if kk == kb - 1 or k == k_end - 1:  # the span's last sample: nothing left in B
+                    flush(B, kk + 1, flat, n_out, b, nl, k0 - k_begin, scale)
                     k0 = k + 1
             if k == n_samples - 1:
                 # the last-sample columns, through the block (flushed above): the same numbers
@@ -377,9 +398,10 @@ def run_lanes(P, runs, tabs, parts, proto, outp):
                         event_interval(W, j, t, t_end, dt, parts, proto, geo)
                         if has_fl:
                             fl_pick(W, j, geo)
+        cursor[0] = sl
         for j in range(nl):
             if W[at(ROW.stat, j)] != 0.0:
                 status[b + j] = STATUS_DIVERGED
                 fail_time[b + j] = W[at(ROW.fail, j)]
-                out[b + j, :, int(W[at(ROW.failk, j)]):] = np.nan
+                out[b + j, :, max(0, int(W[at(ROW.failk, j)]) - k_begin):] = np.nan
                 last[b + j, :] = np.nan

@@ -131,6 +131,25 @@ class Output(NamedTuple):
     last: np.ndarray
 
 
+class Span(NamedTuple):
+    """The sample hits a kernel call computes, ``k_begin <= k < k_end`` of the runs'
+    ``runs.n_samples``, and where the runs' state is kept between calls, so that a caller can
+    compute one run in slices and resume it (:mod:`musclepipe.numerics.sliced`, issue 12):
+
+    * W: the lanes' working array (:func:`musclepipe.numerics.lanes.working_length` entries),
+      owned by the caller; a call with ``k_begin == 0`` sets it up, a later one (a single block
+      of at most LANES runs) goes on from what the call before left there;
+    * ring: int64 (1,), the filter rings' current slot, likewise kept between calls.
+
+    ``out`` (:class:`Output`) then holds the samples of this span only, (R, len(cols),
+    k_end - k_begin); a whole run is ``Span(0, n_samples, ...)``."""
+
+    k_begin: int
+    k_end: int
+    W: np.ndarray
+    ring: np.ndarray
+
+
 class Geometry(NamedTuple):
     """Where the run-time sized parts of W lie: field f of fl piece q is row
     ``fl0 + f * fl_stride + q``, field f of fv node q row ``fv0 + f * fv_stride + q``."""

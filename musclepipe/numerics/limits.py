@@ -93,13 +93,25 @@ def holding(factor: float):
         _factor.reset(token)
 
 
+def needed_bytes(n_columns: int, n_samples: float, taps: float) -> float:
+    """The memory a call plans to use: its results (``n_samples`` of all its runs together, each
+    with ``n_columns`` and the sample times), times the caller's factor (:func:`holding`), and
+    the kernel's working memory."""
+    return _factor.get() * (n_columns + 1) * float(n_samples) * 8 + kernel_working_bytes(taps)
+
+
+def fits(need: float) -> bool:
+    """Whether ``need`` bytes are within the budget (a small need is not checked, as below)."""
+    return (need <= UNCHECKED_BYTES and BUDGET_ENV not in os.environ) or need <= memory_budget()
+
+
 def check_memory(what: str, n_columns: int, n_samples: float, taps: float, *,
                  hint: str = "pass fewer columns, a shorter duration or a larger filter_period") -> None:
     """Refuse (InputError) a call whose results (``n_samples`` of all its runs together, each
     with ``n_columns`` and the sample times) and working memory exceed the budget."""
-    n_columns += 1  # the sample times
     work = kernel_working_bytes(taps)
-    need = _factor.get() * n_columns * float(n_samples) * 8 + work
+    need = needed_bytes(n_columns, n_samples, taps)
+    n_columns += 1  # the sample times
     if need <= UNCHECKED_BYTES and BUDGET_ENV not in os.environ:
         return  # a thesis run (1.6 MB): not worth reading /proc/meminfo (~30 us) for each
     budget = memory_budget()

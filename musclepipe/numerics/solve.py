@@ -138,10 +138,10 @@ def _n_samples(duration: float, dt: float) -> int:
 _BY_LAYOUT = operator.itemgetter(*layout.PARAMETERS)  # a run's parameters in the kernel's order
 
 
-def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
-                 columns: tuple[str, ...], last_columns: tuple[str, ...] = ()):
-    """One kernel call: (out, status, fail_time, substeps, last) of the runs (last: the
-    ``last_columns`` at the last sample, (R, len(last_columns)))."""
+def kernel_inputs(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
+                  columns: tuple[str, ...], last_columns: tuple[str, ...] = ()):
+    """run_lanes' arguments for the runs but the span, (P, runs, tabs, parts, proto, output), with
+    ``output.out`` still empty (shape (R, len(columns), 0)), and each run's substeps."""
     R = len(specs)
     prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
     freqs = [check_frequency(s.frequency, s.tables(setup.relations)) for s in specs]
@@ -150,11 +150,10 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
         load=np.array([s.load for s in specs], dtype=np.float64), frequency=np.array(freqs, dtype=np.float64),
         n_sub=nsub, n_fine=nsub * FINE_FACTOR, fine=np.array([fine_window(p) for p in params], dtype=np.int64),
         n_samples=n_samples)
-    out = buffers.take((R, len(columns), n_samples))
     output = layout.Output(cols=np.array([_FRAME[c][0] for c in columns], dtype=np.int64),
                            scale=np.array([_FRAME[c][1] for c in columns], dtype=np.float64),
-                           out=out, status=np.zeros(R, dtype=np.int64), fail_time=np.zeros(R),
-                           stop=np.zeros(1, dtype=np.int64),
+                           out=np.empty((R, len(columns), 0)), status=np.zeros(R, dtype=np.int64),
+                           fail_time=np.zeros(R), stop=np.zeros(1, dtype=np.int64),
                            last_cols=np.array([_FRAME[c][0] for c in last_columns], dtype=np.int64),
                            last_scale=np.array([_FRAME[c][1] for c in last_columns], dtype=np.float64),
                            last=np.zeros((R, len(last_columns))))
@@ -164,8 +163,32 @@ def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict]
     proto = layout.Protocol(end_mode=int(pr.end), single_twitch=pr.stimulation is Stimulation.SINGLE_TWITCH,
                             integrated_phase=pr.reflex_phase is ReflexPhase.INTEGRATED)
     tabs = kernel_tables([s.tables(setup.relations) for s in specs], freqs)
-    steps = float(n_samples) * float(np.max(runs.n_fine)) * min(R, lanes.LANES)  # an upper bound per block
-    watch.call_watched(lambda: lanes.run_lanes(prm, runs, tabs, parts, proto, output), output.stop, steps)
+    return (prm, runs, tabs, parts, proto, output), nsub
+
+
+def new_span(args, k_begin: int, k_end: int) -> layout.Span:
+    """A span of the runs of ``args`` (:func:`kernel_inputs`) with fresh working memory."""
+    prm, _, tabs = args[:3]
+    W = np.empty(lanes.working_length(int(prm[layout.PAR.filter_taps, 0]), tabs))  # set up by the kernel
+    return layout.Span(k_begin, k_end, W, np.zeros(1, dtype=np.int64))
+
+
+def call_kernel(args, span: layout.Span) -> None:
+    """run_lanes(*args, span), watched (:mod:`musclepipe.numerics.watch`) when it is long."""
+    runs, output = args[1], args[5]
+    steps = float(span.k_end - span.k_begin) * float(np.max(runs.n_fine)) * min(len(runs.load), lanes.LANES)
+    watch.call_watched(lambda: lanes.run_lanes(*args, span), output.stop, steps)  # steps: a bound per block
+
+
+def _kernel_call(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
+                 columns: tuple[str, ...], last_columns: tuple[str, ...] = ()):
+    """One kernel call: (out, status, fail_time, substeps, last) of the runs (last: the
+    ``last_columns`` at the last sample, (R, len(last_columns)))."""
+    args, nsub = kernel_inputs(setup, specs, params, substeps, n_samples, columns, last_columns)
+    out = buffers.take((len(specs), len(columns), n_samples))
+    output = args[5]._replace(out=out)
+    args = (*args[:5], output)
+    call_kernel(args, new_span(args, 0, n_samples))
     return out, output.status, output.fail_time, nsub, output.last
 
 
@@ -242,18 +265,31 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     (:mod:`musclepipe.numerics.watch`).  ``df.attrs["musclepipe"]`` holds the model, protocol
     and all parameters.
     """
+    setup, spec, p, substeps, columns, n = prepare_single(model, frequency, load, duration, overrides, twitch, end,
+                                                          reflex_phase, substeps, columns, relations)
+    limits.check_memory(f"duration {setup.duration:g} s", len(columns), n, p["filter_taps"], hint=STREAM_HINT)
+    out, status, fail, nsub, _ = _kernel_call(setup, [spec], [p], substeps, n, columns)
+    if status[0] != kernel.STATUS_OK:
+        raise SimulationDiverged(diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
+    return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
+
+
+#: What :func:`simulate`'s refusal past the memory budget suggests (issue 12: a long run streams).
+STREAM_HINT = ("pass fewer columns or a shorter duration, or write it to a file in slices: "
+               "musclepipe.simulate_to(path, ...), as musclepipe run does by itself (docs/limits.md)")
+
+
+def prepare_single(model, frequency, load, duration, overrides, twitch, end, reflex_phase, substeps, columns,
+                   relations):
+    """:func:`simulate`'s checks of its input: (setup, spec, resolved parameters, substeps,
+    columns, samples); bad input raises :class:`InputError` before anything runs."""
     setup = _setup(model, duration, twitch, end, reflex_phase, relations)
     spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"),
                    check_mapping("overrides", overrides))
     p = resolve(spec.overrides)
     substeps = check_substeps(substeps)
     columns = check_columns(columns)
-    n = _n_samples(setup.duration, p["filter_period"])
-    limits.check_memory(f"duration {setup.duration:g} s", len(columns), n, p["filter_taps"])
-    out, status, fail, nsub, _ = _kernel_call(setup, [spec], [p], substeps, n, columns)
-    if status[0] != kernel.STATUS_OK:
-        raise SimulationDiverged(diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
-    return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
+    return setup, spec, p, substeps, columns, _n_samples(setup.duration, p["filter_period"])
 
 
 #: Output bytes per kernel call in :func:`simulate_batch`: chunks of whole LANES blocks up to
