@@ -1,10 +1,11 @@
 """A/B of the kernel's speed between two source trees (not a test), for the resumable
-kernel of issue 12 item 2: ``python benchmarks/ab_stream.py BASE_DIR NEW_DIR [ROUNDS]``.
+kernel of issue 12 item 2: ``python benchmarks/ab_stream.py BASE_DIR NEW_DIR [ROUNDS [BASE_CACHE NEW_CACHE]]``.
 
 Each round runs, in a fresh process per tree (alternated, so both meet the machine's load
 alike), the best of several calls of: one Model-4 run (100 Hz, 5 N, 2 s, ``simulate``), and the
 96-load Model-4 batch with all 19 columns and with 2 columns (``simulate_batch``).  A tree is a
-folder holding a ``musclepipe`` package; each gets its own NUMBA_CACHE_DIR.  Prints each
+folder holding a ``musclepipe`` package; each gets its own NUMBA_CACHE_DIR (temporary ones
+unless given).  Prints each
 measure's per-round ratio NEW/BASE of simulated seconds per wall second and their median.
 """
 
@@ -42,7 +43,8 @@ def measure(tree: str, cache: str) -> dict:
 def main() -> None:
     base, new = sys.argv[1], sys.argv[2]
     rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 3
-    with tempfile.TemporaryDirectory() as cb, tempfile.TemporaryDirectory() as cn:
+    with tempfile.TemporaryDirectory() as tb, tempfile.TemporaryDirectory() as tn:
+        cb, cn = (sys.argv[4], sys.argv[5]) if len(sys.argv) > 5 else (tb, tn)
         measure(base, cb), measure(new, cn)  # compile both into their caches
         ratios: dict[str, list[float]] = {}
         for _ in range(rounds):

@@ -34,7 +34,8 @@ def one_error_line(r) -> str:
 
 @pytest.mark.parametrize("duration, budget, needs", [("1e6", "12G", "needs 2 TB"), ("5000", "4G", "needs 10 GB")])
 def test_a_run_beyond_the_memory_budget_is_one_line_exit_2(tmp_path, duration, budget, needs):
-    out = tmp_path / "x.parquet"
+    """Held whole (a .mat file): refused.  A .parquet or .csv --out streams (tests/test_stream.py)."""
+    out = tmp_path / "x.mat"
     r = _run("run", "-m", "1", "-f", "100", "--duration", duration, "-o", str(out),
              env={"MUSCLEPIPE_MEMORY_BUDGET": budget})
     assert r.returncode == 2

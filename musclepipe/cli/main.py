@@ -109,7 +109,8 @@ def run(
     """Simulate one model and write one row per sample (1e-4 s) to a Parquet, CSV or MATLAB file.
 
     Ctrl-C (or SIGTERM) ends it within about a second with exit 130 (143) and nothing written;
-    a run that would not fit in memory is refused before it starts (``MUSCLEPIPE_MEMORY_BUDGET``).
+    a long run (past ``MUSCLEPIPE_MEMORY_BUDGET`` or 1 GB) is written to .parquet/.csv in slices,
+    said on stderr; .mat and --rrd past the budget are refused before it starts (docs/limits.md).
     """
     from musclepipe.cli.run_output import RunOutputs, interruptible
 
@@ -129,20 +130,12 @@ def run(
 
 
 def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations) -> str:
-    """Simulate, write the outputs (all or none) and say what was written (``run``'s message)."""
-    from musclepipe.numerics import limits
-    from musclepipe.numerics.quantities import ending_point, saturation_point
-    from musclepipe.numerics.solve import simulate
-
-    with limits.holding(RUN_MEMORY_FACTOR):
-        df = simulate(
-            model, frequency, load=load, duration=duration, overrides=sets, twitch=twitch,
-            end=None if end is None else End[end.name.upper()],
-            reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
-        )
-    points = f"saturation point {saturation_point(df):.4f} N, ending point {ending_point(df):.4f} mm"
-    outputs.write(df, {"command": " ".join(sys.argv)})
-    return f"wrote {outputs.out} ({len(df)} samples); {points}"
+    """Simulate, write the outputs (all or none; in slices when the run is long,
+    :meth:`~musclepipe.cli.run_output.RunOutputs.simulate`) and say what was written."""
+    return outputs.simulate(model, frequency, dict(
+        load=load, duration=duration, overrides=sets, twitch=twitch, end=None if end is None else End[end.name.upper()],
+        reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
+    ), {"command": " ".join(sys.argv)}, RUN_MEMORY_FACTOR)
 
 
 #: ``run``'s peak memory in units of its results (the frame, then its Arrow copy's pages as they

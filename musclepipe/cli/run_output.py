@@ -83,6 +83,52 @@ class RunOutputs:
             raise
 
 
+    @property
+    def streamable(self) -> bool:
+        """Whether these outputs can be written in slices: a .parquet or .csv --out and no --rrd
+        (a recording and a .mat file are made of the whole run)."""
+        from musclepipe.pipeline.stream import FORMATS
+
+        return self.rrd is None and self.out.suffix in FORMATS
+
+    def simulate(self, model, frequency, kwargs: dict, metadata: dict, factor: float) -> str:
+        """Simulate (``kwargs``: :func:`musclepipe.simulate`'s options), write the outputs and say
+        what was written (``run``'s message).  The run is held whole and written as before, or,
+        when :func:`musclepipe.pipeline.stream.streaming_reason` gives a reason and the outputs
+        allow it, written in slices, which one line on stderr says.  ``factor``: the memory the
+        in-memory path holds, in units of its results (:func:`musclepipe.numerics.limits.holding`)."""
+        import typer
+
+        from musclepipe.numerics import limits
+        from musclepipe.numerics.sliced import SlicedRun
+        from musclepipe.pipeline import stream
+
+        with limits.holding(factor):
+            run = SlicedRun(model, frequency, **kwargs)
+            why = stream.streaming_reason(run.in_memory_bytes())
+            if why is not None and not self.streamable:  # held whole: refused past the budget
+                run.check_held_whole(hint=f"{'--rrd' if self.rrd else 'a .mat file'} needs the whole run in memory; "
+                                          "a .parquet or .csv --out without --rrd is written in slices")
+                why = None
+            if why is None:
+                from musclepipe.numerics.quantities import ending_point, saturation_point
+                from musclepipe.numerics.solve import simulate
+
+                df = simulate(model, frequency, **kwargs)
+                points = saturation_point(df), ending_point(df)
+                self.write(df, metadata)
+                n = len(df)
+            else:
+                size = run.slice_samples()
+                typer.echo(f"streaming: {why}; writing {_show(self.out)} in slices of {size:,} samples", err=True)
+                try:
+                    done = stream.write_sliced(run, self.out, metadata, size)
+                except OSError as exc:  # io.WriteFailed: names the file and the operation
+                    raise MusclepipeError(f"{exc}; nothing was written") from None
+                points, n = (done.saturation_point_N, done.ending_point_mm), done.n_samples
+        return f"wrote {self.out} ({n} samples); saturation point {points[0]:.4f} N, ending point {points[1]:.4f} mm"
+
+
 class Terminated(BaseException):
     """SIGTERM, raised like KeyboardInterrupt is for SIGINT."""
 

@@ -30,8 +30,8 @@ _clocks: dict[tuple[int, float], pd.Series] = {}
 _lock = threading.Lock()
 
 
-def _sample_times(n_samples: int, dt: float) -> np.ndarray:
-    return np.arange(n_samples, dtype=np.float64) * dt
+def _sample_times(n_samples: int, dt: float, first: int = 0) -> np.ndarray:
+    return np.arange(first, first + n_samples, dtype=np.float64) * dt  # exact integers k, times dt
 
 
 def _times(n_samples: int, dt: float) -> pd.Series:
@@ -61,17 +61,18 @@ def _column_index(columns: tuple[str, ...]) -> pd.Index:
     return pd.Index(("time_s",) + columns)
 
 
-def build(columns: tuple[str, ...], rows: np.ndarray, dt: float) -> pd.DataFrame:
+def build(columns: tuple[str, ...], rows: np.ndarray, dt: float, first: int = 0) -> pd.DataFrame:
     """The frame time_s + columns over rows (len(columns), n): the float columns as one block
     over the rows without a copy; stimulus_count, if kept (always the last in frame order), as
-    int64 (a copy)."""
+    int64 (a copy).  ``first``: the rows are samples first .. first + n - 1 of a run (a slice,
+    :mod:`musclepipe.numerics.sliced`; its own clock, the same numbers as the whole run's)."""
     n = rows.shape[1]
     has_count = bool(columns) and columns[-1] == "stimulus_count"
     n_float = len(columns) - has_count
     df = pd.DataFrame(rows[:n_float].T, copy=False)
     # integer labels while building, the names at the end: inserting into an Index of strings
     # (pandas 3's Arrow-backed str) costs several times more than the whole frame otherwise
-    df.insert(0, -1, _times(n, dt))
+    df.insert(0, -1, _times(n, dt) if first == 0 else pd.Series(_sample_times(n, dt, first), copy=False))
     if has_count:
         df.insert(n_float + 1, n_float, rows[n_float].astype(np.int64))
     df.columns = _column_index(columns).view()  # the frame's own Index: renaming it leaves others

@@ -31,10 +31,11 @@ from musclepipe.numerics.solve import (
     run_attrs,
 )
 
-#: Bytes of samples in one slice (all its kept columns and the sample times): 24 MB, below
-#: glibc's largest mmap threshold like :data:`musclepipe.numerics.solve.CHUNK_BYTES`; a writer
-#: holds about three times that (the slice, its Arrow copy, the compressed pages).
-SLICE_BYTES = 24 << 20
+#: Bytes of samples in one slice (all its kept columns and the sample times; 52,428 samples of
+#: all 19 columns).  A streamed ``musclepipe run -m 1 -f 100 -T 100`` (201 MB held whole) peaked
+#: 10 MB above a 0.5-s run's VmHWM with these, 28 MB with 24 MB slices, 4 MB with 4 MB ones
+#: (the slice, its time and count columns, a row group's compressed pages).
+SLICE_BYTES = 8 << 20
 
 
 class SlicedRun:
@@ -58,6 +59,12 @@ class SlicedRun:
     def in_memory_bytes(self) -> float:
         """What the run needs held whole (:func:`musclepipe.numerics.limits.needed_bytes`)."""
         return limits.needed_bytes(len(self.columns), self.n_samples, self.parameters["filter_taps"])
+
+    def check_held_whole(self, hint: str) -> None:
+        """Refuse (InputError, with ``hint``) the run held whole past the memory budget, as
+        :func:`musclepipe.simulate` does."""
+        limits.check_memory(f"duration {self.setup.duration:g} s", len(self.columns), self.n_samples,
+                            self.parameters["filter_taps"], hint=hint)
 
     def slice_samples(self, slice_samples: int | None = None) -> int:
         """Samples per slice: ``slice_samples``, else :data:`SLICE_BYTES` worth; checked

@@ -54,6 +54,15 @@ def _mat_value(v):
     return v
 
 
+#: 17 significant digits: every float64 reads back the same
+CSV_FLOAT_FORMAT = "%.17g"
+
+
+def csv_comment(meta: dict) -> str:
+    """A CSV file's first line: the run's metadata as JSON after ``# musclepipe ``."""
+    return "# musclepipe " + json.dumps(meta, default=str, allow_nan=True) + "\n"
+
+
 def write_frame(df, path: str | Path, metadata: dict | None = None) -> None:
     """Write the frame ``df`` (``simulate``'s, or a sweep's run) to ``path`` in the format its
     suffix names; ``metadata`` updates ``df.attrs["musclepipe"]``.  Not atomic: the caller
@@ -68,8 +77,8 @@ def write_frame(df, path: str | Path, metadata: dict | None = None) -> None:
         write_parquet(df, path, meta, sidecar=False)  # a user's file: no dataset sidecar
     elif suffix == ".csv":
         with open(path, "w", encoding="utf-8", newline="") as f:
-            f.write("# musclepipe " + json.dumps(meta, default=str, allow_nan=True) + "\n")
-            df.to_csv(f, index=False, float_format="%.17g")
+            f.write(csv_comment(meta))
+            df.to_csv(f, index=False, float_format=CSV_FLOAT_FORMAT)
     else:
         import numpy as np
         import scipy.io

@@ -171,16 +171,28 @@ def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None, *
         table = data
     if metadata is not None:
         schema_meta = dict(table.schema.metadata or {})
-        schema_meta[METADATA_KEY] = json.dumps(metadata, sort_keys=True, default=str).encode()
+        schema_meta[METADATA_KEY] = encode_metadata(metadata)
         table = table.replace_schema_metadata(schema_meta)
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     sink = pa.BufferOutputStream()  # in memory first: hashed there, not read back from the disk
-    pq.write_table(table, sink, use_byte_stream_split=floats, **PARQUET_OPTIONS)
+    pq.write_table(table, sink, **writer_options(table.schema))
     if not sidecar:
         buf = memoryview(sink.getvalue())
         write_bytes_atomic(path, buf)
         return len(buf)
     return write_checked(path, memoryview(sink.getvalue()))
+
+
+def encode_metadata(metadata: dict) -> bytes:
+    """The ``musclepipe`` schema-metadata value of a file: its provenance as JSON."""
+    return json.dumps(metadata, sort_keys=True, default=str).encode()
+
+
+def writer_options(schema) -> dict:
+    """The Parquet writer's settings for a table of ``schema`` (:data:`PARQUET_OPTIONS`, with
+    byte-stream-split floats): ``pyarrow.parquet.write_table`` and ``ParquetWriter`` take them."""
+    import pyarrow as pa
+
+    return dict(use_byte_stream_split=[f.name for f in schema if pa.types.is_floating(f.type)], **PARQUET_OPTIONS)
 
 
 def read_table(path, **kwargs):
