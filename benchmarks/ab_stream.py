@@ -6,7 +6,8 @@ alike), the best of several calls of: one Model-4 run (100 Hz, 5 N, 2 s, ``simul
 96-load Model-4 batch with all 19 columns and with 2 columns (``simulate_batch``).  A tree is a
 folder holding a ``musclepipe`` package; each gets its own NUMBA_CACHE_DIR (temporary ones
 unless given).  Prints each
-measure's per-round ratio NEW/BASE of simulated seconds per wall second and their median.
+measure's best rate of each tree over all rounds and their ratio NEW/BASE, and the per-round
+ratios with their median.
 """
 
 from __future__ import annotations
@@ -47,13 +48,17 @@ def main() -> None:
         cb, cn = (sys.argv[4], sys.argv[5]) if len(sys.argv) > 5 else (tb, tn)
         measure(base, cb), measure(new, cn)  # compile both into their caches
         ratios: dict[str, list[float]] = {}
+        best: dict[str, list[float]] = {}
         for _ in range(rounds):
             a, b = measure(base, cb), measure(new, cn)
             print(json.dumps({"base": a, "new": b}), flush=True)
             for k in a:
                 ratios.setdefault(k, []).append(b[k] / a[k])
-    for k, r in ratios.items():
-        print(f"{k}: new/base {', '.join(f'{x:.3f}' for x in r)}; median {statistics.median(r):.3f}")
+                best[k] = [max(best.get(k, [0, 0])[0], a[k]), max(best.get(k, [0, 0])[1], b[k])]
+        for k, (x, y) in best.items():  # the least disturbed call of each, over all rounds
+            print(f"{k}: best base {x:,.1f}, best new {y:,.1f} simulated s per wall s; new/base {y / x:.3f}")
+        for k, r in ratios.items():
+            print(f"{k}: new/base {', '.join(f'{x:.3f}' for x in r)}; median {statistics.median(r):.3f}")
 
 
 if __name__ == "__main__":

@@ -53,7 +53,6 @@ from musclepipe.numerics.layout import (
     NEEDS_FL,
     NFIX,
     PAR,
-    Geometry,
     ROW,
     SAVED_ENERGY,
     SAVED_MECHANICS,
@@ -66,7 +65,7 @@ from musclepipe.numerics.layout import (
 )
 from musclepipe.numerics.output import flush, gather
 from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, fl_full, fv_held, fv_pick, ia_rate, spindle
-from musclepipe.numerics.working import LANES, at
+from musclepipe.numerics.working import LANES, at, geometry, working_length
 
 __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", "working_length"]
 
@@ -228,21 +227,6 @@ def _hit(W, nl, k, dt, taps, parts, proto):
         W[at(ROW.qb, j)] = 1.0 if ev else (q2 if usual else q2f)
 
 
-@njit(cache=True, error_model="numpy")
-def _geometry(taps, tabs):
-    """Where the filter rings' and the tables' rows lie in W (:class:`~musclepipe.numerics.layout.Geometry`)."""
-    fl_stride = tabs.fl.shape[2]
-    return Geometry(NFIX + 2 * taps, fl_stride, NFIX + 2 * taps + tabs.fl.shape[1] * fl_stride, tabs.fv.shape[2])
-
-
-@njit(cache=True, error_model="numpy")
-def working_length(taps, tabs):
-    """Entries of the lanes' working array W (:class:`~musclepipe.numerics.layout.Span`) for
-    ``filter_taps`` taps and the tables ``tabs``."""
-    geo = _geometry(taps, tabs)
-    return (geo.fv0 + tabs.fv.shape[1] * geo.fv_stride) * LANES
-
-
 @njit(cache=True, error_model="numpy", nogil=True)  # nogil: a watching thread keeps signals live
 def run_lanes(P, runs, tabs, parts, proto, outp, span):
     """Simulate R runs of one model over the sample hits k_begin <= k < k_end of
@@ -276,7 +260,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
     dt = P[PAR.filter_period, 0]
     BUFV = NFIX
     BUFS = NFIX + taps
-    geo = _geometry(taps, tabs)
+    geo = geometry(taps, tabs)
     ncols = cols.shape[0]
     nlast = last_cols.shape[0]
     need_energy = False  # the work, dissipation and energy columns need the energy states

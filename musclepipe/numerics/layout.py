@@ -136,7 +136,7 @@ class Span(NamedTuple):
     ``runs.n_samples``, and where the runs' state is kept between calls, so that a caller can
     compute one run in slices and resume it (:mod:`musclepipe.numerics.sliced`, issue 12):
 
-    * W: the lanes' working array (:func:`musclepipe.numerics.lanes.working_length` entries),
+    * W: the lanes' working array (:func:`musclepipe.numerics.working.working_length` entries),
       owned by the caller; a call with ``k_begin == 0`` sets it up, a later one (a single block
       of at most LANES runs) goes on from what the call before left there;
     * ring: int64 (1,), the filter rings' current slot, likewise kept between calls.
