@@ -6,7 +6,8 @@ alike), the best of several calls of: one Model-4 run (100 Hz, 5 N, 2 s, ``simul
 96-load Model-4 batch with all 19 columns and with 2 columns (``simulate_batch``).  A tree is a
 folder holding a ``musclepipe`` package; each gets its own NUMBA_CACHE_DIR (temporary ones
 unless given).  Prints each
-measure's best rate of each tree over all rounds and their ratio NEW/BASE, and the per-round
+measure's best rate of each tree over all rounds (CPU time of the process, time.process_time: the
+machine this was written on is shared, and wall time there moved 2-3x between calls) and their ratio NEW/BASE, and the per-round
 ratios with their median.
 """
 
@@ -24,7 +25,7 @@ import json, time, numpy as np, musclepipe as mp
 def best(fn, n):
     b = 1e9
     for _ in range(n):
-        t0 = time.perf_counter(); fn(); b = min(b, time.perf_counter() - t0)
+        t0 = time.process_time(); fn(); b = min(b, time.process_time() - t0)
     return b
 specs = [mp.RunSpec(100, x) for x in np.linspace(0.0, 10.0, 96)]
 mp.simulate(4, 100, 5.0, 2.0); mp.simulate_batch(4, specs[:2], 2.0)
@@ -56,7 +57,7 @@ def main() -> None:
                 ratios.setdefault(k, []).append(b[k] / a[k])
                 best[k] = [max(best.get(k, [0, 0])[0], a[k]), max(best.get(k, [0, 0])[1], b[k])]
         for k, (x, y) in best.items():  # the least disturbed call of each, over all rounds
-            print(f"{k}: best base {x:,.1f}, best new {y:,.1f} simulated s per wall s; new/base {y / x:.3f}")
+            print(f"{k}: best base {x:,.1f}, best new {y:,.1f} simulated s per CPU s; new/base {y / x:.3f}")
         for k, r in ratios.items():
             print(f"{k}: new/base {', '.join(f'{x:.3f}' for x in r)}; median {statistics.median(r):.3f}")
 

@@ -21,7 +21,8 @@ config from Python, and the usual panels:
 [5.0, 4.98, 4.97]
 >>> fig = mp.plot([r.frame for r in results])  # force, lengths, velocity (+ Ia for Models 7-8)
 
-``mp.sweep(config, data, overrides)`` runs a sweep config as ``musclepipe sweep`` does
+``mp.simulate_to(path, model, frequency, ...)`` writes a run longer than memory to a Parquet or
+CSV file as it is computed (docs/limits.md).  ``mp.sweep(config, data, overrides)`` runs a sweep config as ``musclepipe sweep`` does
 (:mod:`musclepipe.pipeline.sweep`); ``mp.THESIS`` holds the parameters (``musclepipe params``
 prints them).  Classes, reached as attributes and kept out of
 ``help(musclepipe)`` and ``from musclepipe import *``: ``RunSpec``, ``BatchResult``, ``Model``,
@@ -71,6 +72,7 @@ _EXPORTS = {
     "auto_substeps": "musclepipe.numerics.solve",
     "simulate": "musclepipe.numerics.solve",
     "simulate_batch": "musclepipe.numerics.solve",
+    "simulate_to": "musclepipe.pipeline.stream",  # a long run written slice by slice (docs/limits.md)
     "sweep": "musclepipe.pipeline.sweep",
     "plot": "musclepipe.analysis.plotting",
 }

@@ -239,3 +239,31 @@ def test_a_streamed_run_stops_on_a_signal_and_leaves_nothing(tmp_path, sig, code
     assert stderr.splitlines()[-1] == f"error: {word}: stopped, nothing was written"
     assert stderr.startswith("streaming: ") and stderr.count("\n") == 2 and stdout == ""
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_disk_that_fills_during_a_stream_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    import errno
+
+    import pyarrow.parquet
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+
+    calls = []
+
+    def write_table(self, table, row_group_size=None):
+        calls.append(len(table))
+        if len(calls) == 2:  # one row group written, then the disk is full
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pyarrow.parquet.ParquetWriter, "write_table", write_table)
+    monkeypatch.setenv("MUSCLEPIPE_MEMORY_BUDGET", "3M")  # 2 s: 5.3 MB held whole, slices of what fits in 3 MiB
+    out = tmp_path / "x.parquet"
+    r = CliRunner().invoke(app, ["run", "-m", "1", "-f", "100", "-T", "2", "-o", str(out)])
+    assert r.exit_code == 2 and len(calls) == 2, r.output
+    fit = (3 * 2**20 - ((1024 + 2 * 500) * 16 * 8 + 2**20)) // (1.25 * 20 * 8)  # (budget - kernel work) / sample
+    assert f"in slices of {int(fit):,} samples" in r.stderr, r.stderr
+    line = r.stderr.splitlines()[-1]
+    assert line.startswith(f"error: cannot write {str(out)!r} (write): No space left on device; nothing was written")
+    assert r.stderr.count("\n") == 2 and r.stderr.startswith("streaming: ")
+    assert list(tmp_path.iterdir()) == []

@@ -56,9 +56,12 @@ class SlicedRun:
         """What ``simulate`` puts in ``df.attrs["musclepipe"]`` for this run."""
         return run_attrs(self.setup, self.spec, self.parameters, self.substeps)
 
+    def _needs(self, n_samples: float) -> float:
+        return limits.needed_bytes(len(self.columns), n_samples, self.parameters["filter_taps"])
+
     def in_memory_bytes(self) -> float:
         """What the run needs held whole (:func:`musclepipe.numerics.limits.needed_bytes`)."""
-        return limits.needed_bytes(len(self.columns), self.n_samples, self.parameters["filter_taps"])
+        return self._needs(self.n_samples)
 
     def check_held_whole(self, hint: str) -> None:
         """Refuse (InputError, with ``hint``) the run held whole past the memory budget, as
@@ -67,10 +70,14 @@ class SlicedRun:
                             self.parameters["filter_taps"], hint=hint)
 
     def slice_samples(self, slice_samples: int | None = None) -> int:
-        """Samples per slice: ``slice_samples``, else :data:`SLICE_BYTES` worth; checked
-        against the memory budget (an InputError when even one slice does not fit)."""
+        """Samples per slice: ``slice_samples``, else :data:`SLICE_BYTES` worth or, under a
+        budget smaller than that, as many as fit; checked against the memory budget (an
+        InputError when even one slice does not fit)."""
         if slice_samples is None:
             slice_samples = max(1, SLICE_BYTES // (8 * (len(self.columns) + 1)))
+            if not limits.fits(self._needs(slice_samples)):
+                per_sample = self._needs(1) - self._needs(0)
+                slice_samples = max(1, int((limits.memory_budget() - self._needs(0)) // per_sample))
         size = max(1, min(int(slice_samples), self.n_samples))
         limits.check_memory(f"a slice of {size} samples", len(self.columns), size,
                             self.parameters["filter_taps"], hint="raise the budget")
