@@ -161,6 +161,13 @@ def test_simulate_to_refuses_what_it_cannot_stream_in_one_line(tmp_path, monkeyp
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_stream_without_the_points_columns_writes_them_and_gives_nan_points(tmp_path):
+    got = simulate_to(tmp_path / "x.parquet", 4, 100, 5.0, 0.3, columns=["total_length_mm"], slice_samples=999)
+    assert math.isnan(got.saturation_point_N) and math.isnan(got.ending_point_mm)
+    assert read_table(tmp_path / "x.parquet").column_names == ["time_s", "total_length_mm"]
+    assert got.last["total_length_mm"] == float(mp.simulate(4, 100, 5.0, 0.3)["total_length_mm"].iloc[-1])
+
+
 def test_a_diverging_streamed_run_leaves_no_file(tmp_path):
     with pytest.raises(SimulationDiverged):
         simulate_to(tmp_path / "x.parquet", 1, 100, duration=0.2, overrides={"pe_damping": 500.0}, substeps=1,

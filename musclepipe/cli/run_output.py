@@ -82,7 +82,6 @@ class RunOutputs:
                 raise MusclepipeError(f"{exc}; nothing was written") from None
             raise
 
-
     @property
     def streamable(self) -> bool:
         """Whether these outputs can be written in slices: a .parquet or .csv --out and no --rrd

@@ -139,7 +139,8 @@ class StreamPoints:
                 self._window[c][a - self.lo:b - self.lo] = rows[i, a - k0:b - k0]
             if c == "se_force_N":  # np.maximum: a NaN stays NaN, as np.max of the whole column
                 self.peak_se_force_N = float(np.maximum(self.peak_se_force_N, np.max(rows[i])))
-        self.last = {c: float(rows[i, -1]) for i, c in enumerate(self.columns)}
+        self.last = {c: int(rows[i, -1]) if c == "stimulus_count" else float(rows[i, -1])  # as in the frame
+                     for i, c in enumerate(self.columns)}
         self.n_samples = k0 + m
 
     def _frame(self) -> pd.DataFrame:
@@ -149,7 +150,10 @@ class StreamPoints:
         return df
 
     def saturation_point(self) -> float:
-        return saturation_point(self._frame())
+        """The whole frame's :func:`~musclepipe.numerics.quantities.saturation_point`; NaN when
+        ``se_force_N`` is not kept (the frame's raises: a file is written by then)."""
+        return saturation_point(self._frame()) if "se_force_N" in self._window else math.nan
 
     def ending_point(self) -> float:
-        return ending_point(self._frame())
+        """Likewise :func:`~musclepipe.numerics.quantities.ending_point` (NaN without ``ce_length_mm``)."""
+        return ending_point(self._frame()) if "ce_length_mm" in self._window else math.nan

@@ -176,6 +176,8 @@ def new_span(args, k_begin: int, k_end: int) -> layout.Span:
 def call_kernel(args, span: layout.Span) -> None:
     """run_lanes(*args, span), watched (:mod:`musclepipe.numerics.watch`) when it is long."""
     runs, output = args[1], args[5]
+    if span.k_begin > 0 and len(runs.load) > lanes.LANES:  # W holds one block's state
+        raise ValueError(f"a resumed kernel call takes at most {lanes.LANES} runs, not {len(runs.load)}")
     steps = float(span.k_end - span.k_begin) * float(np.max(runs.n_fine)) * min(len(runs.load), lanes.LANES)
     watch.call_watched(lambda: lanes.run_lanes(*args, span), output.stop, steps)  # steps: a bound per block
 
