@@ -24,7 +24,7 @@ from musclepipe import InputError, SimulationDiverged
 from musclepipe.numerics.sliced import SlicedRun, StreamPoints
 from musclepipe.pipeline.export import write_frame
 from musclepipe.pipeline.io import read_metadata, read_table
-from musclepipe.pipeline.stream import simulate_to
+from musclepipe.pipeline.stream import PROJECT_AFTER, simulate_to
 
 #: Model 9 released at 0.15 s (sample 1500), so a 0.3-s run holds, releases and moves on.
 RELEASE = {"release_time": 0.15}
@@ -274,3 +274,33 @@ def test_a_disk_that_fills_during_a_stream_is_one_line_and_leaves_nothing(tmp_pa
     assert line.startswith(f"error: cannot write {str(out)!r} (write): No space left on device; nothing was written")
     assert r.stderr.count("\n") == 2 and r.stderr.startswith("streaming: ")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_a_stream_that_would_outgrow_the_disk_stops_early_in_one_line(tmp_path, monkeypatch, suffix):
+    """The file's size is projected from its first slices; a projection over the free space stops
+    the stream at once (``run -T 1e6`` would otherwise fill the disk for hours), nothing left."""
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9 - 20_000, 20_000))
+    out = tmp_path / f"x{suffix}"
+    slices = []
+    real = SlicedRun.slices
+
+    def counted(self, size=None):
+        for item in real(self, size):
+            slices.append(item[0])
+            yield item
+
+    monkeypatch.setattr(SlicedRun, "slices", counted)
+    with pytest.raises(InputError) as e:  # 10 s of Model 1: far more than 4 x 20 kB as a file
+        simulate_to(out, 1, 100, duration=10.0, slice_samples=2000)
+    msg = str(e.value)
+    assert "\n" not in msg and "20 kB free" in msg and "nothing written" in msg, msg
+    assert len(slices) == PROJECT_AFTER  # stopped once the projection is made, not at the disk's end
+    assert list(tmp_path.iterdir()) == []
+    # with room enough the same run is written whole
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, 10**12))
+    assert simulate_to(out, 1, 100, duration=0.5, slice_samples=2000).n_samples == 5001

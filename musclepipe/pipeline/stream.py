@@ -33,6 +33,49 @@ STREAM_BYTES = 1 << 30
 #: The formats written slice by slice (a .mat file is written whole by scipy.io.savemat).
 FORMATS = (".parquet", ".csv")
 
+#: Slices written before the file's final size is projected from them (the first slice holds the
+#: file's header and the run's start, which may compress differently from the rest).
+PROJECT_AFTER = 3
+
+#: How far the projection must exceed the room left before the stream is stopped.  A settling
+#: run compresses better as it goes, so early slices overestimate: Model 4 at 100 Hz, 5 N, the
+#: projection after 3 slices is 1.66x the final 87.7 MB of a 200-s run, and the first slices give
+#: 76 B a sample where a 5000-s file averages 21.6 B (3.5x).  Past the guard, a disk that does
+#: fill still ends the stream in one line with nothing left (``cannot write ... (write)``).
+MARGIN = 4.0
+
+
+class DiskGuard:
+    """Stops a stream early, with nothing written, once the file it writes would outgrow the
+    free space of its disk: after each slice the file's size is projected to the whole run
+    (the latest slice's bytes per sample x the samples to come), and a projection over
+    :data:`MARGIN` times what is written plus what is free ends the write with one line.  Without it a run that cannot fit (``run -T 1e6``:
+    1e10 samples) would fill the disk for hours before failing."""
+
+    def __init__(self, tmp: Path, n_samples: int) -> None:
+        self.tmp, self.n_samples, self.slices = tmp, n_samples, 0
+        self.written, self.done = 0, 0
+
+    def check(self, samples_done: int) -> None:
+        import os
+        import shutil
+
+        written = os.path.getsize(self.tmp)
+        # bytes per sample of the latest slice: the first ones (the header, the run's start)
+        # compress worse than the steady rest
+        rate = (written - self.written) / max(1, samples_done - self.done)
+        self.slices, self.written, self.done = self.slices + 1, written, samples_done
+        if self.slices < PROJECT_AFTER or samples_done >= self.n_samples:
+            return
+        projected = written + rate * (self.n_samples - samples_done)
+        free = shutil.disk_usage(self.tmp.parent).free
+        if projected > MARGIN * (written + free):
+            raise InputError(f"the streamed file would grow to about "
+                             f"{limits.human(projected)} ({limits.human(written)} for the first {samples_done:,} of "
+                             f"{self.n_samples:,} samples), far more than the {limits.human(free)} free on "
+                             f"{str(self.tmp.parent)!r}; stopped, nothing written (a shorter duration, fewer "
+                             "columns, or another disk)")
+
 
 @dataclass(frozen=True)
 class Streamed:
@@ -65,6 +108,7 @@ def _parquet(tmp: Path, run: SlicedRun, size: int, meta: dict, points: StreamPoi
     from musclepipe.pipeline.io import METADATA_KEY, encode_metadata, writer_options
 
     writer = None
+    guard = DiskGuard(tmp, run.n_samples)
     try:
         for k0, rows in run.slices(size):
             points.add(k0, rows)
@@ -76,6 +120,7 @@ def _parquet(tmp: Path, run: SlicedRun, size: int, meta: dict, points: StreamPoi
                 writer = pq.ParquetWriter(tmp, schema, **writer_options(schema))
             writer.write_table(table, row_group_size=len(table))  # one row group per slice
             del table  # the slice's buffer is the next slice's
+            guard.check(k0 + rows.shape[1])
     finally:
         if writer is not None:
             writer.close()
@@ -84,12 +129,15 @@ def _parquet(tmp: Path, run: SlicedRun, size: int, meta: dict, points: StreamPoi
 def _csv(tmp: Path, run: SlicedRun, size: int, meta: dict, points: StreamPoints) -> None:
     from musclepipe.pipeline.export import CSV_FLOAT_FORMAT, csv_comment
 
+    guard = DiskGuard(tmp, run.n_samples)
     with open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(csv_comment(meta))
         for k0, rows in run.slices(size):
             points.add(k0, rows)
             frames.build(run.columns, rows, run.dt, first=k0).to_csv(f, index=False, header=k0 == 0,
                                                                      float_format=CSV_FLOAT_FORMAT)
+            f.flush()
+            guard.check(k0 + rows.shape[1])
 
 
 def write_sliced(run: SlicedRun, path: str | Path, metadata: dict | None = None,
