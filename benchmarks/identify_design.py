@@ -1,12 +1,11 @@
-"""Issue 13 item 5, in part (not a test): ``python benchmarks/identify_design.py [--figure PATH]``.
+"""Issue 13 item 5 (not a test): ``python benchmarks/identify_design.py [--config PATH]``.
 
-Compares quick-release protocols at 100 Hz by the 95 % half-widths of fv/fv(0) that the
-identify fit's Fisher information predicts at the thesis's nominal muscle, 1 um and 1 % Fmax
-noise at 1 kHz (:func:`musclepipe.studies.identify.design.fisher_widths`): the thesis protocol
-(held at 50 mm, loads 0.05-0.95 Fmax) against the wide protocol of the quick-release analysis
-(CE held at Lo, loads Fiso - b u for u = -0.5..0.5 m/s, assisting and above-isometric) and a
-seven-load version of it.  Candidates are evaluated, not optimised.  Prints Markdown, draws the
-widths per node (default docs/identify-protocol.png).
+Evaluates three quick-release protocols at 100 Hz by what the identify fit's Fisher information
+predicts at the thesis's nominal muscle (1 um and 1 % of the thesis clamp's Fmax, 1 kHz;
+:func:`musclepipe.studies.identify.design.fisher_widths`), and by how far each drives the CE:
+the thesis protocol; the hand-made wide protocol that was shipped before the search (CE at Lo
+during the hold, loads Fiso - b u for u = -0.4 .. 0.5 m/s, 0.2 s records); and the config that
+``musclepipe identify-design`` wrote (default configs/identify-protocol.toml).  Prints Markdown.
 """
 
 from __future__ import annotations
@@ -15,56 +14,43 @@ import argparse
 
 import numpy as np
 
-from musclepipe.studies.identify.design import Protocol, fisher_widths, nominal_muscle
-from musclepipe.studies.identify.synthetic import LOAD_FRACTIONS, isometric_force
+from musclepipe.model.parameters import resolve
+from musclepipe.studies.identify.design import information, nominal_muscle
+from musclepipe.studies.identify.protocol import Protocol, TrialDesign, from_config, thesis_protocol
+from musclepipe.studies.identify.search import Budget, score
+from musclepipe.studies.identify.synthetic import isometric_force, protocol_frames
 
 HOLD_LO_M = 0.060053822  # configs/quick-release.toml: the CE at Lo during the hold at 100 Hz
-B = 49.0  # pe_damping (N s/m), §4.3.1
-WIDE_U = (-0.5, -0.4, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
-WIDE7_U = (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4, 0.5)
-
-
-def protocols():
-    m = nominal_muscle()
-    fmax = isometric_force(m)
-    fiso = isometric_force(m, HOLD_LO_M)
-    return [Protocol("thesis", tuple(q * fmax for q in LOAD_FRACTIONS)),
-            Protocol("wide, 12 loads", tuple(fiso - B * u for u in WIDE_U), HOLD_LO_M),
-            Protocol("wide, 7 loads", tuple(fiso - B * u for u in WIDE7_U), HOLD_LO_M)]
+WIDE7_U = (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4, 0.5)  # m/s: the hand-made protocol's nominal damper velocities
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--figure", default="docs/identify-protocol.png")
+    ap.add_argument("--config", default="configs/identify-protocol.toml")
     args = ap.parse_args()
-    results = [fisher_widths(p) for p in protocols()]
+    m = nominal_muscle()
+    b = resolve()["pe_damping"]
+    fiso = isometric_force(m, HOLD_LO_M)
+    wide = Protocol("hand-made wide, 7 loads", tuple(TrialDesign((fiso - b * u) / fiso, HOLD_LO_M, 0.2) for u in WIDE7_U))
+    designed = from_config(args.config, lambda ce, r: isometric_force(m, ce, r))
+    protocols = [thesis_protocol(), wide, Protocol("designed", designed.trials, designed.release_s)]
+    results = [information(p, m).widths(range(len(p.trials))) for p in protocols]
     nodes = results[0].nodes
     print("| node (cm/s) | " + " | ".join(r.protocol.name for r in results) + " |")
     print("|---|" + "---|" * len(results))
     for i, v in enumerate(nodes):
         cells = [f"{r.half_width[i]:.2g}{'' if r.explored[i] else ' (outside)'}" for r in results]
         print(f"| {v:g} | " + " | ".join(cells) + " |")
-    for r in results:
-        print(f"\n{r.protocol.name}: loads {', '.join(f'{q:.3g}' for q in r.protocol.loads_N)} N, hold CE "
-              f"{'40 mm (thesis)' if r.protocol.hold_ce_m is None else f'{r.protocol.hold_ce_m * 1e3:.3f} mm'}, "
-              f"explored filtered velocity {r.vf_range[0]:.3g} .. {r.vf_range[1]:.3g} cm/s")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for k, r in enumerate(results):
-        ax.semilogy(nodes + 0.4 * (k - 1), np.maximum(r.half_width, 1e-6), "o-", label=r.protocol.name)
-        ax.semilogy(nodes[~r.explored] + 0.4 * (k - 1), np.maximum(r.half_width[~r.explored], 1e-6), "kx", ms=5)
-    ax.axhline(0.03, color="grey", ls="--", lw=1, label="identified if below (and explored)")
-    ax.set(xlabel="fv node (cm/s)", ylabel="95 % half-width of fv/fv(0)",
-           title="Fisher-information widths, 100 Hz, 1 um and 1 % Fmax at 1 kHz (x: outside explored range)")
-    ax.title.set_fontsize(8)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(args.figure, dpi=110)
-    print(f"\nwrote {args.figure}")
+    lo_mm = resolve()["ce_optimal_length"] * 1e3
+    print("\n| protocol | explored filtered velocity (cm/s) | CE length after the release, min .. max (Lo) | "
+          "criterion (sum, nominal muscle) |\n|---|---|---|---|")
+    for p, r in zip(protocols, results):
+        frames = protocol_frames(m, p, refine=1, columns=("ce_length_mm",))
+        ce = np.concatenate([f["ce_length_mm"].to_numpy()[f["time_s"].to_numpy() >= p.release_s] for f in frames])
+        print(f"| {p.name} | {r.vf_range[0]:.3g} .. {r.vf_range[1]:.3g} | {ce.min() / lo_mm:.2f} .. {ce.max() / lo_mm:.2f} "
+              f"| {score(r, Budget()):.2f} |")
+    print("\n(\"outside\": the node lies outside the filtered velocities the protocol explores, so it would not be "
+          "claimed identified; 2 is the prior's width, i.e. no information.  fl is 0 outside 0.6 .. 1.4 Lo.)")
 
 
 if __name__ == "__main__":

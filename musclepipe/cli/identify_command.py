@@ -14,6 +14,7 @@ def identify(
     out: Path = typer.Option(..., "--out", "-o", help="directory for fv.csv, parameters.csv, correlation.csv, summary.txt, fit.png"),
     prior: Optional[Path] = typer.Option(None, "--prior", help="PRIORS.toml: free parameters, nominal values, bounds, fv form"),
     data: Optional[Path] = typer.Option(None, "--data", help="take the thesis protocol's trials from this quick-release sweep dataset instead"),
+    config: Optional[Path] = typer.Option(None, "--config", help="with --data: every Model 9 run of this protocol config (e.g. configs/identify-protocol.toml) instead of the thesis protocol's"),
     frequency: int = typer.Option(100, "--frequency", "-f", help="with --data: the frequency's trials"),
     rate_hz: float = typer.Option(1000.0, "--rate-hz", help="with --data: resample (decimate) to this rate"),
     length_noise_um: float = typer.Option(1.0, "--length-noise-um", help="with --data: Gaussian length noise added (um)"),
@@ -31,7 +32,7 @@ def identify(
         from musclepipe.errors import InputError
         from musclepipe.studies.identify import identify as run_identify, load_prior, read_trials
         from musclepipe.studies.identify.outputs import summary_lines, write_outputs
-        from musclepipe.studies.identify.sweepdata import trials_from_sweep
+        from musclepipe.studies.identify.sweepdata import trials_from_config, trials_from_sweep
 
         if (trials is None) == (data is None):
             raise InputError("give either TRIALS or --data DIR (not both)")
@@ -39,10 +40,13 @@ def identify(
             raise InputError("give both --noise-length-mm and --noise-force-n, or neither")
         if starts < 1:
             raise InputError(f"--starts {starts} must be >= 1")
+        if config is not None and data is None:
+            raise InputError("--config goes with --data DIR")
         pr = load_prior(prior) if prior is not None else None
+        sampling = dict(rate_hz=rate_hz, length_noise_um=length_noise_um, force_noise_frac=force_noise, seed=seed)
         tr = (read_trials(trials) if trials is not None else
-              trials_from_sweep(data, frequency, rate_hz=rate_hz, length_noise_um=length_noise_um,
-                                force_noise_frac=force_noise, seed=seed))
+              trials_from_sweep(data, frequency, **sampling) if config is None else
+              trials_from_config(data, config, frequency, **sampling))
         noise = None if noise_length_mm is None else (noise_length_mm, noise_force_n)
         res = run_identify(tr, pr, noise=noise, starts=starts, seed=seed)
         paths = write_outputs(res, out)

@@ -352,6 +352,8 @@ from musclepipe.cli.sensitivity_command import register as _register_sensitivity
 _register_sensitivity(app)
 from musclepipe.cli.identify_command import register as _register_identify  # noqa: E402 (docs/identify.md)
 _register_identify(app)
+from musclepipe.cli.design_command import register as _register_design  # noqa: E402 (identify-design)
+_register_design(app)
 
 
 def main() -> None:

@@ -39,6 +39,8 @@ class Simulated:
     length: list[np.ndarray]
     force: list[np.ndarray]
     vf_range: tuple[float, float]
+    #: per trial: the filtered CE velocity's range up to the trial's last fitted sample (cm/s)
+    vf_ranges: list[tuple[float, float]] | None = None
 
 
 class Forward:
@@ -111,12 +113,13 @@ class Forward:
         out = []
         n = len(self.trials)
         for k in range(len(xs)):
-            res, ls, fs, lo, hi = [], [], [], np.inf, -np.inf
+            res, ls, fs, ranges = [], [], [], []
             for t, keep, r in zip(self.trials, self.keep, results[k * n:(k + 1) * n]):
                 if r.frame is None:  # a diverged run: no usable prediction (least_squares backs off)
                     res.append(np.full(2 * int(keep.sum()), 1e6))
                     ls.append(np.full(t.time_s.size, np.nan))
                     fs.append(np.full(t.time_s.size, np.nan))
+                    ranges.append((np.inf, -np.inf))
                     continue
                 df = r.frame
                 ts = df["time_s"].to_numpy()
@@ -127,9 +130,13 @@ class Forward:
                 ls.append(L)
                 fs.append(F)
                 if "ce_velocity_filtered_cm_s" in df:
-                    vf = df["ce_velocity_filtered_cm_s"].to_numpy()
-                    lo, hi = min(lo, float(vf.min())), max(hi, float(vf.max()))
-            out.append(Simulated(np.concatenate(res), ls, fs, (lo, hi)))
+                    # only up to the trial's last fitted sample: a shorter trial in a batch
+                    # simulated to the longest one's end does not explore what comes after
+                    vf = df["ce_velocity_filtered_cm_s"].to_numpy()[ts <= t.time_s[keep][-1]]
+                    ranges.append((float(vf.min()), float(vf.max())))
+            lo = min((a for a, _ in ranges), default=np.inf)
+            hi = max((b for _, b in ranges), default=-np.inf)
+            out.append(Simulated(np.concatenate(res), ls, fs, (lo, hi), ranges or None))
         return out
 
     def evaluate(self, x: np.ndarray) -> Simulated:

@@ -3,9 +3,14 @@
 Length: during the hold the clamp fixes the total length (§4.3.9), so its spread before the
 release (pre-stimulus rest included) is the sensor's noise.  Force: pre-stimulus rest when the
 data have at least :data:`MIN_REST` samples of it; else the steady tetanus of the late hold,
-which is periodic at the stimulus frequency (SPEC §2): a trend plus the harmonics of f below the
-Nyquist frequency is fitted by linear least squares and the residual's spread, corrected for
-the fitted degrees of freedom, is the noise.  Pooled over trials (one sensor each).
+which is periodic at the stimulus frequency (SPEC §2) on a slow drift: a cubic trend plus the
+harmonics of f below the Nyquist frequency, each with a linearly varying amplitude, is fitted by
+linear least squares and the residual's spread, corrected for the fitted degrees of freedom, is
+the noise.  Pooled over trials (one sensor each).  The drift terms are there because a hold need
+not have settled by the release: clamped long (CE initial 57.5 mm, the designed protocol's), the
+force still rises from 13.6 to 15.2 N over the last 0.4 s before a release at 0.75 s, and a
+linear trend with fixed harmonics then read 2.8-3.2 x the true noise (seeds 1000-1002); the cubic
+and modulated terms read 0.99-1.01 x there, and change the thesis protocol's estimate by < 0.3 %.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from musclepipe.studies.identify.trials import Trial
 
 MIN_REST = 50
 LATE_HOLD_S = 0.4  # the last 0.4 s of the hold: past the ~0.2 s buildup (§5.1)
+TREND_DEGREE = 3  # the slow drift of a hold that has not settled (module doc)
 
 
 def _pooled(sq: float, dof: int) -> float:
@@ -34,11 +40,11 @@ def length_noise(trials: list[Trial]) -> float:
 def _periodic_residual(t: np.ndarray, y: np.ndarray, frequency: float) -> tuple[float, int]:
     rate = 1.0 / np.median(np.diff(t))
     k_max = int(np.floor((0.5 * rate - 1e-9) / frequency))
-    tc = t - t.mean()
-    cols = [np.ones_like(t), tc]
+    tc = (t - t.mean()) / max(float(np.ptp(t)), 1e-12)  # scaled: the columns stay well conditioned
+    cols = [tc ** d for d in range(TREND_DEGREE + 1)]
     for k in range(1, k_max + 1):
         w = 2 * np.pi * k * frequency * t
-        cols += [np.cos(w), np.sin(w)]
+        cols += [np.cos(w), np.sin(w), tc * np.cos(w), tc * np.sin(w)]
     A = np.column_stack(cols)
     coef, *_ = np.linalg.lstsq(A, y, rcond=None)
     r = y - A @ coef

@@ -26,6 +26,7 @@ from musclepipe.model.relations import THESIS_RELATIONS, Relations
 from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import RunSpec, auto_substeps, simulate_batch
 from musclepipe.model.parameters import resolve
+from musclepipe.studies.identify.protocol import Protocol
 from musclepipe.studies.identify.trials import Trial, measured
 
 LOAD_FRACTIONS = (0.05, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95)  # the thesis's loads, fractions of Fmax
@@ -96,3 +97,33 @@ def thesis_trials(muscle: Muscle, rng: np.random.Generator, fractions=LOAD_FRACT
     frames = run_protocol(muscle, [q * fmax for q in fractions], duration=duration, refine=refine)
     return [measured(fr, f"load{j}", rng, rate_hz, length_noise_mm, force_noise_frac * fmax, offset_s)
             for j, fr in enumerate(frames)]
+
+
+def protocol_frames(muscle: Muscle, protocol: Protocol, refine: int = TRUTH_SUBSTEPS,
+                    columns=("total_length_mm", "se_force_N")) -> list:
+    """Noise-free frames of every trial of ``protocol`` on ``muscle``, each cut at its record's end;
+    the loads are the protocol's fractions of the isometric force measured at each clamp setting."""
+    r = protocol.release_s
+    frames: list = [None] * len(protocol.trials)
+    for hold in protocol.holds:
+        idx = [i for i, t in enumerate(protocol.trials) if t.ce_initial_m == hold]
+        fiso = isometric_force(muscle, hold, r, refine=refine)
+        end = r + max(protocol.trials[i].post_s for i in idx)
+        runs = run_protocol(muscle, [protocol.trials[i].load_fraction * fiso for i in idx], hold, r, end, columns,
+                            refine)
+        for i, fr in zip(idx, runs):
+            cut = fr[fr["time_s"] <= r + protocol.trials[i].post_s + 1e-9]
+            cut.attrs = fr.attrs
+            frames[i] = cut
+    return frames
+
+
+def protocol_trials(muscle: Muscle, protocol: Protocol, rng: np.random.Generator | None, length_noise_mm: float = 1e-3,
+                    force_noise_frac: float = 0.01, rate_hz: float = 1000.0, offset_s: float = 3.5e-4,
+                    refine: int = TRUTH_SUBSTEPS) -> list[Trial]:
+    """Trials of any protocol on ``muscle`` as a rig records them (as :func:`thesis_trials`); the
+    force noise is ``force_noise_frac`` of the isometric force at the thesis's clamp (50 mm),
+    i.e. one transducer whatever the protocol."""
+    sigma_f = force_noise_frac * isometric_force(muscle, refine=refine)
+    return [measured(fr, f"trial{j}", rng, rate_hz, length_noise_mm, sigma_f, offset_s)
+            for j, fr in enumerate(protocol_frames(muscle, protocol, refine))]
