@@ -76,7 +76,8 @@ def main() -> None:
         spans.append(identified_span(res.nodes, res.identified))
         explored.append(res.vf_range)
         rnr.append(res.ratio_to_noise)
-        far += int(np.sum(res.identified & (np.abs(res.nodes) >= 22)))
+        if design is None:  # the thesis protocol never reaches 22 cm/s: such a claim is a false one
+            far += int(np.sum(res.identified & (np.abs(res.nodes) >= 22)))
         for v, r, sd, ok, t in zip(res.nodes, res.ratios, res.ratio_sd, res.identified, muscle.ratios):
             if ok and v != 0:
                 rows.append({"seed": seed, "velocity_cm_s": v, "error": r - t, "sd": sd,

@@ -115,20 +115,28 @@ def test_designed_config_beats_the_thesis_protocol():
     (["--frequency", "50"], "no thesis fv table"),
 ])
 def test_cli_bad_input_one_line(tmp_path, args, words):
-    r = subprocess.run([*CLI, "identify-design", "--out", str(tmp_path / "o"), *args], capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 2, r.stderr
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+
+    r = CliRunner().invoke(app, ["identify-design", "--out", str(tmp_path / "o"), *args])
+    assert r.exit_code == 2, r.output
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], r.stderr
     assert not (tmp_path / "o").exists()
 
 
 def test_cli_small_search_writes_everything(tmp_path):
-    r = subprocess.run([*CLI, "identify-design", "--out", str(tmp_path / "o"), "--clamps-mm", "50,57.5", "--loads",
+    """A small search through the CLI: every file, the config readable back, and the report's
+    section built from the files (none where the study did not run)."""
+    from musclepipe.analysis.identify_design_section import identify_design_study
+
+    assert identify_design_study(tmp_path) is None
+    r = subprocess.run([*CLI, "identify-design", "--out", str(tmp_path / "identify-design"), "--clamps-mm", "50,57.5", "--loads",
                         "-0.5,0,1.75", "--release-times", "1.0", "--phases", "0", "--muscles", "1", "--trials", "3",
                         "--config-out", str(tmp_path / "p.toml")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    o = tmp_path / "o"
+    o = tmp_path / "identify-design"
     w = pd.read_csv(o / "widths.csv")
     assert list(w.columns) == ["velocity_cm_s", "target", "thesis_half_width", "thesis_explored",
                                "designed_half_width", "designed_explored"]
@@ -139,6 +147,11 @@ def test_cli_small_search_writes_everything(tmp_path):
     p = from_config(o / "protocol.toml", lambda ce, r: isometric_force(m, ce, r))
     assert len(p.trials) == 3 and p.release_s == 1.0
     assert "criterion_designed" in (o / "summary.txt").read_text()
+    section = identify_design_study(tmp_path)
+    assert section.figures[0][0] == o / "design.png"
+    rows = [line for line in section.markdown.splitlines() if line.startswith("| ") and "node" not in line]
+    assert len(rows) == len(w)  # one row per node
+    assert "are 5.5 cm/s with the thesis protocol" in section.markdown  # thesis protocol: 5.5 only
 
 
 def test_budget_checks():
@@ -255,6 +268,8 @@ def test_hill_prior_errors_one_line(tmp_path, text, words):
     p.write_text(text)
     with pytest.raises(InputError, match=re.escape(words)):
         load_prior(p)
+    if "hyperbola" not in text:  # the CLI's one line and exit 2 (a real process), once
+        return
     csv = tmp_path / "t.csv"
     t = np.arange(0, 1.2, 1e-3)
     pd.concat([pd.DataFrame({"trial": j, "frequency_hz": 100, "load_N": 1.0 + j, "release_time_s": 1.0, "time_s": t,
@@ -263,3 +278,34 @@ def test_hill_prior_errors_one_line(tmp_path, text, words):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [r.stderr.strip()], r.stderr
     assert r.stderr.startswith("error: ") and words in r.stderr
+
+
+def test_sweep_the_designed_config_and_identify_it(tmp_path):
+    """The experimenter's route: `musclepipe sweep configs/identify-protocol.toml`, then `identify
+    --data D --config` the same file (the thesis muscle, so the truth is the thesis table and
+    values; 1 um, 1 % noise, 1 kHz).  The sweep integrates at the simulator's own step count (1
+    a sample), the fit at 2: 3 sd at the nodes, 4 sd for the parameters, as for the thesis
+    protocol's --data test."""
+    import musclepipe as mp
+    from musclepipe.model.relations import THESIS_RELATIONS
+    from musclepipe.studies.identify.fit import Z95
+
+    cfg = ROOT / "configs" / "identify-protocol.toml"
+    mp.sweep(cfg, tmp_path / "data", jobs=1)
+    out = tmp_path / "o"
+    r = subprocess.run([*CLI, "identify", "--data", str(tmp_path / "data"), "--config", str(cfg), "--out", str(out),
+                        "--starts", "1"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "trials = 7" in (out / "summary.txt").read_text()
+    fv = pd.read_csv(out / "fv.csv")
+    truth = np.array(THESIS_RELATIONS.fv[100][1])  # fv(0) = 1 at 100 Hz
+    ok = fv.identified.to_numpy() & (fv.velocity_cm_s.to_numpy() != 0)
+    assert set(fv.velocity_cm_s[ok]) >= {-22.0, -11.0, -5.5, 5.5, 11.0, 16.5, 22.0}
+    sd = (fv.ci_high - fv.fv_ratio).to_numpy() / Z95
+    assert np.all(np.abs(fv.fv_ratio.to_numpy()[ok] - truth[ok]) <= 3 * sd[ok])
+    par = pd.read_csv(out / "parameters.csv").set_index("name")
+    half = (par.ci_high - par.estimate) / Z95
+    assert np.all(np.abs(par.estimate - par.nominal) <= 4 * half), par
+    r = subprocess.run([*CLI, "identify", "--config", str(cfg), "--out", str(out)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and r.stderr.startswith("error: ") and len(r.stderr.strip().splitlines()) == 1

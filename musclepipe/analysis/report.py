@@ -20,6 +20,7 @@ from musclepipe.analysis.captions import CAPTIONS_CSV
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
 from musclepipe.analysis.sensitivity_section import sensitivity_study  # issue 15
+from musclepipe.analysis.identify_design_section import identify_design_study  # issue 13 item 5
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
 from musclepipe.numerics.quantities import ending_point, saturation_point
@@ -99,7 +100,7 @@ def _comparison_frame(path: Path | None, src) -> pd.DataFrame:
 
 
 #: The studies' sections, each read from its output folder under the report's (None when it did not run).
-DEFAULT_STUDIES = (sensitivity_study,)
+DEFAULT_STUDIES = (sensitivity_study, identify_design_study)
 
 
 def write_report(out: str | Path = "reports", figures_dir: str | Path | None = None, command: str = "", *,

@@ -60,27 +60,29 @@ def header(d: Design) -> str:
             "`musclepipe sweep` it; identify the runs with `musclepipe identify --data D --config THIS`.")
 
 
-def plot(d: Design, path: Path) -> None:
+def plot(table: pd.DataFrame, target: tuple[float, float], frequency: int, path: Path) -> None:
+    """Half-widths against node velocity, both protocols, from a :func:`widths_table`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    lo, hi = d.budget.target_cm_s
-    ax.axvspan(lo, hi, color="0.92", label=f"target {lo:g} .. {hi:g} cm/s")
-    for k, (w, label, c) in enumerate(((d.thesis, "thesis protocol", "C0"), (d.chosen, "designed", "C1"))):
-        x = w.nodes + 0.3 * (2 * k - 1)
-        keep = w.nodes != 0
-        ax.semilogy(x[keep], np.maximum(w.half_width[keep], 1e-6), "o-", color=c, label=label)
-        out = keep & ~w.explored
-        ax.semilogy(x[out], np.maximum(w.half_width[out], 1e-6), "kx", ms=6)
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    ax.axvspan(*target, color="0.92", label=f"target {target[0]:g} .. {target[1]:g} cm/s")
+    v = table["velocity_cm_s"].to_numpy()
+    keep = v != 0
+    for k, (name, label, c) in enumerate((("thesis", "thesis protocol", "C0"), ("designed", "designed", "C1"))):
+        x = v + 0.3 * (2 * k - 1)
+        hw = np.maximum(table[f"{name}_half_width"].to_numpy(), 1e-6)
+        out = keep & ~table[f"{name}_explored"].to_numpy(bool)
+        ax.semilogy(x[keep], hw[keep], "o-", color=c, label=label)
+        ax.semilogy(x[out], hw[out], "kx", ms=6, label="outside the explored velocities" if k else None)
     ax.axhline(MAX_HALFWIDTH, color="grey", ls="--", lw=1, label=f"identified if below ({MAX_HALFWIDTH:g}) and explored")
     ax.axhline(PRIOR_HALF_WIDTH, color="grey", ls=":", lw=1, label="prior (no information)")
     ax.set(xlabel="fv node (cm/s)", ylabel="95 % half-width of fv/fv(0)")
-    ax.set_title(f"Fisher-information widths at the nominal muscle, {d.chosen.protocol.frequency} Hz, 1 um and 1 % "
-                 "Fmax at 1 kHz (x: outside the explored velocities)", fontsize=8)
-    ax.legend(fontsize=7, loc="center right")
+    ax.set_title(f"Fisher-information widths at the nominal muscle, {frequency} Hz, 1 um and 1 % Fmax at 1 kHz",
+                 fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -94,5 +96,5 @@ def write_outputs(d: Design, out: str | Path) -> list[Path]:
     widths_table(d).to_csv(paths[1], index=False)
     pd.DataFrame(d.by_release, columns=["release_time_s", "criterion"]).to_csv(paths[2], index=False)
     paths[3].write_text("\n".join(summary_lines(d)) + "\n")
-    plot(d, paths[4])
+    plot(widths_table(d), d.budget.target_cm_s, d.chosen.protocol.frequency, paths[4])
     return paths

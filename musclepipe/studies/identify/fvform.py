@@ -68,7 +68,8 @@ class HillForm:
     def ratios(self, u: np.ndarray) -> np.ndarray:
         vmax, k, fecc, ve = u
         v = self.nodes
-        short = (1 - v / vmax) / (1 + v / (k * vmax))
+        vs = np.maximum(v, 0.0)  # each branch on its own side of 0 (no 1 + v/(k vmax) = 0 below it)
+        short = (1 - vs / vmax) / (1 + vs / (k * vmax))
         length = fecc - (fecc - 1) / (1 - np.minimum(v, 0.0) / ve)
         return np.where(v >= 0, short, length)
 
