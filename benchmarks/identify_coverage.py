@@ -54,6 +54,24 @@ def identified_span(nodes, identified):
     return float(nodes[lo]), float(nodes[hi])
 
 
+def per_node(df: pd.DataFrame) -> None:
+    """Per node: count, coverage, mean error/sd and its standard error; and over all nodes the mean
+    of error/sd signed toward the thesis table (the prior's centre: > 0 means pulled toward it),
+    the hidden truth redrawn from each row's seed."""
+    from musclepipe.model.relations import THESIS_RELATIONS
+
+    thesis = dict(zip(THESIS_RELATIONS.fv[100][0], np.array(THESIS_RELATIONS.fv[100][1])
+                      / THESIS_RELATIONS.fv_factor(100, 0.0)))
+    truth = {s: dict(zip(m.nodes, m.ratios)) for s in set(df.seed) for m in [hidden_muscle(np.random.default_rng(s))]}
+    z = df.error / df.sd
+    toward = z * np.sign([thesis[v] - truth[s][v] for s, v in zip(df.seed, df.velocity_cm_s)])
+    print("\n| node (cm/s) | identified | covered | error/sd mean (se) |\n|---|---|---|---|")
+    for v, g in df.assign(z=z).groupby("velocity_cm_s"):
+        print(f"| {v:g} | {len(g)} | {g.covered.mean():.0%} | {g.z.mean():+.2f} ({g.z.std(ddof=1) / np.sqrt(len(g)):.2f}) |")
+    print(f"\nerror/sd signed toward the thesis table, all identified nodes: {toward.mean():+.3f} "
+          f"({toward.std(ddof=1) / np.sqrt(len(toward)):.3f})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
@@ -64,7 +82,10 @@ def main() -> None:
                     help="the data's RK4 steps in multiples of the simulator's own count (1: the data before the fix)")
     ap.add_argument("--protocol", choices=("thesis", "designed"), default="thesis")
     ap.add_argument("--config", default="configs/identify-protocol.toml", help="with --protocol designed")
+    ap.add_argument("--from-csv", default=None, help="only print the per-node summary of a --csv file written before")
     args = ap.parse_args()
+    if args.from_csv:
+        return per_node(pd.read_csv(args.from_csv))
     design = designed_protocol(args.config) if args.protocol == "designed" else None
     rows, prow, rnr, far, spans, explored, t0 = [], [], [], 0, [], [], time.perf_counter()
     for seed in range(args.first, args.first + args.seeds):
@@ -121,6 +142,7 @@ def main() -> None:
               f"/{len(spans)} |")
     print(f"| residual/noise, min - max | {min(rnr):.4f} - {max(rnr):.4f} |")
     print(f"| wall time, all seeds | {time.perf_counter() - t0:.0f} s |")
+    per_node(df)
 
 
 if __name__ == "__main__":

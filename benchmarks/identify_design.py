@@ -5,7 +5,9 @@ predicts at the thesis's nominal muscle (1 um and 1 % of the thesis clamp's Fmax
 :func:`musclepipe.studies.identify.design.fisher_widths`), and by how far each drives the CE:
 the thesis protocol; the hand-made wide protocol that was shipped before the search (CE at Lo
 during the hold, loads Fiso - b u for u = -0.4 .. 0.5 m/s, 0.2 s records); and the config that
-``musclepipe identify-design`` wrote (default configs/identify-protocol.toml).  Prints Markdown.
+``musclepipe identify-design`` wrote (default configs/identify-protocol.toml).  Then the clamp's
+edge: the CE's length during the hold on 40 hidden muscles (seeds 0-39) at clamps near 60.2 mm,
+beyond which the CE starts outside fl's support and never builds force.  Prints Markdown.
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ import numpy as np
 from musclepipe.model.parameters import resolve
 from musclepipe.studies.identify.design import information, nominal_muscle
 from musclepipe.studies.identify.protocol import Protocol, TrialDesign, from_config, thesis_protocol
-from musclepipe.studies.identify.search import Budget, score
-from musclepipe.studies.identify.synthetic import isometric_force, protocol_frames
+from musclepipe.studies.identify.search import Budget, hold_ratio, score
+from musclepipe.studies.identify.synthetic import hidden_muscle, isometric_force, protocol_frames
 
 HOLD_LO_M = 0.060053822  # configs/quick-release.toml: the CE at Lo during the hold at 100 Hz
 WIDE7_U = (-0.4, -0.2, -0.1, 0.1, 0.2, 0.4, 0.5)  # m/s: the hand-made protocol's nominal damper velocities
@@ -49,6 +51,12 @@ def main() -> None:
         ce = np.concatenate([f["ce_length_mm"].to_numpy()[f["time_s"].to_numpy() >= p.release_s] for f in frames])
         print(f"| {p.name} | {r.vf_range[0]:.3g} .. {r.vf_range[1]:.3g} | {ce.min() / lo_mm:.2f} .. {ce.max() / lo_mm:.2f} "
               f"| {score(r, Budget()):.2f} |")
+    print("\n| clamp (CE initial, mm) | CE during the hold, 40 hidden muscles, min .. max (Lo) | muscles beyond 1.3 Lo |")
+    print("|---|---|---|")
+    muscles = [hidden_muscle(np.random.default_rng(s)) for s in range(40)]
+    for c in (57.5, 58.5, 59.0, 60.0):
+        ratios = np.array([hold_ratio(h, c * 1e-3) for h in muscles])
+        print(f"| {c:g} | {ratios.min():.3f} .. {ratios.max():.3f} | {int(np.sum(ratios > 1.3))} |")
     print("\n(\"outside\": the node lies outside the filtered velocities the protocol explores, so it would not be "
           "claimed identified; 2 is the prior's width, i.e. no information.  fl is 0 outside 0.6 .. 1.4 Lo.)")
 

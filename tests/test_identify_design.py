@@ -162,8 +162,8 @@ def test_budget_checks():
 
 
 def test_force_noise_on_a_hold_that_has_not_settled():
-    """The late hold of a long clamp still creeps at the release (CE initial 57.5 mm: 13.6 -> 15.2
-    N over the last 0.4 s before 0.75 s) and its ripple grows with it.  Made here from formulas,
+    """The late hold of a long clamp still creeps at the release (CE initial 57.5 mm: 11.05 ->
+    15.21 N over the last 0.4 s before 0.75 s) and its ripple grows with it.  Made here from formulas,
     not the simulator: an exponential approach, a 100 Hz sawtooth-like ripple scaled by the level,
     white noise of 0.07 N.  The estimate must be the noise, not the drift (a linear trend with
     fixed harmonics reads ~3 x on the simulated designed protocol)."""

@@ -8,9 +8,10 @@ harmonics of f below the Nyquist frequency, each with a linearly varying amplitu
 linear least squares and the residual's spread, corrected for the fitted degrees of freedom, is
 the noise.  Pooled over trials (one sensor each).  The drift terms are there because a hold need
 not have settled by the release: clamped long (CE initial 57.5 mm, the designed protocol's), the
-force still rises from 13.6 to 15.2 N over the last 0.4 s before a release at 0.75 s, and a
-linear trend with fixed harmonics then read 2.8-3.2 x the true noise (seeds 1000-1002); the cubic
-and modulated terms read 0.99-1.01 x there, and change the thesis protocol's estimate by < 0.3 %.
+force still rises from 11.05 to 15.21 N over the last 0.4 s before a release at 0.75 s, and a
+linear trend with fixed harmonics then read 2.76-3.20 x the true noise (seeds 1000-1002); the
+cubic and modulated terms read 0.988-1.009 x there, and change the thesis protocol's estimate by
+<= 0.31 % (``python benchmarks/identify_noise.py``).
 """
 
 from __future__ import annotations
