@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity bench clean browser-check
+.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -85,6 +85,10 @@ browser-check: setup
 # runs in their own data directory: `analyze` (running beside it) then reads the same rows every time
 sensitivity: setup
 	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA)/sensitivity --out reports/sensitivity
+
+# The quick-release protocol designed for `identify` (docs/identify.md; ~3 min), read by the report
+identify-design: setup
+	$(MP) identify-design --out reports/identify-design
 
 bench: setup
 	$(BIN)/python benchmarks/bench_kernel.py

@@ -2,7 +2,8 @@
 
 ``identify(trials)`` fits Model 9 (§4.3.9) to measured total length and tendon force by weighted
 output-error least squares (:mod:`.fit`), ``write_outputs`` writes fv.csv, parameters.csv,
-correlation.csv, summary.txt and fit.png (:mod:`.outputs`).  ``docs/identify.md`` says what the
+correlation.csv, summary.txt and fit.png (:mod:`.outputs`).  :mod:`.search` designs a protocol for it
+by the fit's Fisher information (:mod:`.design`, :mod:`.protocol`; ``musclepipe identify-design``).  ``docs/identify.md`` says what the
 method is given and how well it does.
 """
 

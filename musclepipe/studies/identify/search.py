@@ -15,9 +15,9 @@ What is searched (a stated, finite budget; :class:`Budget`):
 - **release time**: ``release_times``, each at ``phases`` of the stimulus period (the release
   can fall anywhere in the twitch sawtooth, §4.3.1);
 - **record length**: each trial is recorded for ``post_max_s`` after the release, or less: it
-  ends where the nominal CE would leave ``ce_bounds`` x Lo (a rig's stroke stop, so the muscle is
-  never driven outside the fl table); a trial with less than ``post_min_s`` left is not a
-  candidate;
+  ends 1 ms before the first of the design muscles' CEs would leave ``ce_bounds`` x Lo (a rig's
+  stroke stop, so the muscle is not driven outside the fl table); a trial with less than
+  ``post_min_s`` left is not a candidate;
 - **the trial set**: ``trials`` trials (the thesis's seven by default: the same effort), drawn
   with repeats from the candidates of one release time by greedy forward selection, then
   exchange passes (each trial in turn swapped for the candidate that lowers the criterion most,
@@ -36,8 +36,7 @@ velocity, or x the target's edge for a node beyond it (fv at 20 cm/s lies betwee
 (:func:`~musclepipe.studies.identify.synthetic.hidden_muscle`, from ``seed``, streams disjoint
 from the checks' seeds): a design tuned to the nominal muscle alone reaches its target
 velocities by a hair, and misses them on a muscle whose eccentric plateau or tendon differs (a
-design is only as good as the nominal guess).  Each candidate's record ends where the first of
-the design muscles' CEs would leave ``ce_bounds``.
+design is only as good as the nominal guess).
 """
 
 from __future__ import annotations
