@@ -45,7 +45,7 @@ MP := $(BIN)/musclepipe
 
 reproduce: setup
 	$(MP) compile
-	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare sensitivity
+	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare sensitivity identify-design
 	$(MP) report --data $(DATA) --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
 		--quick-release reports
 
