@@ -228,8 +228,12 @@ def _overlay_grid(name: str, members: list[RunLayout]):
         for j, r in having:
             sigs = r.groups[sig.group]
             color = RUN_COLORS[j % len(RUN_COLORS)]
+            # the hidden siblings named "": the viewer hides series by name (a sibling named like
+            # the shown one hid it too: empty CE force / CE length overlays), and the legend skips
+            # unnamed series
             overrides[f"{ROOT}/{r.name}/{sig.group}"] = rr.SeriesLines(
-                colors=[color] * len(sigs), names=[r.short] * len(sigs), visible_series=[s is sig for s in sigs])
+                colors=[color] * len(sigs), names=[r.short if s is sig else "" for s in sigs],
+                visible_series=[s is sig for s in sigs])
         unit = GROUPS[sig.group].rsplit(" (", 1)[-1].rstrip(")") if "(" in GROUPS[sig.group] else "-"
         lo_hi = axis_range([r for _, r in having], sig.column)
         views.append(rrb.TimeSeriesView(

@@ -111,9 +111,12 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
                 t = df["time_s"].to_numpy()
                 i = min(int(np.searchsorted(t, release)), len(t) - 1)
                 run.release_s = float(t[i])
-                rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t[i] * 1e9)), "ns"))
-                rec.log(f"{base}/release", rr.Scalars(float(df["total_length_mm"].iloc[i])))
-                rec.reset_time()
+                # sent as a column on sim_time alone: rec.log would add a log_time timeline, and
+                # the web viewer (rerun 0.41) then ingests none of a recording whose blueprint has
+                # overrides (seen in headless Chromium: 0 rows; docs/outputs.md)
+                at = rr.TimeColumn(TIMELINE, duration=np.array([int(round(t[i] * 1e9))], dtype="timedelta64[ns]"))
+                rec.send_columns(f"{base}/release", indexes=[at],
+                                 columns=rr.Scalars.columns(scalars=[float(df["total_length_mm"].iloc[i])]))
         if not runs:
             raise RecordingError("no runs to record")
         send_styles(rec, runs)
