@@ -24,15 +24,12 @@ Exit status 1 with one line per problem; 0 with the screenshots' paths.
 from __future__ import annotations
 
 import argparse
-import http.server
 import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
-import threading
 import time
 from html.parser import HTMLParser
 from pathlib import Path
@@ -107,48 +104,98 @@ def check_report(html: Path, out: Path) -> list[str]:
     return problems
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+#: The web viewer's window, and the part of it where the views are drawn (CSS px: right of the
+#: sources/blueprint panel, left of the selection panel, under the tab bar, above the time panel).
+VIEWER_WINDOW = (1600, 1000)
+PLOT_BOX = (200, 70, 1290, 690)
+#: A pixel is "data" when its colour is saturated (max - min of R, G, B above this): the runs'
+#: colours are; the UI's text, grid lines and backgrounds are greys.
+CHROMA = 60
+#: The fraction of PLOT_BOX in data pixels that counts as plotted data (an empty UI: ~0).
+MIN_DATA_FRACTION = 0.005
 
 
-def _answers(port: int) -> bool:
-    with socket.socket() as s:
-        s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
+def data_fraction(png: bytes) -> float:
+    """The fraction of :data:`PLOT_BOX` drawn in saturated colour (plotted series, legends' dots)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    with Image.open(io.BytesIO(png)) as im:
+        box = np.asarray(im.convert("RGB").crop(PLOT_BOX), dtype=np.int16)
+    chroma = box.max(axis=2) - box.min(axis=2)
+    return float((chroma > CHROMA).mean())
 
 
-def _delayed_page(target: str, wait_s: float) -> http.server.ThreadingHTTPServer:
-    """A page showing ``target`` in a full-window iframe whose load event comes after ``wait_s``."""
-    gif = bytes.fromhex("47494638396101000100800000000000ffffff21f90401000000002c00000000010001000002024401003b")
+def _driver():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
 
-    class Handler(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):
-            if self.path.startswith("/slow"):
-                time.sleep(wait_s)
-                body, kind = gif, "image/gif"
-            else:
-                body = (f"<!doctype html><body style='margin:0'><iframe src='{target}' "
-                        "style='border:0;width:100vw;height:100vh'></iframe>"
-                        "<img src='/slow' style='display:none'></body>").encode()
-                kind = "text/html"
-            self.send_response(200)
-            self.send_header("Content-Type", kind)
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *args):
-            pass
-
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = chromium()
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--hide-scrollbars",
+              f"--window-size={VIEWER_WINDOW[0]},{VIEWER_WINDOW[1]}", "--use-angle=swiftshader",
+              "--enable-unsafe-swiftshader"):
+        opts.add_argument(a)
+    driver = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+    return webdriver.Chrome(service=Service(driver), options=opts)
 
 
-def check_viewer(rrd: Path, out: Path, wait_s: float) -> list[str]:
-    web, grpc = _free_port(), _free_port()
+def screenshot_until_plotted(url: str, png: Path, wait_s: float, poll_s: float = 10.0) -> tuple[float, float]:
+    """Open ``url`` in headless Chromium (software GL: SwiftShader) and screenshot it every
+    ``poll_s`` until the plot area holds data (:func:`data_fraction` at least
+    :data:`MIN_DATA_FRACTION`, and within 5 % of the shot before: the views have finished
+    drawing) or ``wait_s`` has passed; the last shot is written to ``png``.  Returns (the data
+    fraction of that shot, seconds it took)."""
+    from selenium.common.exceptions import TimeoutException, WebDriverException
+
+    d = _driver()
+    t0 = time.monotonic()
+    last, shot = -1.0, None
+    try:
+        d.get(url)
+        while time.monotonic() - t0 < wait_s:
+            time.sleep(poll_s)
+            try:
+                shot = d.get_screenshot_as_png()
+            except TimeoutException:  # the page is busy ingesting; chromedriver gives up after 10 s
+                continue
+            frac = data_fraction(shot)
+            if frac >= MIN_DATA_FRACTION and abs(frac - last) <= 0.05 * frac:
+                break
+            last = frac
+    except WebDriverException as exc:
+        raise RuntimeError(f"chromium/chromedriver failed: {str(exc).splitlines()[0]}") from None
+    finally:
+        d.quit()
+    if shot is None:
+        return 0.0, time.monotonic() - t0
+    png.write_bytes(shot)
+    return data_fraction(shot), time.monotonic() - t0
+
+
+def sample_recording(path: Path) -> Path:
+    """A small recording the web viewer loads in about a minute here: Model 1 at the five
+    frequencies plus its b = 0 run (a legend of six runs, the CE-velocity axis robust to the b = 0
+    run), two Model 7 runs (Ia) and two Model 9 runs (release markers), every 10th sample."""
+    import musclepipe as mp
+    from musclepipe.analysis.recording import write_recording
+
+    frames = [mp.simulate(1, f, 0.0, 0.5) for f in (20, 40, 60, 80, 100)]
+    frames.append(mp.simulate(1, 100, 0.0, 0.5, overrides={"pe_damping": 0.0}))
+    frames += [mp.simulate(7, 40, 10.0, 0.5), mp.simulate(7, 100, 5.0, 0.5)]
+    frames += [mp.simulate(9, 100, 1.0, 1.5), mp.simulate(9, 100, 2.0, 1.5)]
+    return write_recording(frames, path, every=10)
+
+
+def check_viewer(rrd: Path, png: Path, wait_s: float, require_data: bool = True) -> list[str]:
+    """``musclepipe view rrd --web`` on two free ports, its link screenshotted into ``png``
+    (:func:`screenshot_until_plotted`); a problem if no data are drawn (``require_data``), if the
+    link is missing, or if a port is still served 15 s after SIGTERM to ``musclepipe view``."""
+    from musclepipe.analysis.recording.viewer import free_port, port_answers
+
+    web, grpc = free_port(), free_port()
     exe = Path(sys.executable).with_name("musclepipe")
     view = subprocess.Popen([str(exe), "view", str(rrd), "--web", "--port", str(web), "--grpc-port", str(grpc)],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
@@ -159,13 +206,16 @@ def check_viewer(rrd: Path, out: Path, wait_s: float) -> list[str]:
         m = re.search(r"(http://\S+\?url=\S+)", line)
         if not m:
             return [f"musclepipe view printed no link that loads the recording: {line.strip()!r}"]
-        server = _delayed_page(m.group(1), wait_s)
-        png = out / "viewer.png"
-        r = _browser([f"--screenshot={png}", "--window-size=1600,1000", "--use-gl=angle", "--use-angle=swiftshader",
-                      "--enable-unsafe-swiftshader", f"http://127.0.0.1:{server.server_port}/"], wait_s + 180)
-        server.shutdown()
-        if r.returncode != 0 or not png.is_file():
-            problems.append(f"no screenshot of the web viewer: {r.stderr.strip().splitlines()[-1:]}")
+        try:
+            frac, took = screenshot_until_plotted(m.group(1), png, wait_s)
+        except RuntimeError as exc:
+            problems.append(str(exc))
+        else:
+            print(f"browser-check: web viewer on {rrd}: {100 * frac:.1f} % of the plot area drawn in data "
+                  f"colours after {took:.0f} s ({png})")
+            if frac < MIN_DATA_FRACTION and require_data:
+                problems.append(f"the web viewer shows no data after {took:.0f} s: {100 * frac:.2f} % of its plot "
+                                f"area in data colours (< {100 * MIN_DATA_FRACTION:g} %); see {png}")
     finally:
         view.send_signal(signal.SIGTERM)
         try:
@@ -175,10 +225,10 @@ def check_viewer(rrd: Path, out: Path, wait_s: float) -> list[str]:
             code = None
             problems.append("musclepipe view did not exit within 15 s of SIGTERM")
     deadline = time.monotonic() + 15
-    while (_answers(web) or _answers(grpc)) and time.monotonic() < deadline:
+    while (port_answers(web) or port_answers(grpc)) and time.monotonic() < deadline:
         time.sleep(0.2)
     for port, what in ((web, "web viewer"), (grpc, "gRPC")):
-        if _answers(port):
+        if port_answers(port):
             problems.append(f"port {port} ({what}) still served after musclepipe view exited ({code})")
     return problems
 
@@ -186,17 +236,21 @@ def check_viewer(rrd: Path, out: Path, wait_s: float) -> list[str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--report", type=Path, default=Path("reports/REPORT.html"))
-    ap.add_argument("--rrd", type=Path, help="also screenshot the web viewer on this recording")
+    ap.add_argument("--rrd", type=Path, help="also screenshot the web viewer on this recording (reported, not "
+                                             "required to show data: see the module docstring)")
     ap.add_argument("--out", type=Path, default=Path("reports/screenshots"))
-    ap.add_argument("--viewer-wait", type=float, default=90.0, help="seconds the viewer gets to load before its screenshot")
+    ap.add_argument("--viewer-wait", type=float, default=300.0,
+                    help="seconds the viewer gets to show data (it is screenshotted every 10 s until it does)")
     a = ap.parse_args()
     if not a.report.is_file():
         print(f"browser-check: no {a.report} (make reproduce writes it)", file=sys.stderr)
         return 1
     a.out.mkdir(parents=True, exist_ok=True)
     problems = check_report(a.report, a.out)
+    sample = sample_recording(a.out / "sample.rrd")
+    problems += check_viewer(sample, a.out / "viewer.png", a.viewer_wait)
     if a.rrd is not None:
-        problems += check_viewer(a.rrd, a.out, a.viewer_wait)
+        problems += check_viewer(a.rrd, a.out / f"viewer-{a.rrd.stem}.png", a.viewer_wait, require_data=False)
     for p in problems:
         print(f"browser-check: {p}", file=sys.stderr)
     if not problems:

@@ -18,6 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from musclepipe.cli.main import app
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.pipeline import complete_ids
 from musclepipe.pipeline import io as mio
 from musclepipe.pipeline.integrity import check_file, read_record
@@ -218,7 +219,7 @@ def test_a_zero_byte_sweep_manifest_is_reported_and_written_again(data):
     assert sweep(cfg, d).exit_code == 0
     assert json.loads(manifest.read_text())["name"] == "heal"
     st = invoke("status", "--data", d).stdout
-    assert any(ln.split()[:6] == ["heal", manifest.name.split(".")[1], "4", "4", "0", "0"] for ln in st.splitlines())
+    assert ["heal", manifest.name.split(".")[1], "4", "4", "0", "0"] in [r[:6] for r in markdown_rows(st)]
 
 
 # ----------------------------------------------------------------------------- full or read-only disk

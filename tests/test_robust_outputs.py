@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from musclepipe.errors import InputError
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.pipeline import config_from_dict, expand, run_sweep
 from musclepipe.pipeline.executors import dask
 from musclepipe.pipeline.summaries import summary_files
@@ -109,7 +110,7 @@ def test_a_damaged_manifest_is_rebuilt_from_the_runs(data, content):
     assert "rebuilt from the config its runs record" in r.stderr and "no sweeps" not in r.stdout
     rebuilt = json.loads(manifest.read_text())
     assert rebuilt["runs"] == original["runs"] and rebuilt["digest"] == original["digest"]
-    assert any(ln.split()[:6] == ["heal", original["digest"], "4", "4", "0", "0"] for ln in r.stdout.splitlines())
+    assert ["heal", original["digest"], "4", "4", "0", "0"] in [row[:6] for row in markdown_rows(r.stdout)]
 
 
 def test_a_manifest_whose_config_changed_is_not_rebuilt(data):

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 import musclepipe as mp
 from musclepipe.analysis.points import analyze
 from musclepipe.cli.main import app
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.pipeline import complete_ids, config_from_dict, expand, load_run, run_sweep
 from musclepipe.pipeline.chunks import plan_chunks
 from musclepipe.pipeline.summaries import PARAMETERS, read_summaries, summary_files
@@ -121,14 +122,14 @@ def test_status_counts_summaries_and_a_damaged_summary_file_is_not_counted(tmp_p
     c = cfg(traces=False)
     runs = expand(c)
     assert run_sweep(c, runs, data, jobs=1, chunk_size=4).ok
-    line = next(ln for ln in cli("status", "--data", data).stdout.splitlines() if ln.startswith("summ "))
-    assert line.split()[2:7] == [str(N), str(N), "0", "0", "0"]  # runs complete failed missing traced
+    row = next(r for r in markdown_rows(cli("status", "--data", data).stdout) if r[0] == "summ")
+    assert row[2:7] == [str(N), str(N), "0", "0", "0"]  # runs complete failed missing traced
     victim = summary_files(data)[0]
     lost = set(pq.read_table(victim).column("run_id").to_pylist())
     victim.write_bytes(victim.read_bytes()[:1000])  # a power loss after the rename
     r = cli("status", "--data", data)
-    line = next(ln for ln in r.stdout.splitlines() if ln.startswith("summ "))
-    assert line.split()[2:6] == [str(N), str(N - 4), "0", "4"]
+    row = next(r for r in markdown_rows(r.stdout) if r[0] == "summ")
+    assert row[2:6] == [str(N), str(N - 4), "0", "4"]
     # status runs the integrity check first: the file is moved to the quarantine, in one line
     assert f"damaged summary/{victim.name}: truncated" in r.stderr and len(r.stderr.splitlines()) == 1
     assert (data / "quarantine" / "summary" / victim.name).exists() and not victim.exists()
@@ -155,8 +156,8 @@ def test_a_traced_run_without_its_trace_file_is_not_complete(tmp_path):
     assert run_sweep(c, runs, data, jobs=1).ok
     victim = next(iter(complete_ids(data).values()))
     victim.unlink()  # as a chunk killed between its summary file and its trace files leaves it
-    line = next(ln for ln in cli("status", "--data", data).stdout.splitlines() if ln.startswith("summ "))
-    assert line.split()[2:7] == [str(N), str(N - 1), "0", "1", str(N - 1)]
+    row = next(r for r in markdown_rows(cli("status", "--data", data).stdout) if r[0] == "summ")
+    assert row[2:7] == [str(N), str(N - 1), "0", "1", str(N - 1)]
     s = run_sweep(c, runs, data, jobs=1)
     assert (s.computed, s.cached) == (1, N - 1) and victim.exists()
     assert len(pd.read_parquet(data / "summary")) == N  # its row is not written twice

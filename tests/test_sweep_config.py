@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from musclepipe.cli.main import app
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.pipeline import (
     ConfigError,
@@ -376,8 +377,9 @@ def test_dry_run_lists_runs_and_writes_nothing(tmp_path):
                                  "--dry-run", "--data", str(data)])
     assert r.exit_code == 0, r.output
     lines = r.stdout.strip().splitlines()
-    assert lines[0].startswith("# sweep example: 6 runs") and "6 to run" in lines[0]
-    assert len(lines) == 2 + 6 and all(" todo " in ln for ln in lines[2:])
+    assert lines[0].startswith("## sweep example: 6 runs") and "6 to run" in lines[0]  # Markdown when piped
+    rows = markdown_rows(r.stdout)
+    assert len(rows) == 6 and all(row[1] == "todo" for row in rows)
     assert "model=4 f=100Hz load=2N T=2s se_stiffness=3000" in r.stdout
     assert not data.exists()
 

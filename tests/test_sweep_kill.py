@@ -17,6 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import musclepipe as mp
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.pipeline import complete_ids, expand, load_config, load_run
 from musclepipe.pipeline.store import stale_temp_files
 from musclepipe.pipeline.summaries import summary_files
@@ -99,8 +100,8 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
         ref = mp.simulate(4, cfgd["frequency_hz"], cfgd["load_N"], 0.5)
         assert np.array_equal(df.ce_length_mm.to_numpy(), ref.ce_length_mm.to_numpy()), (seed, run_id)
     st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True)
-    line = next(ln for ln in st.stdout.splitlines() if ln.startswith("killme "))
-    assert line.split()[2:6] == [str(total), str(total), "0", "0"]
+    row = next(r for r in markdown_rows(st.stdout) if r[0] == "killme")
+    assert row[2:6] == [str(total), str(total), "0", "0"]
 
 
 def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
@@ -119,8 +120,8 @@ def test_two_sweeps_at_once_on_one_data_dir(tmp_path):
         assert "0 failed, 0 missing" in out
     assert check_readers_see_only_whole_runs(data, ids_b) == ids_b
     st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True).stdout
-    assert any(ln.startswith("bigger ") and ln.split()[2:6] == ["300", "300", "0", "0"] for ln in st.splitlines())
-    assert any(ln.startswith("killme ") and ln.split()[2:6] == ["200", "200", "0", "0"] for ln in st.splitlines())
+    rows = {r[0]: r[2:6] for r in markdown_rows(st)}
+    assert rows["bigger"] == ["300", "300", "0", "0"] and rows["killme"] == ["200", "200", "0", "0"]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 
 import musclepipe as mp
 from musclepipe.cli.main import app
+from musclepipe.cli.tabular import markdown_rows
 from musclepipe.cli.progress import SweepProgress
 from musclepipe.pipeline import (
     complete_ids,
@@ -169,9 +170,10 @@ pe_damping = [49.0, 500.0]
     assert len(complete_ids(data)) == 2
     st = CliRunner().invoke(app, ["status", "--data", str(data), "-v"])
     assert st.exit_code == 0
-    line = next(ln for ln in st.stdout.splitlines() if ln.startswith("failing "))
-    assert line.split()[2:6] == ["8", "2", "6", "0"]  # runs complete failed missing
-    assert st.stdout.count("    failed  ") == 6
+    sweeps = markdown_rows(st.stdout)
+    assert next(r for r in sweeps if r[0] == "failing")[2:6] == ["8", "2", "6", "0"]  # runs complete failed missing
+    lost = [r for r in sweeps if len(r) == 5]  # -v: the table of runs not complete (sweep, run_id, state, run, error)
+    assert len(lost) == 6 and all(r[2] == "failed" and r[4] for r in lost)
     r = sweep(write_config(tmp_path, text), "--data", data, expect=1)  # failures are retried
     assert "0 computed, 2 already complete, 6 failed" in r.stdout
 
@@ -220,9 +222,8 @@ def test_status_per_sweep(tmp_path):
     sweep(cfg, "--data", data, "loads=0.0")
     r = CliRunner().invoke(app, ["status", "--data", str(data)])
     assert r.exit_code == 0, r.output
-    rows = {ln.split("  ", 1)[0] + " " + ln.rsplit("  ", 1)[1]: ln.split() for ln in r.stdout.splitlines()
-            if ln.startswith("small ")}
-    assert sorted(v[2:6] for v in rows.values()) == [["4", "4", "0", "0"], ["6", "6", "0", "0"]]
+    rows = [row for row in markdown_rows(r.stdout) if row[0] == "small"]
+    assert sorted(row[2:6] for row in rows) == [["4", "4", "0", "0"], ["6", "6", "0", "0"]]
     # the full sweep has 12 runs: 8 complete (6 + 4 - 2 shared), 4 missing
     r = sweep(cfg, "--data", data, "--dry-run")
     assert "8 complete, 0 failed, 4 to run" in r.stdout

@@ -17,20 +17,9 @@ import pytest
 
 import musclepipe as mp
 from musclepipe.analysis.recording import write_recording
+from musclepipe.analysis.recording.viewer import free_port, port_answers
 
 ENV = {**os.environ, "CI": "1"}  # no analytics prompt from the rerun CLI
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def answers(port: int) -> bool:
-    with socket.socket() as s:
-        s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +49,7 @@ def test_view_prints_the_link_that_loads_the_recording_and_a_signal_stops_the_se
         line = first_line(proc, 120)
         url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
         assert line.split() == ["serving", str(rrd), "at", url, "(Ctrl-C", "to", "stop)"], (line, proc.stderr)
-        assert answers(web) and answers(grpc)  # both servers up when the link is printed
+        assert port_answers(web) and port_answers(grpc)  # both servers up when the link is printed
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200 and b"wasm" in page.read().lower()
         proc.send_signal(sig)  # to `musclepipe view` only, not its process group
@@ -71,9 +60,9 @@ def test_view_prints_the_link_that_loads_the_recording_and_a_signal_stops_the_se
             proc.wait()
     assert code == 128 + sig or code == 0, code
     deadline = time.monotonic() + 10
-    while (answers(web) or answers(grpc)) and time.monotonic() < deadline:
+    while (port_answers(web) or port_answers(grpc)) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not answers(web) and not answers(grpc)  # the rerun child is gone with them
+    assert not port_answers(web) and not port_answers(grpc)  # the rerun child is gone with them
 
 
 @pytest.mark.parametrize("taken", ["web", "grpc"])
@@ -87,4 +76,4 @@ def test_a_port_in_use_is_one_line_and_exit_2(rrd, taken):
         assert proc.returncode == 2 and out == ""
         port, flag = (web, "--port") if taken == "web" else (grpc, "--grpc-port")
         assert err.count("\n") == 1 and err.startswith(f"error: port {port} (") and flag in err, err
-        assert not answers(grpc if taken == "web" else web)  # nothing was started
+        assert not port_answers(grpc if taken == "web" else web)  # nothing was started

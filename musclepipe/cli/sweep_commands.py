@@ -14,6 +14,8 @@ from typing import List, Optional
 
 import typer
 
+from musclepipe.cli.tabular import Format, emit_table, format_option
+
 _SWEEP_HELP = """Run a sweep config into a Parquet dataset: DIR/summary (a row per run), DIR/runs (traces; cached, resumable).
 
 OVERRIDEs use Hydra's grammar: models=1,4  frequencies='range(20,101,20)'  se_stiffness=1500,3000
@@ -90,6 +92,7 @@ def sweep(
     rrd: Optional[Path] = typer.Option(None, "--rrd", metavar="FILE", help="also write the sweep's complete runs to a rerun recording (every 10th sample)"),
     strict: bool = typer.Option(False, "--strict", help="a parameter value outside its plausible range is an error, not a warning"),
     max_runs: Optional[str] = typer.Option(None, "--max-runs", metavar="N", help="refuse a sweep of more runs than N (default 1,000,000; docs/limits.md)"),
+    fmt: Format = format_option(),
 ) -> None:
     from musclepipe.pipeline.interrupts import StopRequest
 
@@ -97,11 +100,11 @@ def sweep(
     stop = StopRequest()
     with stop.installed(ignore_after_stop=True):
         _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd, max_runs,
-               strict)
+               strict, fmt)
 
 
 def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd,
-           max_runs, strict) -> None:
+           max_runs, strict, fmt=Format.auto) -> None:
     from musclepipe.errors import InputError
     from musclepipe.pipeline import expand, load_config
     from musclepipe.pipeline.expand import MAX_RUNS
@@ -136,7 +139,7 @@ def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_
     if dry_run:
         try:
             with stop.raising():
-                _dry_run(cfg, runs, data)
+                _dry_run(cfg, runs, data, fmt)
         except KeyboardInterrupt:
             _fail("interrupted", 130)
         return
@@ -158,24 +161,20 @@ def _record(runs, data, rrd: Path) -> None:
         typer.echo(f"wrote {rrd} ({len(ids)} runs)")
 
 
-def _dry_run(cfg, runs, data) -> None:
+def _dry_run(cfg, runs, data, fmt) -> None:
     from musclepipe.pipeline.store import failed_ids
     from musclepipe.pipeline.summaries import complete_runs
 
     done = complete_runs(Path(data), runs) if data else set()
     failed = failed_ids(Path(data)) if data else {}
     state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
-    typer.echo(f"# sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
-               + (f"; in {data}: {sum(s == 'complete' for s in state.values())} complete, "
-                  f"{sum(s == 'failed' for s in state.values())} failed, {sum(s == 'todo' for s in state.values())} to run"
-                  if data else ""))
-    typer.echo(f"{'run_id':<16}  {'state':<8}  run" if data else f"{'run_id':<16}  run")
-    for r in runs:
-        labels = f"  [{'; '.join(r.labels)}]" if r.labels else ""
-        if data:
-            typer.echo(f"{r.run_id}  {state[r.run_id]:<8}  {r.describe()}{labels}")
-        else:
-            typer.echo(f"{r.run_id}  {r.describe()}{labels}")
+    title = (f"sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
+             + (f"; in {data}: {sum(s == 'complete' for s in state.values())} complete, "
+                f"{sum(s == 'failed' for s in state.values())} failed, {sum(s == 'todo' for s in state.values())} to run"
+                if data else ""))
+    columns = ["run_id", "state", "run", "labels"] if data else ["run_id", "run", "labels"]
+    rows = [[r.run_id, *([state[r.run_id]] if data else []), r.describe(), "; ".join(r.labels)] for r in runs]
+    emit_table(title, columns, rows, fmt)
 
 
 def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=None, stop=None) -> None:
@@ -223,6 +222,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
 def status(
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="also list the failed and missing runs"),
+    fmt: Format = format_option(),
 ) -> None:
     """Per sweep in DIR: runs complete (summarised), traced, failed, missing."""
     from musclepipe.pipeline.store import (
@@ -260,20 +260,15 @@ def status(
         rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f, t,
                      " ".join(m.get("overrides") or []) or "-", m))
     if rows:
-        w = max(5, max(len(r[0]) for r in rows))
-        typer.echo(f"{'sweep':<{w}}  {'id':<12}  {'runs':>6}  {'complete':>8}  {'failed':>6}  {'missing':>7}  "
-                   f"{'traced':>6}  overrides")
-        for name, digest, n, c, f, miss, t, ov, m in rows:
-            typer.echo(f"{name:<{w}}  {digest:<12}  {n:>6}  {c:>8}  {f:>6}  {miss:>7}  {t:>6}  {ov}")
-            if verbose:
-                for r in m.get("runs", []):
-                    i = r["run_id"]
-                    if i in done:
-                        continue
-                    if i in failed:
-                        typer.echo(f"    failed  {i}  {r.get('describe', '')}: {read_failure(failed[i]).get('error')}")
-                    else:
-                        typer.echo(f"    missing {i}  {r.get('describe', '')}")
+        emit_table(f"sweeps in {data}", ["sweep", "id", "runs", "complete", "failed", "missing", "traced", "overrides"],
+                   [r[:-1] for r in rows], fmt)
+    if rows and verbose:
+        lost = [(m.get("name", "?"), r) for *_, m in rows for r in m.get("runs", []) if r["run_id"] not in done]
+        if lost:
+            emit_table(f"runs not complete in {data}", ["sweep", "run_id", "state", "run", "error"],
+                       [[name, r["run_id"], "failed" if r["run_id"] in failed else "missing", r.get("describe", ""),
+                         read_failure(failed[r["run_id"]]).get("error") if r["run_id"] in failed else ""]
+                        for name, r in lost], fmt)
     sfiles = summary_files(root)
     ssize = sum(p.stat().st_size for p in sfiles if p.exists())
     size = sum(p.stat().st_size for p in traced.values() if p.exists())

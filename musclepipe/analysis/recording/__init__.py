@@ -41,7 +41,6 @@ from musclepipe.analysis.recording.layout import (
     DEFAULT_GROUPS,
     GROUPS,
     MAX_LEGEND_SERIES,
-    MAX_RUN_TABS,
     ROOT,
     SIGNALS,
     TIMELINE,
@@ -52,5 +51,5 @@ from musclepipe.analysis.recording.viewer import rerun_cli, view, viewer_command
 from musclepipe.analysis.recording.writing import read_back, write_recording
 
 __all__ = ["write_recording", "read_back", "view", "viewer_command", "rerun_cli", "RecordingError",
-           "GROUPS", "DEFAULT_GROUPS", "SIGNALS", "Signal", "TIMELINE", "ROOT", "MAX_RUN_TABS",
+           "GROUPS", "DEFAULT_GROUPS", "SIGNALS", "Signal", "TIMELINE", "ROOT",
            "MAX_LEGEND_SERIES"]

@@ -27,8 +27,6 @@ GROUPS = {
 }
 DEFAULT_GROUPS = ("forces", "lengths", "velocities", "spindle_velocity", "ia", "factors")
 
-#: Above this many runs there are no per-run tabs (the per-model overlays remain).
-MAX_RUN_TABS = 24
 #: A view with more series than this shows no legend (hovering still names each series).
 MAX_LEGEND_SERIES = 24
 #: Colours of the runs overlaid in a model's tab, in run order (matplotlib's tab10, then tab20's light ones).
@@ -96,6 +94,8 @@ class RunLayout:
     groups: dict[str, list[Signal]] = field(default_factory=dict)  # group -> signals recorded
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # column -> (finite min, max)
     release_s: float | None = None  # Model 9: when the held end is let go (a marker in the lengths and forces)
+    color: tuple[int, int, int] = RUN_COLORS[0]  # in its model's overlays (several runs)
+    split: bool = False  # one entity per signal (several runs) instead of one per scope (one run)
 
 
 def describe(meta: dict, index: int) -> tuple[str, str, str, int | None]:
@@ -181,15 +181,25 @@ def _by_model(runs: list[RunLayout]) -> dict[int | None, list[RunLayout]]:
     return dict(sorted(out.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)))
 
 
+def signal_path(run: RunLayout, sig: Signal) -> str:
+    """The entity of one signal of a run in a recording of several runs."""
+    return f"{ROOT}/{run.name}/{sig.group}/{sig.column}"
+
+
 def send_styles(rec, runs: list[RunLayout]) -> None:
-    """Each scope's series names and signal colours (static; a model's overlays recolour per run in
-    the blueprint), and the release marker's style."""
+    """Static series styles: one run's scope entities get their signals' names and colours; in a
+    recording of several runs each signal entity gets its run's colour and name (the legend of its
+    model's overlays).  Plus the release marker's style."""
     import rerun as rr
 
     for r in runs:
         for group, sigs in r.groups.items():
-            rec.log(f"{ROOT}/{r.name}/{group}", rr.SeriesLines(names=[s.label for s in sigs],
-                                                               colors=[s.color for s in sigs]), static=True)
+            if r.split:
+                for s in sigs:
+                    rec.log(signal_path(r, s), rr.SeriesLines(names=[r.short], colors=[r.color]), static=True)
+            else:
+                rec.log(f"{ROOT}/{r.name}/{group}", rr.SeriesLines(names=[s.label for s in sigs],
+                                                                   colors=[s.color for s in sigs]), static=True)
         if r.release_s is not None:
             rec.log(f"{ROOT}/{r.name}/release", rr.SeriesPoints(names=["release"], colors=[(0, 0, 0)],
                                                                 markers=["cross"], marker_sizes=[6.0]), static=True)
@@ -211,52 +221,43 @@ def _scope_grid(name: str, members: list[RunLayout]):
 
 
 def _overlay_grid(name: str, members: list[RunLayout]):
-    """A model's runs overlaid: one view per signal, each run's entity in that view showing only
-    that signal, in the run's colour and named by the run (the legend), the y axis robust to a
-    divergent run (:func:`axis_range`)."""
-    import rerun as rr
+    """A model's runs overlaid: one view per signal holding that signal's entity of every run, each
+    in its run's colour and named by the run (static styles: the legend), the y axis robust to a
+    divergent run (:func:`axis_range`); Model 9's release markers in the total-length view.  No
+    blueprint overrides: with a few hundred of them the web viewer (rerun 0.41) ingested nothing."""
     import rerun.blueprint as rrb
 
     views = []
     for sig in SIGNALS:
         if not sig.overlay:
             continue
-        having = [(j, r) for j, r in enumerate(members) if sig in r.groups.get(sig.group, ())]
+        having = [r for r in members if sig in r.groups.get(sig.group, ())]
         if not having:
             continue
-        overrides = {}
-        for j, r in having:
-            sigs = r.groups[sig.group]
-            color = RUN_COLORS[j % len(RUN_COLORS)]
-            # the hidden siblings named "": the viewer hides series by name (a sibling named like
-            # the shown one hid it too: empty CE force / CE length overlays), and the legend skips
-            # unnamed series
-            overrides[f"{ROOT}/{r.name}/{sig.group}"] = rr.SeriesLines(
-                colors=[color] * len(sigs), names=[r.short if s is sig else "" for s in sigs],
-                visible_series=[s is sig for s in sigs])
+        paths = [signal_path(r, sig) for r in having]
+        if sig.column == "total_length_mm":
+            paths += [f"{ROOT}/{r.name}/release" for r in having if r.release_s is not None]
         unit = GROUPS[sig.group].rsplit(" (", 1)[-1].rstrip(")") if "(" in GROUPS[sig.group] else "-"
-        lo_hi = axis_range([r for _, r in having], sig.column)
+        lo_hi = axis_range(having, sig.column)
         views.append(rrb.TimeSeriesView(
-            name=f"{sig.label} ({unit})", origin=ROOT, contents=list(overrides), overrides=overrides,
+            name=f"{sig.label} ({unit})", origin=ROOT, contents=paths,
             axis_y=None if lo_hi is None else rrb.ScalarAxis(range=lo_hi),
             plot_legend=rrb.PlotLegend(visible=len(having) <= MAX_LEGEND_SERIES)))
     return rrb.Grid(*views, grid_columns=2, name=name)
 
 
 def blueprint(runs: list[RunLayout]):
-    """The viewer layout (see the package docstring)."""
+    """The viewer layout (see the package docstring): one run, a grid of its scopes; several, a
+    tab per model of its runs overlaid."""
     import rerun.blueprint as rrb
 
-    if len(runs) == 1:
+    if len(runs) == 1 and not runs[0].split:
         root = _scope_grid(runs[0].label, runs)
     else:
         tabs = []
         for model, members in _by_model(runs).items():
             title = "other runs" if model is None else f"Model {model}: {get_model(model).name}"
-            title = f"{title} ({len(members)} run{'s' if len(members) > 1 else ''})"
-            tabs.append(_scope_grid(title, members) if len(members) == 1 else _overlay_grid(title, members))
-        if len(runs) <= MAX_RUN_TABS:
-            tabs += [_scope_grid(r.label, [r]) for r in runs]
+            tabs.append(_overlay_grid(f"{title} ({len(members)} run{'s' if len(members) > 1 else ''})", members))
         root = rrb.Tabs(*tabs, active_tab=0)
     return rrb.Blueprint(root, rrb.TimePanel(timeline=TIMELINE), auto_layout=False, auto_views=False,
                          collapse_panels=False)

@@ -88,10 +88,18 @@ def check_port(port: int, what: str) -> None:
                                  f"stop what serves it or choose another with {flag} N") from None
 
 
-def _answers(port: int) -> bool:
+def port_answers(port: int, host: str = HOST, timeout: float = 0.5) -> bool:
+    """Whether something accepts TCP connections on ``host:port`` (within ``timeout`` seconds)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.settimeout(0.5)
-        return s.connect_ex((HOST, port)) == 0
+        s.settimeout(timeout)
+        return s.connect_ex((host, port)) == 0
+
+
+def free_port(host: str = HOST) -> int:
+    """A port nothing listens on now (the OS's pick; free until something else takes it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
 
 
 def _check_file(path: Path) -> None:
@@ -187,5 +195,5 @@ def view(path: str | os.PathLike, *, web: bool = False, wait: bool = True, port:
     if not web:
         return serve(proc)
     url = viewer_url(port, grpc_port)
-    return serve(proc, lambda: _answers(port) and _answers(grpc_port),
+    return serve(proc, lambda: port_answers(port) and port_answers(grpc_port),
                  None if announce is None else lambda: announce(url))

@@ -3,6 +3,7 @@ back (:func:`read_back`)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import uuid
@@ -16,6 +17,7 @@ from musclepipe.analysis.recording.layout import (
     DEFAULT_GROUPS,
     GROUPS,
     ROOT,
+    RUN_COLORS,
     TIMELINE,
     RecordingError,
     RunLayout,
@@ -23,6 +25,7 @@ from musclepipe.analysis.recording.layout import (
     describe,
     recorded_signals,
     send_styles,
+    signal_path,
     signal_ranges,
 )
 from musclepipe.numerics.quantities import hold_end
@@ -39,10 +42,13 @@ def _time_column(df: pd.DataFrame, rows: slice):
     return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
 
 
-def _frames(frames) -> Iterable[pd.DataFrame]:
+def _frames(frames) -> tuple[Iterable[pd.DataFrame], bool]:
+    """The frames, still one at a time, and whether there are several (the first two read ahead)."""
     if isinstance(frames, pd.DataFrame):
-        return [frames]
-    return frames
+        return [frames], False
+    it = iter(frames)
+    head = list(itertools.islice(it, 2))
+    return itertools.chain(head, it), len(head) > 1
 
 
 def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | os.PathLike, *,
@@ -83,7 +89,9 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
         except RuntimeError as exc:  # the SDK's "Failed to create file: <reason>, path: <tmp>"
             raise RecordingError(f"cannot write {str(path)!r}: {str(exc).split(', path:')[0]}") from None
         used: set[str] = set()
-        for i, df in enumerate(_frames(frames)):
+        per_model: dict[int | None, int] = {}  # runs of each model so far: the next run's colour
+        frames, several = _frames(frames)
+        for i, df in enumerate(frames):
             meta = dict(df.attrs.get("musclepipe") or {})
             name, label, short, model = describe(meta, i)
             if name in used:
@@ -92,7 +100,9 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
                 while name in used:
                     name = f"{name}_{i}"
             used.add(name)
-            run = RunLayout(name, label, short, model, recorded_signals(df, model, groups))
+            run = RunLayout(name, label, short, model, recorded_signals(df, model, groups), split=several,
+                            color=RUN_COLORS[per_model.get(model, 0) % len(RUN_COLORS)])
+            per_model[model] = per_model.get(model, 0) + 1
             run.ranges = signal_ranges(df, run.groups, rows)
             runs.append(run)
             base = f"{ROOT}/{name}"
@@ -105,7 +115,12 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
             for group, sigs in run.groups.items():
                 values = np.column_stack([np.asarray(df[s.column].to_numpy()[rows], dtype=np.float64)
                                           for s in sigs])
-                rec.send_columns(f"{base}/{group}", indexes=[times], columns=rr.Scalars.columns(scalars=values))
+                if several:  # an entity per signal: styled per run, overlaid without blueprint overrides
+                    for j, s in enumerate(sigs):
+                        rec.send_columns(signal_path(run, s), indexes=[times],
+                                         columns=rr.Scalars.columns(scalars=values[:, j]))
+                else:
+                    rec.send_columns(f"{base}/{group}", indexes=[times], columns=rr.Scalars.columns(scalars=values))
             release = hold_end(meta)
             if release is not None and "total_length_mm" in df.columns:  # Model 9: a marker where it is let go
                 t = df["time_s"].to_numpy()
