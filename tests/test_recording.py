@@ -101,7 +101,20 @@ def blueprint_of(path) -> dict:
 # ----------------------------------------------------------------------------- values
 
 
+def styles(path) -> dict[str, dict]:
+    """Entity path -> its static series style {"names": [...], "colors": [...]}."""
+    out: dict[str, dict] = {}
+    for ch in RrdReader(path).stream().collect().stream():
+        rb = ch.to_record_batch()
+        if ch.is_static and "SeriesLines:names" in rb.schema.names:
+            out[ch.entity_path] = {k: rb.column(rb.schema.names.index(f"SeriesLines:{k}")).to_pylist()[0]
+                                   for k in ("names", "colors")}
+    return out
+
+
 def test_values_read_back_equal_the_parquet_bit_for_bit(sweep_rrd):
+    """Several runs: an entity per signal (/runs/<run>/<scope>/<column>); one run: an entity per
+    scope holding its signals as series.  Both bit for bit, on the 1e-4 s time grid."""
     path, frames = sweep_rrd
     got = read_back(path, with_time=True)
     seen = set()
@@ -112,56 +125,67 @@ def test_values_read_back_equal_the_parquet_bit_for_bit(sweep_rrd):
         assert n == 3001
         for group in SCOPES:
             cols = expected_columns(meta["model"], group)
-            entity = f"{base}/{group}"
-            if not cols:
-                assert entity not in got, entity
-                continue
-            t_ns, values = got[entity]
-            seen.add(entity)
-            assert values.dtype == np.float64 and values.shape == (n, len(cols)), entity
-            assert np.array_equal(t_ns, np.arange(n, dtype=np.int64) * 100_000), entity  # 1e-4 s in ns
-            assert np.array_equal(t_ns, np.rint(df.time_s.to_numpy() * 1e9).astype(np.int64))
-            for j, c in enumerate(cols):
+            assert not any(k.startswith(f"{base}/{group}/") for k in got if k.split("/")[-1] not in cols)
+            for c in cols:
+                entity = f"{base}/{group}/{c}"
+                t_ns, values = got[entity]
+                seen.add(entity)
+                assert values.dtype == np.float64 and values.shape == (n, 1), entity
+                assert np.array_equal(t_ns, np.arange(n, dtype=np.int64) * 100_000), entity  # 1e-4 s in ns
+                assert np.array_equal(t_ns, np.rint(df.time_s.to_numpy() * 1e9).astype(np.int64))
                 ref = df[c].to_numpy()
                 assert ref.dtype == np.float64
-                assert values[:, j].tobytes() == ref.tobytes(), (entity, c)  # bit for bit
+                assert values[:, 0].tobytes() == ref.tobytes(), (entity, c)  # bit for bit
     assert seen == set(got)  # nothing else recorded
     # and the Parquet values are simulate()'s: the recording holds exactly the simulator's numbers
     ref = mp.simulate(7, 40, 10.0, 0.3)
-    assert got["/runs/m7_f40_ef10/forces"][1][:, 3].tobytes() == ref.spindle_force_N.to_numpy().tobytes()
+    assert got["/runs/m7_f40_ef10/forces/spindle_force_N"][1][:, 0].tobytes() == ref.spindle_force_N.to_numpy().tobytes()
+    one = write_recording(ref, path.parent / "m7.rrd")  # one run: its scopes
+    forces = read_back(one)["/runs/m7_f40_ef10/forces"]
+    assert forces.shape == (len(ref), 4)
+    for j, c in enumerate(SCOPES["forces"]):
+        assert forces[:, j].tobytes() == ref[c].to_numpy().tobytes(), c
 
 
 def test_what_each_model_has_and_how_it_is_named(sweep_rrd):
     path, _ = sweep_rrd
     got = read_back(path)
-    assert got["/runs/m4_f100_ef5/forces"].shape[1] == 3  # no spindle force
-    assert got["/runs/m7_f40_ef10/forces"].shape[1] == 4
-    assert "/runs/m4_f100_ef5/spindle_velocity" not in got and "/runs/m7_f40_ef10/spindle_velocity" in got
-    assert "/runs/m1_f100_ef0_twitch_pe_damping500/factors" not in got  # Model 1: neither fv nor fl
+    assert "/runs/m4_f100_ef5/forces/spindle_force_N" not in got  # Model 4 has no spindle
+    assert "/runs/m7_f40_ef10/forces/spindle_force_N" in got
+    assert not any(k.startswith("/runs/m4_f100_ef5/spindle_velocity") for k in got)
+    assert "/runs/m7_f40_ef10/spindle_velocity/spindle_se_velocity_filtered_mm_s" in got
+    assert not any(k.startswith("/runs/m1_f100_ef0_twitch_pe_damping500/factors") for k in got)  # neither fv nor fl
+    assert not any(k.startswith("/runs/m4_f100_ef5/ia") for k in got)  # no reflex: no Ia
+    assert "/runs/m7_f40_ef10/ia/ia_rate_hz" in got
     assert not any(np.isnan(v).any() for v in got.values())
-    names = {}
-    for ch in RrdReader(path).stream().collect().stream():
-        rb = ch.to_record_batch()
-        if ch.is_static and "SeriesLines:names" in rb.schema.names:
-            names[ch.entity_path] = rb.column(rb.schema.names.index("SeriesLines:names")).to_pylist()[0]
-    assert names["/runs/m4_f100_ef5/forces"] == ["SE force", "left SE force", "CE force"]
-    assert names["/runs/m7_f40_ef10/ia"] == ["Ia firing rate", "stimulus frequency"]
-    assert "/runs/m4_f100_ef5/ia" not in names  # no reflex: no Ia panel
-    assert set(names) == set(got)  # every series is styled, once
+    st = styles(path)
+    assert set(st) == set(got)  # every series is styled, once
+    # several runs: each signal named by its run (the legend of its model's overlays)
+    assert st["/runs/m4_f100_ef5/forces/se_force_N"]["names"] == ["100 Hz, ef 5 N"]
+    assert st["/runs/m1_f100_ef0_twitch_pe_damping500/lengths/ce_length_mm"]["names"] == [
+        "100 Hz, ef 0 N, twitch, pe_damping=500"]
+    # one run: a scope's series named by signal, in the signals' colours
+    one = write_recording(mp.simulate(7, 40, 10.0, 0.05), path.parent / "one7.rrd")
+    st1 = styles(one)
+    assert st1["/runs/m7_f40_ef10/forces"]["names"] == ["SE force", "left SE force", "CE force", "spindle force"]
+    assert st1["/runs/m7_f40_ef10/ia"]["names"] == ["Ia firing rate", "stimulus frequency"]
+    assert len(set(st1["/runs/m7_f40_ef10/forces"]["colors"])) == 4
 
 
 def test_the_blueprint_is_laid_out_like_the_thesis_scopes(sweep_rrd):
     path, _ = sweep_rrd
     bp = blueprint_of(path)
     assert bp["timeline"] == "sim_time"
-    assert "Model 4: both relations (1 run)" in bp["containers"]
-    assert "Model 7, 40 Hz, ef 10 N" in bp["containers"]  # a tab per run (3 runs <= MAX_RUN_TABS)
+    tabs = [c for c in bp["containers"] if c and c.startswith("Model ")]
+    assert sorted(tabs) == ["Model 1: isometric contraction (1 run)", "Model 4: both relations (1 run)",
+                            "Model 7: stretch reflex (1 run)"], bp["containers"]  # a tab per model, no tab per run
     m7 = {name: q for name, q in bp["views"] if q and all(p.startswith("/runs/m7_") for p in q)}
-    assert set(m7) == {"Forces (N)", "Lengths (mm)", "CE velocity (cm/s)", "Spindle SE velocity (mm/s)",
-                       "Ia (Hz)", "fv / fl factors"}
-    assert m7["Forces (N)"] == ["/runs/m7_f40_ef10/forces"]
+    assert set(m7) == {"SE force (N)", "CE force (N)", "total length (mm)", "CE length (mm)",
+                       "spindle SE length (mm)", "CE velocity (cm/s)", "Ia firing rate (Hz)", "fv factor (-)",
+                       "fl factor (-)"}
+    assert m7["SE force (N)"] == ["/runs/m7_f40_ef10/forces/se_force_N"]
     m4 = {name for name, q in bp["views"] if q and all(p.startswith("/runs/m4_") for p in q)}
-    assert "Spindle SE velocity (mm/s)" not in m4 and "Forces (N)" in m4
+    assert "spindle SE length (mm)" not in m4 and "Ia firing rate (Hz)" not in m4 and "SE force (N)" in m4
 
     # one run alone: one grid of its scopes, no tabs
     one = path.parent / "one.rrd"
@@ -192,12 +216,12 @@ def test_float32_and_decimated_frames_and_name_clashes(tmp_path, run):
     lean.attrs = {"musclepipe": dict(df.attrs["musclepipe"], run_id="abcdef0123456789")}
     path = write_recording([df, lean], tmp_path / "two.rrd", every=5, groups=("forces", "energy"))
     got = read_back(path, with_time=True)
-    assert set(got) == {"/runs/m6_f60_ef2/forces", "/runs/m6_f60_ef2/energy",
-                        "/runs/m6_f60_ef2_abcdef01/forces", "/runs/m6_f60_ef2_abcdef01/energy"}
-    t, v = got["/runs/m6_f60_ef2/forces"]
+    assert {k.rsplit("/", 1)[0] for k in got} == {"/runs/m6_f60_ef2/forces", "/runs/m6_f60_ef2/energy",
+                                                  "/runs/m6_f60_ef2_abcdef01/forces", "/runs/m6_f60_ef2_abcdef01/energy"}
+    t, v = got["/runs/m6_f60_ef2/forces/spindle_force_N"]
     assert np.array_equal(t, np.arange(0, 2001, 5) * 100_000)
-    assert v[:, 3].tobytes() == df.spindle_force_N.to_numpy()[::5].tobytes()
-    t, v = got["/runs/m6_f60_ef2_abcdef01/energy"]
+    assert v[:, 0].tobytes() == df.spindle_force_N.to_numpy()[::5].tobytes()
+    t, v = got["/runs/m6_f60_ef2_abcdef01/energy/work_ce_J"]
     assert len(t) == len(range(0, 201, 5))
     assert np.array_equal(v[:, 0], lean.work_ce_J.to_numpy()[::5].astype(np.float64))  # float32 widened exactly
 
@@ -279,34 +303,33 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
 def test_a_models_runs_are_overlaid_one_colour_per_run_with_a_legend_and_a_robust_axis(tmp_path, run):
     """Model 1's tab: a view per signal, every run a colour of its own named by the run (the
     legend), the CE-velocity axis not blown up by the b = 0 run; Ia only for Model 7; a release
-    marker for Model 9."""
+    marker for Model 9; and no blueprint overrides (the web viewer ingested nothing for minutes
+    with the thesis recording's ~1,500 of them)."""
     m1 = [run(1, 100, 0.0, 0.3, o) for o in ((), (("pe_damping", 0.0),), (("muscle_mass", 0.2),),
                                              (("pe_rest_length", 0.03),), (("pe_damping", 500.0),),
                                              (("se_stiffness", 1000.0),))]
     frames = [*m1, run(7, 40, 10.0, 0.3), run(7, 100, 5.0, 0.3), run(9, 100, 1.0, 1.2), run(9, 100, 2.0, 1.2)]
     path = write_recording(frames, tmp_path / "m.rrd")
     rows = blueprint_rows(path)
+    assert not any("/ViewContents/overrides/" in e for e in rows)
     views = {e: r["ViewBlueprint:display_name"][0] for e, r in rows.items() if "ViewBlueprint:display_name" in r}
-    overrides = [(e.split("/")[2], e.split("/overrides")[1].split("/visualizers")[0], r) for e, r in rows.items()
-                 if "/ViewContents/overrides/" in e and "SeriesLines:colors" in r]
-    se = [(ent, r) for v, ent, r in overrides if views[f"/view/{v}"] == "SE force (N)" and ent.startswith("/runs/m1_")]
-    assert len(se) == len(m1)
-    colours = {r["SeriesLines:colors"][r["SeriesLines:visible_series"].index(True)] for _, r in se}
-    assert len(colours) == len(m1)  # a colour per run
-    assert {r["SeriesLines:names"][0] for _, r in se} >= {"100 Hz, ef 0 N", "100 Hz, ef 0 N, pe_damping=0"}
-    for _, r in se:  # only the SE force of each run's forces entity shows in this view
-        assert r["SeriesLines:visible_series"] == [True, False, False]
+    query = {e: rows[f"{e}/ViewContents"]["ViewContents:query"] for e in views}
+    st = styles(path)
+    (se,) = [q for e, q in query.items() if views[e] == "SE force (N)" and q[0].startswith("/runs/m1_")]
+    assert len(se) == len(m1) and all(p.endswith("/forces/se_force_N") for p in se)
+    assert len({tuple(st[p]["colors"]) for p in se}) == len(m1)  # a colour per run
+    assert {st[p]["names"][0] for p in se} >= {"100 Hz, ef 0 N", "100 Hz, ef 0 N, pe_damping=0"}
     b0 = frames[1].ce_velocity_cm_s
     assert b0.abs().max() > 300  # the b = 0 run does blow up
-    (vel,) = {v for v, ent, r in overrides if views[f"/view/{v}"] == "CE velocity (cm/s)" and ent.startswith("/runs/m1_")}
-    lo, hi = rows[f"/view/{vel}/ScalarAxis"]["ScalarAxis:range"][0]
+    (vel,) = [e for e, q in query.items() if views[e] == "CE velocity (cm/s)" and q[0].startswith("/runs/m1_")]
+    lo, hi = rows[f"{vel}/ScalarAxis"]["ScalarAxis:range"][0]
     others = [f.ce_velocity_cm_s for i, f in enumerate(m1) if i != 1]
     assert lo <= min(v.min() for v in others) and hi >= max(v.max() for v in others)  # every other run in view
     assert hi - lo < 0.25 * (b0.max() - b0.min())
-    names = set(views.values())
-    assert "Ia firing rate (Hz)" in names and "Ia (Hz)" in names  # Model 7's overlay and its own tab
-    ia_views = [v for v, ent, r in overrides if views[f"/view/{v}"] == "Ia firing rate (Hz)"]
-    assert ia_views and all(ent.startswith("/runs/m7_") for v, ent, r in overrides if v in ia_views)
+    ia = [q for e, q in query.items() if views[e] == "Ia firing rate (Hz)"]
+    assert len(ia) == 1 and len(ia[0]) == 2 and all(p.startswith("/runs/m7_") for p in ia[0])  # Model 7 only
+    (m9_len,) = [q for e, q in query.items() if views[e] == "total length (mm)" and q[0].startswith("/runs/m9_")]
+    assert sum(p.endswith("/release") for p in m9_len) == 2  # a release marker per Model 9 run
     got = read_back(path, with_time=True)
     (t_ns, marker), = [v for k, v in got.items() if k.startswith("/runs/m9_f100_ef1") and k.endswith("/release")]
     m9 = frames[8]
