@@ -73,11 +73,12 @@ compare: sweep-thesis
 	$(MP) analyze --data $(DATA)
 	$(MP) compare --data $(DATA) --out reports/comparison.csv
 
-# REPORT.html and the web viewer in headless Chromium (installed with apt-get where missing, as on
-# CI): screenshots under reports/screenshots, fails on literal Markdown in the rendered text or a
-# port `musclepipe view` leaves served after SIGTERM (scripts/browser_check.py).  Run after `make reproduce`.
+# REPORT.html and the web viewer in headless Chromium (chromium and chromium-driver installed with apt-get
+# where missing, as on CI): screenshots under reports/screenshots, fails on literal Markdown in the
+# rendered text, a web viewer that draws no data, or a port `musclepipe view` leaves served after
+# SIGTERM (scripts/browser_check.py).  Run after `make reproduce`.
 browser-check: setup
-	@command -v chromium > /dev/null || { $$(command -v sudo) apt-get update -q && $$(command -v sudo) apt-get install -y -q chromium; }
+	@command -v chromium > /dev/null && command -v chromedriver > /dev/null || { $$(command -v sudo) apt-get update -q && $$(command -v sudo) apt-get install -y -q chromium chromium-driver; }
 	CI=1 $(BIN)/python scripts/browser_check.py --report reports/REPORT.html --out reports/screenshots \
 		$$(test -f reports/thesis.rrd && echo --rrd reports/thesis.rrd)
 

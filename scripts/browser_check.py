@@ -5,18 +5,18 @@
    Chromium, so sections are cropped from the tall one), and the text Chromium renders (``--dump-dom``) searched for Markdown
    left unrendered: ``**``, backticks, ``](``, and lines that start with "- ", "* ", "#" or "|".
    Any hit fails the check.
-2. With ``--rrd FILE``: ``musclepipe view FILE --web`` on two free ports; the link it prints
-   is opened in Chromium (software GL: SwiftShader) and screenshotted after ``--viewer-wait``
-   seconds (``OUT/viewer.png``); then SIGTERM goes to ``musclepipe view`` and both ports must be
-   closed within 15 s (no orphan rerun serving them).  The wasm viewer keeps a streaming request
-   open, so Chromium's ``--virtual-time-budget`` never runs out and ``--screenshot`` alone fires
-   at the page's load event, before the wasm has started: the viewer is shown in an iframe of a
-   page whose load event a deliberately slow image holds back for ``--viewer-wait`` seconds.
-   What it shows on this machine (rerun 0.41, Chromium with SwiftShader, 2 loaded cores): the
-   viewer's UI drawn by the software rasterizer, connected to the printed proxy (recording id and
-   application id shown) but with 0 rows ingested after 150 s, the same with the page opened
-   directly and captured over the DevTools protocol; the check therefore asserts only the link,
-   the screenshot and the ports, not the plotted data.
+2. The web viewer, driven by selenium (Debian's chromium and chromedriver, software GL:
+   SwiftShader): a small recording is written (``OUT/sample.rrd``: Model 1 at five frequencies
+   and its b = 0 run, two Model 7 runs, two Model 9 runs), ``musclepipe view FILE --web`` serves
+   it on two free ports, the link it prints is opened and screenshotted every 10 s until the plot
+   area holds data (``OUT/viewer.png``).  Fails when under 0.5 % of the plot area is drawn in
+   saturated colour (the runs' colours; the empty UI is greys, 0.0 %), when no link is printed,
+   or when a port is still served 15 s after SIGTERM to ``musclepipe view`` (an orphan rerun).
+   What it shows on this machine (rerun 0.41, Chromium 150, 2 loaded cores): Model 1's tab, six
+   runs overlaid in six colours with a legend, after ~80 s.
+3. With ``--rrd FILE`` (``make browser-check`` passes ``reports/thesis.rrd``): the same for that
+   file (``OUT/viewer-thesis.png``), reported but not required to show data: the 184-run thesis
+   recording's blueprint appears at once, its samples had not after 469 s (docs/outputs.md).
 
 Exit status 1 with one line per problem; 0 with the screenshots' paths.
 """

@@ -150,7 +150,7 @@ def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_
 
 def _record(runs, data, rrd: Path) -> None:
     """The runs of this sweep that are complete, as one recording (1 ms resolution keeps the
-    thesis sweep at ~56 MB instead of ~510 MB)."""
+    thesis sweep's 184 runs at 83 MB)."""
     from musclepipe.analysis.recording import write_recording
     from musclepipe.pipeline.store import complete_ids, load_run
 

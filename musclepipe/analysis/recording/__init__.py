@@ -6,9 +6,10 @@
 
 Layout of a recording.  Each run gets an entity prefix named from its ``attrs["musclepipe"]``
 (``/runs/m4_f100_ef5``, ``/runs/m1_f100_ef0_twitch_pe_damping500``; a name two runs would share
-gets the run_id's first 8 characters, or a counter, appended).  Under it, one entity per scope,
-each holding the scope's signals as one multi-series ``Scalars`` column on the ``sim_time``
-timeline (a duration, in ns: ``round(time_s * 1e9)``), like a Simulink Mux feeding a Scope::
+gets the run_id's first 8 characters, or a counter, appended).  One run: under it, one entity per
+scope, each holding the scope's signals as one multi-series ``Scalars`` column on the
+``sim_time`` timeline (a duration, in ns: ``round(time_s * 1e9)``), like a Simulink Mux feeding a
+Scope::
 
     /runs/<run>/forces            SE force, left SE force, CE force, spindle force       N
     /runs/<run>/lengths           total length, CE length, spindle SE length             mm
@@ -18,20 +19,24 @@ timeline (a duration, in ns: ``round(time_s * 1e9)``), like a Simulink Mux feedi
     /runs/<run>/factors           fv and fl factors                                      -
     /runs/<run>/energy            CE work, load work, dissipated, stored (groups= only)  J
 
+Several runs: one entity per signal, ``/runs/<run>/<scope>/<column>``
+(``/runs/m4_f100_ef5/forces/se_force_N``), styled statically in its run's colour (its position
+among its model's runs) and named by the run, so that a model's overlays need no blueprint
+overrides (with them, the web viewer of rerun 0.41 ingested nothing of the thesis recording for
+minutes; docs/outputs.md).  Model 9 runs add ``/runs/<run>/release``, one point at the release.
+
 A signal is recorded only where the run has it: spindle signals and the Ia rate for models with a
 spindle, fv/fl factors for models with those relations, never an all-NaN column (and only columns
 the frame has: a sweep's ``output.columns`` may have dropped some).  Series names and colours are
 logged once per entity (static).  Values are stored as float64 (rerun's ``Scalar`` type), so a
 float64 frame comes back bit for bit and a float32 one (``precision = "float32"`` sweeps) widened
-exactly.  Sending a scope's samples shares one time column and one row-id column among its
-signals, which keeps the file at about twice the size of the sweep store's Parquet (per-signal
-entities: three times): a 2-s Model 4 run is 2.9 MB, written in ~20 ms.
+exactly.  A 2-s Model 4 run is 2.9 MB, written in ~20 ms; the thesis sweep's 184 runs at every
+10th sample, 83 MB.
 
 The blueprint: one run -> a 2-column grid of time-series views (Forces, Lengths, CE velocity,
 spindle SE velocity, Ia, fv/fl), one per scope the run has, on the ``sim_time`` timeline.
-Several runs -> tabs: per model (in model order), the same grid with that model's runs overlaid
-(each run a lighter shade of its signals' colours, named in the series names), then, for up to
-:data:`MAX_RUN_TABS` runs, one tab per run.
+Several runs -> a tab per model (in model order) with a view per signal overlaying the model's
+runs, a colour and a legend entry each, the y axis robust to one divergent run.
 
 Modules: :mod:`.layout` (scopes, signals, run names, styles, blueprint), :mod:`.writing`
 (:func:`write_recording`, :func:`read_back`), :mod:`.viewer` (:func:`view`).
