@@ -126,9 +126,8 @@ def write_recording(frames: Iterable[pd.DataFrame] | pd.DataFrame, path: str | o
                 t = df["time_s"].to_numpy()
                 i = min(int(np.searchsorted(t, release)), len(t) - 1)
                 run.release_s = float(t[i])
-                # sent as a column on sim_time alone: rec.log would add a log_time timeline, and
-                # the web viewer (rerun 0.41) then ingests none of a recording whose blueprint has
-                # overrides (seen in headless Chromium: 0 rows; docs/outputs.md)
+                # sent as a column on sim_time alone: rec.log would add a second timeline
+                # (log_time) that the viewer offers but nothing else in the recording has
                 at = rr.TimeColumn(TIMELINE, duration=np.array([int(round(t[i] * 1e9))], dtype="timedelta64[ns]"))
                 rec.send_columns(f"{base}/release", indexes=[at],
                                  columns=rr.Scalars.columns(scalars=[float(df["total_length_mm"].iloc[i])]))
