@@ -319,6 +319,8 @@ def test_a_models_runs_are_overlaid_one_colour_per_run_with_a_legend_and_a_robus
     assert len(se) == len(m1) and all(p.endswith("/forces/se_force_N") for p in se)
     assert len({tuple(st[p]["colors"]) for p in se}) == len(m1)  # a colour per run
     assert {st[p]["names"][0] for p in se} >= {"100 Hz, ef 0 N", "100 Hz, ef 0 N, pe_damping=0"}
+    legend = {e: rows[f"{e}/PlotLegend"]["PlotLegend:visible"][0] for e in views}
+    assert sorted(views[e] for e, shown in legend.items() if shown) == ["SE force (N)"] * 3  # first view of each tab
     b0 = frames[1].ce_velocity_cm_s
     assert b0.abs().max() > 300  # the b = 0 run does blow up
     (vel,) = [e for e, q in query.items() if views[e] == "CE velocity (cm/s)" and q[0].startswith("/runs/m1_")]

@@ -242,7 +242,9 @@ def _overlay_grid(name: str, members: list[RunLayout]):
         views.append(rrb.TimeSeriesView(
             name=f"{sig.label} ({unit})", origin=ROOT, contents=paths,
             axis_y=None if lo_hi is None else rrb.ScalarAxis(range=lo_hi),
-            plot_legend=rrb.PlotLegend(visible=len(having) <= MAX_LEGEND_SERIES)))
+            # the legend in the tab's first view only (a run has one colour in all of them): in
+            # every view a legend of 16 runs covered a third of the plot (browser-check screenshot)
+            plot_legend=rrb.PlotLegend(visible=not views and len(having) <= MAX_LEGEND_SERIES)))
     return rrb.Grid(*views, grid_columns=2, name=name)
 
 
