@@ -13,10 +13,11 @@
    saturated colour (the runs' colours; the empty UI is greys, 0.0 %), when no link is printed,
    or when a port is still served 15 s after SIGTERM to ``musclepipe view`` (an orphan rerun).
    What it shows on this machine (rerun 0.41, Chromium 150, 2 loaded cores): Model 1's tab, six
-   runs overlaid in six colours with a legend, after ~80 s.
+   runs overlaid in six colours with a legend, after 34-85 s.
 3. With ``--rrd FILE`` (``make browser-check`` passes ``reports/thesis.rrd``): the same for that
    file (``OUT/viewer-thesis.png``), reported but not required to show data: the 184-run thesis
-   recording's blueprint appears at once, its samples had not after 469 s (docs/outputs.md).
+   recording's Model 1 tab (16 runs) was drawn after 115 s and 148 s in two tries, but once, on a
+   busier machine, no sample had arrived after 469 s (docs/outputs.md).
 
 Exit status 1 with one line per problem; 0 with the screenshots' paths.
 """
