@@ -12,8 +12,10 @@
    area holds data (``OUT/viewer.png``).  Fails when under 0.5 % of the plot area is drawn in
    saturated colour (the runs' colours; the empty UI is greys, 0.0 %), when no link is printed,
    or when a port is still served 15 s after SIGTERM to ``musclepipe view`` (an orphan rerun).
+   Then it clicks the Model 7 and Model 9 tabs (``OUT/viewer-model7.png``, ``-model9.png``).
    What it shows on this machine (rerun 0.41, Chromium 150, 2 loaded cores): Model 1's tab, six
-   runs overlaid in six colours with a legend, after 34-85 s.
+   runs overlaid in six colours with a legend, after 34-85 s; Model 7's nine views with the
+   spindle SE length and Ia; Model 9's seven, a black cross at the release in the total length.
 3. With ``--rrd FILE`` (``make browser-check`` passes ``reports/thesis.rrd``): the same for that
    file (``OUT/viewer-thesis.png``), reported but not required to show data: the 184-run thesis
    recording's Model 1 tab (16 runs) was drawn after 115 s and 148 s in two tries, but once, on a
@@ -143,12 +145,28 @@ def _driver():
     return webdriver.Chrome(service=Service(driver), options=opts)
 
 
-def screenshot_until_plotted(url: str, png: Path, wait_s: float, poll_s: float = 10.0) -> tuple[float, float]:
+#: Where the sample recording's tabs are (CSS px, in VIEWER_WINDOW; their titles are fixed):
+#: tab -> (x, y) of its title.  After Model 1's tab is drawn these are clicked and screenshotted.
+SAMPLE_TABS = {"model7": (580, 50), "model9": (790, 50)}
+
+
+def _click(d, x: int, y: int) -> None:
+    from selenium.webdriver.common.actions.action_builder import ActionBuilder
+
+    a = ActionBuilder(d)
+    a.pointer_action.move_to_location(x, y)
+    a.pointer_action.click()
+    a.perform()
+
+
+def screenshot_until_plotted(url: str, png: Path, wait_s: float, poll_s: float = 10.0,
+                             tabs: dict[str, tuple[int, int]] | None = None) -> tuple[float, float]:
     """Open ``url`` in headless Chromium (software GL: SwiftShader) and screenshot it every
     ``poll_s`` until the plot area holds data (:func:`data_fraction` at least
     :data:`MIN_DATA_FRACTION`, and within 5 % of the shot before: the views have finished
-    drawing) or ``wait_s`` has passed; the last shot is written to ``png``.  Returns (the data
-    fraction of that shot, seconds it took)."""
+    drawing) or ``wait_s`` has passed; the last shot is written to ``png``.  Then each of ``tabs``
+    is clicked and, 25 s later, screenshotted to ``png``'s name plus ``-<tab>``.  Returns (the data
+    fraction of the first shot, seconds it took)."""
     from selenium.common.exceptions import TimeoutException, WebDriverException
 
     d = _driver()
@@ -166,6 +184,12 @@ def screenshot_until_plotted(url: str, png: Path, wait_s: float, poll_s: float =
             if frac >= MIN_DATA_FRACTION and abs(frac - last) <= 0.05 * frac:
                 break
             last = frac
+        took = time.monotonic() - t0
+        if shot is not None and data_fraction(shot) >= MIN_DATA_FRACTION:
+            for name, (x, y) in (tabs or {}).items():
+                _click(d, x, y)
+                time.sleep(25)
+                png.with_name(f"{png.stem}-{name}.png").write_bytes(d.get_screenshot_as_png())
     except WebDriverException as exc:
         raise RuntimeError(f"chromium/chromedriver failed: {str(exc).splitlines()[0]}") from None
     finally:
@@ -173,7 +197,7 @@ def screenshot_until_plotted(url: str, png: Path, wait_s: float, poll_s: float =
     if shot is None:
         return 0.0, time.monotonic() - t0
     png.write_bytes(shot)
-    return data_fraction(shot), time.monotonic() - t0
+    return data_fraction(shot), took
 
 
 def sample_recording(path: Path) -> Path:
@@ -190,7 +214,8 @@ def sample_recording(path: Path) -> Path:
     return write_recording(frames, path, every=10)
 
 
-def check_viewer(rrd: Path, png: Path, wait_s: float, require_data: bool = True) -> list[str]:
+def check_viewer(rrd: Path, png: Path, wait_s: float, require_data: bool = True,
+                 tabs: dict[str, tuple[int, int]] | None = None) -> list[str]:
     """``musclepipe view rrd --web`` on two free ports, its link screenshotted into ``png``
     (:func:`screenshot_until_plotted`); a problem if no data are drawn (``require_data``), if the
     link is missing, or if a port is still served 15 s after SIGTERM to ``musclepipe view``."""
@@ -208,7 +233,7 @@ def check_viewer(rrd: Path, png: Path, wait_s: float, require_data: bool = True)
         if not m:
             return [f"musclepipe view printed no link that loads the recording: {line.strip()!r}"]
         try:
-            frac, took = screenshot_until_plotted(m.group(1), png, wait_s)
+            frac, took = screenshot_until_plotted(m.group(1), png, wait_s, tabs=tabs)
         except RuntimeError as exc:
             problems.append(str(exc))
         else:
@@ -249,7 +274,7 @@ def main() -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     problems = check_report(a.report, a.out)
     sample = sample_recording(a.out / "sample.rrd")
-    problems += check_viewer(sample, a.out / "viewer.png", a.viewer_wait)
+    problems += check_viewer(sample, a.out / "viewer.png", a.viewer_wait, tabs=SAMPLE_TABS)
     if a.rrd is not None:
         problems += check_viewer(a.rrd, a.out / f"viewer-{a.rrd.stem}.png", a.viewer_wait, require_data=False)
     for p in problems:
