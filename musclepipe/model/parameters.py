@@ -69,6 +69,11 @@ THESIS: tuple[Parameter, ...] = (
     _P("twitch_tau1", 0.0326, "s", "eq. 4.1 [13]", "time constant of the first twitch exponential", positive=True),
     _P("twitch_a2", 45845.0, "g", "eq. 4.1 [13]", "amplitude of the second (subtracted) twitch exponential"),
     _P("twitch_tau2", 0.034, "s", "eq. 4.1 [13]", "time constant of the second twitch exponential", positive=True),
+    # --- the twitch as a whole (eq. 4.1; named options, 1 = the thesis's twitch, bit for bit) ---
+    _P("twitch_time_scale", 1.0, "1", "eq. 4.1 (option)", "factor on both twitch time constants: the whole twitch "
+       "slower (> 1) or faster, its shape kept", positive=True),
+    _P("twitch_amplitude_scale", 1.0, "1", "eq. 4.1 (option)", "factor on both twitch amplitudes: the whole twitch "
+       "larger (> 1) or smaller, its time course kept", positive=True),
     # --- velocity filter (§4.3.2.2, Appendix A-C) ---
     _P("filter_taps", 500.0, "1", "Appendix B", "taps of the equal-weight moving average on the CE velocity", positive=True, integer=True),
     _P("filter_period", 1e-4, "s", "Appendix C", "zero-order-hold sample period (also the output sample period)", positive=True,
@@ -94,6 +99,20 @@ THESIS: tuple[Parameter, ...] = (
 )
 
 BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in THESIS})
+
+#: The twitch of eq. 4.1 varied as a whole: each factor and the constants it multiplies.  The
+#: twitch h(t) = a1 e^(-t/tau1) - a2 e^(-t/tau2) is a near-cancelling difference, so varying tau1
+#: or a1 alone reshapes it (its per-period mean changes sign within +-20 %); a factor on both
+#: keeps its shape.  :func:`resolve` folds the factors in, so a resolved set's ``twitch_tau1`` ...
+#: are the constants the kernel uses, and the factors are recorded beside them.
+TWITCH_SCALES: Mapping[str, tuple[str, str]] = MappingProxyType({
+    "twitch_time_scale": ("twitch_tau1", "twitch_tau2"),
+    "twitch_amplitude_scale": ("twitch_a1", "twitch_a2"),
+})
+#: Parameters beyond the thesis's set (named options): each enters a run's content address
+#: (:func:`addressed`) only where it differs from its default, so every run of the thesis's set
+#: keeps the id it had before the option existed.
+OPTIONS = frozenset(TWITCH_SCALES)
 
 
 def check_number(label: str, raw: object, unit: str, positive: bool = False, nonnegative: bool = False,
@@ -133,10 +152,23 @@ def unknown_name_error(name: str) -> InputError:
 
 
 def resolve(overrides: Mapping[str, object] | None = None) -> dict[str, float]:
-    """Thesis values with ``overrides`` applied and validated (one clear error per bad entry)."""
+    """Thesis values with ``overrides`` applied and validated (one clear error per bad entry),
+    the twitch factors (:data:`TWITCH_SCALES`) folded into the twitch constants: with
+    ``twitch_time_scale = s`` the set's ``twitch_tau1`` is s times the given (or thesis) tau1.
+    Give it overrides, not a resolved set: the factors of a resolved set would apply twice."""
     values = {p.name: p.value for p in THESIS}
     for name, raw in check_mapping("overrides", overrides).items():
         if name not in BY_NAME:
             raise unknown_name_error(name)
         values[name] = _check_value(BY_NAME[name], raw)
+    for factor, names in TWITCH_SCALES.items():
+        if values[factor] != 1.0:  # 1: the constants untouched, the thesis's bits
+            for n in names:
+                values[n] = values[n] * values[factor]
     return values
+
+
+def addressed(values: Mapping[str, float]) -> dict[str, float]:
+    """The part of a resolved set that names a run (its content address): every parameter but
+    the options (:data:`OPTIONS`) at their default."""
+    return {k: v for k, v in values.items() if not (k in OPTIONS and v == BY_NAME[k].value)}

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 from musclepipe.model.catalogue import End, get_model
-from musclepipe.model.parameters import resolve
+from musclepipe.model.parameters import addressed, resolve
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics.steps import auto_substeps, fine_window
 from musclepipe.numerics.version import SIMULATOR_VERSION
@@ -104,7 +104,7 @@ def _template(model: int, duration: float | None, twitch: bool, end: str | None,
         "protocol": {"end": end_name, "stimulation": "single_twitch" if twitch else "tetanus",
                      "reflex_phase": phase},
         "substeps": nsub,
-        "parameters": {k: float(v) + 0.0 for k, v in params.items()},
+        "parameters": {k: float(v) + 0.0 for k, v in addressed(params).items()},  # options at 1: no key
         "output": output.canonical(),
         "simulator_version": version,
     }

@@ -1,0 +1,111 @@
+"""The twitch varied as a whole (eq. 4.1): ``twitch_time_scale`` and ``twitch_amplitude_scale``.
+
+At 1 (the default) every run is the thesis's, bit for bit, with the run id it had before the
+factors existed; away from 1 a factor is exactly the same run as its constants set by hand."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+import musclepipe as mp
+from musclepipe.model.parameters import BY_NAME, resolve
+from musclepipe.model.thesis import reference_tables
+from musclepipe.pipeline.config import Output
+from musclepipe.pipeline.expand import make_run
+from musclepipe.studies.sensitivity.twitch import mean_twitch, no_pull_fraction, twitch_constants, warnings_for
+
+ONES = {"twitch_time_scale": 1.0, "twitch_amplitude_scale": 1.0}
+#: main's bits before the factors existed (sha256 of se_force_N, ce_length_mm,
+#: ce_velocity_filtered_cm_s of simulate(model, 20, 0.0, 0.3), first 16 hex digits) and its run ids
+#: (make_run(1, 100, ...) with no overrides; make_run(9, 20, ...) with se_stiffness = 1200)
+MAIN_DIGEST = {1: "607a3600096943fe", 9: "9fc5aca62c6c0842"}
+MAIN_RUN_IDS = ("e6f3104205cf571c", "ac7cc1caf384b193")
+
+
+def _digest(df) -> str:
+    h = hashlib.sha256()
+    for c in ("se_force_N", "ce_length_mm", "ce_velocity_filtered_cm_s"):
+        h.update(np.ascontiguousarray(df[c].to_numpy()).tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_factors_are_parameters_with_unit_source_and_default_one():
+    for name in ONES:
+        p = BY_NAME[name]
+        assert p.value == 1.0 and p.unit == "1" and "eq. 4.1" in p.source and p.positive
+    assert resolve() == resolve(ONES)  # the same set, twitch constants included
+    with pytest.raises(mp.InputError, match="twitch_time_scale.*must be > 0"):
+        resolve({"twitch_time_scale": 0})
+
+
+@pytest.mark.parametrize("model", [1, 9])
+def test_default_and_factors_at_one_give_mains_bits(model):
+    default = mp.simulate(model, 20, 0.0, 0.3)
+    ones = mp.simulate(model, 20, 0.0, 0.3, overrides=ONES)
+    assert _digest(default) == MAIN_DIGEST[model]
+    assert _digest(ones) == MAIN_DIGEST[model]
+
+
+def test_default_run_ids_are_mains():
+    out = Output()
+    assert make_run(1, 100, 0.0, None, False, None, "product", None, overrides={}, output=out).run_id == MAIN_RUN_IDS[0]
+    assert make_run(9, 20, 0.0, None, False, None, "product", None, overrides={"se_stiffness": 1200.0},
+                    output=out).run_id == MAIN_RUN_IDS[1]
+    assert make_run(1, 100, 0.0, None, False, None, "product", None, overrides=ONES, output=out).run_id == MAIN_RUN_IDS[0]
+    scaled = make_run(1, 100, 0.0, None, False, None, "product", None, overrides={"twitch_time_scale": 1.1}, output=out)
+    assert scaled.run_id != MAIN_RUN_IDS[0] and scaled.config["parameters"]["twitch_time_scale"] == 1.1
+
+
+def test_table_5_1_with_the_factors_at_one():
+    ref = reference_tables()
+    for r in ref[ref.table == 5.1].itertuples():
+        f = int(r.frequency_hz)
+        sat = mp.saturation_point(mp.simulate(1, f, 0.0, overrides=ONES))
+        assert sat == mp.saturation_point(mp.simulate(1, f, 0.0))
+        assert abs(sat - r.value) <= r.tolerance_abs, (f, sat, r.value)
+
+
+def test_a_factor_is_its_constants_set_by_hand():
+    s, k = 1.15, 0.9
+    by_factor = mp.simulate(1, 60, 0.0, 0.3, overrides={"twitch_time_scale": s, "twitch_amplitude_scale": k})
+    by_hand = mp.simulate(1, 60, 0.0, 0.3, overrides={
+        "twitch_tau1": 0.0326 * s, "twitch_tau2": 0.034 * s, "twitch_a1": 48144.0 * k, "twitch_a2": 45845.0 * k})
+    assert np.array_equal(by_factor.se_force_N.to_numpy(), by_hand.se_force_N.to_numpy())
+    assert not np.array_equal(by_factor.se_force_N.to_numpy(), mp.simulate(1, 60, 0.0, 0.3).se_force_N.to_numpy())
+    meta = by_factor.attrs["musclepipe"]
+    assert meta["overrides"] == {"twitch_time_scale": s, "twitch_amplitude_scale": k}
+    assert meta["parameters"]["twitch_tau1"] == 0.0326 * s  # the constants the kernel used
+
+
+def test_amplitude_factor_scales_the_force_of_model_1_exactly():
+    """Model 1 is linear in the CE force from rest (SPEC §2): a factor k on both amplitudes is
+    k on the force, to rounding."""
+    base = mp.simulate(1, 100, 0.0, 0.3).se_force_N.to_numpy()
+    big = mp.simulate(1, 100, 0.0, 0.3, overrides={"twitch_amplitude_scale": 1.2}).se_force_N.to_numpy()
+    np.testing.assert_allclose(big, 1.2 * base, rtol=1e-9, atol=1e-12)
+
+
+def test_mean_twitch_matches_the_integral_of_eq_4_1():
+    c = twitch_constants([], np.zeros((1, 0)))
+    for f in (20, 100):
+        t = np.linspace(0, 1 / f, 200_001)
+        h = 48144 * np.exp(-t / 0.0326) - 45845 * np.exp(-t / 0.034)
+        integral = np.sum((h[1:] + h[:-1]) / 2 * np.diff(t)) * f
+        assert mean_twitch(c, f)[0] == pytest.approx(integral, rel=1e-8)
+
+
+def test_the_split_box_warns_and_the_whole_twitch_does_not():
+    """+-20 % on tau1 and tau2 apart leaves eq. 4.1's twitch at 20 Hz in a large part of the box
+    (the issue measured 40 %); the factors at +-20 % never do."""
+    rng = np.random.default_rng(0)
+    split = np.c_[rng.uniform(0.0326 * 0.8, 0.0326 * 1.2, 20_000), rng.uniform(0.034 * 0.8, 0.034 * 1.2, 20_000)]
+    frac = no_pull_fraction(["twitch_tau1", "twitch_tau2"], split, 20)
+    assert 0.3 < frac < 0.5, frac
+    assert no_pull_fraction(["twitch_tau1", "twitch_tau2"], split, 100) < frac
+    (line,) = warnings_for(["twitch_tau1", "twitch_tau2"], split, [20])
+    assert line.startswith("warning: at 20 Hz") and f"{frac:.1%}" in line
+    whole = rng.uniform(0.8, 1.2, (20_000, 2))
+    assert warnings_for(["twitch_time_scale", "twitch_amplitude_scale"], whole, [20, 100]) == []
