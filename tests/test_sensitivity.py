@@ -216,3 +216,103 @@ def test_morris_on_a_linear_function_gives_its_slopes(tmp_path):
     np.testing.assert_allclose(t["mu_star"], [3.0, 0.5, 0.0], atol=1e-9)
     np.testing.assert_allclose(t["sigma"], 0.0, atol=1e-9)
     assert (tmp_path / "indices.png").is_file() and not (tmp_path / "s2.csv").exists()
+
+
+# ----------------------------------------------------------------------------- bounded work
+
+BIG = [
+    ({"samples": 2**30}, "--max-runs"),                                     # Sobol: 2^30 * 6 runs
+    ({"method": "morris", "samples": 100_000_000}, "--max-runs"),           # Morris: 1e8 * 3 runs
+]
+
+
+@pytest.mark.parametrize("change, needle", BIG, ids=["sobol-2^30", "morris-1e8"])
+def test_a_study_over_the_run_cap_is_refused_before_any_work(tmp_path, change, needle):
+    import time
+
+    raw = {"sensitivity": {**GOOD, **change}}
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(app, ["sensitivity", str(_toml(tmp_path / "c.toml", raw)), "--data", str(tmp_path / "data"),
+                                 "--out", str(tmp_path / "out")])
+    assert time.perf_counter() - t0 < 10  # refused from the arithmetic, not after sampling
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], r.stderr
+    assert "raise it with --max-runs" in lines[0]
+    assert not (tmp_path / "data").exists() and not (tmp_path / "out").exists()
+
+
+def test_max_runs_and_memory_budget_are_options(tmp_path):
+    """--max-runs lowers (or raises) the cap; --max-memory the memory budget; each refusal names
+    its limit and how to raise it."""
+    raw = {"sensitivity": {**GOOD, "samples": 64}}  # 64 * 6 = 384 runs
+    cfg = str(_toml(tmp_path / "c.toml", raw))
+    args = ["sensitivity", cfg, "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")]
+    r = CliRunner().invoke(app, [*args, "--max-runs", "383"])
+    assert r.exit_code == 2 and "384 runs" in r.stderr and "--max-runs 383" in r.stderr, r.output
+    r = CliRunner().invoke(app, [*args, "--max-runs", "10000000000", "--max-memory", "0.0001"])
+    assert r.exit_code == 2 and "--max-memory" in r.stderr and "memory budget" in r.stderr, r.output
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = CliRunner().invoke(app, [*args, "--max-runs", "many"])
+    assert r.exit_code == 2 and r.stderr.startswith("error: --max-runs"), r.output
+    assert not (tmp_path / "data").exists() and not (tmp_path / "out").exists()
+
+
+# ----------------------------------------------------------------------------- are the indices reliable?
+
+def test_half_design_estimates_are_the_study_at_half_n(tmp_path):
+    """S1_half and ST_half are the indices of the first N/2 base samples, which are the design of
+    N/2 (Sobol' sequences are nested): a study run at N/2 gives them exactly."""
+    full = pd.read_csv(run_study(_ishigami_cfg(512), tmp_path / "n", function=ishigami, plot=False).out / "indices.csv")
+    half = run_study(_ishigami_cfg(256), tmp_path / "h", function=ishigami, plot=False).indices
+    np.testing.assert_array_equal(full["S1_half"], half["S1"])
+    np.testing.assert_array_equal(full["ST_half"], half["ST"])
+    moved = (np.abs(full["S1"] - half["S1"]) <= full["S1_conf"]) & (np.abs(full["ST"] - half["ST"]) <= full["ST_conf"])
+    assert (full["converged"] == moved).all() and full["converged"].all(), full
+    assert full["consistent"].all()
+
+
+def test_an_output_that_changes_between_the_halves_is_not_converged():
+    """An output whose dependence on x2 grows tenfold in the second half of the design: x1's
+    share falls from 0.5 at N/2 to ~0.01 at N, far beyond its interval; x3 (no effect) stays put."""
+    from musclepipe.studies.sensitivity.design import sample
+    from musclepipe.studies.sensitivity.study import Evaluation, analyze_tables, design_of
+
+    cfg = StudyConfig(name="drift", parameters=tuple((f"x{i}", 0.0, 1.0) for i in (1, 2, 3)), outputs=("y",),
+                      samples=256, seed=4)
+    x = sample(design_of(cfg))
+    k = np.where(np.arange(len(x)) < len(x) // 2, 1.0, 10.0)
+    y = x[:, 0] + k * x[:, 1]
+    ind, _, _ = analyze_tables(cfg, x, Evaluation({(1, 100, 0.0): pd.DataFrame({"y": y, "reason": ""})}))
+    ind = ind.set_index("parameter")
+    assert abs(ind.loc["x1", "S1_half"] - 0.5) < 0.1 and ind.loc["x1", "S1"] < 0.1, ind
+    assert not ind.loc["x1", "converged"], ind
+    assert ind.loc["x3", "converged"], ind
+
+
+def test_impossible_indices_are_warned_about_with_what_they_mean():
+    from musclepipe.studies.sensitivity.study import index_warnings
+
+    t = pd.DataFrame([dict(model=1, frequency_hz=100, output="buildup_time_s", parameter="pe_damping", S1=0.71,
+                           S1_conf=0.10, ST=0.51, ST_conf=0.05, converged=True, consistent=False),
+                      dict(model=1, frequency_hz=100, output="y", parameter="b", S1=1.22, S1_conf=0.5, ST=1.3,
+                           ST_conf=0.5, converged=False, consistent=False),
+                      dict(model=1, frequency_hz=100, output="y", parameter="c", S1=0.2, S1_conf=0.1, ST=0.25,
+                           ST_conf=0.1, converged=True, consistent=True)])
+    lines = index_warnings(t)
+    assert len(lines) == 3, lines
+    assert lines[0].startswith("warning: Model 1, 100 Hz: buildup_time_s / pe_damping: S1 0.71 ± 0.10, ST 0.51 ± 0.05")
+    assert "S1 > ST beyond both intervals" in lines[0] and "raise sensitivity.samples" in lines[0]
+    assert "(S1 > 1)" in lines[1] and "at most 1" in lines[1]
+    assert lines[2].startswith("warning: 1 of 3 indices not converged")
+
+
+def test_consistent_flags_s1_above_st_beyond_the_intervals_only():
+    from musclepipe.studies.sensitivity.design import Design
+    from musclepipe.studies.sensitivity.study import _checks
+
+    d = Design(("a",), ((0.0, 1.0),), "sobol", 8)
+    h = dict(S1=0.5, ST=0.5)
+    assert not _checks(d, dict(S1=0.71, S1_conf=0.10, ST=0.51, ST_conf=0.05), h)["consistent"]
+    assert _checks(d, dict(S1=0.71, S1_conf=0.34, ST=0.51, ST_conf=0.24), h)["consistent"]  # intervals overlap
+    assert not _checks(d, dict(S1=1.01, S1_conf=0.5, ST=1.2, ST_conf=0.5), h)["consistent"]

@@ -26,14 +26,25 @@ def sensitivity(
     jobs: Optional[str] = typer.Option(None, "--jobs", "-j", metavar="N", help="local worker processes (default: all cores)"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"),
     dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
+    max_runs: Optional[str] = typer.Option(None, "--max-runs", metavar="N", help="refuse a study of more runs than this (default 500,000)"),
+    max_memory: Optional[str] = typer.Option(None, "--max-memory", metavar="GB", help="refuse a study estimated to hold more memory (default: half this machine's)"),
 ) -> None:
     """Sobol (Saltelli, with S2) or Morris sensitivity of summary outputs to model parameters."""
     from musclepipe.cli.progress import SweepProgress
     from musclepipe.cli.sweep_commands import _count, heal, os_error_line
     from musclepipe.errors import InputError
     from musclepipe.studies.sensitivity import load_study, run_study
+    from musclepipe.studies.sensitivity.limits import check_size
 
-    n_jobs, n_dask = _count("--jobs", jobs), _count("--dask-local", dask_local)
+    n_jobs, n_dask, n_max = _count("--jobs", jobs), _count("--dask-local", dask_local), _count("--max-runs", max_runs)
+    memory = None
+    if max_memory is not None:
+        try:
+            memory = float(max_memory) * 1e9
+        except ValueError:
+            _fail(f"--max-memory {max_memory!r} is not a number of GB")
+        if not 0 < memory < float("inf"):
+            _fail(f"--max-memory {max_memory!r} must be a positive number of GB")
     if scheduler is not None and n_dask is not None:
         _fail("--scheduler and --dask-local exclude each other")
     if scheduler is not None and "://" not in scheduler:
@@ -47,9 +58,11 @@ def sensitivity(
     except InputError as exc:
         _fail(str(exc))
     try:
+        check_size(cfg, n_max, memory)  # before heal() creates anything
         heal(data)
         r = run_study(cfg, out, data=data, jobs=n_jobs, scheduler=scheduler, dask_local=n_dask,
-                      progress=SweepProgress(f"sensitivity-{cfg.name}"))
+                      progress=SweepProgress(f"sensitivity-{cfg.name}"), max_runs=n_max, max_memory=memory,
+                      notify=lambda line: typer.echo(line, err=True))
     except InputError as exc:
         _fail(str(exc))
     except OSError as exc:

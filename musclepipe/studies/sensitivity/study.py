@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+import warnings
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,8 @@ import pandas as pd
 from musclepipe.errors import InputError
 from musclepipe.studies.sensitivity.config import StudyConfig
 from musclepipe.studies.sensitivity.design import Design, analyze, sample
+from musclepipe.studies.sensitivity.limits import check_size
+from musclepipe.studies.sensitivity.twitch import warnings_for as twitch_warnings
 
 CASE = ("model", "frequency_hz", "load_N")
 
@@ -122,17 +125,40 @@ def simulate_design(cfg: StudyConfig, x: np.ndarray, data, *, jobs=None, schedul
     return Evaluation(tables, counts)
 
 
+def half_design(design: Design) -> Design:
+    """The design's first half: N/2 base samples (the first N/2 points of a Sobol' sequence of N
+    are the sequence of N/2, so the first N/2 blocks are that design), or r/2 trajectories."""
+    return replace(design, samples=design.samples // 2)
+
+
+def _checks(design: Design, full: dict, half: dict) -> dict:
+    """The half-design's estimates beside the full one's, ``converged`` (each index moved from
+    N/2 to N by no more than its interval at N) and ``consistent`` (Sobol: S1 <= 1, and S1 not
+    above ST beyond both intervals: S1 is a part of ST)."""
+    if design.method == "sobol":
+        moved = [abs(full[k] - half[k]) <= full[f"{k}_conf"] for k in ("S1", "ST")]
+        consistent = not (full["S1"] > 1 or full["S1"] - full["S1_conf"] > full["ST"] + full["ST_conf"])
+        return {"S1_half": half["S1"], "ST_half": half["ST"], "converged": bool(all(moved)), "consistent": consistent}
+    moved = abs(full["mu_star"] - half["mu_star"]) <= full["mu_star_conf"]
+    return {"mu_star_half": half["mu_star"], "converged": bool(moved)}
+
+
 def analyze_tables(cfg: StudyConfig, x: np.ndarray, evaluation: Evaluation):
-    """-> (indices, s2, excluded) DataFrames, from each case's table of outputs."""
+    """-> (indices, s2, excluded) DataFrames, from each case's table of outputs; each index with
+    its estimate from the design's first half and the checks of :func:`_checks`."""
     design = design_of(cfg)
+    half = half_design(design)
+    n_half = half.samples * design.block
     rows, s2rows, excluded = [], [], []
     for case, t in evaluation.tables.items():
         key = dict(zip(CASE, case))
         for o in cfg.outputs_for(case[0]):
-            res = analyze(design, x, t[o].to_numpy(dtype=float))
-            for r in res.rows:
+            y = t[o].to_numpy(dtype=float)
+            res = analyze(design, x, y)
+            res_half = analyze(half, x[:n_half], y[:n_half])
+            for r, h in zip(res.rows, res_half.rows):
                 rows.append({**key, "output": o, **r, "blocks_used": res.blocks_used,
-                             "blocks_dropped": res.blocks_dropped})
+                             "blocks_dropped": res.blocks_dropped, **_checks(design, r, h)})
             s2rows += [{**key, "output": o, **r} for r in res.s2]
             bad = ~np.isfinite(t[o].to_numpy(dtype=float))
             for i in np.flatnonzero(bad):
@@ -160,22 +186,79 @@ class StudyResult:
     files: list[str]
 
 
-def run_study(cfg: StudyConfig, out, *, data=None, function=None, plot: bool = True, **executor) -> StudyResult:
-    """Sample, evaluate (the simulator into ``data``, or ``function``), analyse, write OUT."""
+def run_study(cfg: StudyConfig, out, *, data=None, function=None, plot: bool = True, max_runs: int | None = None,
+              max_memory: float | None = None, notify=None, **executor) -> StudyResult:
+    """Sample, evaluate (the simulator into ``data``, or ``function``), analyse, write OUT.
+
+    Refused before anything is sampled when the study's runs exceed ``max_runs`` or its memory
+    ``max_memory`` (bytes; :func:`.limits.check_size`).  ``notify(line)`` gets the warnings
+    (:func:`warnings.warn` when None): before the runs, where the box leaves the twitch
+    (:mod:`.twitch`); after, indices that are not consistent."""
     if (data is None) == (function is None):
         raise InputError("a study evaluates either the simulator (--data DIR) or a function")
+    check_size(cfg, max_runs, max_memory)
+    notify = notify or _warn
     t0 = time.perf_counter()
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {str(out)!r} is not a directory")
     x = sample(design_of(cfg))
+    if function is None:
+        for line in twitch_warnings(cfg.names, x, cfg.frequencies):
+            notify(line)
     ev = evaluate_function(cfg, x, function) if function is not None else simulate_design(cfg, x, data, **executor)
     indices, s2, excluded = analyze_tables(cfg, x, ev)
+    for line in index_warnings(indices):
+        notify(line)
     files = write_study(cfg, out, x, ev, indices, s2, excluded, plot=plot)
     wall = time.perf_counter() - t0
+    checks = {"not_converged": int((~indices["converged"]).sum()) if "converged" in indices else 0,
+              "inconsistent": int((~indices["consistent"]).sum()) if "consistent" in indices else 0}
     _write_json(out / "study.json", {"config": asdict(cfg), "points": len(x), "cases": len(ev.tables),
-                                     "sweep": ev.sweep, "excluded_points": len(excluded), "wall_s": round(wall, 3)})
+                                     "sweep": ev.sweep, "excluded_points": len(excluded), "checks": checks,
+                                     "wall_s": round(wall, 3)})
     return StudyResult(out, indices, s2, excluded, len(x) * len(ev.tables), ev.sweep, wall, files + ["study.json"])
+
+
+def _warn(line: str) -> None:
+    warnings.warn(line.removeprefix("warning: "), StudyWarning, stacklevel=3)
+
+
+class StudyWarning(UserWarning):
+    """A study's result to read with care (the twitch left, indices not consistent)."""
+
+
+#: at most this many inconsistent indices are named one by one on stderr
+NAMED = 8
+
+
+def _where(r) -> str:
+    fmt = {"model": "Model {}", "frequency_hz": "{} Hz", "load_N": "{} N"}
+    return ", ".join(fmt[c].format(f"{r[c]:g}" if isinstance(r[c], float) else r[c]) for c in CASE if c in r)
+
+
+def index_warnings(indices: pd.DataFrame) -> list[str]:
+    """Lines for the indices a reader must not take at face value: S1 > 1 or S1 above ST beyond
+    both intervals (neither is possible: the estimate is noise at this N, or biased by the blocks
+    left out), and the count of indices not converged between N/2 and N."""
+    lines = []
+    if "consistent" in indices:
+        bad = indices[~indices["consistent"].astype(bool)]
+        for _, r in bad.head(NAMED).iterrows():
+            where = _where(r)
+            why = "S1 > 1" if r.S1 > 1 else "S1 > ST beyond both intervals"
+            lines.append(f"warning: {where + ': ' if where else ''}{r.output} / {r.parameter}: S1 {r.S1:.2f} ± "
+                         f"{r.S1_conf:.2f}, ST {r.ST:.2f} ± {r.ST_conf:.2f} ({why}); S1 is a share of the variance "
+                         f"(at most 1) and a part of ST, so this estimate is noise at this N (or biased by "
+                         f"left-out blocks): raise sensitivity.samples")
+        if len(bad) > NAMED:
+            lines.append(f"warning: {len(bad) - NAMED} more indices like these (indices.csv column consistent)")
+    if "converged" in indices:
+        n = int((~indices["converged"].astype(bool)).sum())
+        if n:
+            lines.append(f"warning: {n} of {len(indices)} indices not converged: they moved from N/2 to N by more "
+                         f"than their 95 % interval (indices.csv column converged); raise sensitivity.samples")
+    return lines
 
 
 def write_study(cfg, out: Path, x, ev: Evaluation, indices, s2, excluded, plot: bool = True) -> list[str]:
