@@ -316,3 +316,44 @@ def test_consistent_flags_s1_above_st_beyond_the_intervals_only():
     assert not _checks(d, dict(S1=0.71, S1_conf=0.10, ST=0.51, ST_conf=0.05), h)["consistent"]
     assert _checks(d, dict(S1=0.71, S1_conf=0.34, ST=0.51, ST_conf=0.24), h)["consistent"]  # intervals overlap
     assert not _checks(d, dict(S1=1.01, S1_conf=0.5, ST=1.2, ST_conf=0.5), h)["consistent"]
+
+
+def test_tendon_and_gain_indices_agree_with_an_independent_estimate(tmp_path):
+    """The shipped study's box (Model 1, 100 Hz, N = 64 here): S1 and ST of the tendon stiffness
+    and the gain through the CLI's path (SALib, the sweep) against a pick-freeze estimate of our
+    own (Saltelli 2010's S1 on centred values, Jansen's ST) on independent uniform random points run with
+    summarize_batch; they agree within max(0.03, 2.5 x SALib's interval)."""
+    from dataclasses import replace
+
+    import musclepipe as mp
+    from musclepipe.studies.sensitivity import load_study
+
+    cfg = replace(load_study("configs/sensitivity-thesis.toml"), models=(1,), frequencies=(100,), samples=64,
+                  outputs=("saturation_point_N", "ending_point_mm"), listed=(), path=None, source_sha256=None)
+    assert {"twitch_time_scale", "twitch_amplitude_scale"} <= set(cfg.names)
+    ours = run_study(cfg, tmp_path / "out", data=tmp_path / "data", jobs=1, plot=False).indices.set_index(
+        ["output", "parameter"])
+    rng = np.random.default_rng(11)
+    lo, hi = np.array([p[1] for p in cfg.parameters]), np.array([p[2] for p in cfg.parameters])
+    m = 256
+    a, b = lo + (hi - lo) * rng.random((m, len(lo))), lo + (hi - lo) * rng.random((m, len(lo)))
+    checked = ("se_stiffness", "newtons_per_gram")
+    mats = [a, b]
+    for name in checked:
+        ab = a.copy()
+        ab[:, cfg.names.index(name)] = b[:, cfg.names.index(name)]
+        mats.append(ab)
+    pts = np.vstack(mats)
+    res = mp.summarize_batch(1, [mp.RunSpec(100, 0.0, dict(zip(cfg.names, map(float, row)))) for row in pts])
+    for out in cfg.outputs:
+        y = np.array([r.row[out] for r in res]).reshape(len(mats), m)
+        y = y - np.mean(y[:2])  # centred: the S1 estimator's spread grows with the mean
+        fa, fb = y[0], y[1]
+        var = np.var(np.r_[fa, fb])
+        for k, name in enumerate(checked):
+            fab = y[2 + k]
+            s1 = np.mean(fb * (fab - fa)) / var
+            st = 0.5 * np.mean((fa - fab) ** 2) / var
+            row = ours.loc[(out, name)]
+            assert abs(s1 - row.S1) <= max(0.03, 2.5 * row.S1_conf), (out, name, s1, row.S1, row.S1_conf)
+            assert abs(st - row.ST) <= max(0.03, 2.5 * row.ST_conf), (out, name, st, row.ST, row.ST_conf)
