@@ -201,8 +201,34 @@ def test_report_section_reads_the_indices_file(tmp_path):
     pd.DataFrame([["y", "a", 0.70, 0.05, 0.75, 0.04, 64, 0], ["y", "b", 0.20, 0.05, 0.24, 0.03, 64, 0],
                   ["y", "c", 0.00, 0.004, 0.001, 0.002, 64, 0]], columns=cols).to_csv(tmp_path / "indices.csv", index=False)
     md = sensitivity_section(tmp_path, tmp_path).markdown
-    assert "`y` is driven most by `a` (ST 0.75 ± 0.04, S1 0.70), then `b` (ST 0.24 ± 0.03)" in md
-    assert "interactions carry 10% of the variance" in md and "ST below 0.02 (95 %) for `c`" in md
+    assert "`y` is driven most by `a` (ST 0.75 ± 0.04, S1 0.70 ± 0.05), then `b` (ST 0.24 ± 0.03, S1 0.20 ± 0.05)" in md
+    assert "interactions carry 0.10 of the variance (1 − ΣS1; within ± 0.10" in md
+    assert "ST below 0.02 (95 %) for `c`" in md
+
+
+def test_report_sentences_count_the_points_left_out_and_flag_unreliable_indices(tmp_path):
+    from musclepipe.analysis.sensitivity_section import sensitivity_section
+
+    cols = ["frequency_hz", "output", "parameter", "S1", "S1_conf", "ST", "ST_conf", "blocks_used", "blocks_dropped",
+            "converged", "consistent"]
+    pd.DataFrame([[20, "y", "a", 0.70, 0.05, 0.75, 0.04, 60, 4, False, True],
+                  [20, "y", "b", 0.20, 0.05, 0.10, 0.03, 60, 4, True, False],
+                  [100, "y", "a", 0.70, 0.05, 0.75, 0.04, 64, 0, True, True],
+                  [100, "y", "b", 0.20, 0.05, 0.24, 0.03, 64, 0, True, True]],
+                 columns=cols).to_csv(tmp_path / "indices.csv", index=False)
+    reason = "saturation point <= 0 (no net pull): no build-up time or release quantities"
+    pd.DataFrame({"frequency_hz": [20] * 5 + [100], "output": ["y"] * 6, "point": range(6), "block": [0, 0, 1, 2, 3, 0],
+                  "reason": [reason] * 4 + ["diverged", "x"]})[:5].to_csv(tmp_path / "excluded.csv", index=False)
+    (tmp_path / "study.json").write_text('{"points": 384, "excluded_points": 5, "config": {"samples": 64}}')
+    md = sensitivity_section(tmp_path, tmp_path).markdown
+    line20 = next(ln for ln in md.splitlines() if ln.startswith("- 20 Hz"))
+    assert f"(5 of 384 points had no value (4 {reason}; 1 diverged), so 4 of 64 base samples left out" in line20
+    assert "`a` (ST 0.75 ± 0.04, S1 0.70 ± 0.05; not converged" in line20
+    assert "`b` (ST 0.10 ± 0.03, S1 0.20 ± 0.05; inconsistent" in line20
+    line100 = next(ln for ln in md.splitlines() if ln.startswith("- 100 Hz"))
+    assert "left out" not in line100 and "converged" not in line100
+    assert "5 (point, output) pairs had no value" in md
+    assert "Checks: 3 of 4 indices converged" in md and "1 with S1 above ST beyond both intervals" in md
 
 
 def test_morris_on_a_linear_function_gives_its_slopes(tmp_path):
@@ -357,3 +383,20 @@ def test_tendon_and_gain_indices_agree_with_an_independent_estimate(tmp_path):
             row = ours.loc[(out, name)]
             assert abs(s1 - row.S1) <= max(0.03, 2.5 * row.S1_conf), (out, name, s1, row.S1, row.S1_conf)
             assert abs(st - row.ST) <= max(0.03, 2.5 * row.ST_conf), (out, name, st, row.ST, row.ST_conf)
+
+
+def test_figures_one_per_model_at_page_width(tmp_path):
+    """A study of two models draws a figure per model, each 7 in wide (a page inside its
+    margins) at 150 dpi, so its 7-pt labels print at 7 pt."""
+    from PIL import Image
+
+    from musclepipe.studies.sensitivity.plot import plot_indices
+
+    rows = [dict(model=m, frequency_hz=f, output=o, parameter=p, S1=0.3, S1_conf=0.05, ST=0.35, ST_conf=0.04,
+                 blocks_used=64, blocks_dropped=0, converged=p != "b", consistent=True)
+            for m in (1, 9) for f in (20, 100) for o in ("y", "z") for p in ("a", "b", "c")]
+    paths = plot_indices(pd.DataFrame(rows), tmp_path, "sobol", "t")
+    assert [p.name for p in paths] == ["indices-model1.png", "indices-model9.png"]
+    for p in paths:
+        with Image.open(p) as im:
+            assert im.size[0] == 7 * 150 and im.size[1] < 7 * 150, im.size

@@ -22,7 +22,7 @@ def _fail(message: str, code: int = 2):
 def sensitivity(
     config: str = typer.Argument(..., metavar="CONFIG", help="study config (TOML [sensitivity]), e.g. configs/sensitivity-thesis.toml"),
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the runs (DIR/summary; cached, resumable)"),
-    out: str = typer.Option(..., "--out", "-o", metavar="OUT", help="folder for indices.csv, s2.csv, points.csv, excluded.csv, indices.png"),
+    out: str = typer.Option(..., "--out", "-o", metavar="OUT", help="folder for indices.csv, s2.csv, points.csv, excluded.csv, the figures"),
     jobs: Optional[str] = typer.Option(None, "--jobs", "-j", metavar="N", help="local worker processes (default: all cores)"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster"),
     dask_local: Optional[str] = typer.Option(None, "--dask-local", metavar="N", help="start a loopback Dask LocalCluster with N workers"),
@@ -74,7 +74,7 @@ def sensitivity(
     typer.echo(f"sensitivity {cfg.name}: {cfg.method}, {len(cfg.names)} parameters, N={cfg.samples}: {r.runs} runs "
                f"({s['computed']} computed, {s['cached']} already complete, {s['failed']} failed; "
                f"{s['executor'] or 'nothing to run'}; {r.wall_s:.2f} s) -> {Path(out) / 'indices.csv'}, "
-               f"{Path(out) / 'indices.png'}")
+               + ", ".join(str(Path(out) / f) for f in r.files if f.endswith(".png")))
     if len(r.excluded):
         for (o, reason), g in r.excluded.groupby(["output", "reason"], sort=False):
             typer.echo(f"left out of the indices of {o}: {len(g)} points ({g['block'].nunique()} blocks): {reason}", err=True)

@@ -10,15 +10,17 @@ Ishigami's); both give one table of outputs per case, and from there the path is
 Files under OUT:
 
 * ``indices.csv``: ``[model, frequency_hz, load_N,] output, parameter, S1, S1_conf, ST, ST_conf``
-  (Morris: ``mu_star, mu_star_conf, sigma, mu``), then ``blocks_used, blocks_dropped``; the case
-  columns where the config gives a list;
+  (Morris: ``mu_star, mu_star_conf, sigma, mu``), then ``blocks_used, blocks_dropped``, the
+  first half's ``S1_half, ST_half`` (Morris ``mu_star_half``), ``converged`` and (Sobol)
+  ``consistent``; the case columns where the config gives a list;
 * ``s2.csv``: second-order indices ``parameter_1, parameter_2, S2, S2_conf`` (Sobol with S2);
 * ``points.csv``: every point of every case, its run id, parameter values and outputs (the
   table the indices come from: :func:`analyze_tables` on it gives them again);
 * ``excluded.csv``: the points whose output is not finite (a diverged run, a quantity not
   measured) and why; their blocks are left out of the indices (:mod:`.design`);
-* ``indices.png``: S1 and ST (Morris: mu* and sigma) with their intervals, a panel per output
-  and case; ``study.json``: the config, counts and the sweep's outcome.
+* ``indices.png`` (``indices-model1.png``, ... where the study has several models): S1 and ST
+  (Morris: mu* and sigma) with their intervals, a panel per output and case (:mod:`.plot`);
+  ``study.json``: the config, counts, the checks and the sweep's outcome.
 """
 
 from __future__ import annotations
@@ -166,7 +168,9 @@ def analyze_tables(cfg: StudyConfig, x: np.ndarray, evaluation: Evaluation):
                                  "run_id": t["run_id"].iat[i] if "run_id" in t else "",
                                  **{n: float(v) for n, v in zip(cfg.names, x[i])}, "reason": t["reason"].iat[i]})
     drop = [c for c in CASE if c not in _listed(cfg)]
-    frames = [pd.DataFrame(r) for r in (rows, s2rows, excluded)]
+    frames = [pd.DataFrame(r) for r in (rows, s2rows)]
+    # with its header when empty: a reader finds the columns either way
+    frames.append(pd.DataFrame(excluded, columns=[*CASE, "output", "point", "block", "run_id", *cfg.names, "reason"]))
     return tuple(f.drop(columns=[c for c in drop if c in f.columns]) for f in frames)
 
 
@@ -285,8 +289,7 @@ def write_study(cfg, out: Path, x, ev: Evaluation, indices, s2, excluded, plot: 
     if plot:
         from musclepipe.studies.sensitivity.plot import plot_indices
 
-        plot_indices(indices, out / "indices.png", cfg.method, title=cfg.name)
-        names.append("indices.png")
+        names += [f.name for f in plot_indices(indices, out, cfg.method, title=cfg.name)]
     return names
 
 
