@@ -29,8 +29,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-PARAMS = ("se_stiffness", "pe_stiffness", "pe_damping", "muscle_mass", "load_mass", "newtons_per_gram", "twitch_tau1",
-          "twitch_tau2")
+PARAMS = ("se_stiffness", "pe_stiffness", "pe_damping", "muscle_mass", "load_mass", "newtons_per_gram",
+          "twitch_time_scale", "twitch_amplitude_scale")
 
 
 def config_text(samples: int) -> str:

@@ -400,3 +400,22 @@ def test_figures_one_per_model_at_page_width(tmp_path):
     for p in paths:
         with Image.open(p) as im:
             assert im.size[0] == 7 * 150 and im.size[1] < 7 * 150, im.size
+
+
+def test_a_box_that_leaves_the_twitch_is_warned_about_before_anything_runs(tmp_path):
+    """+-20 % on twitch_tau1 and twitch_tau2 apart: the warning names the share of the design at
+    20 Hz whose per-period mean twitch is <= 0, and comes before the sweep has written a file."""
+    raw = {"sensitivity": {"name": "split", "model": 1, "frequency": 20, "samples": 8, "duration": 0.3,
+                           "outputs": ["saturation_point_N"],
+                           "parameters": {"twitch_tau1": {"relative": 0.2}, "twitch_tau2": {"relative": 0.2}}}}
+    seen = []
+
+    def notify(line):
+        seen.append((line, (tmp_path / "data").exists()))
+
+    r = run_study(study_from_dict(raw), tmp_path / "out", data=tmp_path / "data", jobs=1, plot=False, notify=notify)
+    twitch = [(ln, existed) for ln, existed in seen if "mean twitch" in ln]
+    assert len(twitch) == 1 and not twitch[0][1], seen
+    share = float(twitch[0][0].split(" is <= 0 at ")[1].split("%")[0]) / 100
+    pts = pd.read_csv(r.out / "points.csv")
+    assert share > 0.1 and abs(share - (pts["saturation_point_N"] <= 0).mean()) < 0.15, (share, pts)
