@@ -342,6 +342,7 @@ def test_consistent_flags_s1_above_st_beyond_the_intervals_only():
     assert not _checks(d, dict(S1=0.71, S1_conf=0.10, ST=0.51, ST_conf=0.05), h)["consistent"]
     assert _checks(d, dict(S1=0.71, S1_conf=0.34, ST=0.51, ST_conf=0.24), h)["consistent"]  # intervals overlap
     assert not _checks(d, dict(S1=1.01, S1_conf=0.5, ST=1.2, ST_conf=0.5), h)["consistent"]
+    assert not _checks(d, dict(S1=3e-4, S1_conf=1e-4, ST=1e-5, ST_conf=5e-6), h)["consistent"]  # near 0 too
 
 
 def test_tendon_and_gain_indices_agree_with_an_independent_estimate(tmp_path):

@@ -135,8 +135,8 @@ def half_design(design: Design) -> Design:
 
 def _checks(design: Design, full: dict, half: dict) -> dict:
     """The half-design's estimates beside the full one's, ``converged`` (each index moved from
-    N/2 to N by no more than its interval at N) and ``consistent`` (Sobol: S1 <= 1, and S1 not
-    above ST beyond both intervals: S1 is a part of ST)."""
+    N/2 to N by no more than its interval at N) and ``consistent`` (Sobol: S1 <= 1, and S1's
+    interval not wholly above ST's: S1 is a part of ST)."""
     if design.method == "sobol":
         moved = [abs(full[k] - half[k]) <= full[f"{k}_conf"] for k in ("S1", "ST")]
         consistent = not (full["S1"] > 1 or full["S1"] - full["S1_conf"] > full["ST"] + full["ST_conf"])
@@ -241,6 +241,11 @@ def _where(r) -> str:
     return ", ".join(fmt[c].format(f"{r[c]:g}" if isinstance(r[c], float) else r[c]) for c in CASE if c in r)
 
 
+def _num(v: float) -> str:
+    """Two decimals, or two significant digits below 0.01 (an index near 0 still reads)."""
+    return f"{v:.2f}" if abs(v) >= 0.01 or v == 0 else f"{v:.2g}"
+
+
 def index_warnings(indices: pd.DataFrame) -> list[str]:
     """Lines for the indices a reader must not take at face value: S1 > 1 or S1 above ST beyond
     both intervals (neither is possible: the estimate is noise at this N, or biased by the blocks
@@ -251,8 +256,8 @@ def index_warnings(indices: pd.DataFrame) -> list[str]:
         for _, r in bad.head(NAMED).iterrows():
             where = _where(r)
             why = "S1 > 1" if r.S1 > 1 else "S1 > ST beyond both intervals"
-            lines.append(f"warning: {where + ': ' if where else ''}{r.output} / {r.parameter}: S1 {r.S1:.2f} ± "
-                         f"{r.S1_conf:.2f}, ST {r.ST:.2f} ± {r.ST_conf:.2f} ({why}); S1 is a share of the variance "
+            lines.append(f"warning: {where + ': ' if where else ''}{r.output} / {r.parameter}: S1 {_num(r.S1)} ± "
+                         f"{_num(r.S1_conf)}, ST {_num(r.ST)} ± {_num(r.ST_conf)} ({why}); S1 is a share of the variance "
                          f"(at most 1) and a part of ST, so this estimate is noise at this N (or biased by "
                          f"left-out blocks): raise sensitivity.samples")
         if len(bad) > NAMED:
