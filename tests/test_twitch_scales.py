@@ -6,6 +6,7 @@ factors existed; away from 1 a factor is exactly the same run as its constants s
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 import pytest
@@ -109,3 +110,46 @@ def test_the_split_box_warns_and_the_whole_twitch_does_not():
     assert line.startswith("warning: at 20 Hz") and f"{frac:.1%}" in line
     whole = rng.uniform(0.8, 1.2, (20_000, 2))
     assert warnings_for(["twitch_time_scale", "twitch_amplitude_scale"], whole, [20, 100]) == []
+
+
+def _eq41(c, t):
+    return c["twitch_a1"] * np.exp(-t / c["twitch_tau1"]) - c["twitch_a2"] * np.exp(-t / c["twitch_tau2"])
+
+
+def test_the_physiologists_description_of_the_thesis_twitch():
+    from musclepipe.studies.sensitivity.twitch import describe
+
+    d, c = describe(), resolve()
+    assert d["peak_g"] == 48144.0 - 45845.0 and d["time_to_peak_s"] == 0.0  # no rise: it starts at its peak
+    assert _eq41(c, d["half_relaxation_s"]) == pytest.approx(d["peak_g"] / 2, rel=1e-9)
+    t = np.linspace(0, d["half_relaxation_s"], 10_001)
+    assert (_eq41(c, t[:-1]) > d["peak_g"] / 2).all()  # the first time it is at half
+    assert d["zero_crossing_s"] == pytest.approx(math.log(48144 / 45845) / (1 / 0.0326 - 1 / 0.034), rel=1e-9)
+
+
+def test_a_rising_twitch_is_described_by_its_own_peak():
+    from musclepipe.studies.sensitivity.twitch import describe
+
+    c = {"twitch_a1": 1.0, "twitch_tau1": 0.05, "twitch_a2": 1.0, "twitch_tau2": 0.01}
+    d = describe(c)
+    t = np.linspace(0, 0.5, 500_001)
+    h = _eq41(c, t)
+    assert d["time_to_peak_s"] == pytest.approx(t[np.argmax(h)], abs=2e-6)
+    assert d["peak_g"] == pytest.approx(h.max(), rel=1e-9)
+    after = t[(t > d["time_to_peak_s"]) & (h <= d["peak_g"] / 2)][0]
+    assert d["half_relaxation_s"] == pytest.approx(after - d["time_to_peak_s"], abs=2e-6)
+
+
+@pytest.mark.parametrize("s, k", [(0.8, 1.2), (1.0, 1.0), (1.37, 0.55)])
+def test_factors_and_description_convert_both_ways(s, k):
+    from musclepipe.studies.sensitivity.twitch import describe, factors_from
+
+    d = describe(resolve({"twitch_time_scale": s, "twitch_amplitude_scale": k}))
+    base = describe()
+    assert d["peak_g"] == pytest.approx(k * base["peak_g"], rel=1e-12)
+    assert d["half_relaxation_s"] == pytest.approx(s * base["half_relaxation_s"], rel=1e-9)
+    back = factors_from(d["peak_g"], d["half_relaxation_s"])
+    assert back["twitch_time_scale"] == pytest.approx(s, rel=1e-9)
+    assert back["twitch_amplitude_scale"] == pytest.approx(k, rel=1e-12)
+    with pytest.raises(mp.InputError, match="peaks at t = 0"):
+        factors_from(d["peak_g"], d["half_relaxation_s"], time_to_peak_s=0.02)

@@ -23,8 +23,11 @@ The frequency is the base stimulus frequency; Models 7-8 change it by the reflex
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from musclepipe.errors import InputError
 from musclepipe.model.parameters import BY_NAME, TWITCH_SCALES
 
 TWITCH = ("twitch_a1", "twitch_tau1", "twitch_a2", "twitch_tau2")
@@ -74,3 +77,58 @@ def warnings_for(names, x: np.ndarray, frequencies) -> list[str]:
                          f"than a contraction; vary twitch_time_scale and twitch_amplitude_scale (the twitch as "
                          f"a whole) instead of its four constants apart")
     return lines
+
+
+# --------------------------------------------------------------------------- the physiologist's terms
+
+def _h(c: dict[str, float], t: float) -> float:
+    return c["twitch_a1"] * math.exp(-t / c["twitch_tau1"]) - c["twitch_a2"] * math.exp(-t / c["twitch_tau2"])
+
+
+def describe(constants: dict[str, float] | None = None) -> dict[str, float]:
+    """The twitch of eq. 4.1 as a physiologist describes one: its peak (g), time to peak and
+    half-relaxation time (s, from the peak until h falls to half of it), and the time it crosses
+    0 (s; after it the twitch pushes).  ``constants``: a1, tau1, a2, tau2 (default: a resolved
+    set's, the thesis's).
+
+    With the thesis's constants the twitch has no rise: h'(0) = a2/tau2 - a1/tau1 < 0, so it
+    peaks at t = 0 at a1 - a2 = 2,299 g and falls from there; a time to peak other than 0 is not
+    a shape eq. 4.1 takes with these constants (the factors keep it at 0)."""
+    from scipy.optimize import brentq
+
+    from musclepipe.model.parameters import resolve
+
+    c = {n: float(v) for n, v in (constants or resolve()).items() if n in TWITCH}
+    a1, t1, a2, t2 = (c[n] for n in TWITCH)
+    slope0 = a2 / t2 - a1 / t1
+    t_peak = 0.0
+    if slope0 > 0 and t1 != t2:  # a rise: the peak where h' = 0
+        t_peak = math.log(a1 * t2 / (a2 * t1)) / (1 / t1 - 1 / t2)
+    peak = _h(c, t_peak)
+    if peak <= 0:
+        raise InputError(f"the twitch never pulls (its largest value is {peak:g} g)")
+    span = 50 * max(t1, t2)
+    ends = [t_peak, span]
+    if _h(c, span) < 0:  # it crosses 0 before the span ends
+        zero = brentq(lambda t: _h(c, t), t_peak, span, xtol=1e-15, rtol=1e-14)
+        ends = [t_peak, zero]
+    else:
+        zero = math.inf
+    half = brentq(lambda t: _h(c, t) - peak / 2, *ends, xtol=1e-15, rtol=1e-14)
+    return {"peak_g": peak, "time_to_peak_s": t_peak, "half_relaxation_s": half - t_peak, "zero_crossing_s": zero}
+
+
+def factors_from(peak_g: float, half_relaxation_s: float, time_to_peak_s: float = 0.0) -> dict[str, float]:
+    """The factors (``twitch_time_scale``, ``twitch_amplitude_scale``) that give the thesis's
+    twitch this peak (g) and half-relaxation time (s): the factors scale the peak and every time
+    of the twitch (k h(t / s)), so each is a ratio to the thesis's :func:`describe`.  A time to peak
+    other than the thesis's (0) is refused: the factors cannot give it."""
+    base = describe()
+    if time_to_peak_s != base["time_to_peak_s"]:
+        raise InputError(f"time to peak {time_to_peak_s:g} s: the twitch of eq. 4.1 with the thesis's constants "
+                         f"peaks at t = 0 and the factors keep it there")
+    for label, v in (("peak", peak_g), ("half-relaxation time", half_relaxation_s)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise InputError(f"{label} {v!r} must be a positive number")
+    return {"twitch_time_scale": half_relaxation_s / base["half_relaxation_s"],
+            "twitch_amplitude_scale": peak_g / base["peak_g"]}
