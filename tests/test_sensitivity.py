@@ -236,7 +236,9 @@ def test_morris_on_a_linear_function_gives_its_slopes(tmp_path):
     units of the range), so mu* = |slope| and sigma = 0 exactly."""
     cfg = StudyConfig(name="lin", parameters=tuple((f"x{i}", 0.0, 1.0) for i in (1, 2, 3)), outputs=("y",),
                       method="morris", samples=20, seed=2)
+    (tmp_path / "indices-model7.png").write_bytes(b"an earlier study's figure")
     run_study(cfg, tmp_path, function=lambda x: {"y": 3 * x[:, 0] - 0.5 * x[:, 1]})
+    assert not (tmp_path / "indices-model7.png").exists()  # not of these indices: removed
     t = pd.read_csv(tmp_path / "indices.csv").set_index("parameter")
     assert {"mu_star", "mu_star_conf", "sigma"} <= set(t.columns)
     np.testing.assert_allclose(t["mu_star"], [3.0, 0.5, 0.0], atol=1e-9)

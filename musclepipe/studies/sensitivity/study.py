@@ -294,7 +294,11 @@ def write_study(cfg, out: Path, x, ev: Evaluation, indices, s2, excluded, plot: 
     if plot:
         from musclepipe.studies.sensitivity.plot import plot_indices
 
-        names += [f.name for f in plot_indices(indices, out, cfg.method, title=cfg.name)]
+        drawn = [f.name for f in plot_indices(indices, out, cfg.method, title=cfg.name)]
+        for stale in out.glob("indices*.png"):  # an earlier study's figures in this OUT: not of these indices
+            if stale.name not in drawn:
+                stale.unlink()
+        names += drawn
     return names
 
 
