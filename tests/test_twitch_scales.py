@@ -153,3 +153,22 @@ def test_factors_and_description_convert_both_ways(s, k):
     assert back["twitch_amplitude_scale"] == pytest.approx(k, rel=1e-12)
     with pytest.raises(mp.InputError, match="peaks at t = 0"):
         factors_from(d["peak_g"], d["half_relaxation_s"], time_to_peak_s=0.02)
+
+
+def test_the_factors_in_a_sweep_config_and_in_set():
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+    from musclepipe.pipeline.config import config_from_dict
+    from musclepipe.pipeline.expand import expand
+
+    cfg = config_from_dict({"sweep": {"name": "t", "models": 1, "frequencies": 100,
+                                      "set": {"twitch_time_scale": [0.9, 1.0, 1.1], "twitch_amplitude_scale": 1.2}}})
+    runs = expand(cfg)
+    assert len(runs) == 3 and len({r.run_id for r in runs}) == 3
+    assert [r.config["parameters"]["twitch_tau1"] for r in runs] == [0.0326 * 0.9, 0.0326, 0.0326 * 1.1]
+    assert all(r.config["parameters"]["twitch_a2"] == 45845.0 * 1.2 for r in runs)
+    with pytest.raises(mp.InputError, match="twitch_amplitude_scale"):
+        config_from_dict({"sweep": {"name": "t", "models": 1, "frequencies": 100, "set": {"twitch_amplitude_scale": -1}}})
+    r = CliRunner().invoke(app, ["run", "-m", "1", "-f", "100", "-s", "twitch_time_scale=0", "-o", "x.parquet"])
+    assert r.exit_code == 2 and "twitch_time_scale='0' must be > 0" in r.stderr, r.output
