@@ -4,8 +4,9 @@ sampled when they exceed ``--max-runs`` or the memory budget (docs/sensitivity.m
 A design of N base samples holds N*(2D+2) points (Sobol with S2; N*(D+2) without), r
 trajectories r*(D+1) (Morris); every point runs at every model, frequency and load.  The memory is
 estimated from the runs: each made run (its id, config and parameter set) held
-:data:`BYTES_PER_RUN` in the shipped study (D = 8; tracemalloc of ``point_runs`` over its 2,304
-runs: 16.6 kB a run, rounded up for the sweep's own bookkeeping), plus the design matrix.
+:data:`BYTES_PER_RUN` (tracemalloc of ``point_runs`` over the 2,304 runs of an 8-parameter study
+of Models 1 and 9 at N = 32: 16.6 kB a run, rounded up for the sweep's own bookkeeping), plus the
+design matrix.
 """
 
 from __future__ import annotations
