@@ -210,11 +210,11 @@ def test_report_sentences_count_the_points_left_out_and_flag_unreliable_indices(
     from musclepipe.analysis.sensitivity_section import sensitivity_section
 
     cols = ["frequency_hz", "output", "parameter", "S1", "S1_conf", "ST", "ST_conf", "blocks_used", "blocks_dropped",
-            "converged", "consistent"]
-    pd.DataFrame([[20, "y", "a", 0.70, 0.05, 0.75, 0.04, 60, 4, False, True],
-                  [20, "y", "b", 0.20, 0.05, 0.10, 0.03, 60, 4, True, False],
-                  [100, "y", "a", 0.70, 0.05, 0.75, 0.04, 64, 0, True, True],
-                  [100, "y", "b", 0.20, 0.05, 0.24, 0.03, 64, 0, True, True]],
+            "converged", "consistent", "sum_S1", "sum_S1_conf"]
+    pd.DataFrame([[20, "y", "a", 0.70, 0.05, 0.75, 0.04, 60, 4, False, True, 0.9, 0.07],
+                  [20, "y", "b", 0.20, 0.05, 0.10, 0.03, 60, 4, True, False, 0.9, 0.07],
+                  [100, "y", "a", 0.70, 0.05, 0.75, 0.04, 64, 0, True, True, 0.9, 0.06],
+                  [100, "y", "b", 0.20, 0.05, 0.24, 0.03, 64, 0, True, True, 0.9, 0.06]],
                  columns=cols).to_csv(tmp_path / "indices.csv", index=False)
     reason = "saturation point <= 0 (no net pull): no build-up time or release quantities"
     pd.DataFrame({"frequency_hz": [20] * 5 + [100], "output": ["y"] * 6, "point": range(6), "block": [0, 0, 1, 2, 3, 0],
@@ -227,6 +227,8 @@ def test_report_sentences_count_the_points_left_out_and_flag_unreliable_indices(
     assert "`b` (ST 0.10 ± 0.03, S1 0.20 ± 0.05; inconsistent" in line20
     line100 = next(ln for ln in md.splitlines() if ln.startswith("- 100 Hz"))
     assert "left out" not in line100 and "converged" not in line100
+    assert "interactions carry 0.10 ± 0.07 of the variance (1 − ΣS1)" in line20
+    assert "interactions carry 0.10 ± 0.06 of the variance (1 − ΣS1)" in line100
     assert "5 (point, output) pairs had no value" in md
     assert "Checks: 3 of 4 indices converged" in md and "1 with S1 above ST beyond both intervals" in md
 
@@ -422,3 +424,17 @@ def test_a_box_that_leaves_the_twitch_is_warned_about_before_anything_runs(tmp_p
     share = float(twitch[0][0].split(" is <= 0 at ")[1].split("%")[0]) / 100
     pts = pd.read_csv(r.out / "points.csv")
     assert share > 0.1 and abs(share - (pts["saturation_point_N"] <= 0).mean()) < 0.15, (share, pts)
+
+
+def test_the_sum_of_s1_has_its_own_interval():
+    """Ishigami: sum S1 = (V1 + V2) / V (interactions: V13 / V, 24 %) within its interval, and
+    that interval is the bootstrap's of the sum: narrower than the sum of the S1 intervals (the
+    S1 share their samples)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        t = run_study(_ishigami_cfg(1024), d, function=ishigami, plot=False).indices
+    s, conf = t["sum_S1"].iloc[0], t["sum_S1_conf"].iloc[0]
+    assert (t["sum_S1"] == s).all() and s == pytest.approx(t["S1"].sum(), rel=1e-12)
+    assert abs(s - S1_TRUE.sum()) <= conf, (s, conf, S1_TRUE.sum())
+    assert 0 < conf < t["S1_conf"].sum()

@@ -64,8 +64,8 @@ def _left_out(excluded: pd.DataFrame | None, key: tuple, cols: list[str], output
 def findings(indices: pd.DataFrame, excluded: pd.DataFrame | None = None, points: int | None = None) -> list[str]:
     """One sentence per case and output, every number with its 95 % interval: the parameter with
     the largest total index (ST and S1), the next, the share of variance in interactions
-    (1 - sum S1, within the sum of the S1 intervals: the estimates share their samples, so no
-    tighter bound is known from the intervals alone), the parameters whose ST is negligible
+    (1 - sum S1, with the bootstrap interval of the sum, ``sum_S1_conf``; without it, bounded by
+    the sum of the S1 intervals), the parameters whose ST is negligible
     (upper end of its interval below :data:`NEGLIGIBLE`), and the points left out."""
     cols = [c for c in CASE if c in indices.columns]
     groups = indices.groupby(cols + ["output"], sort=False) if cols else indices.groupby(["output"], sort=False)
@@ -82,7 +82,6 @@ def findings(indices: pd.DataFrame, excluded: pd.DataFrame | None = None, points
         second = top.iloc[1] if len(top) > 1 else None
         null = sorted(g.loc[g["ST"] + g["ST_conf"] < NEGLIGIBLE, "parameter"])
         inter = 1.0 - float(g["S1"].sum())
-        inter_conf = float(g["S1_conf"].sum())
         text = (f"{where + ': ' if where else ''}`{output}` is driven most by `{first.parameter}` "
                 f"(ST {first.ST:.2f} ± {first.ST_conf:.2f}, S1 {first.S1:.2f} ± {first.S1_conf:.2f}"
                 f"{'; its interval reaches 0: not resolved at this N' if first.ST - first.ST_conf <= 0 else ''}"
@@ -90,8 +89,12 @@ def findings(indices: pd.DataFrame, excluded: pd.DataFrame | None = None, points
         if second is not None:
             text += (f", then `{second.parameter}` (ST {second.ST:.2f} ± {second.ST_conf:.2f}, "
                      f"S1 {second.S1:.2f} ± {second.S1_conf:.2f}{_flag(second)})")
-        text += (f"; interactions carry {inter:.2f} of the variance (1 − ΣS1; within ± {inter_conf:.2f}, the sum "
-                 f"of the S1 intervals, a conservative bound)")
+        if "sum_S1_conf" in g and g["sum_S1_conf"].notna().any():
+            text += (f"; interactions carry {inter:.2f} ± {float(g['sum_S1_conf'].iloc[0]):.2f} of the variance "
+                     f"(1 − ΣS1)")
+        else:  # an indices.csv without the sum's own interval: the S1 intervals bound it
+            text += (f"; interactions carry {inter:.2f} of the variance (1 − ΣS1; within ± "
+                     f"{float(g['S1_conf'].sum()):.2f}, the sum of the S1 intervals, a conservative bound)")
         if null:
             text += f"; ST below {NEGLIGIBLE:g} (95 %) for {', '.join(f'`{p}`' for p in null)}"
         text += _left_out(excluded, key[:-1], cols, output, g, points)

@@ -85,6 +85,11 @@ class Indices:
     s2: list[dict]
     blocks_used: int
     blocks_dropped: int
+    #: Sobol: sum of the S1 (1 - it: the share of the variance in interactions) and its 95 %
+    #: interval, from the same bootstrap resamples as each S1's (the S1 share their samples, so
+    #: the sum's interval is not the sum of theirs)
+    sum_s1: float = float("nan")
+    sum_s1_conf: float = float("nan")
 
 
 def analyze(design: Design, x: np.ndarray, y: np.ndarray) -> Indices:
@@ -102,9 +107,12 @@ def analyze(design: Design, x: np.ndarray, y: np.ndarray) -> Indices:
         warnings.simplefilter("ignore", RuntimeWarning)
         if design.method == "sobol":
             from SALib.analyze import sobol
+            from scipy.stats import norm
 
             r = sobol.analyze(design.problem, yk, calc_second_order=design.second_order, num_resamples=RESAMPLES,
-                              conf_level=CONF_LEVEL, seed=design.seed)
+                              conf_level=CONF_LEVEL, seed=design.seed, keep_resamples=True)
+            z = float(norm.ppf(0.5 + CONF_LEVEL / 2))  # as SALib's intervals: z times the resamples' sd
+            sums = np.asarray(r["S1_conf_all"]).sum(axis=1)
             rows = [dict(parameter=n, S1=float(r["S1"][i]), S1_conf=float(r["S1_conf"][i]), ST=float(r["ST"][i]),
                          ST_conf=float(r["ST_conf"][i])) for i, n in enumerate(names)]
             s2 = []
@@ -113,7 +121,7 @@ def analyze(design: Design, x: np.ndarray, y: np.ndarray) -> Indices:
                     for j in range(i + 1, len(names)):
                         s2.append(dict(parameter_1=names[i], parameter_2=names[j], S2=float(r["S2"][i, j]),
                                        S2_conf=float(r["S2_conf"][i, j])))
-            return Indices(rows, s2, used, dropped)
+            return Indices(rows, s2, used, dropped, float(np.sum(r["S1"])), z * float(np.std(sums, ddof=1)))
         from SALib.analyze import morris
 
         r = morris.analyze(design.problem, np.asarray(x, dtype=float)[mask], yk, num_resamples=RESAMPLES,

@@ -12,7 +12,8 @@ Files under OUT:
 * ``indices.csv``: ``[model, frequency_hz, load_N,] output, parameter, S1, S1_conf, ST, ST_conf``
   (Morris: ``mu_star, mu_star_conf, sigma, mu``), then ``blocks_used, blocks_dropped``, the
   first half's ``S1_half, ST_half`` (Morris ``mu_star_half``), ``converged`` and (Sobol)
-  ``consistent``; the case columns where the config gives a list;
+  ``consistent``, ``sum_S1, sum_S1_conf`` (the output's sum of S1, the same in its rows); the
+  case columns where the config gives a list;
 * ``s2.csv``: second-order indices ``parameter_1, parameter_2, S2, S2_conf`` (Sobol with S2);
 * ``points.csv``: every point of every case, its run id, parameter values and outputs (the
   table the indices come from: :func:`analyze_tables` on it gives them again);
@@ -158,9 +159,10 @@ def analyze_tables(cfg: StudyConfig, x: np.ndarray, evaluation: Evaluation):
             y = t[o].to_numpy(dtype=float)
             res = analyze(design, x, y)
             res_half = analyze(half, x[:n_half], y[:n_half])
+            sums = {"sum_S1": res.sum_s1, "sum_S1_conf": res.sum_s1_conf} if design.method == "sobol" else {}
             for r, h in zip(res.rows, res_half.rows):
                 rows.append({**key, "output": o, **r, "blocks_used": res.blocks_used,
-                             "blocks_dropped": res.blocks_dropped, **_checks(design, r, h)})
+                             "blocks_dropped": res.blocks_dropped, **_checks(design, r, h), **sums})
             s2rows += [{**key, "output": o, **r} for r in res.s2]
             bad = ~np.isfinite(t[o].to_numpy(dtype=float))
             for i in np.flatnonzero(bad):
