@@ -177,6 +177,7 @@ BAD = [
     ({"parameters": {"pe_damping": [39, 59]}}, "needs at least 2"),
     ({"samples": 1000}, "not a power of 2 (Sobol sampling needs one); the nearest is 1024"),
     ({"samples": 5}, "the nearest is 4"),
+    ({"samples": 8.5}, "sensitivity.samples = 8.5 must be a whole number >= 2"),
     ({"outputs": ["release_velocity_cm_s"]}, "measured for model(s) 9 only"),
     ({"method": "sobel"}, "did you mean sobol"),
 ]
@@ -253,10 +254,11 @@ def test_morris_on_a_linear_function_gives_its_slopes(tmp_path):
 BIG = [
     ({"samples": 2**30}, "--max-runs"),                                     # Sobol: 2^30 * 6 runs
     ({"method": "morris", "samples": 100_000_000}, "--max-runs"),           # Morris: 1e8 * 3 runs
+    ({"method": "morris", "samples": 1e8}, "--max-runs"),                   # TOML's 1e8, a float
 ]
 
 
-@pytest.mark.parametrize("change, needle", BIG, ids=["sobol-2^30", "morris-1e8"])
+@pytest.mark.parametrize("change, needle", BIG, ids=["sobol-2^30", "morris-1e8", "morris-float-1e8"])
 def test_a_study_over_the_run_cap_is_refused_before_any_work(tmp_path, change, needle):
     import time
 

@@ -148,6 +148,8 @@ def study_from_dict(raw: dict, *, default_name: str = "sensitivity", path: str |
 
 
 def _whole(key: str, v, minimum: int) -> int:
+    if isinstance(v, float) and v.is_integer():  # TOML's 1e8 is a float: the whole number it names
+        v = int(v)
     if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
         raise InputError(f"sensitivity.{key} = {v!r} must be a whole number >= {minimum}")
     return v
