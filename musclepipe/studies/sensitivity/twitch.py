@@ -7,8 +7,8 @@ period T = 1/f its mean is
 
     m(T) = (a1 tau1 (1 - e^(-T/tau1)) - a2 tau2 (1 - e^(-T/tau2))) / T     (grams)
 
-a small difference of two near-equal terms (thesis values, 20 Hz: 1231 - 1200 = 31 g s over
-T = 0.05 s).  Where m <= 0 the CE pushes on average over a period: the muscle model no longer
+a small difference of two near-equal terms (thesis values, 20 Hz: 1230.9 - 1200.5 = 30.4 g s
+over T = 0.05 s, a mean of 607 g).  Where m <= 0 the CE pushes on average over a period: the muscle model no longer
 describes a contraction (the saturation point is <= 0, there is no build-up time).  A study whose
 box varies tau1, tau2, a1 or a2 apart can reach that region; :func:`no_pull_fraction` says how
 much of the design lies there, per stimulus frequency, so the command warns before it runs.
