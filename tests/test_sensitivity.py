@@ -351,6 +351,17 @@ def test_consistent_flags_s1_above_st_beyond_the_intervals_only():
     assert not _checks(d, dict(S1=3e-4, S1_conf=1e-4, ST=1e-5, ST_conf=5e-6), h)["consistent"]  # near 0 too
 
 
+def test_the_shipped_study_varies_the_twitch_as_a_whole_with_enough_samples():
+    from musclepipe.studies.sensitivity import load_study
+    from musclepipe.studies.sensitivity.limits import check_size
+
+    cfg = load_study("configs/sensitivity-thesis.toml")
+    assert cfg.samples >= 256 and cfg.samples & (cfg.samples - 1) == 0
+    assert {"twitch_time_scale", "twitch_amplitude_scale"} <= set(cfg.names)
+    assert not {"twitch_tau1", "twitch_tau2", "twitch_a1", "twitch_a2"} & set(cfg.names)
+    assert check_size(cfg) == 256 * 18 * 4  # 18,432 runs, within the default caps
+
+
 def test_tendon_and_gain_indices_agree_with_an_independent_estimate(tmp_path):
     """The shipped study's box (Model 1, 100 Hz, N = 64 here): S1 and ST of the tendon stiffness
     and the gain through the CLI's path (SALib, the sweep) against a pick-freeze estimate of our
