@@ -20,44 +20,52 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 # A wheel as a user installs it: built from a copy of the package (no build/ in the checkout),
-# installed into a fresh venv, run from a folder outside the repo (thesis tables from package
-# data, the tables' runs swept there from a copy of configs/; git provenance must read "unknown").  CI runs it after `make test`.
+# installed into a fresh venv, run from an empty folder with no configs/ (the shipped configs by
+# name; git provenance must read "unknown"): usage, -h, configs, a sweep and the thesis's tables,
+# compare on an empty dataset (<= 3 lines, non-zero, nothing written), a run; then the whole
+# pipeline from there (`musclepipe reproduce`: REPORT.html and >= 40 figures), which QUICK=1
+# leaves out.  CI runs it after `make test`.
 wheel-check: setup
 	@set -e; tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
-	mkdir "$$tmp/src" && tar --exclude=__pycache__ -cf - pyproject.toml musclepipe | tar -xf - -C "$$tmp/src"; \
+	mkdir "$$tmp/src" && tar -h --exclude=__pycache__ -cf - pyproject.toml README.md LICENSE musclepipe | tar -xf - -C "$$tmp/src"; \
 	$(BIN)/pip wheel -q --no-deps -w "$$tmp/dist" "$$tmp/src"; \
 	$(PYTHON) -m venv "$$tmp/venv"; "$$tmp/venv/bin/pip" install -q "$$tmp"/dist/musclepipe-*.whl; \
-	cd "$$tmp"; \
+	mkdir "$$tmp/empty"; cd "$$tmp/empty"; mp="$$tmp/venv/bin/musclepipe"; \
 	"$$tmp/venv/bin/python" -c "import musclepipe, sys; from musclepipe.pipeline.provenance import git_state; \
 	sys.exit(0 if musclepipe.__file__.startswith('$$tmp/venv/') and git_state()['commit'] is None else 'not the wheel')"; \
-	cp -r $(CURDIR)/configs "$$tmp/configs"; \
-	"$$tmp/venv/bin/musclepipe" sweep configs/thesis.toml models=1,5,9 --data data > /dev/null; \
-	"$$tmp/venv/bin/musclepipe" tables --data data > tables.md && grep -q "5.5" tables.md; \
-	"$$tmp/venv/bin/musclepipe" run -m 4 -f 100 -l 5 -T 0.5 -o m4.parquet; \
-	echo "wheel-check: $$(ls "$$tmp"/dist) installs and runs outside the checkout"
+	"$$mp" > usage.txt && grep -q "^Usage: musclepipe" usage.txt; \
+	"$$mp" -h | grep -q "reproduce"; \
+	"$$mp" configs | grep -q "^thesis "; "$$mp" configs copy example cfg > /dev/null && test -f cfg/example.toml; \
+	"$$mp" sweep thesis models=1,5,9 --data d > /dev/null; \
+	"$$mp" tables --data d > tables.md && grep -q "13.78" tables.md; \
+	mkdir e; if "$$mp" compare --data e --out e/c.csv 2> err.txt; then exit 1; fi; \
+	test "$$(wc -l < err.txt)" -le 3 && test ! -e e/c.csv; \
+	"$$mp" run -m 4 -f 100 -l 5 -T 0.5 -o m4.parquet > /dev/null; \
+	if [ -z "$(QUICK)" ]; then \
+		"$$mp" reproduce --out rep --data d > reproduce.log 2>&1 || { tail -40 reproduce.log; exit 1; }; \
+		test -f rep/REPORT.html && test "$$(ls rep/figures/*.png | wc -l)" -ge 40; \
+	fi; \
+	echo "wheel-check: $$(ls "$$tmp"/dist) installs and runs from an empty folder$(if $(QUICK), (QUICK=1: without reproduce))"
 
-# sweeps -> analyze / claims / figures / quick release / compare -> report: each stage reads the
-# files of the one before (the sweeps' Parquet under $(DATA), then the CSVs under reports/), the
-# independent parts two at a time (2 cores); `compile` first so that the parallel steps load
-# numba's cache instead of compiling twice.
+# The whole pipeline (musclepipe.analysis.stages): compile; the three sweeps into $(DATA); what
+# reads each (analyze -> compare, claims, quick release, figures), sensitivity and identify-design,
+# two stages at a time (2 cores); then the report.  `musclepipe reproduce --dry-run` lists them.
 DATA ?= data
 MP := $(BIN)/musclepipe
 
 reproduce: setup
-	$(MP) compile
-	$(MAKE) --no-print-directory -j2 --output-sync=target claims figures quick-release compare sensitivity identify-design
-	$(MP) report --data $(DATA) --out reports --comparison reports/comparison.csv --claims reports/claims.csv \
-		--quick-release reports
+	$(MP) reproduce --out reports --data $(DATA)
 
-# The sweeps (each a no-op once its runs are in $(DATA)); the thesis sweep writes its rerun recording.
+# Single stages of `reproduce`, each after what it reads.  The sweeps (each a no-op once its runs
+# are in $(DATA)); the thesis sweep writes its rerun recording.
 sweep-thesis: setup
-	$(MP) sweep configs/thesis.toml --data $(DATA) --rrd reports/thesis.rrd
+	$(MP) sweep thesis --data $(DATA) --rrd reports/thesis.rrd
 
 sweep-quick-release: setup
-	$(MP) sweep configs/quick-release.toml --data $(DATA)
+	$(MP) sweep quick-release --data $(DATA)
 
 sweep-figures: setup
-	$(MP) sweep configs/figures.toml --data $(DATA)
+	$(MP) sweep figures --data $(DATA)
 
 claims: sweep-thesis
 	$(MP) tables --claims --data $(DATA) --out reports/claims.md --csv reports/claims.csv
@@ -66,7 +74,7 @@ figures: sweep-thesis sweep-figures sweep-quick-release
 	$(MP) figures --data $(DATA) --out reports/figures
 
 quick-release: sweep-quick-release
-	$(BIN)/python -m musclepipe.analysis.quickrelease reports --data $(DATA)
+	$(MP) quick-release --out reports --data $(DATA)
 
 # The thesis sweep -> points -> judged Tables 5.1-5.5 (exits 1 if a cell fails).
 compare: sweep-thesis
@@ -85,7 +93,7 @@ browser-check: setup
 # Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md),
 # runs in their own data directory: `analyze` (running beside it) then reads the same rows every time
 sensitivity: setup
-	$(MP) sensitivity configs/sensitivity-thesis.toml --data $(DATA)/sensitivity --out reports/sensitivity
+	$(MP) sensitivity sensitivity-thesis --data $(DATA)/sensitivity --out reports/sensitivity
 
 # The quick-release protocol designed for `identify` (docs/identify.md; ~3 min), read by the report
 identify-design: setup
@@ -96,4 +104,5 @@ bench: setup
 	$(BIN)/python benchmarks/bench_cli.py
 
 clean:
-	rm -rf $(VENV) reports/tables.md reports/claims.* reports/comparison.csv reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.* reports/screenshots
+	rm -rf $(VENV) reports/tables.md reports/claims.* reports/comparison.csv reports/figures reports/quick_release* reports/thesis.rrd reports/REPORT.* reports/screenshots \
+		reports/sensitivity reports/identify-design

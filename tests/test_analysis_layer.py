@@ -113,10 +113,11 @@ def test_a_run_not_swept_names_the_config_to_sweep(tmp_path):
     ["-m", "musclepipe.cli.main", "figures", "--out", "OUT"],
     ["-m", "musclepipe.cli.main", "tables", "--claims"],
     ["-m", "musclepipe.cli.main", "report", "--out", "OUT"],
-    ["-m", "musclepipe.analysis.quickrelease", "OUT"],
+    ["-m", "musclepipe.cli.main", "quick-release", "--out", "OUT"],
 ])
 def test_every_stage_on_an_empty_data_dir_says_what_to_sweep(tmp_path, command):
     args = [str(tmp_path / "out") if a == "OUT" else a for a in command]
     r = subprocess.run([sys.executable, *args, "--data", str(tmp_path / "empty")], capture_output=True, text=True,
                        timeout=300)
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe sweep configs/" in r.stderr, r.stderr
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "run `musclepipe sweep " in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()

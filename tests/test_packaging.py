@@ -12,6 +12,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "musclepipe"
 SOURCES = sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
@@ -20,7 +22,9 @@ SOURCES = sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.part
 def _build_wheel(tmp_path: Path) -> Path:
     src = tmp_path / "src"
     src.mkdir()
-    shutil.copy(ROOT / "pyproject.toml", src)
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, src)
+    # follows the musclepipe/configs link, as `tar -h` does in `make wheel-check`
     shutil.copytree(PACKAGE, src / "musclepipe", ignore=shutil.ignore_patterns("__pycache__"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist"), str(src)],
                    check=True, capture_output=True, timeout=600)
@@ -28,14 +32,60 @@ def _build_wheel(tmp_path: Path) -> Path:
     return wheel
 
 
-def test_wheel_holds_every_module_the_thesis_tables_and_the_command(tmp_path):
-    with zipfile.ZipFile(_build_wheel(tmp_path)) as whl:
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    return _build_wheel(tmp_path_factory.mktemp("wheel"))
+
+
+def test_wheel_holds_every_module_the_thesis_tables_and_the_command(wheel):
+    with zipfile.ZipFile(wheel) as whl:
         names = set(whl.namelist())
         entry_points = next(whl.read(n).decode() for n in names if n.endswith(".dist-info/entry_points.txt"))
     missing = {p.relative_to(ROOT).as_posix() for p in SOURCES} - names
     assert not missing, missing
     assert "musclepipe/model/data/thesis_tables.csv" in names
     assert "musclepipe = musclepipe.cli.main:main" in entry_points
+
+
+def test_wheel_ships_every_config_the_license_and_the_readme(wheel):
+    with zipfile.ZipFile(wheel) as whl:
+        names = set(whl.namelist())
+        configs = {n.removeprefix("musclepipe/configs/"): whl.read(n) for n in names if n.startswith("musclepipe/configs/")}
+        metadata = next(whl.read(n).decode() for n in names if n.endswith(".dist-info/METADATA"))
+        license_text = next(whl.read(n).decode() for n in names if n.endswith(".dist-info/licenses/LICENSE"))
+    assert configs == {p.name: p.read_bytes() for p in (ROOT / "configs").glob("*.toml")}
+    assert "License-Expression: MIT" in metadata and license_text.startswith("MIT License")
+    assert "Description-Content-Type: text/markdown" in metadata
+    body = metadata.split("\n\n", 1)[1]  # the long description: the README, whole
+    assert body.strip() == (ROOT / "README.md").read_text().strip()
+
+
+def test_the_package_configs_are_the_checkout_configs_not_a_copy():
+    """One copy: in a checkout musclepipe/configs is a link to configs/ (the wheel holds the files)."""
+    from musclepipe.pipeline.shipped import shipped_dir, shipped_names
+
+    assert shipped_dir().resolve() == (ROOT / "configs").resolve()
+    assert (PACKAGE / "configs").is_symlink()
+    assert set(shipped_names()) >= {"thesis", "quick-release", "figures", "sensitivity-thesis", "identify-protocol",
+                                    "example"}
+
+
+def test_citation_names_the_thesis_and_the_tool_under_the_license():
+    import yaml
+
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["type"] == "software" and cff["license"] == "MIT"
+    (thesis,) = [r for r in cff["references"] if r["type"] == "thesis"]
+    assert thesis["authors"][0]["family-names"] == "Zeren" and thesis["year"] == 2007
+    assert "Simulink" in thesis["title"]
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+
+
+@pytest.mark.parametrize("path", ["data/sensitivity/x.parquet", "reports/identify-design/protocol.toml",
+                                  "reports/sensitivity/indices.csv", "reports/REPORT.html", "data/runs/a.parquet"])
+def test_the_outputs_of_make_reproduce_are_ignored_by_git(path):
+    r = subprocess.run(["git", "check-ignore", "-q", "--no-index", path], cwd=ROOT, timeout=30)
+    assert r.returncode == 0, f"{path} is not in .gitignore"
 
 
 def test_only_the_git_provenance_and_the_jit_cache_locate_files_by_their_own_path():

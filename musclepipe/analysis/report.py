@@ -9,7 +9,6 @@ stages before it where given and from the sweep dataset (``--data``) otherwise."
 from __future__ import annotations
 
 import platform
-import sys
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -19,6 +18,7 @@ import pandas as pd
 from musclepipe.analysis.captions import CAPTIONS_CSV
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
+from musclepipe.analysis.stages import provenance_line
 from musclepipe.analysis.sensitivity_section import sensitivity_study  # issue 15
 from musclepipe.analysis.identify_design_section import identify_design_study  # issue 13 item 5
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
@@ -109,7 +109,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     """Write REPORT.md and REPORT.html into ``out``.
 
     comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
-    quick_release: the folder where ``python -m musclepipe.analysis.quickrelease`` wrote its CSVs.  What is
+    quick_release: the folder where ``musclepipe quick-release --out DIR`` wrote its CSVs.  What is
     not given is computed from the runs of ``data`` (a data directory swept with ``configs/thesis.toml``
     and ``configs/quick-release.toml``, default ``data``, or a RunSource; slower, same numbers), and
     so are the findings.  studies: the study sections to add (default
@@ -130,8 +130,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         qr_para = qr.diagnosis_paragraph(src=src)
     else:
         d = Path(quick_release)
-        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "python -m musclepipe.analysis.quickrelease DIR"),
-                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.analysis.quickrelease DIR"), src)
+        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "musclepipe quick-release --out DIR"),
+                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "musclepipe quick-release --out DIR"), src)
     out.mkdir(parents=True, exist_ok=True)
     figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
     versions = {}
@@ -193,10 +193,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"(of the runs in `{src.data}`)",
         f"- Python {platform.python_version()} on {platform.platform()}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `sweep configs/thesis.toml --rrd`, "
-        "`sweep configs/quick-release.toml` and `sweep configs/figures.toml` into `data`, each followed by what reads it: "
-        "`analyze` -> `compare`, `tables --claims --csv`, `python -m musclepipe.analysis.quickrelease reports`, `figures`; "
-        "then `report --comparison --claims --quick-release`)",
+        f"- commands: `make reproduce` = `musclepipe reproduce --out {out} --data {src.data}`, which runs, each stage "
+        f"after the ones whose files it reads, two at a time: {provenance_line(str(src.data), str(out))}",
         "",
     ]
     md = [
@@ -216,6 +214,3 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": n_figs,
             "fails": int((rows.verdict == "fail").sum())}
 
-
-if __name__ == "__main__":  # pragma: no cover
-    print(write_report(sys.argv[1] if len(sys.argv) > 1 else "reports"))

@@ -9,7 +9,7 @@ the bits ``simulate`` gives for the same spec (the sweep runs the same kernel), 
 is what fresh runs give.  A run that no config holds, or that is not swept yet, is a one-line
 :class:`~musclepipe.errors.InputError` naming the config to add it to or to sweep.
 
-    src = RunSource("data", [THESIS_CONFIG])
+    src = RunSource("data", [THESIS_CONFIG])       # or any config files: RunSource("d", ["my.toml"])
     df = src.frame(1, 100, overrides={"pe_damping": 0.0})
 """
 
@@ -22,11 +22,13 @@ from typing import Iterable, Mapping
 
 from musclepipe.errors import InputError
 from musclepipe.pipeline import Output, expand, load_config, load_run, make_run
+from musclepipe.pipeline.shipped import resolve
 
-#: The configs of ``make reproduce`` (paths relative to the repository root).
-THESIS_CONFIG = Path("configs/thesis.toml")
-QUICK_RELEASE_CONFIG = Path("configs/quick-release.toml")
-FIGURES_CONFIG = Path("configs/figures.toml")
+#: The configs of ``musclepipe reproduce``: shipped names (:mod:`musclepipe.pipeline.shipped`), so
+#: that an installed package finds them without a checkout (in one, they are ``configs/NAME.toml``).
+THESIS_CONFIG = "thesis"
+QUICK_RELEASE_CONFIG = "quick-release"
+FIGURES_CONFIG = "figures"
 #: The data directory of ``make reproduce``.
 DEFAULT_DATA = Path("data")
 
@@ -45,7 +47,7 @@ class RunSource:
 
     def __init__(self, data_dir: str | Path, config_paths: Iterable[str | Path]):
         self.data = Path(data_dir)
-        self.configs = tuple(Path(p) for p in config_paths)
+        self.configs = tuple(str(p) for p in config_paths)  # files or shipped names (load_config)
         self._frames: OrderedDict = OrderedDict()
 
     def __repr__(self) -> str:
@@ -55,8 +57,8 @@ class RunSource:
     def index(self) -> dict:
         """run_id -> (config path, Run) over the configs' expansions (the first config naming a run)."""
         out: dict = {}
-        for path in self.configs:
-            for run in expand(load_config(path)):
+        for path in self.configs:  # a shipped name read quietly: the stage's default, not typed
+            for run in expand(load_config(resolve(path, quiet=True))):
                 out.setdefault(run.run_id, (path, run))
         return out
 

@@ -17,6 +17,8 @@ from typing import List, Optional
 import typer
 
 from musclepipe.cli.export_command import register as _register_export
+from musclepipe.cli.pipeline_commands import config_option, source
+from musclepipe.cli.pipeline_commands import register as _register_pipeline
 from musclepipe.cli.options import (
     FREQUENCY_METAVAR,
     MODEL_METAVAR,
@@ -166,10 +168,11 @@ def models(fmt: Format = format_option()) -> None:
 
 @app.command()
 def tables(
-    claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
+    claims: bool = typer.Option(False, "--claims", help="the ledger of the thesis's claims (chapter 5, §6) instead of Tables 5.1-5.5"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
     csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
-    data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
+    data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with the thesis config"),
+    configs: List[str] = config_option("thesis"),
     fmt: Format = format_option(),
 ) -> None:
     """Reproduce Tables 5.1-5.5 (or the claims; exit 1 if a claim fails) from the runs in DIR, beside the thesis's values.
@@ -183,10 +186,11 @@ def tables(
 
     from musclepipe.cli.progress import busy
 
+    src = source(data, configs)
     try:
         with busy("tables: reading the runs"):
-            ledger = claims_frame(data) if claims else None
-            text = claims_markdown(ledger) if claims else tables_markdown(data)
+            ledger = claims_frame(src) if claims else None
+            text = claims_markdown(ledger) if claims else tables_markdown(src)
     except MusclepipeError as exc:
         _fail(str(exc))
     from musclepipe.cli.sweep_commands import os_error_line
@@ -233,6 +237,7 @@ def compare(
     fmt: Format = format_option(),
 ) -> None:
     """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
+    from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
     from musclepipe.cli.progress import busy
@@ -242,10 +247,14 @@ def compare(
     _check_data(data)
     if out.is_dir():
         _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
+    if not (data / POINTS).exists():  # one line naming both steps, for a dataset never swept too
+        _fail(f"compare: no points in {str(data)!r}: run `musclepipe sweep thesis --data {data}` (if not done) and "
+              f"`musclepipe analyze --data {data}` first")
     try:
         heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
         with busy("compare: reading the points"):
             rows = _compare(data)
+        _check_complete(rows, data)
         write_atomic(out, lambda tmp: rows.to_csv(tmp, index=False))  # whole or not at all
     except OSError as exc:  # a full or read-only disk, or an unreadable points file
         _fail(os_error_line(exc, "compare"), 1)
@@ -268,23 +277,35 @@ def compare(
         raise typer.Exit(1)
 
 
+def _check_complete(rows, data: Path) -> None:
+    """A comparison with cells no run provides is refused in one line naming what to run (exit 2,
+    nothing written): a table of ``missing`` and ``nan %`` tells less than that line."""
+    missing = rows[rows.verdict == "missing"]
+    if len(missing):
+        models = ",".join(str(m) for m in sorted(set(missing.model)))
+        _fail(f"compare: {len(missing)} of {len(rows)} cells of Tables 5.1-5.5 have no thesis run in {str(data)!r} "
+              f"(models {models}): run `musclepipe sweep thesis --data {data}` and `musclepipe analyze --data {data}` first")
+
+
 @app.command()
 def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
            figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)"),
            comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: from --data)"),
            claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: from --data)"),
-           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.analysis.quickrelease` (default: from --data)"),
-           data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml (and quick-release.toml)"),
+           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `musclepipe quick-release` (default: from --data)"),
+           data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with the thesis and quick-release configs"),
+           configs: List[str] = config_option("thesis, quick-release"),
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
     from musclepipe.cli.progress import busy
     from musclepipe.cli.sweep_commands import os_error_line
 
+    src = source(data, configs)
     try:
         with busy("report: writing REPORT.md and REPORT.html"):
             r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]),
-                             comparison=comparison, claims=claims, quick_release=quick_release, data=data)
+                             comparison=comparison, claims=claims, quick_release=quick_release, data=src)
     except OSError as exc:  # a full or read-only disk
         _fail(os_error_line(exc, "report"), 1)
     except MusclepipeError as exc:
@@ -311,15 +332,17 @@ def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="pro
 @app.command()
 def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs"),
             data: Path = typer.Option(Path("data"), "--data", "-d",
-                                      help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
+                                      help="data directory swept with the thesis, figures and quick-release configs"),
+            configs: List[str] = config_option("thesis, figures, quick-release"),
             ) -> None:
     """Re-draw the thesis's chapter-5 figures from the runs in DIR (PNG, thesis axes and units)."""
     from musclepipe.analysis.figures import RENDER_STEPS, render_all
     from musclepipe.cli.progress import Steps
 
+    src = source(data, configs)
     try:
         with Steps("figures", RENDER_STEPS) as bar:
-            paths = render_all(out, data, progress=bar.advance)  # the PNGs and captions.csv for the report
+            paths = render_all(out, src, progress=bar.advance)  # the PNGs and captions.csv for the report
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(paths)} figures to {out}")
@@ -338,6 +361,7 @@ def _register_sweep_commands() -> None:
 
 _register_sweep_commands()
 _register_export(app)  # `musclepipe export` (musclepipe.cli.export_command)
+_register_pipeline(app)  # `configs`, `quick-release`, `reproduce` (musclepipe.cli.pipeline_commands)
 from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
 
 _register_view(app)

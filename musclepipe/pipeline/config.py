@@ -59,6 +59,7 @@ from musclepipe.pipeline.axes import (
 )
 from musclepipe.pipeline.errors import ConfigError
 from musclepipe.pipeline.overrides import apply_override, parse_overrides
+from musclepipe.pipeline.shipped import not_found_hint, resolve
 
 PRECISIONS = ("float64", "float32")
 
@@ -157,12 +158,13 @@ def _relations(sweep: dict, path: str | None) -> tuple | None:
 
 
 def load_config(path: str | Path, overrides=()) -> SweepConfig:
-    """Read a TOML file, apply overrides, validate.  :class:`ConfigError` on any problem."""
-    p = Path(path)
+    """Read a TOML file (or a shipped config by name, :func:`.shipped.resolve`), apply overrides,
+    validate.  :class:`ConfigError` on any problem."""
+    p = resolve(path)
     try:
         raw_bytes = p.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(f"config file {str(p)!r} not found") from None
+        raise ConfigError(f"config file {str(p)!r} not found{not_found_hint(p)}") from None
     except IsADirectoryError:
         raise ConfigError(f"config {str(p)!r} is a directory, not a TOML file") from None
     except OSError as exc:

@@ -11,6 +11,7 @@ from musclepipe.analysis.quickrelease.inversion import roundtrip_table
 from musclepipe.analysis.quickrelease.prose import notes_markdown
 from musclepipe.analysis.quickrelease.runs import source
 from musclepipe.analysis.quickrelease.scoring import quick_release_table
+from musclepipe.pipeline.io import write_atomic, write_bytes_atomic
 
 
 #: What :func:`write_report` writes (``musclepipe report --quick-release DIR`` reads the CSVs).
@@ -26,15 +27,12 @@ def write_report(directory: str | Path = "reports", data=None) -> dict[str, Path
     RunSource)."""
     src = source(data)
     d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
     table = quick_release_table(src)
-    csv = d / TABLE_CSV
-    table.to_csv(csv, index=False, float_format="%.10g")
-    diag = d / DIAGNOSIS_CSV
-    diagnosis(src).to_csv(diag, index=False, float_format="%.10g")
-    rt = roundtrip_table(src)
-    trip = d / ROUNDTRIP_CSV
-    rt.to_csv(trip, index=False, float_format="%.10g")
-    md = d / NOTES_MD
-    md.write_text(notes_markdown(table, roundtrip=rt, src=src))
-    return {"csv": csv, "diagnosis": diag, "roundtrip": trip, "notes": md}
+    diag, rt = diagnosis(src), roundtrip_table(src)
+    paths = {"csv": d / TABLE_CSV, "diagnosis": d / DIAGNOSIS_CSV, "roundtrip": d / ROUNDTRIP_CSV, "notes": d / NOTES_MD}
+    notes = notes_markdown(table, roundtrip=rt, src=src)
+    # every number is computed before the first file is written; each file whole or not at all
+    for key, frame in (("csv", table), ("diagnosis", diag), ("roundtrip", rt)):
+        write_atomic(paths[key], lambda tmp, frame=frame: frame.to_csv(tmp, index=False, float_format="%.10g"))
+    write_bytes_atomic(paths["notes"], notes.encode())
+    return paths

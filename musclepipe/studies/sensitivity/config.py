@@ -35,6 +35,8 @@ from musclepipe.errors import InputError
 from musclepipe.model.parameters import BY_NAME, resolve, unknown_name_error
 from musclepipe.numerics.summary import RESULT_COLUMNS
 from musclepipe.pipeline.axes import CHECKS, axis, suggest, type_name
+from musclepipe.pipeline.shipped import not_found_hint
+from musclepipe.pipeline.shipped import resolve as resolve_config
 
 METHODS = ("sobol", "morris")
 KEYS = ("name", "description", "model", "frequency", "load", "duration", "substeps", "method", "samples",
@@ -87,11 +89,11 @@ def nearest_power_of_2(n: int) -> int:
 
 def load_study(path: str | Path) -> StudyConfig:
     """Read and validate a ``[sensitivity]`` TOML file."""
-    p = Path(path)
+    p = resolve_config(path)  # a shipped name (sensitivity-thesis) is the package's copy
     try:
         raw_bytes = p.read_bytes()
     except FileNotFoundError:
-        raise InputError(f"config file {str(p)!r} not found") from None
+        raise InputError(f"config file {str(p)!r} not found{not_found_hint(p)}") from None
     except OSError as exc:
         raise InputError(f"cannot read config {str(p)!r}: {exc.strerror or exc}") from None
     try:

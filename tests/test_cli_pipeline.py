@@ -1,0 +1,138 @@
+"""The pip user's commands: shipped configs by name, ``configs``, ``reproduce``, ``quick-release``,
+``--config`` on the analysis commands, and ``compare`` on a dataset without the thesis's runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from musclepipe.analysis.stages import STAGES, provenance_line
+from musclepipe.cli.main import app
+from musclepipe.cli.pipeline_commands import _run_stages
+from musclepipe.pipeline import shipped
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def invoke(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture
+def empty_folder(tmp_path, monkeypatch):
+    """An empty working folder (no configs/ beside it), as a pip user starts; the notes said again."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(shipped, "_SAID", set())
+    return tmp_path
+
+
+def test_a_shipped_name_is_the_package_copy_and_says_so_once(empty_folder, capsys):
+    assert shipped.resolve("thesis") == shipped.shipped_dir() / "thesis.toml"
+    assert shipped.resolve("thesis.toml") == shipped.shipped_dir() / "thesis.toml"
+    shipped.resolve("thesis")
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("config thesis: the copy shipped with musclepipe")
+    assert "musclepipe configs copy thesis" in err[0]
+
+
+def test_a_file_beats_a_shipped_name_and_a_path_with_a_folder_is_never_a_name(empty_folder, capsys):
+    (empty_folder / "thesis").write_text("[sweep]\n")
+    assert shipped.resolve("thesis") == Path("thesis")
+    assert shipped.resolve("configs/thesis.toml") == Path("configs/thesis.toml")
+    assert shipped.resolve("no-such-config") == Path("no-such-config")
+    assert capsys.readouterr().err == ""
+
+
+def test_sweep_reads_a_shipped_config_by_name_from_an_empty_folder(empty_folder):
+    r = invoke("sweep", "thesis", "models=1", "--dry-run")
+    assert r.exit_code == 0, r.output
+    assert "config thesis: the copy shipped" in r.stderr and "## sweep thesis:" in r.stdout
+
+
+def test_a_missing_config_path_names_the_shipped_copy(empty_folder):
+    r = invoke("sweep", "configs/thesis.toml", "--dry-run")
+    assert r.exit_code == 2
+    assert r.stderr.strip() == ("error: config file 'configs/thesis.toml' not found (the shipped copy is `thesis`: "
+                                "give that name, or `musclepipe configs copy thesis`)")
+
+
+def test_configs_lists_every_shipped_config(empty_folder):
+    r = invoke("configs")
+    assert r.exit_code == 0
+    names = [line.split()[0] for line in r.stdout.splitlines()]
+    assert names == sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
+
+
+def test_configs_copy_writes_the_file_and_never_over_one(empty_folder):
+    r = invoke("configs", "copy", "quick-release", "mine")
+    assert r.exit_code == 0, r.output
+    assert (empty_folder / "mine" / "quick-release.toml").read_bytes() == (ROOT / "configs" / "quick-release.toml").read_bytes()
+    (empty_folder / "mine" / "quick-release.toml").write_text("edited")
+    again = invoke("configs", "copy", "quick-release", "mine")
+    assert again.exit_code == 2 and again.stderr.count("\n") == 1 and "exists" in again.stderr
+    assert (empty_folder / "mine" / "quick-release.toml").read_text() == "edited"
+    bad = invoke("configs", "copy", "nope")
+    assert bad.exit_code == 2 and bad.stderr.startswith("error: no shipped config 'nope': example, ")
+
+
+def test_compare_on_an_empty_dataset_is_one_line_naming_the_commands_and_writes_nothing(empty_folder):
+    (empty_folder / "d").mkdir()
+    r = invoke("compare", "--data", "d", "--out", "d/c.csv")
+    assert r.exit_code == 2
+    assert r.stderr.strip() == ("error: compare: no points in 'd': run `musclepipe sweep thesis --data d` (if not done) "
+                                "and `musclepipe analyze --data d` first")
+    assert list((empty_folder / "d").iterdir()) == []
+
+
+def test_compare_without_the_thesis_runs_is_one_line_and_exit_2(capsys):
+    from musclepipe.analysis.tables import compare_rows
+    from musclepipe.cli.main import _check_complete
+
+    import pandas as pd
+
+    rows = pd.DataFrame(compare_rows(lambda model, frequency, quantity: (None, None)))
+    with pytest.raises(typer.Exit) as exc:
+        _check_complete(rows, Path("d"))
+    assert exc.value.exit_code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{len(rows)} of {len(rows)} cells" in err
+    assert "`musclepipe sweep thesis --data d`" in err and "`musclepipe analyze --data d`" in err
+    complete = rows.assign(verdict="pass")
+    _check_complete(complete, Path("d"))  # nothing missing: no exit
+
+
+def test_reproduce_runs_what_make_reproduce_ran_and_the_report_names_it():
+    r = invoke("reproduce", "--dry-run", "--out", "rep", "--data", "dd")
+    assert r.exit_code == 0
+    lines = r.stdout.splitlines()
+    assert lines[0] == "musclepipe compile" and lines[-1].startswith("musclepipe report --data dd --out rep")
+    heads = {" ".join(line.split()[1:3]) for line in lines}
+    assert heads >= {"sweep thesis", "sweep quick-release", "sweep figures", "tables --claims", "analyze --data",
+                     "compare --data", "quick-release --data", "figures --data", "sensitivity sensitivity-thesis",
+                     "identify-design --out"}
+    assert all(f"`{line}`" in provenance_line("dd", "rep") for line in lines)
+
+
+def test_every_stage_comes_after_the_stages_it_needs():
+    seen: set = set()
+    for s in STAGES:
+        assert set(s.after) <= seen, s.name
+        seen.add(s.name)
+
+
+def test_a_failed_stage_stops_the_ones_after_it_and_is_named(capsys):
+    from musclepipe.analysis.stages import Stage
+
+    stages = (Stage("ok", ("--version",)), Stage("bad", ("models", "--format", "nope")),
+              Stage("later", ("--version",), ("bad",)), Stage("side", ("--version",), ("ok",)))
+    commands = {s.name: list(s.args) for s in stages}
+    code = _run_stages(stages, commands, jobs=1)
+    out, err = capsys.readouterr()
+    assert code == 1
+    assert "== ok: musclepipe --version" in out and "musclepipe " in out
+    assert err.strip().splitlines()[-1].startswith("error: reproduce: stage bad failed (exit 2): musclepipe models")
+    assert "not run: later, side" in err or "not run: later" in err
+    assert "== later" not in out
