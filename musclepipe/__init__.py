@@ -29,9 +29,9 @@ prints them).  Classes, reached as attributes and kept out of
 ``End``, ``Parameter``, ``Protocol``, ``ReflexPhase``, ``Stimulation``, ``Relations`` and the
 errors ``InputError`` (bad input, one line), ``SimulationDiverged``, ``MusclepipeError``.
 
-The public names are loaded on first use (PEP 562 module ``__getattr__``), so that
-``import musclepipe`` and ``musclepipe --help`` do not pay for numba, pandas and scipy; the
-first ``musclepipe.simulate`` imports the numerics layer.
+The public names are loaded on first use, so that ``import musclepipe`` and ``musclepipe
+--help`` do not pay for numba, pandas and scipy; the first ``musclepipe.simulate`` imports the
+numerics layer.
 
 Layers (each subpackage's docstring says what it may import; ``tests/test_layers.py`` checks):
 ``errors`` <- ``model`` <- ``numerics`` <- ``pipeline`` <- ``analysis`` <- ``studies`` <- ``cli``.
@@ -40,6 +40,8 @@ Layers (each subpackage's docstring says what it may import; ``tests/test_layers
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 
 __version__ = "0.1.0"
 
@@ -83,14 +85,21 @@ _EXPORTS = {
 __all__ = [n for n in _EXPORTS if not n[:1].isupper() or n.isupper()]
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'musclepipe' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups skip __getattr__
-    return value
+class _Package(types.ModuleType):
+    """The package's module type: public names load on first use (attribute look-up), so that
+    ``import musclepipe`` and ``musclepipe --help`` do not pay for numba, pandas and scipy.  As
+    methods of the module's type, not module functions, they stay out of ``help(musclepipe)``."""
+
+    def __getattr__(self, name: str):
+        module = _EXPORTS.get(name)
+        if module is None:
+            raise AttributeError(f"module 'musclepipe' has no attribute {name!r}")
+        value = getattr(importlib.import_module(module), name)
+        setattr(self, name, value)  # later look-ups skip __getattr__
+        return value
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(vars(self)) | set(_EXPORTS))  # the classes too: tab completion finds mp.RunSpec
 
 
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))  # the classes too: tab completion finds mp.RunSpec
+sys.modules[__name__].__class__ = _Package

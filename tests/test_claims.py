@@ -41,7 +41,11 @@ def test_m7_deviation_reason_is_measured(source):
     last = df[df.time_s > df.time_s.iloc[-1] - 1.0]
     reason = KNOWN_DEVIATIONS["m7_5N_ia_by_frequency"](source).reason
     assert f"CE {last.ce_length_mm.mean():.2f} mm" in reason
-    assert f"max {df.ia_rate_hz.max():.1f} Hz" in reason
+    # the peak said of "that second" is the last second's; the run's larger one is the onset's
+    assert f"at most {last.ia_rate_hz.max():.1f} Hz there" in reason
+    i = df.ia_rate_hz.idxmax()
+    assert f"{df.ia_rate_hz[i]:.1f} Hz at the onset, t = {df.time_s[i]:.3f} s" in reason
+    assert last.ia_rate_hz.max() < df.ia_rate_hz.max()
     assert f"{last.spindle_se_length_mm.min():.3f}-{last.spindle_se_length_mm.max():.3f} mm" in reason
     assert "are as the thesis says" in reason
     assert 0.0 < df.ia_rate_hz.max() and source.frame(7, 100, 5.0).ia_rate_hz.max() < 1e-9

@@ -112,12 +112,12 @@ def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release)
 
 
 def test_quick_release_derivative_figures(quick_release):
-    """Fig 5.61: d(total length)/dt of every other 100 Hz load from 0.99 to 1.2 s, against an
+    """Fig 5.61: d(total length)/dt of every 100 Hz load from 0.99 to 1.2 s, against an
     independent run; Fig 5.62: the derivative method's points, one line per frequency."""
     lines = quick_release["5.61"].axes[0].get_lines()
     fmax = saturation_point(simulate(9, 100))
-    assert len(lines) == len(LOAD_FRACTIONS[::2])
-    for line, q in zip(lines, LOAD_FRACTIONS[::2]):
+    assert len(lines) == len(LOAD_FRACTIONS)
+    for line, q in zip(lines, LOAD_FRACTIONS):
         df = simulate(9, 100, round(q * fmax, 6), 2.0)
         post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
         t, g = _xy(line)
@@ -135,3 +135,189 @@ def test_quick_release_figures_are_written(tmp_path, source):
     paths = render_quick_release(tmp_path, source)
     assert [p.name for p in paths] == [f"fig_{n.replace('.', '_')}.png" for n in QUICK_RELEASE_FIGURES]
     assert all(p.read_bytes()[:8] == PNG for p in paths)
+
+
+def _analysis_import_graph() -> dict[str, set[str]]:
+    """musclepipe.analysis module -> the analysis modules it imports, at module level or inside a
+    function (tests/test_layers.py's parser); a package's name stands for its ``__init__``."""
+    from test_layers import PACKAGE, imported_modules, module_name, root_exports
+
+    paths = sorted((PACKAGE / "analysis").rglob("*.py"))
+    names = {module_name(p) for p in paths}
+    graph = {}
+    for p in paths:
+        name = module_name(p)
+        targets = {t for _, t in imported_modules(p.read_text(), name, p.name == "__init__.py", root_exports())}
+        # "from musclepipe.analysis.quickrelease import x": the package, or its submodule x
+        graph[name] = {t if t in names else t.rpartition(".")[0] for t in targets} & names - {name}
+    return graph
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+def test_the_analysis_modules_import_without_a_cycle():
+    """captions and figures read the same runs (analysis.runs: Trace, trace_frame) and figures
+    imports captions, never the other way: no cycle, function-level imports included.  A
+    package and its own submodules (quickrelease/__init__ re-exporting them) are one node."""
+    graph = _analysis_import_graph()
+    # quickrelease's __init__ re-exports its submodules, which import each other through it: one package
+    merged: dict[str, set[str]] = {}
+    for node, targets in graph.items():
+        key = "musclepipe.analysis.quickrelease" if node.startswith("musclepipe.analysis.quickrelease") else node
+        merged.setdefault(key, set()).update(
+            "musclepipe.analysis.quickrelease" if t.startswith("musclepipe.analysis.quickrelease") else t for t in targets)
+        merged[key].discard(key)
+    assert _cycle(merged) is None, " -> ".join(_cycle(merged))
+    assert "musclepipe.analysis.figures" not in graph["musclepipe.analysis.captions"]
+
+
+def test_the_cycle_check_finds_a_planted_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+# ------------------------------------------------------------------ captions from what is drawn
+#: The windows the captions name (the thesis's steady window is 0.1 s, §5.1; a quick release is
+#: released at 1 s, the last held sample at 0.9999 s).
+STEADY_S, RIPPLE_S, IA_S, SETTLED = 0.1, 0.3, 0.5, {"N": 0.05, "mm": 0.05}
+
+
+def _mid(x, y, end, width=STEADY_S):
+    w = (x > end - width + 1e-9) & (x <= end + 1e-9)
+    return 0.5 * (y[w].max() + y[w].min())
+
+
+def _drawn(fig, source):
+    """(trace, x, y) of each trace's line as drawn (the thesis's dashed lines left out)."""
+    lines = [ln for ln in draw(fig, source).axes[0].get_lines() if ln.get_linestyle() != "--" and len(ln.get_xdata())]
+    by_label = {ln.get_label(): ln for ln in lines}
+    return [(tr, *_xy(by_label[tr.label])) for tr in fig.traces], by_label
+
+
+def _settling_expectations(drawn, unit):
+    """What the caption must say of each run: its mid-ripple over the last steady window, and
+    "settles" only where the window before it is within the tolerance, else "still ..."."""
+    settled, moving = [], []
+    for tr, x, y in drawn:
+        end = 1.0 - 1e-4 if tr.model == 9 else x[-1]
+        last, before = _mid(x, y, end), _mid(x, y, end - STEADY_S)
+        if abs(last - before) <= SETTLED[unit]:
+            settled.append(f"{last:.2f} {unit} ({tr.label}")
+        else:
+            moving.append(f"{tr.label} is still {'falling' if last < before else 'rising'}: {before:.2f} then "
+                          f"{last:.2f} {unit}")
+            moving.append(f"{y[-1]:.2f} {unit} at {x[-1]:g} s")
+    return settled, moving
+
+
+def _expected(fig, drawn, by_label) -> list[str]:
+    """The caption's numbers, recomputed from the lines of the figure over the windows it names."""
+    kind = {"5.1": "sat", "5.23": "sat", "5.50": "sat", "5.25": "sat", "5.5": "sat", "5.3": "ripple", "5.4": "ripple",
+            "5.7": "twitch", "5.8": "twitch", "5.9": "twitch", "5.10": "twitch", "5.11": "velocity", "5.18": "velocity",
+            "5.19": "below", "5.28": "stretch", "5.40": "spindle", "5.44": "spindle", "5.46": "spindle",
+            "5.48": "release", "5.49": "release", "5.51": "release", "5.16": "end"}.get(fig.number)
+    if kind is None:
+        kind = "ia" if fig.column == "ia_rate_hz" else "ending"
+    out = []
+    for tr, x, y in drawn:
+        if kind == "ripple":
+            tail = y[x >= x[-1] - RIPPLE_S]
+            out.append(f"{tail.max() - tail.min():.3g} N peak to peak ({tr.label})")
+        elif kind == "twitch":
+            out += ([f"peaks at {y.max():.2f} mm", f"ends at {y[-1]:.2f} mm"] if fig.column == "ce_length_mm"
+                    else [f"peaks at {y.max():.2f} N", f"lowest value is {y.min():.3f} N"])
+        elif kind == "velocity":
+            out += [f"{y.max():.1f} cm/s shortening", f"{-y.min():.1f} cm/s lengthening"]
+            if fig.extra.get("filtered"):
+                out.append(f"the peak is {_xy(by_label['after the 500-tap filter'])[1].max():.1f} cm/s")
+        elif kind == "ia":
+            tail = y[x >= x[-1] - IA_S]
+            out.append(f"{tail.mean():.1f} /s mean, {tail.max():.1f} /s peak ({tr.label})")
+            if y.max() > tail.max():
+                out.append(f"{y.max():.1f} /s at t = {x[y.argmax()]:.3f} s ({tr.label})")
+        elif kind == "spindle":
+            out.append(f"from {y.min():.2f} mm to {y.max():.2f} mm ({tr.label})")
+        elif kind == "stretch":
+            out.append(f"{y.max() - 40:.1f} mm ({tr.label})")
+        elif kind == "release":
+            out.append(f"{y[x <= 1.0][-1]:.2f} -> {y.min():.2f} mm ({tr.label})")
+        elif kind == "end":
+            out.append(f"{y[-1]:.4g} N ({tr.label})")
+        elif kind == "below" and tr.label.startswith("100"):
+            out.append(f"the run's mean there is {y[x >= x[-1] - 1.0].mean():.1f} mm")
+    if kind == "below":
+        lows = [(y.min(), tr.label) for tr, x, y in drawn]
+        out.append(f"lowest {min(lows)[0]:.1f} mm at {min(lows)[1]}")
+        out.append(", ".join(label for low, label in lows if low < 0)[:6])
+    if kind in ("sat", "ending"):
+        settled, moving = _settling_expectations(drawn, "N" if kind == "sat" else "mm")
+        out += settled + moving
+    return out
+
+
+@pytest.mark.parametrize("fig", FIGURES, ids=lambda f: f.number)
+def test_each_caption_is_computed_from_the_lines_the_figure_draws(fig, source):
+    from musclepipe.analysis.captions import caption
+
+    drawn, by_label = _drawn(fig, source)
+    text = caption(fig, source)
+    for piece in _expected(fig, drawn, by_label):
+        assert piece in text, (piece, text)
+    if "still" in text:  # a run that is still moving is never said to settle
+        assert "has not settled" in text or "Not settled" in text
+
+
+def test_model_2s_ce_length_is_not_said_to_settle(source):
+    """Figs 5.17, 5.20, 5.22: Model 2's CE length is still falling at the end of each run."""
+    from musclepipe.analysis.captions import caption
+
+    for number in ("5.17", "5.20", "5.22"):
+        fig = next(f for f in FIGURES if f.number == number)
+        text = caption(fig, source)
+        label = next(tr.label for tr in fig.traces if tr.model == 2)
+        assert f"{label} is still falling" in text, text
+        assert f"({label})" not in text.split("Not settled")[0], text
+
+
+def test_the_ia_captions_peak_over_the_last_half_second(source):
+    """Figs 5.31-5.33: the peak the caption gives for the last 0.5 s is the largest rate drawn
+    there, and the run's earlier, larger peak is named as the onset's, with its time."""
+    from musclepipe.analysis.captions import caption
+
+    for number in ("5.31", "5.32", "5.33"):
+        fig = next(f for f in FIGURES if f.number == number)
+        (tr, x, y), = _drawn(fig, source)[0]
+        text = caption(fig, source)
+        assert f"{y[x >= x[-1] - 0.5].max():.1f} /s peak" in text
+        assert y.max() > y[x >= x[-1] - 0.5].max() and f"{y.max():.1f} /s at t = " in text.split("onset")[1]
+
+
+def test_fig_5_61_caption_counts_the_lines_it_draws(quick_release, source):
+    from musclepipe.analysis.captions import quick_release_captions
+
+    lines = quick_release["5.61"].axes[0].get_lines()
+    lows = [(_xy(ln)[0][np.argmin(_xy(ln)[1])] - 1.0, _xy(ln)[1].min()) for ln in lines]
+    text = quick_release_captions(source)["5.61"]
+    assert f"over {len(lines)} loads" in text
+    assert f"{1e3 * min(t for t, _ in lows):.0f}-{1e3 * max(t for t, _ in lows):.0f} ms" in text
+    assert f"({min(v for _, v in lows):.1f} to {max(v for _, v in lows):.1f} cm/s" in text

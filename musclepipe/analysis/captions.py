@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from musclepipe.analysis.runs import RunSource
+from musclepipe.analysis.runs import RunSource, trace_frame
 from musclepipe.model.parameters import resolve
 
 #: Written by :func:`musclepipe.analysis.figures.render_all` beside the PNGs, read by the report.
@@ -30,8 +30,6 @@ _UNITS = {"se_force_N": "N", "ce_length_mm": "mm", "ce_velocity_cm_s": "cm/s", "
 
 
 def _frames(fig, source: RunSource) -> list[tuple[str, pd.DataFrame]]:
-    from musclepipe.analysis.figures import trace_frame
-
     return [(tr.label, trace_frame(tr, source)) for tr in fig.traces]
 
 
@@ -72,17 +70,65 @@ def _end_values(fig, runs) -> str:
     return f"{what} at the end of the run: {_list(parts)}."
 
 
+#: "Settled" means: the mid-ripple of the last steady window (thesis §5.1's ending and saturation
+#: points, :data:`~musclepipe.numerics.quantities.WINDOW_S`) and of the window just before it
+#: differ by at most this much (mm for a length, N for a force).  A caption says "settles" or
+#: "levels off" only of a run that passes; of another it says which way it is still moving.
+SETTLED_TOLERANCE = {"ce_length_mm": 0.05, "se_force_N": 0.05}
+
+
+def settling(df: pd.DataFrame, column: str) -> tuple[float, float]:
+    """(mid-ripple of the last steady window, of the window before it) of ``column``: the
+    window ends at the end of the hold for a quick release (as the thesis's points), else at the run's end."""
+    from musclepipe.numerics.quantities import WINDOW_S, hold_end, mid_ripple
+
+    end = hold_end(df.attrs.get("musclepipe", {}))
+    end = float(df.time_s.iloc[-1]) if end is None else end
+    return mid_ripple(df, column, end), mid_ripple(df, column, end - WINDOW_S)
+
+
+def _settled_parts(runs, column: str, unit: str, thesis=lambda label, df: "") -> tuple[list[str], list[str]]:
+    """The runs' values, split into those that settled (:data:`SETTLED_TOLERANCE`) and those still moving."""
+    from musclepipe.numerics.quantities import WINDOW_S
+
+    done, moving = [], []
+    for label, df in runs:
+        last, before = settling(df, column)
+        if not np.isfinite(last):
+            moving.append(f"{label}: no steady window, {df[column].iloc[-1]:.2f} {unit} at the end")
+        elif abs(last - before) <= SETTLED_TOLERANCE[column]:
+            done.append(f"{last:.2f} {unit} ({label}{thesis(label, df)})")
+        else:
+            way = "falling" if last < before else "rising"
+            moving.append(f"{label} is still {way}: {before:.2f} then {last:.2f} {unit} over the last two "
+                          f"{WINDOW_S:g} s windows, {df[column].iloc[-1]:.2f} {unit} at "
+                          f"{df.time_s.iloc[-1]:g} s")
+    return done, moving
+
+
+def _settled_sentence(what: str, verb: str, column: str, done: list[str], moving: list[str]) -> str:
+    tol = SETTLED_TOLERANCE[column]
+    unit = "mm" if column.endswith("_mm") else "N"
+    out = []
+    if done:
+        out.append(f"{what} {verb} (mid-ripple of the last window, moving by at most {tol:g} {unit} from the "
+                   f"window before): {_list(done)}.")
+    if moving:
+        out.append(f"{'Not settled' if done else what + ' has not settled'}: {'; '.join(moving)}.")
+    return " ".join(out)
+
+
 def _saturation(fig, runs) -> str:
     from musclepipe.model.thesis import reference_tables
-    from musclepipe.numerics.quantities import saturation_point
 
     ref = reference_tables()
-    parts = []
-    for label, df in runs:
+
+    def thesis(label, df):
         row = ref[(ref.table == fig.thesis_table) & (ref.frequency_hz == int(df.attrs["musclepipe"]["frequency_hz"]))]
-        thesis = f" (Table {fig.thesis_table}: {row.value.item():g} N)" if len(row) else ""
-        parts.append(f"{saturation_point(df):.2f} N at {label}{thesis}")
-    return f"The force levels off at its saturation point (mid-ripple of the last window): {_list(parts)}."
+        return f"; Table {fig.thesis_table}: {row.value.item():g} N" if len(row) else ""
+
+    done, moving = _settled_parts(runs, "se_force_N", "N", thesis)
+    return _settled_sentence("The force", "levels off at its saturation point", "se_force_N", done, moving)
 
 
 def _ripple(fig, runs) -> str:
@@ -114,21 +160,25 @@ def _velocity(fig, runs) -> str:
 
 
 def _ending(fig, runs) -> str:
-    from musclepipe.numerics.quantities import ending_point
+    done, moving = _settled_parts(runs, "ce_length_mm", "mm")
+    return _settled_sentence("The CE length", "settles at its ending point", "ce_length_mm", done, moving)
 
-    parts = []
-    for label, df in runs:
-        e = ending_point(df)
-        parts.append(f"{e:.2f} mm ({label})" if np.isfinite(e) else f"{df.ce_length_mm.iloc[-1]:.2f} mm at the end ({label})")
-    return f"The CE length settles at its ending point (mid-ripple of the last window): {_list(parts)}."
+
+#: The window of the Ia captions: the end of the run, where the reflex has settled into its pattern.
+IA_WINDOW_S = 0.5
 
 
 def _ia(fig, runs) -> str:
-    parts = []
+    parts, onsets = [], []
     for label, df in runs:
-        t = _tail(df, 0.5).ia_rate_hz
-        parts.append(f"{t.mean():.1f} /s mean, {df.ia_rate_hz.max():.1f} /s peak ({label})")
-    return f"Ia firing over the last 0.5 s: {_list(parts)}; zero means the spindle SE stays slack."
+        t = _tail(df, IA_WINDOW_S).ia_rate_hz
+        parts.append(f"{t.mean():.1f} /s mean, {t.max():.1f} /s peak ({label})")
+        i = int(df.ia_rate_hz.to_numpy().argmax())
+        if df.ia_rate_hz.iloc[i] > t.max():
+            onsets.append(f"{df.ia_rate_hz.iloc[i]:.1f} /s at t = {df.time_s.iloc[i]:.3f} s ({label})")
+    onset = f"; earlier, at the onset, it peaks at {_list(onsets)}" if onsets else ""
+    return (f"Ia firing over the last {IA_WINDOW_S:g} s: {_list(parts)}{onset}; zero means the spindle SE stays "
+            "slack.")
 
 
 def _spindle_se(fig, runs) -> str:
@@ -186,18 +236,30 @@ def quick_release_captions(source: RunSource) -> dict[str, str]:
                               f"{gaps[0][0]:.2f} ({gaps[0][1]}) to {gaps[-1][0]:.2f} ({gaps[-1][1]}) over its "
                               f"{len(gaps)} methods: the points are what a method measures, not the fv the model uses.")
     der = pts[pts.method == "derivative"]
-    lows = []
-    for r in (r for r in runs if r.frequency == 100):
-        post = r.frame[(r.frame.time_s >= 0.99) & (r.frame.time_s <= 1.2)]
-        d = np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0
-        lows.append((post.time_s.to_numpy()[np.argmin(d)] - 1.0, d.min()))
-    lows = np.array(lows)
+    lows = np.array([(t[np.argmin(d)] - RELEASE_S, d.min()) for _, t, d in release_derivatives(runs)])
     out["5.61"] = (f"At 100 Hz the derivative reaches its most negative value {1e3 * lows[:, 0].min():.0f}-"
                    f"{1e3 * lows[:, 0].max():.0f} ms after the release ({lows[:, 1].min():.1f} to {lows[:, 1].max():.1f} "
                    f"cm/s over {len(lows)} loads); that minimum is the velocity the derivative method reads.")
     out["5.62"] = (f"The derivative method's largest gap to the implemented fv is "
                    f"{max(gap(g, f) for f, g in der.groupby('frequency_hz')):.2f} of Fmax over "
                    f"{der.frequency_hz.nunique()} frequencies.")
+    return out
+
+
+#: Fig 5.61's window: from just before the release at 1 s to 0.2 s after it, at 100 Hz.
+RELEASE_S, DERIVATIVE_WINDOW_S, DERIVATIVE_FREQUENCY_HZ = 1.0, (0.99, 1.2), 100
+
+
+def release_derivatives(runs) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """What Fig 5.61 plots, one curve per 100 Hz thesis-protocol run (every load): (load in N,
+    time in s, d(total length)/dt in cm/s over :data:`DERIVATIVE_WINDOW_S`).  The figure draws these
+    and its caption reads them, so the caption's count and numbers are those of the plotted lines."""
+    out = []
+    lo, hi = DERIVATIVE_WINDOW_S
+    for r in (r for r in runs if r.frequency == DERIVATIVE_FREQUENCY_HZ):
+        post = r.frame[(r.frame.time_s >= lo) & (r.frame.time_s <= hi)]
+        t = post.time_s.to_numpy()
+        out.append((float(r.load), t, np.gradient(post.total_length_mm.to_numpy(), t) / 10.0))
     return out
 
 

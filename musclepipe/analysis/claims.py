@@ -157,7 +157,8 @@ def _m5_tissue(src: RunSource) -> Verdict:
 def _m7_ia_5n(src: RunSource) -> Verdict:
     mx = {f: float(src.frame(7, f, 5.0).ia_rate_hz.max()) for f in FREQUENCIES_HZ}
     ok = all(mx[f] < 1e-9 for f in (60, 80, 100)) and all(mx[f] > 1.0 for f in (20, 40))
-    return Verdict(", ".join(f"{f} Hz: {m:.3g}" for f, m in mx.items()), "0 at 100, 80, 60 Hz; > 0 at 40, 20 Hz",
+    return Verdict("largest over the run: " + ", ".join(f"{f} Hz: {m:.3g}" for f, m in mx.items()),
+                   "0 at 100, 80, 60 Hz; > 0 at 40, 20 Hz",
                    "1e-9 Hz", ok)
 
 
@@ -220,7 +221,7 @@ CLAIMS: tuple[Claim, ...] = (
 
 #: The m7 claim's pinned band: at 60 Hz Ia may reach this rate (Hz), and the spindle SE length
 #: may exceed its 2 mm reference by this much (mm), and no more (`musclepipe tables --claims`
-#: measured 15.9 Hz and +0.069 mm).
+#: gives the measured values).
 M7_60HZ_IA_MAX_HZ = 25.0
 M7_60HZ_SE_EXCESS_MM = 0.1
 
@@ -236,14 +237,17 @@ def _m7_ia_5n_deviation(src: RunSource) -> Deviation:
     last = df.time_s > df.time_s.iloc[-1] - 1.0  # the last second: the held state
     ce = float(df.ce_length_mm[last].mean())
     se = df.spindle_se_length_mm[last].to_numpy()
-    firing = float(np.mean(df.ia_rate_hz[last].to_numpy() > 1e-9))
+    ia_last = df.ia_rate_hz[last].to_numpy()
+    firing = float(np.mean(ia_last > 1e-9))
+    peak_at = float(df.time_s.iloc[int(df.ia_rate_hz.to_numpy().argmax())])
     others = all(mx[f] < 1e-9 for f in (80, 100)) and all(mx[f] > 1.0 for f in (20, 40))
     excess = float(se.max()) - ref
     within = others and 0.0 < mx[60] <= M7_60HZ_IA_MAX_HZ and 0.0 < excess <= M7_60HZ_SE_EXCESS_MM
     reason = (f"at 60 Hz and 5 N the muscle nearly balances the load (CE {ce:.2f} mm, mean of the last second) and "
               f"the 60 Hz ripple carries the spindle SE length over {se.min():.3f}-{se.max():.3f} mm, "
               f"{excess:+.3f} mm past its {ref:g} mm reference, so Ia fires {100 * firing:.0f} % "
-              f"of that second (max {mx[60]:.1f} Hz) where the thesis's Fig. 5.31 shows zero; 20, 40, 80, 100 Hz "
+              f"of that second (at most {ia_last.max():.1f} Hz there; {mx[60]:.1f} Hz at the onset, "
+              f"t = {peak_at:.3f} s) where the thesis's Fig. 5.31 shows zero; 20, 40, 80, 100 Hz "
               f"{'are' if others else 'are NOT'} as the thesis says (band: Ia <= {M7_60HZ_IA_MAX_HZ:g} Hz, "
               f"<= {M7_60HZ_SE_EXCESS_MM:g} mm past the reference)")
     return Deviation(within, reason)

@@ -15,23 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource, as_source
+from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame, release_derivatives
+from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, Trace, as_source, trace_frame
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.model.thesis import reference_tables
 
 #: The configs whose runs the figures draw.
 FIGURE_CONFIGS = (THESIS_CONFIG, FIGURES_CONFIG, QUICK_RELEASE_CONFIG)
-
-
-@dataclass(frozen=True)
-class Trace:
-    model: int
-    frequency: int
-    load: float = 0.0
-    label: str = ""
-    overrides: tuple = ()
-    duration: float | None = None
-    twitch: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,12 +111,6 @@ def _canvas(height: float):
     return f, f.subplots()
 
 
-def trace_frame(tr: Trace, source: RunSource):
-    """The run a trace draws, from ``source``."""
-    return source.frame(tr.model, tr.frequency, tr.load, duration=tr.duration, overrides=tr.overrides,
-                        twitch=tr.twitch)
-
-
 def draw(fig: Figure, source=None):
     """The matplotlib figure of one catalogue entry: one line per trace (its run's ``column``
     against time), the filtered velocity where asked, and the thesis's table values as dashed
@@ -175,8 +159,6 @@ def render_all(out_dir: str | Path, source=None, progress=None) -> list[Path]:
     (:func:`~musclepipe.analysis.captions.captions_frame`) as ``out_dir/captions.csv`` for the report.
     ``progress(label)``, if given, is called after each step (the CLI's progress bar):
     :data:`RENDER_STEPS` calls in all."""
-    from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
-
     step = progress or (lambda label: None)
     source = as_source(source, FIGURE_CONFIGS)
     paths = []
@@ -239,13 +221,10 @@ def draw_quick_release(source=None) -> dict:
         ax.set_xlim(-0.05, 1.05)
         ax.set_ylim(-0.05, 1.1)
         finish(fig, ax, number, f"): quick release after curve fitting, {f} Hz", fontsize=6, ncol=2)
-    # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt
+    # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt, every load
     fig, ax = _canvas(4.2)
-    for r in [r for r in runs if r.frequency == 100][::2]:
-        df = r.frame
-        post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
-        ax.plot(post.time_s, np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0, lw=0.8,
-                label=f"ef = {r.load:.2f} N")
+    for load, t, d in release_derivatives(runs):
+        ax.plot(t, d, lw=0.8, label=f"ef = {load:.2f} N")
     finish(fig, ax, "5.61", " as its output): derivative of the total length, 100 Hz", "Time (s)",
            "d(total length)/dt (cm/s)")
     fig, ax = _canvas(4.6)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -105,3 +106,22 @@ def as_source(source: "RunSource | str | Path | None", configs: Iterable[str | P
     if isinstance(source, RunSource):
         return source
     return RunSource(DEFAULT_DATA if source is None else source, configs)
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One line of a figure: the run ``simulate(model, frequency, load, duration, overrides,
+    twitch=...)`` is, and its legend label."""
+    model: int
+    frequency: int
+    load: float = 0.0
+    label: str = ""
+    overrides: tuple = ()
+    duration: float | None = None
+    twitch: bool = False
+
+
+def trace_frame(tr: Trace, source: RunSource):
+    """The run a trace draws, from ``source``: the figure and its caption read the same frame."""
+    return source.frame(tr.model, tr.frequency, tr.load, duration=tr.duration, overrides=tr.overrides,
+                        twitch=tr.twitch)

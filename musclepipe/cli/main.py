@@ -21,8 +21,13 @@ from musclepipe.cli.pipeline_commands import config_option, source
 from musclepipe.cli.pipeline_commands import register as _register_pipeline
 from musclepipe.cli.options import (
     FREQUENCY_METAVAR,
+    CONTEXT,
     MODEL_METAVAR,
+    FullHelpGroup,
     check_frequency,
+    complete_frequency,
+    complete_model,
+    complete_set,
     parse_frequency,
     parse_load,
     parse_model,
@@ -35,7 +40,8 @@ from musclepipe.model.parameters import THESIS, implausible, unknown_name_error
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.units import ImplausibleValue
 
-app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
+app = typer.Typer(cls=FullHelpGroup, context_settings=CONTEXT, invoke_without_command=True,
+                  pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
 
 
@@ -48,9 +54,13 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
+def _root(ctx: typer.Context,
+          version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
                                        help="print the version and exit")) -> None:
     """Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis (docs/cli.md)."""
+    if ctx.invoked_subcommand is None:  # bare `musclepipe`: the usage, and success
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
 
 
 class EndChoice(str, enum.Enum):
@@ -92,14 +102,15 @@ def parse_sets(items: List[str], strict: bool = False) -> dict[str, str]:
 
 @app.command()
 def run(
-    model: int = typer.Option(..., "--model", "-m", parser=parse_model, metavar=MODEL_METAVAR, help="thesis model, 1-9"),
+    model: int = typer.Option(..., "--model", "-m", parser=parse_model, metavar=MODEL_METAVAR, help="thesis model, 1-9",
+                              autocompletion=complete_model),
     frequency: int = typer.Option(..., "--frequency", "-f", parser=parse_frequency,
-                                  metavar=FREQUENCY_METAVAR,
+                                  metavar=FREQUENCY_METAVAR, autocompletion=complete_frequency,
                                   help="stimulation frequency, Hz: the thesis's fv/fl tables exist at these five only (others with --relations)"),
     load: float = typer.Option(0.0, "--load", "-l", parser=parse_load, metavar="FLOAT", help="external force ef on Body3, N"),
     out: Path = typer.Option(..., "--out", "-o", help="file to write: .parquet, .csv or .mat (MATLAB; metadata as a struct)"),
     duration: Optional[str] = typer.Option(None, "--duration", "-T", metavar="SECONDS", help="simulated seconds (default: the thesis's for the model)"),
-    sets: List[str] = typer.Option([], "--set", "-s", metavar="NAME=VALUE", help="parameter override NAME=VALUE, VALUE in the unit of `musclepipe params` or with a unit: 30mm, 0.03m (repeatable)"),
+    sets: List[str] = typer.Option([], "--set", "-s", metavar="NAME=VALUE", autocompletion=complete_set, help="parameter override NAME=VALUE, VALUE in the unit of `musclepipe params` or with a unit: 30mm, 0.03m (repeatable)"),
     strict: bool = typer.Option(False, "--strict", help="a bare --set number outside its parameter's plausible range is an error, not a warning"),
     twitch: bool = typer.Option(False, "--twitch", help="single twitch at t = 0 instead of a tetanus"),
     end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
@@ -114,14 +125,16 @@ def run(
     a long run (past ``MUSCLEPIPE_MEMORY_BUDGET`` or 1 GB) is written to .parquet/.csv in slices,
     said on stderr; .mat and --rrd past the budget are refused before it starts (docs/limits.md).
     """
+    from musclepipe.cli.run_line import compile_notice
     from musclepipe.cli.run_output import RunOutputs, interruptible
 
     with interruptible() as stopped:
         try:
             outputs = RunOutputs(out, rrd)  # every path checked before any work
             check_frequency(frequency, relations)
-            message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
-                           reflex_phase, substeps, relations)
+            with compile_notice(model):  # numba's first compile of this model, said on a terminal
+                message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
+                               reflex_phase, substeps, relations)
         except SimulationDiverged as exc:
             _fail(str(exc), 1)
         except MusclepipeError as exc:

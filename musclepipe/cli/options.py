@@ -18,6 +18,7 @@ import sys
 import warnings
 
 import click
+from typer.core import TyperGroup
 
 #: the thesis's frequencies, :data:`musclepipe.model.relations.FREQUENCIES_HZ` (a test checks they
 #: agree): written out because that module imports numpy, which ``--help`` should not pay for
@@ -31,6 +32,51 @@ FREQUENCY_REASON = ("the thesis gives fv/fl tables only at 20, 40, 60, 80 and 10
 
 def _five() -> str:
     return ", ".join(str(f) for f in FREQUENCIES_HZ)
+
+
+#: every command's help flags (click's default is --help only)
+CONTEXT = {"help_option_names": ["-h", "--help"]}
+
+
+class FullHelpGroup(TyperGroup):
+    """A command group whose ``--help`` lists each command with its whole first sentence,
+    wrapped, instead of click's cut at the terminal width ("...")."""
+
+    def format_commands(self, ctx, formatter) -> None:
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, first_sentence(cmd.short_help or cmd.help or "")))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+def first_sentence(text: str) -> str:
+    """The first sentence of a help text (up to ". " or the first blank line), whole."""
+    import re
+
+    para = " ".join(text.strip().split("\n\n")[0].split())
+    end = re.search(r"\.\s+(?=[A-Z`])", para)  # not "incl. loads"
+    return para if end is None else para[: end.start() + 1]
+
+
+def complete_model(incomplete: str) -> list[str]:
+    """Shell completion of ``-m``: the nine models."""
+    return [str(m) for m in range(1, 10) if str(m).startswith(incomplete)]
+
+
+def complete_frequency(incomplete: str) -> list[str]:
+    """Shell completion of ``-f``: the thesis's five frequencies."""
+    return [str(f) for f in FREQUENCIES_HZ if str(f).startswith(incomplete)]
+
+
+def complete_set(incomplete: str) -> list[str]:
+    """Shell completion of ``--set``: the parameter names, as ``NAME=``."""
+    from musclepipe.model.parameters import THESIS
+
+    return [f"{p.name}=" for p in THESIS if p.name.startswith(incomplete)]
 
 
 MODEL_METAVAR = "[1-9]"

@@ -125,7 +125,9 @@ class RunOutputs:
                 except OSError as exc:  # io.WriteFailed: names the file and the operation
                     raise MusclepipeError(f"{exc}; nothing was written") from None
                 points, n = (done.saturation_point_N, done.ending_point_mm), done.n_samples
-        return f"wrote {self.out} ({n} samples); saturation point {points[0]:.4f} N, ending point {points[1]:.4f} mm"
+        from musclepipe.cli.run_line import run_message
+
+        return run_message(self.out, n, points, df if why is None else None)
 
 
 class Terminated(BaseException):
