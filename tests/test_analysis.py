@@ -57,10 +57,15 @@ def test_cells_without_a_thesis_run_are_missing(tmp_path):
     d = tmp_path / "d"
     assert _cli("sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(d)).returncode == 0
     assert _cli("analyze", "--data", str(d)).returncode == 0
-    r = _cli("compare", "--data", str(d), "--out", str(tmp_path / "c.csv"))
-    rows = pd.read_csv(tmp_path / "c.csv")
-    assert r.returncode == 1
+    from musclepipe.analysis.points import compare
+
+    rows = compare(d)
     assert (rows.verdict == "missing").sum() == 23 and (rows.verdict == "pass").sum() == 2
+    # the command: one line naming what to run, exit 2, nothing written
+    r = _cli("compare", "--data", str(d), "--out", str(tmp_path / "c.csv"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "23 of 25 cells" in r.stderr and f"musclepipe sweep thesis --data {d}" in r.stderr
+    assert not (tmp_path / "c.csv").exists()
 
 
 def test_compare_before_analyze_is_a_one_line_error(tmp_path):

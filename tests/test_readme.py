@@ -28,3 +28,17 @@ def test_every_docs_link_in_the_readme_exists(target):
 def test_every_relative_link_in_docs_exists(page):
     for target in re.findall(r"\]\(([^)#\s:]+)(?:#[^)\s]*)?\)", page.read_text(encoding="utf-8")):
         assert (page.parent / target).is_file(), f"{page.name} links {target}"
+
+
+PYTHON_BLOCKS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+
+
+def test_the_readme_has_python_snippets():
+    assert len(PYTHON_BLOCKS) >= 2
+
+
+@pytest.mark.parametrize("block", PYTHON_BLOCKS, ids=lambda b: b.splitlines()[0][:40])
+def test_each_python_snippet_runs_as_pasted(block, tmp_path, monkeypatch):
+    """Each block alone, in a fresh namespace and an empty folder: its own imports, nothing else."""
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})

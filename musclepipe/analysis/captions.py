@@ -4,7 +4,7 @@ sentence computed from its runs on what to see (the report's "Figure N." lines).
 :func:`caption` computes the sentence from the very runs the figure draws (the data directory,
 never the simulator); :func:`captions_frame` does it for the whole catalogue, which
 ``musclepipe figures`` writes beside the PNGs as :data:`CAPTIONS_CSV` so that the report only
-reads files.  Each sentence names the thesis's statement it checks where SPEC §10 gives one.
+reads files.  Each sentence names the thesis's statement it checks where docs/spec.md §10 gives one.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def _min_ce_length(fig, runs) -> str:
     """Fig 5.19 (Model 2, ef = 0): the CE length passes below zero.  CE length is x2 - x1, a
     coordinate: Model 2 has no force-length relation (fl, which vanishes below 0.6 Lo), so the CE
     pulls at full strength however short it is, and with ef = 0 only the PE spring, compressed
-    below its natural length, pushes back (SPEC §1, §5).  The CE settles where k_pe (Lo_pe - L)
+    below its natural length, pushes back (docs/spec.md §1, §5).  The CE settles where k_pe (Lo_pe - L)
     balances its mean force: L = Lo_pe - mean F_ce / k_pe."""
     p = resolve(None)
     k, lo = p["pe_stiffness"], p["pe_rest_length"] * 1e3

@@ -1,4 +1,4 @@
-"""The thesis's quantitative statements (SPEC §9, chapter 5) as named, checkable claims.
+"""The thesis's quantitative statements (docs/spec.md §9, chapter 5) as named, checkable claims.
 
 Each claim reads the runs the statement is about from the sweep dataset (a
 :class:`~musclepipe.analysis.runs.RunSource` over ``configs/thesis.toml``, which holds every one
@@ -233,7 +233,7 @@ def _m7_ia_5n_deviation(src: RunSource) -> Deviation:
     the thesis's Fig. 5.31 shows zero.  Within the band only while that is the whole story."""
     mx = {f: float(src.frame(7, f, 5.0).ia_rate_hz.max()) for f in FREQUENCIES_HZ}
     df = src.frame(7, 60, 5.0)
-    ref = 1e3 * df.attrs["musclepipe"]["parameters"]["reflex_reference_length"]  # d = 0 there (SPEC §7)
+    ref = 1e3 * df.attrs["musclepipe"]["parameters"]["reflex_reference_length"]  # d = 0 there (docs/spec.md §7)
     last = df.time_s > df.time_s.iloc[-1] - 1.0  # the last second: the held state
     ce = float(df.ce_length_mm[last].mean())
     se = df.spindle_se_length_mm[last].to_numpy()

@@ -169,7 +169,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
         "pinned: it fails as soon as it drifts).",
         "",
-        "## Claims ledger (SPEC §9)",
+        "## Claims ledger (docs/spec.md §9)",
         "",
         _md_table(claims.drop(columns=["explanation"])),
         "",

@@ -64,7 +64,7 @@ THESIS: tuple[Parameter, ...] = (
     _P("ce_initial_length", 0.040, "m", "§4.3.1", "CE length at t = 0 (distance Body1-Body2)", positive=True),
     _P("ce_optimal_length", 0.040, "m", "§4.3.2.3 [41]", "Lo: optimal CE length, normaliser of the force-length relation", positive=True),
     # --- contractile element drive (§4.3.1 eq. 4.1, SPEC §2) ---
-    _P("newtons_per_gram", 0.01, "N/g", "SPEC §2 (finding)", "gain from twitch grams to newtons (9.81e-3 makes Table 5.1 1.9 % low)"),
+    _P("newtons_per_gram", 0.01, "N/g", "docs/spec.md §2 (finding)", "gain from twitch grams to newtons (9.81e-3 makes Table 5.1 1.9 % low)"),
     _P("twitch_a1", 48144.0, "g", "eq. 4.1 [13]", "amplitude of the first twitch exponential"),
     _P("twitch_tau1", 0.0326, "s", "eq. 4.1 [13]", "time constant of the first twitch exponential", positive=True),
     _P("twitch_a2", 45845.0, "g", "eq. 4.1 [13]", "amplitude of the second (subtracted) twitch exponential"),

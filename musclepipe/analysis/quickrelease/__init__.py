@@ -1,4 +1,4 @@
-"""Quick-release analysis of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8).
+"""Quick-release analysis of Model 9 (§2.3, §4.3.9, §5.9; docs/spec.md §8).
 
 **The thesis's methods** (:mod:`.thesis_methods`; given data only: the total length, the load,
 Fmax): upper and middle points of the post-release oscillation of the total length, five curve

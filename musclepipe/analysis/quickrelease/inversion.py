@@ -1,4 +1,4 @@
-"""The simulator's quick-release round trip (SPEC §8): invert the documented model exactly.
+"""The simulator's quick-release round trip (docs/spec.md §8): invert the documented model exactly.
 
 **A verification utility, not a method.**  :func:`reconstruct` is handed every true parameter of
 the run (``frame.attrs``), the fl table, the twitch law (eq. 4.1), the stimulus times and the
@@ -60,7 +60,7 @@ def observed_signals(frame: pd.DataFrame, load: float) -> pd.DataFrame:
 
 
 def twitch_g(p: Mapping[str, float], tau: np.ndarray) -> np.ndarray:
-    """h(tau) in grams (eq. 4.1, SPEC §2)."""
+    """h(tau) in grams (eq. 4.1, docs/spec.md §2)."""
     return p["twitch_a1"] * np.exp(-tau / p["twitch_tau1"]) - p["twitch_a2"] * np.exp(-tau / p["twitch_tau2"])
 
 

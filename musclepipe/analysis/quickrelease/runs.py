@@ -1,4 +1,4 @@
-"""The quick-release runs of Model 9 (§2.3, §4.3.9, §5.9; SPEC §8), read from the dataset.
+"""The quick-release runs of Model 9 (§2.3, §4.3.9, §5.9; docs/spec.md §8), read from the dataset.
 
 Protocols: ``thesis`` (loads 0.05..0.95 Fmax, release at 1 s from the 50 mm hold) and ``wide``
 (:func:`wide_protocol`): the muscle held at the length that puts the CE at Lo during the hold, and

@@ -1,4 +1,4 @@
-"""The quick-release result table: the thesis's methods' rms error in fv, per frequency (SPEC §8).
+"""The quick-release result table: the thesis's methods' rms error in fv, per frequency (docs/spec.md §8).
 
 The thesis's methods are given data only (the total length after the release, the load, Fmax
 from the hold's force record) and are scored as the thesis compares them, F/Fmax against the
