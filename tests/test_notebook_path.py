@@ -76,10 +76,20 @@ def test_a_missing_column_or_panel_is_one_input_error_line(call, needle):
     assert "\n" not in str(info.value)
 
 
+def _text_outputs(nb) -> list[str]:
+    return ["".join(o.get("text", "") + o.get("data", {}).get("text/plain", "") for o in c.get("outputs", [])
+                    if o.output_type != "display_data")
+            for c in nb.cells if c.cell_type == "code"]
+
+
 def test_the_parameter_study_notebook_runs_and_shows_its_results():
+    """Executed with nbclient (in .[test]): no error, the plots, and the tables it ships with are
+    the ones it computes (its outputs are stored, so a reader sees them without running it)."""
     import nbformat
     from nbclient import NotebookClient
 
+    stored = nbformat.read(NOTEBOOK, as_version=4)
+    assert all(c.get("outputs") for c in stored.cells if c.cell_type == "code")  # shipped with its outputs
     nb = nbformat.read(NOTEBOOK, as_version=4)
     assert len(nb.cells) <= 12  # kept small
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
@@ -88,3 +98,27 @@ def test_the_parameter_study_notebook_runs_and_shows_its_results():
     assert any("image/png" in o.get("data", {}) for o in outputs)  # the plot
     text = "".join(o.get("text", "") + o.get("data", {}).get("text/plain", "") for o in outputs)
     assert "saturation_point_N" in text and "se_stiffness" in text
+    assert _text_outputs(nb) == _text_outputs(stored)  # the stored tables are today's numbers
+
+
+def test_the_notebook_says_the_pe_not_fl_raises_model_1s_force():
+    """Model 1 has no fl, so the rise of the force with tendon stiffness is the PE's: the
+    notebook's physics, checked on the runs it makes (not on its prose)."""
+    import nbformat
+
+    text = " ".join(c.source for c in nbformat.read(NOTEBOOK, as_version=4).cells if c.cell_type == "markdown")
+    assert "the cause is the parallel elastic element (PE), not the force-length relation" in text
+    assert "jupyter lab examples" not in text and "pip install jupyterlab" in text
+    assert mp.get_model(1).fl is False
+    k_pe = next(p.value for p in mp.THESIS if p.name == "pe_stiffness")
+    residuals, se, pe = [], [], []
+    for k in (500, 1500, 6000):
+        df = mp.simulate(1, 100, overrides={"se_stiffness": k})
+        assert (df.fl_factor == 1.0).all()
+        last = df[df.time_s > df.time_s.iloc[-1] - 0.1]
+        push = k_pe * (40.0 - last.ce_length_mm).mean() / 1e3
+        se.append(last.se_force_N.mean())
+        pe.append(push)
+        residuals.append(last.se_force_N.mean() + push - last.ce_force_N.mean())
+    assert max(abs(r) for r in residuals) < 0.1 and max(residuals) - min(residuals) < 0.01
+    assert se[-1] - se[0] > 5.0 and abs((se[-1] - se[0]) + (pe[-1] - pe[0])) < 0.01
