@@ -89,7 +89,7 @@ def test_compare_on_an_empty_dataset_is_one_line_naming_the_commands_and_writes_
 
 def test_compare_without_the_thesis_runs_is_one_line_and_exit_2(capsys):
     from musclepipe.analysis.tables import compare_rows
-    from musclepipe.cli.main import _check_complete
+    from musclepipe.cli.compare_commands import _check_complete
 
     import pandas as pd
 

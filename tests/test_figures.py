@@ -234,7 +234,7 @@ def _expected(fig, drawn, by_label) -> list[str]:
     """The caption's numbers, recomputed from the lines of the figure over the windows it names."""
     kind = {"5.1": "sat", "5.23": "sat", "5.50": "sat", "5.25": "sat", "5.5": "sat", "5.3": "ripple", "5.4": "ripple",
             "5.7": "twitch", "5.8": "twitch", "5.9": "twitch", "5.10": "twitch", "5.11": "velocity", "5.18": "velocity",
-            "5.19": "below", "5.28": "stretch", "5.40": "spindle", "5.44": "spindle", "5.46": "spindle",
+            "5.19": "below", "5.27": "spindle_force", "5.28": "stretch", "5.40": "spindle", "5.44": "spindle", "5.46": "spindle",
             "5.48": "release", "5.49": "release", "5.51": "release", "5.16": "end"}.get(fig.number)
     if kind is None:
         kind = "ia" if fig.column == "ia_rate_hz" else "ending"
@@ -257,6 +257,10 @@ def _expected(fig, drawn, by_label) -> list[str]:
                 out.append(f"{y.max():.1f} /s at t = {x[y.argmax()]:.3f} s ({tr.label})")
         elif kind == "spindle":
             out.append(f"from {y.min():.2f} mm to {y.max():.2f} mm ({tr.label})")
+        elif kind == "spindle_force":
+            tail = y[x >= x[-1] - IA_S]
+            out += [f"between {y.min():.3f} N and {y.max():.3f} N over the run",
+                    f"between {tail.min():.3f} N and {tail.max():.3f} N over the last 0.5 s ({tr.label})"]
         elif kind == "stretch":
             out.append(f"{y.max() - 40:.1f} mm ({tr.label})")
         elif kind == "release":
@@ -321,3 +325,19 @@ def test_fig_5_61_caption_counts_the_lines_it_draws(quick_release, source):
     assert f"over {len(lines)} loads" in text
     assert f"{1e3 * min(t for t, _ in lows):.0f}-{1e3 * max(t for t, _ in lows):.0f} ms" in text
     assert f"({min(v for _, v in lows):.1f} to {max(v for _, v in lows):.1f} cm/s" in text
+
+
+def test_model_6_has_its_figure_and_report_section(tmp_path, source):
+    """Fig 5.27 (§5.6): Model 6's spindle force, the only figure of its section in the thesis."""
+    import pandas as pd
+
+    from musclepipe.analysis.captions import captions_frame, section_model
+    from musclepipe.analysis.report_parts import figure_sections
+
+    fig = next(f for f in FIGURES if f.number == "5.27")
+    assert section_model("5.27", FIGURES) == 6 and fig.column == "spindle_force_N"
+    png = render(fig, tmp_path, source)
+    caps = captions_frame([fig], source, quick_release=False)
+    md, n = figure_sections({"5.27": png}, pd.DataFrame(caps), tmp_path)
+    assert n == 1 and md[0] == "### Model 6: spindle, free"
+    assert any(line.startswith("**Figure 1.** Model 6: force read from the spindle SE") for line in md)

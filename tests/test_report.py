@@ -18,7 +18,7 @@ from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import simulate
 
 BLOCKS = {"p", "li", "h1", "h2", "h3", "h4", "td", "th", "pre", "blockquote"}
-SECTIONS = ["Contents", "Summary", "Tables 5.1-5.5: thesis vs reproduced", "Claims ledger (SPEC §9)", "Findings",
+SECTIONS = ["Contents", "Summary", "Tables 5.1-5.5: thesis vs reproduced", "Claims ledger: the statements of chapter 5", "Findings",
             "Figures", "Provenance"]
 FINDINGS = ["Gain.", "Typo in Table 5.4.", "Reflex-frequency artefact.", "Model-5 ambiguity.", "Quick release."]
 
@@ -153,8 +153,8 @@ def test_report_html_sections_tables_and_numbers(report):
     assert sum(row[8] == "pass" for row in comparison[1:]) == 23
     verdicts = {row[0]: row[-1] for row in claims[1:]}
     assert verdicts == {c.name: "known_deviation" if c.name in KNOWN_DEVIATIONS else "pass" for c in CLAIMS}
-    findings = [li for li in p.texts("li") if li.startswith(tuple(FINDINGS))]
-    assert [next(t for t in FINDINGS if li.startswith(t)) for li in findings] == FINDINGS  # one item each, in order
+    findings = [para for para in p.texts("p") if para.startswith(tuple(FINDINGS))]
+    assert [next(t for t in FINDINGS if f.startswith(t)) for f in findings] == FINDINGS  # one paragraph each, in order
     gain = saturation_point(simulate(1, 100, overrides={"newtons_per_gram": 9.81e-3}))
     assert f"saturates at {gain:.4f} N" in findings[0]
     assert set(FINDINGS) <= set(p.inline["strong"]) and "Diagnosis." in p.inline["strong"]
@@ -276,3 +276,52 @@ def test_the_figures_command_writes_the_captions_the_report_reads(tmp_path, swep
     caps = pd.read_csv(out / CAPTIONS_CSV, dtype={"number": str})
     assert set(caps["number"]) == {f.number for f in FIGURES} | set(QUICK_RELEASE_FIGURES)
     assert caps["sentence"].str.len().min() > 20  # a computed sentence for every figure
+
+
+def _findings_paragraphs(page: str) -> list[str]:
+    body = page.split(">Findings</h2>", 1)[1].split("<h2", 1)[0]
+    return [t for t in Page(f"<body>{body}</body>").texts("p") if t]
+
+
+def test_the_findings_are_short_paragraphs(report):
+    """No finding runs on: the quick release's diagnosis is split at its numbered points."""
+    _, _, page = report
+    paras = _findings_paragraphs(page)
+    assert len(paras) >= len(FINDINGS) + 3  # the quick release in several
+    assert max(len(t) for t in paras) <= 1000, sorted(len(t) for t in paras)
+    assert any(t.startswith("(1) Force-length:") for t in paras) and any(t.startswith("(3) Filter lag:") for t in paras)
+
+
+def test_the_page_fits_a_phone(report):
+    _, _, page = report
+    head = page.split("</head>", 1)[0]
+    assert "<meta name='viewport' content='width=device-width, initial-scale=1'>" in head
+    assert "overflow-x:auto" in head.split("table{", 1)[1].split("}", 1)[0]  # a wide table scrolls, not cut off
+
+
+def test_a_figure_wider_than_the_column_takes_the_window_width(tmp_path):
+    from matplotlib.figure import Figure
+
+    from musclepipe.analysis.report_parts import WIDE_PX, html, png_width
+
+    for name, inches in (("wide.png", 20), ("narrow.png", 7.5)):
+        f = Figure(figsize=(inches, 3), dpi=100)
+        f.subplots().plot([0, 1])
+        f.savefig(tmp_path / name)
+    assert png_width(tmp_path / "wide.png") == 2000 > WIDE_PX >= png_width(tmp_path / "narrow.png")
+    page = html("![a](wide.png)\n\n![b](narrow.png)\n", tmp_path)
+    imgs = re.findall(r"<img [^>]*>", page)
+    assert len(imgs) == 2 and 'class="wide"' in imgs[0] and "class" not in imgs[1]
+    assert "img.wide{max-width:none;width:calc(100vw - 24px)" in page
+
+
+def test_the_provenance_names_every_command_of_reproduce(report):
+    from musclepipe.analysis.stages import STAGES
+
+    r, md, _ = report
+    line = next(ln for ln in md.splitlines() if ln.startswith("- commands:"))
+    out, data = r["md"].parent, line.split("--data ", 1)[1].split("`", 1)[0]
+    for stage in STAGES:
+        assert f"`musclepipe {' '.join(stage.argv(data, str(out)))}`" in line, stage.name
+    assert "musclepipe sensitivity " in line and "musclepipe identify-design " in line
+    assert "SPEC" not in md

@@ -188,6 +188,16 @@ def _spindle_se(fig, runs) -> str:
             + (": below 0 mm, which the hard stop of Model 8 forbids." if m < 0 else "."))
 
 
+def _spindle_force(fig, runs) -> str:
+    """Fig 5.27 (Model 6): the thesis sees no buildup and calls the spindle's force unstable (§5.6)."""
+    label, df = runs[0]
+    tail = _tail(df, IA_WINDOW_S).spindle_force_N
+    return (f"The force on the spindle SE stays between {df.spindle_force_N.min():.3f} N and "
+            f"{df.spindle_force_N.max():.3f} N over the run and between {tail.min():.3f} N and {tail.max():.3f} N "
+            f"over the last {IA_WINDOW_S:g} s ({label}); the thesis (§5.6) sees no buildup in it and calls it "
+            f"unstable.")
+
+
 def _stretch(fig, runs) -> str:
     parts = [f"{df.ce_length_mm.max() - 40:.1f} mm ({label})" for label, df in runs]
     return f"Pulled by ef = 20 N the CE stretches beyond its 40 mm by up to {_list(parts)}."
@@ -206,7 +216,7 @@ SENTENCES = {
     "5.1": _saturation, "5.23": _saturation, "5.50": _saturation, "5.3": _ripple, "5.4": _ripple, "5.25": _saturation,
     "5.5": _saturation, "5.6": _ending, "5.7": _twitch, "5.8": _twitch, "5.9": _twitch, "5.10": _twitch,
     "5.11": _velocity, "5.18": _velocity, "5.2": _ending, "5.17": _ending, "5.19": _min_ce_length,
-    "5.20": _ending, "5.21": _ending, "5.22": _ending, "5.28": _stretch, "5.40": _spindle_se, "5.44": _spindle_se,
+    "5.20": _ending, "5.21": _ending, "5.22": _ending, "5.27": _spindle_force, "5.28": _stretch, "5.40": _spindle_se, "5.44": _spindle_se,
     "5.46": _spindle_se, "5.43": _ending, "5.47": _ending, "5.48": _release, "5.49": _release, "5.51": _release,
     **{n: _ia for n in ("5.29", "5.30", "5.31", "5.32", "5.33", "5.34", "5.37", "5.42", "5.45")},
 }

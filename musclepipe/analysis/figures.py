@@ -75,6 +75,8 @@ FIGURES: tuple[Figure, ...] = (
     Figure("5.23", "Model 5: buildup force for all frequencies", "se_force_N", "Buildup force (N)", _all_f(5), 5.3),
     Figure("5.25", "Model 5, 100 Hz: with and without spindle damping", "se_force_N", "Buildup force (N)",
            (Trace(5, 100, 0, "b = 5"), Trace(5, 100, 0, "b = 0", (("spindle_pe_damping", 0.0),)))),
+    Figure("5.27", "Model 6: force read from the spindle SE, 100 Hz, ef = 0 N", "spindle_force_N",
+           "Force on the spindle SE (N)", (Trace(6, 100, 0.0, "100 Hz"),)),
     Figure("5.28", "Models 4 and 7: CE length, 100 Hz, ef = 20 N", "ce_length_mm", _L,
            (Trace(4, 100, 20.0, "Model 4"), Trace(7, 100, 20.0, "Model 7"))),
     *(Figure(n, f"Model 7: Ia feedback, {f} Hz, ef = 5 N", "ia_rate_hz", _IA, (Trace(7, f, 5.0, f"{f} Hz"),))

@@ -70,6 +70,14 @@ def findings(source=None) -> list[tuple[str, str]]:
     ]
 
 
+def paragraphs(text: str) -> list[str]:
+    """A long finding as short paragraphs: split before each numbered point "(N) *..." of the
+    text (the quick-release diagnosis), so that no paragraph runs on for a page."""
+    import re
+
+    return [p.strip() for p in re.split(r" (?=\(\d+\) \*)", text) if p.strip()]
+
+
 def _md_table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -169,7 +177,10 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
         "pinned: it fails as soon as it drifts).",
         "",
-        "## Claims ledger (docs/spec.md §9)",
+        "## Claims ledger: the statements of chapter 5",
+        "",
+        "Each quantitative statement of the thesis's chapter 5 (collected in docs/spec.md §9), checked on the "
+        "runs; `source` names the thesis section and figures it comes from.",
         "",
         _md_table(claims.drop(columns=["explanation"])),
         "",
@@ -177,9 +188,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Findings",
         "",
-        *[f"- **{title}.** {text}" for title, text in findings(src)],
-        f"- **Quick release.** {qr_para}",
-        "",
+        *[line for title, text in findings(src) for line in (f"**{title}.** {text}", "")],
+        *[line for para in paragraphs(f"**Quick release.** {qr_para}") for line in (para, "")],
         "## Figures",
         "",
         "The thesis's chapter-5 figures, redrawn from the swept runs with its axes and units (dashed lines: the "

@@ -105,10 +105,25 @@ def study_sections(out: Path, studies, first_figure: int) -> list[str]:
 
 #: The HTML page's whole stylesheet (inline, so that REPORT.html is one self-contained file).
 STYLE = ("body{font-family:sans-serif;max-width:960px;margin:auto;padding:0 12px;line-height:1.45} "
-         "table{border-collapse:collapse;font-size:12px;margin:8px 0} td,th{border:1px solid #ccc;padding:2px 6px} "
+         # a table wider than the screen scrolls inside itself instead of being cut off
+         "table{border-collapse:collapse;font-size:12px;margin:8px 0;display:block;overflow-x:auto;max-width:100%} "
+         "td,th{border:1px solid #ccc;padding:2px 6px} "
+         # a figure drawn wider than the text column (many panels) takes the window's width
+         "img.wide{max-width:none;width:calc(100vw - 24px);position:relative;left:50%;transform:translateX(-50%)} "
          "th{background:#f0f0f0} code{font-size:90%;background:#f4f4f4;padding:0 2px} "
          "img{display:block;max-width:100%;margin:12px auto 4px} h2{border-bottom:1px solid #ddd;margin-top:2em} "
          "img+br,p:has(> img)+p{font-size:92%}")
+
+
+#: A figure wider than this (pixels, about twice the 960 px text column) is shown at the window's
+#: width (``img.wide``) rather than shrunk into the column, where its panels would be unreadable.
+WIDE_PX = 1600
+
+
+def png_width(png: Path) -> int:
+    """The width in pixels a PNG's header gives (0 for a file that is not a PNG)."""
+    head = Path(png).read_bytes()[:24]
+    return int.from_bytes(head[16:20], "big") if head[:8] == b"\x89PNG\r\n\x1a\n" else 0
 
 
 def _data_uri(png: Path) -> str:
@@ -130,7 +145,10 @@ def html(md_text: str, base: Path) -> str:
         for child in tok.children or []:
             src = child.attrGet("src") if child.type == "image" else None
             if src and not src.startswith("data:") and (base / src).is_file():
+                if png_width(base / src) > WIDE_PX:
+                    child.attrSet("class", "wide")
                 child.attrSet("src", _data_uri(base / src))
     body = md.renderer.render(tokens, md.options, {})
-    return ("<!doctype html><html><head><meta charset='utf-8'><title>musclepipe report</title>"
+    return ("<!doctype html><html><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'><title>musclepipe report</title>"
             f"<style>{STYLE}</style></head><body>{body}</body></html>")

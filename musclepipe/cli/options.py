@@ -129,6 +129,14 @@ def parse_load(value) -> float:
         raise ValueError(str(exc)) from None
 
 
+def fail(message: str, code: int = 2):
+    """Bad input (or a failure, with ``code``): one line ``error: ...`` on stderr, then exit."""
+    import typer
+
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
 def one_line_warnings(message, category, filename, lineno, file=None, line=None) -> None:
     """``warnings.showwarning`` for the console: ``warning: ...`` on one line of stderr."""
     print(f"warning: {message}", file=sys.stderr if file is None else file)

@@ -12,10 +12,7 @@ from typing import List, Optional
 
 import typer
 
-
-def _fail(message: str, code: int = 2):
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code)
+from musclepipe.cli.options import fail as _fail
 
 
 def config_option(default: str):
