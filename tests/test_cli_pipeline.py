@@ -136,3 +136,23 @@ def test_a_failed_stage_stops_the_ones_after_it_and_is_named(capsys):
     assert err.strip().splitlines()[-1].startswith("error: reproduce: stage bad failed (exit 2): musclepipe models")
     assert "not run: later, side" in err or "not run: later" in err
     assert "== later" not in out
+
+
+@pytest.mark.parametrize("command", [["tables"], ["figures", "--out", "f"], ["report", "--out", "r"],
+                                     ["quick-release", "--out", "q"]])
+def test_config_on_the_analysis_commands_is_checked_before_any_work(empty_folder, command):
+    r = invoke(*command, "--config", "mine.toml", "--data", "d")
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1
+    assert r.stderr.startswith("error: config file 'mine.toml' not found (shipped configs: example, ")
+    assert sorted(p.name for p in empty_folder.iterdir()) == []
+
+
+def test_tables_reads_the_runs_of_the_config_given(swept, empty_folder):
+    """--config with a copy of the thesis config (a file, as a user's edited one) reads the same
+    runs: Table 5.1 at 100 Hz is 13.78 N; a shipped name given says so on stderr."""
+    assert invoke("configs", "copy", "thesis", "mine").exit_code == 0
+    own = invoke("tables", "--config", "mine/thesis.toml", "--data", swept, "--format", "markdown")
+    assert own.exit_code == 0, own.output
+    assert "| 5.1 | 1 | 100 | saturation point (N) | 13.78 | 13.78" in own.stdout and own.stderr == ""
+    named = invoke("tables", "--config", "thesis", "--data", swept, "--format", "markdown")
+    assert named.stdout == own.stdout and named.stderr.startswith("config thesis: the copy shipped")

@@ -117,3 +117,10 @@ def test_git_state_names_the_commit_inside_this_checkout():
 
     commit = git_state()["commit"]
     assert commit is not None and len(commit) == 40 and int(commit, 16) >= 0
+
+
+def test_no_module_but_the_cli_has_a_main():
+    """Every entry point is a `musclepipe` command: no `python -m musclepipe.x` besides the CLI."""
+    mains = {p.relative_to(PACKAGE).as_posix() for p in SOURCES
+             if p.name == "__main__.py" or 'if __name__ == "__main__"' in p.read_text()}
+    assert mains == {"cli/main.py"}, mains
