@@ -17,7 +17,7 @@ from typing import List, Optional
 import typer
 
 from musclepipe.cli.export_command import register as _register_export
-from musclepipe.cli.pipeline_commands import config_option, source
+from musclepipe.cli.pipeline_commands import config_option, source, step
 from musclepipe.cli.compare_commands import register as _register_compare
 from musclepipe.cli.pipeline_commands import register as _register_pipeline
 from musclepipe.cli.options import (
@@ -233,18 +233,11 @@ def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
-    from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import os_error_line
 
     src = source(data, configs)
-    try:
-        with busy("report: writing REPORT.md and REPORT.html"):
-            r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]),
-                             comparison=comparison, claims=claims, quick_release=quick_release, data=src)
-    except OSError as exc:  # a full or read-only disk
-        _fail(os_error_line(exc, "report"), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
+    r = step("report", "report: writing REPORT.md and REPORT.html", lambda: write_report(
+        out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison, claims=claims,
+        quick_release=quick_release, data=src))
     typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
 
 

@@ -41,6 +41,22 @@ def source(data: Path, configs: List[str]):
     return src
 
 
+def step(command: str, label: str, work):
+    """``work()`` under a spinner (``label``, on a terminal); a full or read-only disk is one line
+    and exit 1, bad input one line and exit 2."""
+    from musclepipe.cli.progress import busy
+    from musclepipe.cli.sweep_commands import os_error_line
+    from musclepipe.errors import MusclepipeError
+
+    try:
+        with busy(label):
+            return work()
+    except OSError as exc:
+        _fail(os_error_line(exc, command), 1)
+    except MusclepipeError as exc:
+        _fail(str(exc))
+
+
 configs_app = typer.Typer(help="List the configs shipped with musclepipe, or copy one out to edit.",
                           invoke_without_command=True, no_args_is_help=False)
 
@@ -93,18 +109,9 @@ def quick_release(
 ) -> None:
     """The quick-release analysis (thesis §5.9): the thesis methods' table, the diagnosis, the round trip and the notes."""
     from musclepipe.analysis.quickrelease.outputs import write_report
-    from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import os_error_line
-    from musclepipe.errors import MusclepipeError
 
     src = source(data, configs)
-    try:
-        with busy("quick-release: reading the runs"):
-            paths = write_report(out, src)
-    except OSError as exc:
-        _fail(os_error_line(exc, "quick-release"), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
+    paths = step("quick-release", "quick-release: reading the runs", lambda: write_report(out, src))
     typer.echo("\n".join(str(p) for p in paths.values()))
 
 
