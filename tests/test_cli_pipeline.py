@@ -134,8 +134,8 @@ def test_a_failed_stage_stops_the_ones_after_it_and_is_named(capsys):
     assert code == 1
     assert "== ok: musclepipe --version" in out and "musclepipe " in out
     assert err.strip().splitlines()[-1].startswith("error: reproduce: stage bad failed (exit 2): musclepipe models")
-    assert "not run: later, side" in err or "not run: later" in err
-    assert "== later" not in out
+    assert err.rstrip().endswith("; not run: later, side")  # nothing starts after a failure
+    assert "== later" not in out and "== side" not in out
 
 
 @pytest.mark.parametrize("command", [["tables"], ["figures", "--out", "f"], ["report", "--out", "r"],
