@@ -15,23 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource, as_source
+from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame, release_derivatives
+from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, Trace, as_source, trace_frame
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.model.thesis import reference_tables
 
 #: The configs whose runs the figures draw.
 FIGURE_CONFIGS = (THESIS_CONFIG, FIGURES_CONFIG, QUICK_RELEASE_CONFIG)
-
-
-@dataclass(frozen=True)
-class Trace:
-    model: int
-    frequency: int
-    load: float = 0.0
-    label: str = ""
-    overrides: tuple = ()
-    duration: float | None = None
-    twitch: bool = False
 
 
 @dataclass(frozen=True)
@@ -85,6 +75,8 @@ FIGURES: tuple[Figure, ...] = (
     Figure("5.23", "Model 5: buildup force for all frequencies", "se_force_N", "Buildup force (N)", _all_f(5), 5.3),
     Figure("5.25", "Model 5, 100 Hz: with and without spindle damping", "se_force_N", "Buildup force (N)",
            (Trace(5, 100, 0, "b = 5"), Trace(5, 100, 0, "b = 0", (("spindle_pe_damping", 0.0),)))),
+    Figure("5.27", "Model 6: force read from the spindle SE, 100 Hz, ef = 0 N", "spindle_force_N",
+           "Force on the spindle SE (N)", (Trace(6, 100, 0.0, "100 Hz"),)),
     Figure("5.28", "Models 4 and 7: CE length, 100 Hz, ef = 20 N", "ce_length_mm", _L,
            (Trace(4, 100, 20.0, "Model 4"), Trace(7, 100, 20.0, "Model 7"))),
     *(Figure(n, f"Model 7: Ia feedback, {f} Hz, ef = 5 N", "ia_rate_hz", _IA, (Trace(7, f, 5.0, f"{f} Hz"),))
@@ -119,12 +111,6 @@ def _canvas(height: float):
 
     f = MplFigure(figsize=(7.5, height), dpi=110)
     return f, f.subplots()
-
-
-def trace_frame(tr: Trace, source: RunSource):
-    """The run a trace draws, from ``source``."""
-    return source.frame(tr.model, tr.frequency, tr.load, duration=tr.duration, overrides=tr.overrides,
-                        twitch=tr.twitch)
 
 
 def draw(fig: Figure, source=None):
@@ -175,8 +161,6 @@ def render_all(out_dir: str | Path, source=None, progress=None) -> list[Path]:
     (:func:`~musclepipe.analysis.captions.captions_frame`) as ``out_dir/captions.csv`` for the report.
     ``progress(label)``, if given, is called after each step (the CLI's progress bar):
     :data:`RENDER_STEPS` calls in all."""
-    from musclepipe.analysis.captions import CAPTIONS_CSV, captions_frame
-
     step = progress or (lambda label: None)
     source = as_source(source, FIGURE_CONFIGS)
     paths = []
@@ -239,13 +223,10 @@ def draw_quick_release(source=None) -> dict:
         ax.set_xlim(-0.05, 1.05)
         ax.set_ylim(-0.05, 1.1)
         finish(fig, ax, number, f"): quick release after curve fitting, {f} Hz", fontsize=6, ncol=2)
-    # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt
+    # Fig 5.61 shows the derivative block; we plot what it outputs: d(total length)/dt, every load
     fig, ax = _canvas(4.2)
-    for r in [r for r in runs if r.frequency == 100][::2]:
-        df = r.frame
-        post = df[(df.time_s >= 0.99) & (df.time_s <= 1.2)]
-        ax.plot(post.time_s, np.gradient(post.total_length_mm.to_numpy(), post.time_s.to_numpy()) / 10.0, lw=0.8,
-                label=f"ef = {r.load:.2f} N")
+    for load, t, d in release_derivatives(runs):
+        ax.plot(t, d, lw=0.8, label=f"ef = {load:.2f} N")
     finish(fig, ax, "5.61", " as its output): derivative of the total length, 100 Hz", "Time (s)",
            "d(total length)/dt (cm/s)")
     fig, ax = _canvas(4.6)

@@ -9,7 +9,6 @@ stages before it where given and from the sweep dataset (``--data``) otherwise."
 from __future__ import annotations
 
 import platform
-import sys
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -19,6 +18,7 @@ import pandas as pd
 from musclepipe.analysis.captions import CAPTIONS_CSV
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
+from musclepipe.analysis.stages import provenance_line
 from musclepipe.analysis.sensitivity_section import sensitivity_study  # issue 15
 from musclepipe.analysis.identify_design_section import identify_design_study  # issue 13 item 5
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
@@ -70,6 +70,14 @@ def findings(source=None) -> list[tuple[str, str]]:
     ]
 
 
+def paragraphs(text: str) -> list[str]:
+    """A long finding as short paragraphs: split before each numbered point "(N) *..." of the
+    text (the quick-release diagnosis), so that no paragraph runs on for a page."""
+    import re
+
+    return [p.strip() for p in re.split(r" (?=\(\d+\) \*)", text) if p.strip()]
+
+
 def _md_table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -109,7 +117,7 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     """Write REPORT.md and REPORT.html into ``out``.
 
     comparison / claims: the CSVs of ``musclepipe compare`` and ``musclepipe tables --claims --csv``;
-    quick_release: the folder where ``python -m musclepipe.analysis.quickrelease`` wrote its CSVs.  What is
+    quick_release: the folder where ``musclepipe quick-release --out DIR`` wrote its CSVs.  What is
     not given is computed from the runs of ``data`` (a data directory swept with ``configs/thesis.toml``
     and ``configs/quick-release.toml``, default ``data``, or a RunSource; slower, same numbers), and
     so are the findings.  studies: the study sections to add (default
@@ -130,8 +138,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         qr_para = qr.diagnosis_paragraph(src=src)
     else:
         d = Path(quick_release)
-        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "python -m musclepipe.analysis.quickrelease DIR"),
-                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "python -m musclepipe.analysis.quickrelease DIR"), src)
+        qr_para = qr.diagnosis_paragraph(_read_csv(d / qr.TABLE_CSV, "quick-release table", "musclepipe quick-release --out DIR"),
+                                         _read_csv(d / qr.DIAGNOSIS_CSV, "quick-release diagnosis", "musclepipe quick-release --out DIR"), src)
     out.mkdir(parents=True, exist_ok=True)
     figures_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
     versions = {}
@@ -169,7 +177,10 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"(a thesis typo), {int((rows.verdict == KNOWN_DEVIATION).sum())} known deviation (outside its tolerance, "
         "pinned: it fails as soon as it drifts).",
         "",
-        "## Claims ledger (SPEC §9)",
+        "## Claims ledger: the statements of chapter 5",
+        "",
+        "Each quantitative statement of the thesis's chapter 5 (collected in docs/spec.md §9), checked on the "
+        "runs; `source` names the thesis section and figures it comes from.",
         "",
         _md_table(claims.drop(columns=["explanation"])),
         "",
@@ -177,9 +188,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         "",
         "## Findings",
         "",
-        *[f"- **{title}.** {text}" for title, text in findings(src)],
-        f"- **Quick release.** {qr_para}",
-        "",
+        *[line for title, text in findings(src) for line in (f"**{title}.** {text}", "")],
+        *[line for para in paragraphs(f"**Quick release.** {qr_para}") for line in (para, "")],
         "## Figures",
         "",
         "The thesis's chapter-5 figures, redrawn from the swept runs with its axes and units (dashed lines: the "
@@ -193,10 +203,8 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
         f"(of the runs in `{src.data}`)",
         f"- Python {platform.python_version()} on {platform.platform()}",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        "- commands: `make reproduce` (= `musclepipe compile`; then, two at a time, `sweep configs/thesis.toml --rrd`, "
-        "`sweep configs/quick-release.toml` and `sweep configs/figures.toml` into `data`, each followed by what reads it: "
-        "`analyze` -> `compare`, `tables --claims --csv`, `python -m musclepipe.analysis.quickrelease reports`, `figures`; "
-        "then `report --comparison --claims --quick-release`)",
+        f"- commands: `make reproduce` = `musclepipe reproduce --out {out} --data {src.data}`, which runs, each stage "
+        f"after the ones whose files it reads, two at a time: {provenance_line(str(src.data), str(out))}",
         "",
     ]
     md = [
@@ -216,6 +224,3 @@ def write_report(out: str | Path = "reports", figures_dir: str | Path | None = N
     return {"md": out / "REPORT.md", "html": out / "REPORT.html", "figures": n_figs,
             "fails": int((rows.verdict == "fail").sum())}
 
-
-if __name__ == "__main__":  # pragma: no cover
-    print(write_report(sys.argv[1] if len(sys.argv) > 1 else "reports"))

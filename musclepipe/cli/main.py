@@ -17,15 +17,24 @@ from typing import List, Optional
 import typer
 
 from musclepipe.cli.export_command import register as _register_export
+from musclepipe.cli.pipeline_commands import config_option, source, step
+from musclepipe.cli.compare_commands import register as _register_compare
+from musclepipe.cli.pipeline_commands import register as _register_pipeline
 from musclepipe.cli.options import (
     FREQUENCY_METAVAR,
+    CONTEXT,
     MODEL_METAVAR,
+    FullHelpGroup,
     check_frequency,
+    complete_frequency,
+    complete_model,
+    complete_set,
     parse_frequency,
     parse_load,
     parse_model,
     run_app,
 )
+from musclepipe.cli.options import fail as _fail
 from musclepipe.cli.tabular import Format, emit_markdown, emit_table, format_option
 from musclepipe.errors import InputError, MusclepipeError, SimulationDiverged
 from musclepipe.model.catalogue import MODELS, End
@@ -33,7 +42,8 @@ from musclepipe.model.parameters import THESIS, implausible, unknown_name_error
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.units import ImplausibleValue
 
-app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
+app = typer.Typer(cls=FullHelpGroup, context_settings=CONTEXT, invoke_without_command=True,
+                  pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis.")
 
 
@@ -46,9 +56,13 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
+def _root(ctx: typer.Context,
+          version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
                                        help="print the version and exit")) -> None:
     """Zeren (2007)'s nine Hill-type muscle models: run, sweep, compare with the thesis (docs/cli.md)."""
+    if ctx.invoked_subcommand is None:  # bare `musclepipe`: the usage, and success
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
 
 
 class EndChoice(str, enum.Enum):
@@ -62,9 +76,6 @@ class PhaseChoice(str, enum.Enum):
     integrated = "integrated"
 
 
-def _fail(message: str, code: int = 2) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code)
 
 
 def parse_sets(items: List[str], strict: bool = False) -> dict[str, str]:
@@ -90,14 +101,15 @@ def parse_sets(items: List[str], strict: bool = False) -> dict[str, str]:
 
 @app.command()
 def run(
-    model: int = typer.Option(..., "--model", "-m", parser=parse_model, metavar=MODEL_METAVAR, help="thesis model, 1-9"),
+    model: int = typer.Option(..., "--model", "-m", parser=parse_model, metavar=MODEL_METAVAR, help="thesis model, 1-9",
+                              autocompletion=complete_model),
     frequency: int = typer.Option(..., "--frequency", "-f", parser=parse_frequency,
-                                  metavar=FREQUENCY_METAVAR,
+                                  metavar=FREQUENCY_METAVAR, autocompletion=complete_frequency,
                                   help="stimulation frequency, Hz: the thesis's fv/fl tables exist at these five only (others with --relations)"),
     load: float = typer.Option(0.0, "--load", "-l", parser=parse_load, metavar="FLOAT", help="external force ef on Body3, N"),
     out: Path = typer.Option(..., "--out", "-o", help="file to write: .parquet, .csv or .mat (MATLAB; metadata as a struct)"),
     duration: Optional[str] = typer.Option(None, "--duration", "-T", metavar="SECONDS", help="simulated seconds (default: the thesis's for the model)"),
-    sets: List[str] = typer.Option([], "--set", "-s", metavar="NAME=VALUE", help="parameter override NAME=VALUE, VALUE in the unit of `musclepipe params` or with a unit: 30mm, 0.03m (repeatable)"),
+    sets: List[str] = typer.Option([], "--set", "-s", metavar="NAME=VALUE", autocompletion=complete_set, help="parameter override NAME=VALUE, VALUE in the unit of `musclepipe params` or with a unit: 30mm, 0.03m (repeatable)"),
     strict: bool = typer.Option(False, "--strict", help="a bare --set number outside its parameter's plausible range is an error, not a warning"),
     twitch: bool = typer.Option(False, "--twitch", help="single twitch at t = 0 instead of a tetanus"),
     end: Optional[EndChoice] = typer.Option(None, "--end", help="override the model's end condition"),
@@ -112,14 +124,16 @@ def run(
     a long run (past ``MUSCLEPIPE_MEMORY_BUDGET`` or 1 GB) is written to .parquet/.csv in slices,
     said on stderr; .mat and --rrd past the budget are refused before it starts (docs/limits.md).
     """
+    from musclepipe.cli.run_line import compile_notice
     from musclepipe.cli.run_output import RunOutputs, interruptible
 
     with interruptible() as stopped:
         try:
             outputs = RunOutputs(out, rrd)  # every path checked before any work
             check_frequency(frequency, relations)
-            message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
-                           reflex_phase, substeps, relations)
+            with compile_notice(model):  # numba's first compile of this model, said on a terminal
+                message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
+                               reflex_phase, substeps, relations)
         except SimulationDiverged as exc:
             _fail(str(exc), 1)
         except MusclepipeError as exc:
@@ -166,10 +180,11 @@ def models(fmt: Format = format_option()) -> None:
 
 @app.command()
 def tables(
-    claims: bool = typer.Option(False, "--claims", help="the SPEC §9 claims ledger instead of Tables 5.1-5.5"),
+    claims: bool = typer.Option(False, "--claims", help="the ledger of the thesis's claims (chapter 5, §6) instead of Tables 5.1-5.5"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="also write the Markdown to this file"),
     csv: Optional[Path] = typer.Option(None, "--csv", help="with --claims: also write the ledger as CSV"),
-    data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml"),
+    data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with the thesis config"),
+    configs: List[str] = config_option("thesis"),
     fmt: Format = format_option(),
 ) -> None:
     """Reproduce Tables 5.1-5.5 (or the claims; exit 1 if a claim fails) from the runs in DIR, beside the thesis's values.
@@ -183,10 +198,11 @@ def tables(
 
     from musclepipe.cli.progress import busy
 
+    src = source(data, configs)
     try:
         with busy("tables: reading the runs"):
-            ledger = claims_frame(data) if claims else None
-            text = claims_markdown(ledger) if claims else tables_markdown(data)
+            ledger = claims_frame(src) if claims else None
+            text = claims_markdown(ledger) if claims else tables_markdown(src)
     except MusclepipeError as exc:
         _fail(str(exc))
     from musclepipe.cli.sweep_commands import os_error_line
@@ -207,88 +223,21 @@ def tables(
 
 
 @app.command()
-def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory of `musclepipe sweep`")) -> None:
-    """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
-    from musclepipe.analysis.points import POINTS
-    from musclepipe.analysis.points import analyze as _analyze
-    from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
-
-    _check_data(data)
-    try:
-        heal(data)  # damaged files to DIR/quarantine, one line each
-        with busy("analyze: reading the runs"):
-            points = _analyze(data)
-    except OSError as exc:  # a full or read-only disk: the points file is written whole or not at all
-        _fail(os_error_line(exc, "analyze"), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
-    typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
-
-
-@app.command()
-def compare(
-    data: Path = typer.Option(..., "--data", "-d", help="data directory (after `musclepipe analyze`)"),
-    out: Path = typer.Option(Path("reports/comparison.csv"), "--out", "-o", help="CSV to write"),
-    fmt: Format = format_option(),
-) -> None:
-    """Compare the analysed runs with the thesis's Tables 5.1-5.5; exit 1 if a cell fails."""
-    from musclepipe.analysis.points import compare as _compare
-    from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
-    from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
-    from musclepipe.pipeline.io import write_atomic
-
-    _check_data(data)
-    if out.is_dir():
-        _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
-    try:
-        heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
-        with busy("compare: reading the points"):
-            rows = _compare(data)
-        write_atomic(out, lambda tmp: rows.to_csv(tmp, index=False))  # whole or not at all
-    except OSError as exc:  # a full or read-only disk, or an unreadable points file
-        _fail(os_error_line(exc, "compare"), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
-    cells = []
-    for r in rows.itertuples():
-        rep = "-" if r.reproduced is None or r.reproduced != r.reproduced else f"{r.reproduced:.4f}"
-        cells.append((r.table, r.model, r.frequency_hz, f"{r.quantity} ({r.unit})", f"{r.thesis:g}", rep,
-                      f"{r.deviation_pct:+.3f} %", f"±{r.tolerance_pct:.3f} %", r.verdict))
-    emit_table("Zeren 2007, Tables 5.1-5.5: thesis vs reproduced", ("table", "model", "f (Hz)", "quantity", "thesis",
-               "reproduced", "deviation", "tolerance", "verdict"), cells, fmt, width=140)
-    bad = rows[rows.verdict.isin(FAILING)]
-    for r in rows[rows.verdict.isin(FAILING + (KNOWN_DEVIATION,))].itertuples():
-        typer.echo(f"{r.verdict}: Table {r.table}, {r.frequency_hz} Hz: {r.reason}", err=True)
-    count = rows.verdict.value_counts()
-    typer.echo(f"wrote {out}: {count.get('pass', 0)} pass, {len(bad)} fail/missing, "
-               f"{count.get('inconsistent', 0)} inconsistent, {count.get(KNOWN_DEVIATION, 0)} known deviation")
-    if len(bad):
-        raise typer.Exit(1)
-
-
-@app.command()
 def report(out: Path = typer.Option(Path("reports"), "--out", "-o", help="folder for REPORT.md and REPORT.html"),
            figures_dir: Optional[Path] = typer.Option(None, "--figures", help="figures folder (default: OUT/figures)"),
            comparison: Optional[Path] = typer.Option(None, "--comparison", help="CSV of `musclepipe compare` (default: from --data)"),
            claims: Optional[Path] = typer.Option(None, "--claims", help="CSV of `musclepipe tables --claims --csv` (default: from --data)"),
-           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `python -m musclepipe.analysis.quickrelease` (default: from --data)"),
-           data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with configs/thesis.toml (and quick-release.toml)"),
+           quick_release: Optional[Path] = typer.Option(None, "--quick-release", help="folder written by `musclepipe quick-release` (default: from --data)"),
+           data: Path = typer.Option(Path("data"), "--data", "-d", help="data directory swept with the thesis and quick-release configs"),
+           configs: List[str] = config_option("thesis, quick-release"),
            ) -> None:
     """Write REPORT.md and a self-contained REPORT.html: comparison, claims, findings, figures, provenance."""
     from musclepipe.analysis.report import write_report
-    from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import os_error_line
 
-    try:
-        with busy("report: writing REPORT.md and REPORT.html"):
-            r = write_report(out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]),
-                             comparison=comparison, claims=claims, quick_release=quick_release, data=data)
-    except OSError as exc:  # a full or read-only disk
-        _fail(os_error_line(exc, "report"), 1)
-    except MusclepipeError as exc:
-        _fail(str(exc))
+    src = source(data, configs)
+    r = step("report", "report: writing REPORT.md and REPORT.html", lambda: write_report(
+        out, figures_dir, command=" ".join(["musclepipe", *sys.argv[1:]]), comparison=comparison, claims=claims,
+        quick_release=quick_release, data=src))
     typer.echo(f"wrote {r['md']} and {r['html']} ({r['figures']} figures; {r['fails']} table cell(s) fail)")
 
 
@@ -311,15 +260,17 @@ def compile_kernels(jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="pro
 @app.command()
 def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", help="folder for the PNGs"),
             data: Path = typer.Option(Path("data"), "--data", "-d",
-                                      help="data directory swept with configs/thesis.toml, figures.toml, quick-release.toml"),
+                                      help="data directory swept with the thesis, figures and quick-release configs"),
+            configs: List[str] = config_option("thesis, figures, quick-release"),
             ) -> None:
     """Re-draw the thesis's chapter-5 figures from the runs in DIR (PNG, thesis axes and units)."""
     from musclepipe.analysis.figures import RENDER_STEPS, render_all
     from musclepipe.cli.progress import Steps
 
+    src = source(data, configs)
     try:
         with Steps("figures", RENDER_STEPS) as bar:
-            paths = render_all(out, data, progress=bar.advance)  # the PNGs and captions.csv for the report
+            paths = render_all(out, src, progress=bar.advance)  # the PNGs and captions.csv for the report
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(paths)} figures to {out}")
@@ -338,6 +289,8 @@ def _register_sweep_commands() -> None:
 
 _register_sweep_commands()
 _register_export(app)  # `musclepipe export` (musclepipe.cli.export_command)
+_register_pipeline(app)  # `configs`, `quick-release`, `reproduce` (musclepipe.cli.pipeline_commands)
+_register_compare(app)  # `analyze`, `compare` (musclepipe.cli.compare_commands)
 from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
 
 _register_view(app)
