@@ -90,8 +90,9 @@ browser-check: setup
 	CI=1 $(BIN)/python scripts/browser_check.py --report reports/REPORT.html --out reports/screenshots \
 		$$(test -f reports/thesis.rrd && echo --rrd reports/thesis.rrd)
 
-# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml; docs/sensitivity.md),
-# runs in their own data directory: `analyze` (running beside it) then reads the same rows every time
+# Sobol indices of the thesis's quantities (configs/sensitivity-thesis.toml: N = 256, summary rows only;
+# docs/sensitivity.md, its cost in docs/performance.md), in their own data directory: `analyze` (running
+# beside it) then reads the same rows every time
 sensitivity: setup
 	$(MP) sensitivity sensitivity-thesis --data $(DATA)/sensitivity --out reports/sensitivity
 
