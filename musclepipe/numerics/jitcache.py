@@ -21,7 +21,7 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 #: Modules whose compiled functions numba caches (their cache files start with the stem).
-JIT_MODULES = ("kernel", "lanes", "lane_paths", "output", "parts", "working", "layout", "warmup")
+JIT_MODULES = ("kernel", "lanes", "lane_paths", "output", "parts", "working", "layout", "statecode", "warmup")
 STAMP = "musclepipe-kernel-sources.sha256"
 
 

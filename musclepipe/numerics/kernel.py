@@ -41,48 +41,20 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from musclepipe.numerics.layout import (
-    C0,
-    CONST_SOURCE,
-    DER,
-    NC,
-    ND,
-    NSTATE,
-    PAR,
-    PARAMETERS,
-    SAVED_SPINDLE,
-    STATE,
-    Consts,
-)
+from musclepipe.numerics.layout import DER, ND, NMECH, NSTATE, PAR, PARAMETERS, Consts, Mech, Rates
 from musclepipe.numerics.parts import fl_full, fl_held, spindle
-from musclepipe.numerics.working import at
+from musclepipe.numerics.statecode import combine, consts_of, initial_mech, lane_consts, stage
+
+__all__ = ["Consts", "Held", "Mech", "Twitch", "consts_of", "energy_of", "lane_consts", "prologue", "rk4_step"]
 
 #: Kernel order of the per-run parameter vector (:data:`musclepipe.numerics.layout.PARAMETERS`).
 LAYOUT = PARAMETERS
 STATUS_OK, STATUS_DIVERGED = 0, 1
 
-#: The mechanical state one RK4 step advances (the work terms are its increments' tail).
-Mech = namedtuple("Mech", STATE[:SAVED_SPINDLE])
 #: An RK4 step's length and the twitch: exponentials e1, e2 at its start, decays q = exp(-hs/(2 tau)).
 Twitch = namedtuple("Twitch", ("hs", "e1", "e2", "q1", "q2"))
 #: The inputs held over a sample interval: fv, whether Body3 is free, the load ef (N).
 Held = namedtuple("Held", ("fvh", "free", "ef"))
-
-
-def _generated_consts(name: str, args: str, items: list[str]):
-    """A compiled ``name(args) -> Consts(items...)``: the one loader per source of the constants
-    (parameter matrix, lanes' rows), written out from :data:`musclepipe.numerics.layout.CONSTS`
-    so that no list of them is kept by hand.  Not cached on disk (generated source has no file);
-    it is inlined into the cached kernels that call it."""
-    ns = {"Consts": Consts, "at": at}
-    exec(f"def {name}({args}):\n    return Consts({', '.join(items)})\n", ns)  # noqa: S102
-    return njit(error_model="numpy", forceinline=True)(ns[name])
-
-
-#: Run j's constants from the parameter matrix P and the derived constants D.
-consts_of = _generated_consts("consts_of", "P, D, j", [f"{'PD'[src]}[{row}, j]" for src, row in CONST_SOURCE])
-#: Lane j's constants from the lanes' working array W (rows C0 ...).
-lane_consts = _generated_consts("lane_consts", "W, j", [f"W[at({C0 + i}, j)]" for i in range(NC)])
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -114,21 +86,14 @@ def _rhs(s, hv, u, c, parts, fl_src):
     im = c.inv_m
     a3 = (u.ef - tr) * c.inv_ml * u.free
     dx3 = s.v3 * u.free
-    return (s.v1, (tm - tl) * im, s.v2, (tr - tm) * im, dx3, a3, lpd,
-            -fce * Ldot, u.ef * dx3, b * Ldot * Ldot, ppole, left)
-
-
-@njit(cache=True, error_model="numpy", forceinline=True)
-def _stage(s, h, k):
-    """The state s + h k (the first seven increments k)."""
-    return Mech(s.x1 + h * k[0], s.v1 + h * k[1], s.x2 + h * k[2], s.v2 + h * k[3], s.x3 + h * k[4],
-                s.v3 + h * k[5], s.lp + h * k[6])
+    return Rates(x1=s.v1, v1=(tm - tl) * im, x2=s.v2, v2=(tr - tm) * im, x3=dx3, v3=a3, lp=lpd,
+                 work_ce=-fce * Ldot, work_load=u.ef * dx3, diss_pe=b * Ldot * Ldot, diss_pole=ppole, left=left)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _rk4(s, tw, u, c, parts, fl_src):
-    """One RK4 step of length tw.hs; returns the increments of the NSTATE states and, last,
-    whether a stage left the held fl piece (see :func:`_rhs`).  The twitch exponentials at the
+    """One RK4 step of length tw.hs; returns the increments of the NSTATE states (STATE order)
+    and, last, whether a stage left the held fl piece (see :func:`_rhs`).  The twitch exponentials at the
     stage times are e * q**(0, 1, 1, 2)."""
     a1 = c.a1
     a2 = c.a2
@@ -138,22 +103,10 @@ def _rk4(s, tw, u, c, parts, fl_src):
     h1 = a1 * e1 * q1 * q1 - a2 * e2 * q2 * q2
     hh = 0.5 * hs
     k1 = _rhs(s, h0, u, c, parts, fl_src)
-    k2 = _rhs(_stage(s, hh, k1), hm, u, c, parts, fl_src)
-    k3 = _rhs(_stage(s, hh, k2), hm, u, c, parts, fl_src)
-    k4 = _rhs(_stage(s, hs, k3), h1, u, c, parts, fl_src)
-    w = hs / 6.0
-    return (w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-            w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-            w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-            w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-            w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-            w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-            w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-            w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-            max(max(k1[11], k2[11]), max(k3[11], k4[11])))
+    k2 = _rhs(stage(s, hh, k1, parts), hm, u, c, parts, fl_src)
+    k3 = _rhs(stage(s, hh, k2, parts), hm, u, c, parts, fl_src)
+    k4 = _rhs(stage(s, hs, k3, parts), h1, u, c, parts, fl_src)
+    return combine(hs, k1, k2, k3, k4, parts)
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -201,9 +154,8 @@ def prologue(P, n_sub_all, n_fine_all, parts):
         D[DER.q2f, j] = math.exp(-0.5 * D[DER.hsf, j] / P[PAR.twitch_tau2, j])
         D[DER.kt2, j] = 0.5 * P[PAR.spindle_tissue_stiffness, j]
         D[DER.csp, j] = 1.0 / D[DER.kt2, j] + 1.0 / P[PAR.spindle_se_stiffness, j]
-        se0, ce0 = P[PAR.se_rest_length, j], P[PAR.ce_initial_length, j]
-        s = Mech(se0, 0.0, se0 + ce0, 0.0, 2.0 * se0 + ce0, 0.0, P[PAR.spindle_pe_initial_length, j])
-        for i in range(SAVED_SPINDLE):
+        s = initial_mech(P, j)
+        for i in range(NMECH):
             S[i, j] = s[i]
         e0[j] = energy_of(s, consts_of(P, D, j), parts)
     return S, D, E, e0

@@ -9,9 +9,10 @@ import math
 import numpy as np
 from numba import njit
 
-from musclepipe.numerics.kernel import Held, Mech, Twitch, consts_of, lane_consts, rk4_step
-from musclepipe.numerics.layout import DER, NC, PAR, ROW, SAVED_SPINDLE, C0
+from musclepipe.numerics.kernel import Held, Twitch, rk4_step
+from musclepipe.numerics.layout import COPY_SOURCE, NC, NMECH, ROW, C0
 from musclepipe.numerics.parts import _SNAP, END_HELD, fl_segment
+from musclepipe.numerics.statecode import consts_of, energy_plus, energy_rows, lane_consts, mech_of, mech_plus, store
 from musclepipe.numerics.working import at
 
 
@@ -39,30 +40,30 @@ def usual_step(W, j, nsk):
     return W[at(ROW.hs, j)] if nsk == W[at(ROW.nsub, j)] else W[at(ROW.hsf, j)]
 
 
+@njit(cache=True, error_model="numpy", forceinline=True)
+def held_of(W, j):
+    """Lane j's inputs held over the interval (:class:`musclepipe.numerics.kernel.Held`)."""
+    return Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)])
+
+
 @njit(cache=True, error_model="numpy")
 def advance_lane(W, j, hs, n_steps, parts, geo):
     """n_steps RK4 steps of length hs for lane j alone, fl by the full lookup."""
     q1, q2 = _q(W, j, hs)
     c = lane_consts(W, j)
-    u = Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)])
+    u = held_of(W, j)
     fl_src = (W, j, geo)
     e1 = W[at(ROW.e1, j)]
     e2 = W[at(ROW.e2, j)]
-    s = Mech(W[at(ROW.x1, j)], W[at(ROW.v1, j)], W[at(ROW.x2, j)], W[at(ROW.v2, j)], W[at(ROW.x3, j)],
-             W[at(ROW.v3, j)], W[at(ROW.lp, j)])
-    w1, w2, w3, w4 = W[at(ROW.work_ce, j)], W[at(ROW.work_load, j)], W[at(ROW.diss_pe, j)], W[at(ROW.diss_pole, j)]
+    s = mech_of(W, j)
+    w = energy_rows(W, j)
     for _ in range(n_steps):
         d = rk4_step(s, Twitch(hs, e1, e2, q1, q2), u, c, parts, fl_src)
-        s = Mech(s.x1 + d[0], s.v1 + d[1], s.x2 + d[2], s.v2 + d[3], s.x3 + d[4], s.v3 + d[5], s.lp + d[6])
-        w1 += d[7]
-        w2 += d[8]
-        w3 += d[9]
-        w4 += d[10]
+        s = mech_plus(s, d)
+        w = energy_plus(w, d)
         e1 *= q1 * q1
         e2 *= q2 * q2
-    for i in range(SAVED_SPINDLE):
-        W[at(ROW.x1 + i, j)] = s[i]
-    W[at(ROW.work_ce, j)], W[at(ROW.work_load, j)], W[at(ROW.diss_pe, j)], W[at(ROW.diss_pole, j)] = w1, w2, w3, w4
+    store(W, j, s, w)
     W[at(ROW.e1, j)] = e1
     W[at(ROW.e2, j)] = e2
 
@@ -128,15 +129,6 @@ def event_interval(W, j, t, t_end, dt, parts, proto, geo):
         advance_lane(W, j, (t_end - ta) / steps, steps, parts, geo)
 
 
-#: (row of W, row of the parameter matrix P / of the derived constants D) copied into each lane.
-_FROM_P = np.array([(ROW.trel, PAR.release_time), (ROW.t1, PAR.twitch_tau1), (ROW.t2, PAR.twitch_tau2),
-                    (ROW.rvg, PAR.reflex_velocity_gain), (ROW.rve, PAR.reflex_velocity_exponent),
-                    (ROW.rlg, PAR.reflex_length_gain), (ROW.rmr, PAR.reflex_mean_rate),
-                    (ROW.rref, PAR.reflex_reference_length)], dtype=np.int64)
-_FROM_D = np.array([(ROW.hs, DER.hs), (ROW.q1, DER.q1), (ROW.q2, DER.q2), (ROW.hsf, DER.hsf), (ROW.q1f, DER.q1f),
-                    (ROW.q2f, DER.q2f)], dtype=np.int64)
-
-
 @njit(cache=True, error_model="numpy")
 def load_lane(W, j, r, init, runs, tabs, geo):
     """Lane j of W := run r's initial state, constants and tables; init = prologue's (P, S, D,
@@ -144,16 +136,15 @@ def load_lane(W, j, r, init, runs, tabs, geo):
     tables (:class:`musclepipe.numerics.tables.Tables`), copied to the rows geo gives."""
     P, S, D, E, e0 = init
     c = consts_of(P, D, r)
-    for i in range(SAVED_SPINDLE):
+    for i in range(NMECH):
         W[at(ROW.x1 + i, j)] = S[i, r]
     W[at(ROW.e1, j)] = E[0, r]
     W[at(ROW.e2, j)] = E[1, r]
     for i in range(NC):
         W[at(C0 + i, j)] = c[i]
-    for i in range(_FROM_P.shape[0]):
-        W[at(_FROM_P[i, 0], j)] = P[_FROM_P[i, 1], r]
-    for i in range(_FROM_D.shape[0]):
-        W[at(_FROM_D[i, 0], j)] = D[_FROM_D[i, 1], r]
+    for i in range(COPY_SOURCE.shape[0]):  # layout.LANE_COPIES
+        src, row, lane_row = COPY_SOURCE[i, 0], COPY_SOURCE[i, 1], COPY_SOURCE[i, 2]
+        W[at(lane_row, j)] = P[row, r] if src == 0 else D[row, r]
     W[at(ROW.nsub, j)] = runs.n_sub[r]
     W[at(ROW.nfine, j)] = runs.n_fine[r]
     W[at(ROW.fine, j)] = runs.fine[r]

@@ -46,25 +46,12 @@ import math
 import numpy as np
 from numba import njit
 
-from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Held, Mech, Twitch, lane_consts, prologue, rk4_step
+from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Held, Twitch, prologue, rk4_step
 from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, load_lane
-from musclepipe.numerics.layout import (
-    NEEDS_ENERGY,
-    NEEDS_FL,
-    NFIX,
-    PAR,
-    ROW,
-    SAVED_ENERGY,
-    SAVED_MECHANICS,
-    SAVED_SPINDLE,
-    Output,
-    Parts,
-    Protocol,
-    Runs,
-    Span,
-)
+from musclepipe.numerics.layout import NEEDS_ENERGY, NEEDS_FL, NFIX, NMECH, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs, Span
 from musclepipe.numerics.output import flush, gather
 from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, fl_full, fv_held, fv_pick, ia_rate, spindle
+from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of
 from musclepipe.numerics.working import LANES, at, geometry, working_length
 
 __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", "working_length"]
@@ -104,7 +91,6 @@ def _vector_steps(W, nl, nmax, parts, energy_t):
     and dissipation states are integrated only if ``energy_t`` is :data:`musclepipe.numerics.kernel.ON`
     (a compile-time part, like fl and the spindle: without it their code is not there)."""
     has_fl = len(parts.fl) > 0
-    has_spindle = len(parts.spindle) > 0
     for s in range(nmax):
         for j in range(nl):
             on = s < W[at(ROW.nsk, j)]
@@ -114,28 +100,13 @@ def _vector_steps(W, nl, nmax, parts, energy_t):
             q2 = qb if on else 1.0
             seg = (W[at(ROW.fl_a, j)], W[at(ROW.fl_k, j)], W[at(ROW.fl_o, j)], W[at(ROW.fl_lo, j)],
                    W[at(ROW.fl_d, j)], W[at(ROW.fl_start, j)], W[at(ROW.fl_end, j)])
-            st = Mech(W[at(ROW.x1, j)], W[at(ROW.v1, j)], W[at(ROW.x2, j)], W[at(ROW.v2, j)], W[at(ROW.x3, j)],
-                      W[at(ROW.v3, j)], W[at(ROW.lp, j)])
-            d = rk4_step(st, Twitch(hs, W[at(ROW.e1, j)], W[at(ROW.e2, j)], q1, q2),
+            d = rk4_step(mech_of(W, j), Twitch(hs, W[at(ROW.e1, j)], W[at(ROW.e2, j)], q1, q2),
                          Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)]), lane_consts(W, j), parts, seg)
-            W[at(ROW.x1, j)] += d[0]
-            W[at(ROW.v1, j)] += d[1]
-            W[at(ROW.x2, j)] += d[2]
-            W[at(ROW.v2, j)] += d[3]
-            W[at(ROW.x3, j)] += d[4]
-            W[at(ROW.v3, j)] += d[5]
-            if has_spindle:
-                W[at(ROW.lp, j)] += d[6]
-            if len(energy_t) > 0:
-                W[at(ROW.work_ce, j)] += d[7]
-                W[at(ROW.work_load, j)] += d[8]
-                W[at(ROW.diss_pe, j)] += d[9]
-                if has_spindle:
-                    W[at(ROW.diss_pole, j)] += d[10]
+            add_increments(W, j, d, parts, energy_t)
             W[at(ROW.e1, j)] *= q1 * q1
             W[at(ROW.e2, j)] *= q2 * q2
             if has_fl:
-                W[at(ROW.fl_left, j)] = max(W[at(ROW.fl_left, j)], d[11])
+                W[at(ROW.fl_left, j)] = max(W[at(ROW.fl_left, j)], d[NSTATE])
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -172,8 +143,6 @@ def _hit(W, nl, k, dt, taps, parts, proto):
         rel, free = end_state(proto.end_mode, W[at(ROW.rel, j)], t, trel, dt)
         W[at(ROW.rel, j)] = rel
         W[at(ROW.free, j)] = free
-        x1, v1, x2, v2 = W[at(ROW.x1, j)], W[at(ROW.v1, j)], W[at(ROW.x2, j)], W[at(ROW.v2, j)]
-        x3, v3, lp = W[at(ROW.x3, j)], W[at(ROW.v3, j)], W[at(ROW.lp, j)]
         vce = W[at(ROW.vce, j)]
         sv = W[at(ROW.sumv, j)] + (vce - W[at(ROW.oldv, j)])
         W[at(ROW.sumv, j)] = sv
@@ -200,9 +169,7 @@ def _hit(W, nl, k, dt, taps, parts, proto):
         W[at(ROW.e2, j)] = e2
         if len(parts.fl) > 0:
             W[at(ROW.fl_left, j)] = 0.0
-        wce, wld = W[at(ROW.work_ce, j)], W[at(ROW.work_load, j)]
-        dpe, dpo = W[at(ROW.diss_pe, j)], W[at(ROW.diss_pole, j)]
-        check = (((((((((x1 + v1) + x2) + v2) + x3) + v3) + lp) + wce) + wld) + dpe) + dpo
+        check = checksum(W, j)
         stat, failt, failk = W[at(ROW.stat, j)], W[at(ROW.fail, j)], W[at(ROW.failk, j)]
         bad = (not math.isfinite(check)) & (stat == 0.0)
         W[at(ROW.stat, j)] = 1.0 if bad else stat
@@ -271,8 +238,8 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
     for ci in range(nlast):
         need_energy = need_energy or NEEDS_ENERGY[last_cols[ci]]
         need_fl = need_fl or (has_fl and NEEDS_FL[last_cols[ci]])
-    # the leading state rows the vector steps change (the mechanics, the pole, the work terms)
-    saved = SAVED_ENERGY if need_energy else (SAVED_SPINDLE if len(parts.spindle) > 0 else SAVED_MECHANICS)
+    # the leading state rows the vector steps change (with the energy terms when they are integrated)
+    saved = NSTATE if need_energy else NMECH
     kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
     # the output block: the kept columns of kb samples (and room for the last-sample columns)
     B = np.zeros(max(kb * max(1, ncols), nlast) * LANES)

@@ -8,11 +8,14 @@ unit scale to the DataFrame and what they need).  The declarations are namedtupl
 ints: numba freezes global tuples into the machine code, so ``ROW.x1`` is a compile-time
 constant and costs nothing over a hand-numbered literal.
 
-Adding a part with its own state (``docs/extending.md``): add its state to :data:`STATE`, its
-parameters to :data:`PARAMETERS` (and to :mod:`musclepipe.model.parameters`), its constants to
-:data:`CONSTS`, its lane rows to :data:`LANE_ROWS` and its output to :data:`COLUMNS`.
-numba's cache does not notice a change in this module alone; :mod:`musclepipe.numerics.jitcache`
-clears the kernel's cache files when it changes.
+Adding a part with its own state (``docs/extending.md``): declare the state in :data:`STATES`
+(its part, whether it is an energy term, its initial value), its parameters in
+:data:`PARAMETERS` (and :mod:`musclepipe.model.parameters`), its constants in :data:`CONSTS`;
+the RK4 stages, the loads and stores of its lane rows, the saved copy and the divergence
+checksum are written from these (:mod:`musclepipe.numerics.statecode`).  Its derivative is one
+keyword of :data:`Rates` in :func:`musclepipe.numerics.kernel._rhs`, and an output column one
+:data:`COLUMNS` entry.  numba's cache does not notice a change in this module alone;
+:mod:`musclepipe.numerics.jitcache` clears the kernel's cache files when it changes.
 """
 
 from __future__ import annotations
@@ -41,16 +44,51 @@ PARAMETERS = (
 )
 PAR = _index("Par", PARAMETERS)
 
+class StateVar(NamedTuple):
+    """One integrated state, advanced by the RK4 steps (:mod:`musclepipe.numerics.statecode`
+    writes every per-state line of the kernel from these): its name (``ST.<name>``, lane row
+    ``ROW.<name>``, field of :data:`Mech` or of the energy terms); the compile-time part of
+    :class:`Parts` that has it ("" every model; a state of an absent part is neither integrated
+    nor stored); whether it is an energy term (integrated only when an energy column is kept,
+    and not an input of the right-hand side); its value at t = 0, an expression of parameter
+    names (:data:`PARAMETERS`)."""
+
+    name: str
+    part: str = ""
+    energy: bool = False
+    initial: str = "0.0"
+
+
 #: The integrated state: positions and velocities of Body1-3, the spindle pole length, then the
-#: work and dissipation terms integrated in the same RK4 steps (kernel.py's docstring).
-STATE = ("x1", "v1", "x2", "v2", "x3", "v3", "lp", "work_ce", "work_load", "diss_pe", "diss_pole")
+#: work and dissipation terms integrated in the same RK4 steps (kernel.py's docstring).  The
+#: energy terms come last: the leading states are :data:`Mech`, the input of the right-hand side.
+STATES = (
+    StateVar("x1", initial="se_rest_length"),
+    StateVar("v1"),
+    StateVar("x2", initial="se_rest_length + ce_initial_length"),
+    StateVar("v2"),
+    StateVar("x3", initial="2.0 * se_rest_length + ce_initial_length"),
+    StateVar("v3"),
+    StateVar("lp", "spindle", initial="spindle_pe_initial_length"),
+    StateVar("work_ce", energy=True),
+    StateVar("work_load", energy=True),
+    StateVar("diss_pe", energy=True),
+    StateVar("diss_pole", "spindle", energy=True),
+)
+STATE = tuple(v.name for v in STATES)
 ST = _index("St", STATE)
 NSTATE = len(STATE)
-#: How many leading state entries the vector steps change: the mechanics, with the pole, with the
-#: energy terms.
-SAVED_MECHANICS = ST.v3 + 1
-SAVED_SPINDLE = ST.lp + 1
-SAVED_ENERGY = ST.diss_pole + 1
+#: The states the right-hand side reads (every one but the energy terms), in STATE order.
+MECH = tuple(v.name for v in STATES if not v.energy)
+NMECH = len(MECH)
+#: The energy terms, in STATE order.
+ENERGY = tuple(v.name for v in STATES if v.energy)
+#: The state one RK4 step advances (the work terms are its increments' tail).
+Mech = namedtuple("Mech", MECH)
+#: The derivatives of the states, in STATE order, and (last) whether a stage left the held fl piece.
+Rates = namedtuple("Rates", (*STATE, "left"))
+if STATE[:NMECH] != MECH:
+    raise AssertionError("the energy terms must follow the other states in STATES")
 
 #: Derived per-run constants computed once in the prologue (rows of ``D``): inverse masses and
 #: Lo, the RK4 step hs (and the fine step hsf) with the twitch decays q = exp(-h / (2 tau)) per
@@ -73,9 +111,6 @@ CONSTS = (
 )
 Consts = namedtuple("Consts", [name for name, _, _ in CONSTS])
 NC = len(CONSTS)
-#: (0 for P / 1 for D, row) of each constant, in :class:`Consts` order.
-CONST_SOURCE = np.array([(0, getattr(PAR, n)) if src == "P" else (1, getattr(DER, n)) for _, src, n in CONSTS],
-                        dtype=np.int64)
 
 
 class Parts(NamedTuple):
@@ -199,13 +234,24 @@ COLUMN_NAMES = tuple(c.name for c in COLUMNS)
 COL = _index("Col", [c.si_name for c in COLUMNS])
 NCOL = len(COLUMNS)
 
+#: Parameters and derived constants the sample loop reads from lane rows of their own (and not
+#: as :class:`Consts`): (row, "P" parameter or "D" derived, its name), copied into each lane by
+#: :func:`musclepipe.numerics.lane_paths.load_lane`: the release time, the twitch time constants,
+#: the usual and the fine RK4 step with their twitch decays, the reflex's gains.
+LANE_COPIES = (
+    ("trel", "P", "release_time"), ("t1", "P", "twitch_tau1"), ("t2", "P", "twitch_tau2"),
+    ("hs", "D", "hs"), ("q1", "D", "q1"), ("q2", "D", "q2"), ("hsf", "D", "hsf"), ("q1f", "D", "q1f"),
+    ("q2f", "D", "q2f"), ("rvg", "P", "reflex_velocity_gain"), ("rve", "P", "reflex_velocity_exponent"),
+    ("rlg", "P", "reflex_length_gain"), ("rmr", "P", "reflex_mean_rate"), ("rref", "P", "reflex_reference_length"),
+)
+
 #: The rows of the lanes' working array W (musclepipe.numerics.lanes), LANES entries each: the
 #: state with the twitch exponentials, the constants, then one row per per-lane quantity.
 LANE_ROWS = (
     *STATE, "e1", "e2",
     *(f"c_{name}" for name, _, _ in CONSTS),
     # parameters and derived constants the sample loop reads
-    "trel", "t1", "t2", "hs", "q1", "q2", "hsf", "q1f", "q2f", "rvg", "rve", "rlg", "rmr", "rref",
+    *(name for name, _, _ in LANE_COPIES),
     # per run: step counts, fine window, base frequency, load, initial energy, its run index
     "nsub", "nfine", "fine", "f0", "ef", "e0", "run",
     # the sample loop's state: released, intervals since the last stimulus, stimuli, filter sums,
@@ -233,6 +279,18 @@ ROW = _index("Row", LANE_ROWS)
 NFIX = len(LANE_ROWS)
 #: Rows of W holding the constants, in Consts order.
 C0 = getattr(ROW, f"c_{CONSTS[0][0]}")
+
+
+def _sources(entries, rows) -> np.ndarray:
+    """(0 for P / 1 for D, its row there, the lane row) of each (field, source, name) entry."""
+    return np.array([(0, getattr(PAR, n), r) if src == "P" else (1, getattr(DER, n), r)
+                     for (_, src, n), r in zip(entries, rows)], dtype=np.int64)
+
+
+#: (0 for P / 1 for D, row there, lane row) of each :data:`LANE_COPIES` entry.
+COPY_SOURCE = _sources(LANE_COPIES, [getattr(ROW, name) for name, _, _ in LANE_COPIES])
+#: (0 for P / 1 for D, row there, lane row) of each constant, in :class:`Consts` order.
+CONST_SOURCE = _sources(CONSTS, range(C0, C0 + NC))
 #: The lane row of each output column (-1: computed from the state, musclepipe.numerics.output).
 ROW_OF = np.array([getattr(ROW, c.row) if c.row else -1 for c in COLUMNS], dtype=np.int64)
 #: Whether each output column needs fl at the sample hit.

@@ -7,15 +7,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from musclepipe.numerics.kernel import Mech, energy_of, lane_consts
+from musclepipe.numerics.kernel import energy_of
 from musclepipe.numerics.layout import COL, ROW, ROW_OF, SPINDLE_ONLY
+from musclepipe.numerics.statecode import lane_consts, mech_of
 from musclepipe.numerics.working import at
-
-
-@njit(cache=True, error_model="numpy", forceinline=True)
-def _mech(W, j):
-    return Mech(W[at(ROW.x1, j)], W[at(ROW.v1, j)], W[at(ROW.x2, j)], W[at(ROW.v2, j)], W[at(ROW.x3, j)],
-                W[at(ROW.v3, j)], W[at(ROW.lp, j)])
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
@@ -57,7 +52,7 @@ def gather(W, nl, col, B, row, parts):
             B[at(row, j)] = W[at(ROW.diss_pe, j)] + W[at(ROW.diss_pole, j)]
     else:  # stored_energy_change_J
         for j in range(nl):
-            B[at(row, j)] = energy_of(_mech(W, j), lane_consts(W, j), parts) - W[at(ROW.e0, j)]
+            B[at(row, j)] = energy_of(mech_of(W, j), lane_consts(W, j), parts) - W[at(ROW.e0, j)]
 
 
 @njit(cache=True, error_model="numpy")
