@@ -9,6 +9,7 @@ Section numbers refer to Zeren (2007).
 from __future__ import annotations
 
 import difflib
+import math
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
@@ -93,7 +94,31 @@ THESIS: tuple[Parameter, ...] = (
     _P("reflex_reference_length", 0.002, "m", "§4.3.2.7", "spindle SE length at which d = 0 (its initial length)", nonnegative=True),
 )
 
-BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in THESIS})
+def tetanic_mean_force(values: Mapping[str, float], frequency: float) -> float:
+    """Mean CE force (N) over one period of the thesis's tetanus at ``frequency`` (Hz) with fv = fl
+    = 1: the twitch h(tau) restarts at every stimulus (§4.3.1 eq. 4.1, SPEC §2), so the mean is
+    gain f integral_0^(1/f) h = gain f [a1 tau1 (1 - exp(-1/(f tau1))) - a2 tau2 (1 - exp(-1/(f tau2)))]."""
+    f = frequency
+    a1, t1, a2, t2 = (values[k] for k in ("twitch_a1", "twitch_tau1", "twitch_a2", "twitch_tau2"))
+    return values["newtons_per_gram"] * f * (a1 * t1 * -math.expm1(-1.0 / (f * t1)) - a2 * t2 * -math.expm1(-1.0 / (f * t2)))
+
+
+#: The excitation-driven activation (not in the thesis; used only by a run with an excitation,
+#: :class:`musclepipe.model.protocols.Excitation`): da/dt = (u - a) (u / tau_act + (1 - u) / tau_deact),
+#: the first-order form of He, Levine & Loeb (1991), CE force = a * ce_max_force * fv * fl.
+#: Kept apart from THESIS so that a thesis run's parameters (and run id) are what they were.
+ACTIVATION: tuple[Parameter, ...] = (
+    _P("ce_max_force", round(tetanic_mean_force({p.name: p.value for p in THESIS}, 100.0), 2), "N",
+       "eq. 4.1 at 100 Hz (tetanic_mean_force)",
+       "CE force at full activation (fv = fl = 1): the mean CE force of the thesis's 100 Hz tetanus", nonnegative=True,
+       plausible_range=(0.01, 1e3)),
+    _P("activation_time_constant", 0.015, "s", "He, Levine & Loeb (1991); OpenSim, MuJoCo default",
+       "tau_act: time constant of activation (u = 1)", positive=True),
+    _P("deactivation_time_constant", 0.05, "s", "He, Levine & Loeb (1991); OpenSim, MuJoCo default",
+       "tau_deact: time constant of deactivation (u = 0)", positive=True),
+)
+
+BY_NAME: Mapping[str, Parameter] = MappingProxyType({p.name: p for p in (*THESIS, *ACTIVATION)})
 
 
 def check_number(label: str, raw: object, unit: str, positive: bool = False, nonnegative: bool = False,
@@ -132,9 +157,11 @@ def unknown_name_error(name: str) -> InputError:
     return InputError(f"unknown parameter {name!r}{hint}")
 
 
-def resolve(overrides: Mapping[str, object] | None = None) -> dict[str, float]:
-    """Thesis values with ``overrides`` applied and validated (one clear error per bad entry)."""
-    values = {p.name: p.value for p in THESIS}
+def resolve(overrides: Mapping[str, object] | None = None, activation: bool = False) -> dict[str, float]:
+    """Thesis values with ``overrides`` applied and validated (one clear error per bad entry);
+    with ``activation`` (a run with an excitation) the :data:`ACTIVATION` parameters too, which
+    are otherwise present only when overridden."""
+    values = {p.name: p.value for p in (*THESIS, *ACTIVATION)} if activation else {p.name: p.value for p in THESIS}
     for name, raw in check_mapping("overrides", overrides).items():
         if name not in BY_NAME:
             raise unknown_name_error(name)

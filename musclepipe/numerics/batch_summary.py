@@ -27,6 +27,7 @@ from musclepipe.model.catalogue import End
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.relations import Relations
 from musclepipe.numerics import frames, kernel
+from musclepipe.numerics.options import SimOptions, options_of
 from musclepipe.numerics.solve import RunSpec, check_columns, diverged_message, kernel_calls, prepare_batch, run_attrs
 from musclepipe.numerics.summary import summarize_columns
 
@@ -52,14 +53,17 @@ def summary_columns(reflex: bool, release: bool) -> tuple[tuple[str, ...], tuple
 
 def summarize_batch(model, specs: Sequence[RunSpec], duration: float | None = None, *, twitch: bool = False,
                     end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
-                    substeps: int | None = None,
-                    relations: Relations | str | None = None) -> list[SummaryResult]:
+                    substeps: int | None = None, relations: Relations | str | None = None,
+                    excitation: object = None, options: SimOptions | None = None) -> list[SummaryResult]:
     """The summary row of each run (:func:`musclepipe.numerics.summary.summarize` of its frame,
     without ``run_id``), in the order of ``specs``.  Options, errors and failed runs as
-    :func:`musclepipe.numerics.solve.simulate_batch` (a failed run: ``row=None`` and its error);
-    only one kernel call's output is held at a time."""
-    setup, specs, params, substeps, _ = prepare_batch(model, specs, duration, twitch, end, reflex_phase, substeps,
-                                                      relations, ())
+    :func:`musclepipe.numerics.solve.simulate_batch` (a failed run: ``row=None`` and its error;
+    the options' columns are not read: the summary's own are computed); only one kernel call's
+    output is held at a time."""
+    opts = options_of(options, duration=duration, twitch=twitch, end=end, reflex_phase=reflex_phase,
+                      substeps=substeps, relations=relations, excitation=excitation)
+    setup, specs, params = prepare_batch(model, specs, opts)
+    substeps = opts.substeps
     full, last = summary_columns(setup.model.reflex, setup.protocol.end is End.HELD_THEN_FREE)
     results: list[SummaryResult | None] = [None] * len(specs)
     for part, out, status, fail, nsub, tail in kernel_calls(setup, specs, params, substeps, full, last):

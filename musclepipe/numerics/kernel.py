@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from musclepipe.numerics.layout import DER, ND, NMECH, NSTATE, PAR, PARAMETERS, Consts, Mech, Rates
-from musclepipe.numerics.parts import fl_full, fl_held, spindle
+from musclepipe.numerics.parts import activation_rate, fl_full, fl_held, spindle
 from musclepipe.numerics.statecode import combine, consts_of, initial_mech, lane_consts, stage
 
 __all__ = ["Consts", "Held", "Mech", "Twitch", "consts_of", "energy_of", "lane_consts", "prologue", "rk4_step"]
@@ -53,19 +53,27 @@ STATUS_OK, STATUS_DIVERGED = 0, 1
 
 #: An RK4 step's length and the twitch: exponentials e1, e2 at its start, decays q = exp(-hs/(2 tau)).
 Twitch = namedtuple("Twitch", ("hs", "e1", "e2", "q1", "q2"))
-#: The inputs held over a sample interval: fv, whether Body3 is free, the load ef (N).
-Held = namedtuple("Held", ("fvh", "free", "ef"))
+#: The inputs held over a sample interval: fv, whether Body3 is free, the load ef (N), the
+#: excitation u (with the activation part).
+Held = namedtuple("Held", ("fvh", "free", "ef", "exc"))
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _rhs(s, hv, u, c, parts, fl_src):
     """Accelerations and power terms (SPEC §1): CE, PE, damper (and spindle) between Body1 and
-    Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  hv: the twitch h(tau); fl_src:
+    Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  hv: the twitch h(tau) (the CE's
+    drive, or with the activation part a * ce_max_force, the state a following the excitation
+    u.exc: :func:`musclepipe.numerics.parts.activation_rate`); fl_src:
     a held fl piece (:func:`musclepipe.numerics.parts.fl_held`, 7 numbers) or (W, j, geo) for
     the full lookup from lane j's table (:func:`musclepipe.numerics.parts.fl_full`).  The last element is 1.0 when the held piece did not apply."""
     L = s.x2 - s.x1
     Ldot = s.v2 - s.v1
-    fce = c.gain * hv * u.fvh
+    dact = 0.0
+    if len(parts.activation) > 0:  # the excitation-driven CE in place of the twitch
+        fce = c.fmax * s.act * u.fvh
+        dact = activation_rate(u.exc, s.act, c)
+    else:
+        fce = c.gain * hv * u.fvh
     left = 0.0
     if len(parts.fl) > 0:
         if len(fl_src) == 7:
@@ -86,7 +94,7 @@ def _rhs(s, hv, u, c, parts, fl_src):
     im = c.inv_m
     a3 = (u.ef - tr) * c.inv_ml * u.free
     dx3 = s.v3 * u.free
-    return Rates(x1=s.v1, v1=(tm - tl) * im, x2=s.v2, v2=(tr - tm) * im, x3=dx3, v3=a3, lp=lpd,
+    return Rates(x1=s.v1, v1=(tm - tl) * im, x2=s.v2, v2=(tr - tm) * im, x3=dx3, v3=a3, lp=lpd, act=dact,
                  work_ce=-fce * Ldot, work_load=u.ef * dx3, diss_pe=b * Ldot * Ldot, diss_pole=ppole, left=left)
 
 
@@ -154,6 +162,8 @@ def prologue(P, n_sub_all, n_fine_all, parts):
         D[DER.q2f, j] = math.exp(-0.5 * D[DER.hsf, j] / P[PAR.twitch_tau2, j])
         D[DER.kt2, j] = 0.5 * P[PAR.spindle_tissue_stiffness, j]
         D[DER.csp, j] = 1.0 / D[DER.kt2, j] + 1.0 / P[PAR.spindle_se_stiffness, j]
+        D[DER.inv_tact, j] = 1.0 / P[PAR.activation_time_constant, j]
+        D[DER.inv_tdeact, j] = 1.0 / P[PAR.deactivation_time_constant, j]
         s = initial_mech(P, j)
         for i in range(NMECH):
             S[i, j] = s[i]

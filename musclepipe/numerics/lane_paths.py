@@ -43,7 +43,7 @@ def usual_step(W, j, nsk):
 @njit(cache=True, error_model="numpy", forceinline=True)
 def held_of(W, j):
     """Lane j's inputs held over the interval (:class:`musclepipe.numerics.kernel.Held`)."""
-    return Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)])
+    return Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)], W[at(ROW.exc, j)])
 
 
 @njit(cache=True, error_model="numpy")

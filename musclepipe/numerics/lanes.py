@@ -46,11 +46,11 @@ import math
 import numpy as np
 from numba import njit
 
-from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Held, Twitch, prologue, rk4_step
-from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, load_lane
+from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Twitch, prologue, rk4_step
+from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, held_of, load_lane
 from musclepipe.numerics.layout import NEEDS_ENERGY, NEEDS_FL, NFIX, NMECH, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs, Span
 from musclepipe.numerics.output import flush, gather
-from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, fl_full, fv_held, fv_pick, ia_rate, spindle
+from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, excitation_at, fl_full, fv_held, fv_pick, ia_rate, spindle
 from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of
 from musclepipe.numerics.working import LANES, at, geometry, working_length
 
@@ -101,7 +101,7 @@ def _vector_steps(W, nl, nmax, parts, energy_t):
             seg = (W[at(ROW.fl_a, j)], W[at(ROW.fl_k, j)], W[at(ROW.fl_o, j)], W[at(ROW.fl_lo, j)],
                    W[at(ROW.fl_d, j)], W[at(ROW.fl_start, j)], W[at(ROW.fl_end, j)])
             d = rk4_step(mech_of(W, j), Twitch(hs, W[at(ROW.e1, j)], W[at(ROW.e2, j)], q1, q2),
-                         Held(W[at(ROW.fvh, j)], W[at(ROW.free, j)], W[at(ROW.ef, j)]), lane_consts(W, j), parts, seg)
+                         held_of(W, j), lane_consts(W, j), parts, seg)
             add_increments(W, j, d, parts, energy_t)
             W[at(ROW.e1, j)] *= q1 * q1
             W[at(ROW.e2, j)] *= q2 * q2
@@ -279,6 +279,13 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
             if parts.reflex:
                 for j in range(nl):
                     W[at(ROW.ia, j)] = ia_rate(W[at(ROW.ls, j)], W[at(ROW.vsf, j)], W, j)
+            # --- the excitation at the hit, held over the interval (a search: scalar)
+            if len(parts.activation) > 0:
+                for j in range(nl):
+                    u, i = excitation_at(t, runs.exc_t[b + j], runs.exc_u[b + j], runs.exc_n[b + j],
+                                         int(W[at(ROW.exc_i, j)]))
+                    W[at(ROW.exc, j)] = u
+                    W[at(ROW.exc_i, j)] = i
             # --- part 4: end condition, filter, held fv, stimulus, divergence, plan
             _hit(W, nl, k, dt, taps, parts, proto)
             # --- lanes whose filtered velocity left the held fv node pair: pick the pair again

@@ -40,7 +40,7 @@ PARAMETERS = (
     "spindle_pe_damping", "spindle_pe_rest_length", "spindle_pe_initial_length",
     "spindle_se_stiffness", "spindle_se_rest_length", "spindle_se_stop_length",
     "reflex_velocity_gain", "reflex_velocity_exponent", "reflex_length_gain", "reflex_mean_rate",
-    "reflex_reference_length",
+    "reflex_reference_length", "ce_max_force", "activation_time_constant", "deactivation_time_constant",
 )
 PAR = _index("Par", PARAMETERS)
 
@@ -70,6 +70,7 @@ STATES = (
     StateVar("x3", initial="2.0 * se_rest_length + ce_initial_length"),
     StateVar("v3"),
     StateVar("lp", "spindle", initial="spindle_pe_initial_length"),
+    StateVar("act", "activation"),
     StateVar("work_ce", energy=True),
     StateVar("work_load", energy=True),
     StateVar("diss_pe", energy=True),
@@ -92,8 +93,9 @@ if STATE[:NMECH] != MECH:
 
 #: Derived per-run constants computed once in the prologue (rows of ``D``): inverse masses and
 #: Lo, the RK4 step hs (and the fine step hsf) with the twitch decays q = exp(-h / (2 tau)) per
-#: half step, half the tissue stiffness and the chain compliance.
-DERIVED = ("inv_m", "inv_ml", "inv_lo", "q1", "q2", "hs", "kt2", "csp", "q1f", "q2f", "hsf")
+#: half step, half the tissue stiffness and the chain compliance, the inverse (de)activation time
+#: constants.
+DERIVED = ("inv_m", "inv_ml", "inv_lo", "q1", "q2", "hs", "kt2", "csp", "q1f", "q2f", "hsf", "inv_tact", "inv_tdeact")
 DER = _index("Der", DERIVED)
 ND = len(DERIVED)
 
@@ -108,21 +110,24 @@ CONSTS = (
     ("kp", "P", "spindle_pe_stiffness"), ("lp0", "P", "spindle_pe_rest_length"),
     ("ls0", "P", "spindle_se_rest_length"), ("lstop", "P", "spindle_se_stop_length"),
     ("lt0", "P", "spindle_tissue_rest_length"), ("mm", "P", "muscle_mass"), ("ml", "P", "load_mass"),
+    ("fmax", "P", "ce_max_force"), ("iact", "D", "inv_tact"), ("ideact", "D", "inv_tdeact"),
 )
 Consts = namedtuple("Consts", [name for name, _, _ in CONSTS])
 NC = len(CONSTS)
 
 
 class Parts(NamedTuple):
-    """A model's parts as the kernel sees them.  fl and spindle are compile-time parts (``()``
-    absent, ``(1,)`` present: the tuple's length is part of its type, so a model's kernel has no
-    code for parts it lacks); the others are run-time booleans (kernel.py's docstring)."""
+    """A model's parts as the kernel sees them.  fl, spindle and activation (the excitation-driven
+    CE, in place of the twitch) are compile-time parts (``()`` absent, ``(1,)`` present: the
+    tuple's length is part of its type, so a model's kernel has no code for parts it lacks); the
+    others are run-time booleans (kernel.py's docstring)."""
 
     fl: tuple
     spindle: tuple
     fv: bool
     stop: bool
     reflex: bool
+    activation: tuple = ()
 
 
 class Protocol(NamedTuple):
@@ -136,7 +141,9 @@ class Protocol(NamedTuple):
 
 class Runs(NamedTuple):
     """Per-run arrays (R,) of a kernel call: load ef (N), base frequency (Hz), RK4 steps per
-    interval, steps in the first ``fine`` intervals after a stimulus; and the sample hits."""
+    interval, steps in the first ``fine`` intervals after a stimulus; the sample hits; the
+    excitation's nodes (R, K): times (s) and levels, exc_n (R,) of them in use
+    (:class:`musclepipe.model.protocols.Excitation`; read only with the activation part)."""
 
     load: np.ndarray
     frequency: np.ndarray
@@ -144,6 +151,9 @@ class Runs(NamedTuple):
     n_fine: np.ndarray
     fine: np.ndarray
     n_samples: int
+    exc_t: np.ndarray
+    exc_u: np.ndarray
+    exc_n: np.ndarray
 
 
 class Output(NamedTuple):
@@ -198,7 +208,8 @@ class Geometry(NamedTuple):
 class Column(NamedTuple):
     """An output column: DataFrame name, kernel (SI) name, scale from SI to the frame's unit, the
     lane row that holds it at a sample hit ("" when computed), whether it needs the energy
-    states, and whether it is NaN without a spindle."""
+    states, whether it is NaN without a spindle, and whether it is NaN without the activation
+    part (and left out of a run's default columns then)."""
 
     name: str
     si_name: str
@@ -206,6 +217,7 @@ class Column(NamedTuple):
     row: str = ""
     energy: bool = False
     spindle: bool = False
+    activation: bool = False
 
 
 COLUMNS = (
@@ -228,6 +240,7 @@ COLUMNS = (
     Column("dissipated_J", "dissipated_J", 1.0, energy=True),
     Column("stored_energy_change_J", "stored_energy_change_J", 1.0, energy=True),
     Column("stimulus_count", "stimulus_count", 1.0, "nstim"),
+    Column("activation", "activation", 1.0, "act", activation=True),
 )
 #: The DataFrame names of the sample columns, in order (``time_s`` is always there too).
 COLUMN_NAMES = tuple(c.name for c in COLUMNS)
@@ -257,6 +270,8 @@ LANE_ROWS = (
     # the sample loop's state: released, intervals since the last stimulus, stimuli, filter sums,
     # divergence (status, time, sample), held fv, free end, steps this interval, inner event
     "rel", "since", "nstim", "sumv", "sums", "stat", "fail", "failk", "fvh", "free", "nsk", "hasev",
+    # the excitation held over the interval and the node the last hit found it on
+    "exc", "exc_i",
     # the sample's quantities: CE velocity and the ring value it replaces, spindle SE velocity,
     # the ring value it replaces, SE length, tension, Ia rate, stimulus frequency, phases at the
     # interval's start and end, filtered velocities
@@ -299,6 +314,8 @@ NEEDS_FL = np.array([c.si_name in ("ce_force_N", "fl_factor") for c in COLUMNS],
 NEEDS_ENERGY = np.array([c.energy for c in COLUMNS], dtype=np.bool_)
 #: Whether each output column is NaN in a model without a spindle.
 SPINDLE_ONLY = np.array([c.spindle for c in COLUMNS], dtype=np.bool_)
+#: Whether each output column is NaN without the activation part.
+ACTIVATION_ONLY = np.array([c.activation for c in COLUMNS], dtype=np.bool_)
 
 #: fl pieces (musclepipe.numerics.tables): per piece its start ratio, (a, k, o, cap) of
 #: w = min((r - a) k, cap) - o, lo and d of fl = lo + w d.

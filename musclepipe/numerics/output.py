@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from musclepipe.numerics.kernel import energy_of
-from musclepipe.numerics.layout import COL, ROW, ROW_OF, SPINDLE_ONLY
+from musclepipe.numerics.layout import ACTIVATION_ONLY, COL, ROW, ROW_OF, SPINDLE_ONLY
 from musclepipe.numerics.statecode import lane_consts, mech_of
 from musclepipe.numerics.working import at
 
@@ -23,7 +23,7 @@ def gather(W, nl, col, B, row, parts):
     and B in every column's code (~10x dearer columns, measured).  So fl, whose lookup loops
     over its pieces, comes from the row ``flv`` that the sample loop fills."""
     src = ROW_OF[col]
-    if SPINDLE_ONLY[col] and not len(parts.spindle) > 0:
+    if (SPINDLE_ONLY[col] and not len(parts.spindle) > 0) or (ACTIVATION_ONLY[col] and not len(parts.activation) > 0):
         for j in range(nl):
             B[at(row, j)] = np.nan
     elif src >= 0:
@@ -40,8 +40,11 @@ def gather(W, nl, col, B, row, parts):
             B[at(row, j)] = W[at(ROW.c_kse, j)] * (W[at(ROW.x1, j)] - W[at(ROW.c_se0, j)])
     elif col == COL.ce_force_N or col == COL.fl_factor:
         for j in range(nl):
-            hv = W[at(ROW.c_a1, j)] * W[at(ROW.e1, j)] - W[at(ROW.c_a2, j)] * W[at(ROW.e2, j)]
-            fce = W[at(ROW.c_gain, j)] * hv * W[at(ROW.fvh, j)]
+            if len(parts.activation) > 0:  # as kernel._rhs
+                fce = W[at(ROW.c_fmax, j)] * W[at(ROW.act, j)] * W[at(ROW.fvh, j)]
+            else:
+                hv = W[at(ROW.c_a1, j)] * W[at(ROW.e1, j)] - W[at(ROW.c_a2, j)] * W[at(ROW.e2, j)]
+                fce = W[at(ROW.c_gain, j)] * hv * W[at(ROW.fvh, j)]
             flv = 1.0
             if len(parts.fl) > 0:
                 flv = W[at(ROW.flv, j)]  # by the sample loop (musclepipe.numerics.lanes.run_lanes)

@@ -170,3 +170,28 @@ def end_state(end_mode, rel, t, trel, dt):
     held = end_mode == END_HELD
     rel = 1.0 if held & (rel == 0.0) & (t >= trel - _SNAP * dt) else rel
     return rel, (1.0 if (end_mode == END_FREE) | (rel != 0.0) else 0.0)
+
+
+# --- the excitation-driven activation (He, Levine & Loeb 1991; docs/extending.md) ---------------
+@njit(cache=True, error_model="numpy", forceinline=True)
+def activation_rate(u, a, c):
+    """da/dt = (u - a) / tau(u), 1 / tau(u) = u / tau_act + (1 - u) / tau_deact: first-order
+    activation dynamics in the form of He, Levine & Loeb (1991) (c.iact = 1 / tau_act, c.ideact =
+    1 / tau_deact).  For a constant u it is linear in a: a(t) = u + (a0 - u) exp(-t / tau(u)), so
+    from rest with u = 1, a(tau_act) = 1 - 1/e."""
+    return (u - a) * (u * c.iact + (1.0 - u) * c.ideact)
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def excitation_at(t, times, levels, n, i):
+    """(u(t), node) of a piecewise-linear excitation: nodes times[:n], levels[:n]; i, the node
+    found for an earlier t (the search goes on from there).  The first level before the first
+    time, the last after the last; the same arithmetic as
+    :meth:`musclepipe.model.protocols.Excitation.at`."""
+    while i + 1 < n and t >= times[i + 1]:
+        i += 1
+    if t < times[0]:
+        return levels[0], i
+    if i + 1 == n:
+        return levels[n - 1], i
+    return levels[i] + (t - times[i]) * (levels[i + 1] - levels[i]) / (times[i + 1] - times[i]), i

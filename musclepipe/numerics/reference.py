@@ -51,7 +51,7 @@ from scipy.integrate import solve_ivp
 
 from musclepipe.model.catalogue import MODELS, End
 from musclepipe.model.parameters import resolve
-from musclepipe.model.protocols import ReflexPhase
+from musclepipe.model.protocols import ReflexPhase, as_excitation
 from musclepipe.model.relations import Relations, as_relations
 from musclepipe.numerics.reference_model import _TIE, SPINDLE_NODE_MASS, Clock, RunModel
 
@@ -65,7 +65,7 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
                        end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
                        rtol: float = 1e-10, atol: float = 1e-13, spindle_nodes: str = "massless",
                        method: str | None = None, node_mass: float = SPINDLE_NODE_MASS,
-                       relations: Relations | str | None = None) -> pd.DataFrame:
+                       relations: Relations | str | None = None, excitation: object = None) -> pd.DataFrame:
     """Simulate one thesis model with the reference solver; same columns/units as ``simulate``.
 
     Arguments as :func:`musclepipe.simulate` (SPEC §5 models 1-9, f in 20..100 Hz, load ef in N,
@@ -74,7 +74,8 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
     x1 v1 x2 v2 x3 v3, then lp (massless spindle) or xa va xb vb xc vc (massive)), ``spindle_nodes`` ("massless" as the
     kernel, or "massive": the full chain with three ``node_mass`` bodies, SPEC §6, no hard
     stop), ``method`` (scipy name; default DOP853, Radau for the massive spindle) and
-    ``relations`` (as :func:`musclepipe.simulate`: the fv/fl tables, default the thesis's).
+    ``relations`` and ``excitation`` (as :func:`musclepipe.simulate`: the fv/fl tables, default
+    the thesis's; the excitation sampled at each hit and held, an activation state last in y).
     One row per sample hit t_k = k * filter_period, recorded after the hit is processed (a
     stimulus exactly at t_k is already counted and has reset the twitch).
     """
@@ -87,7 +88,8 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
         raise ValueError(f"spindle_nodes {spindle_nodes!r} is not 'massless' or 'massive'")
     if spindle_nodes == "massive" and m.hard_stop:
         raise ValueError("the massive spindle has no hard stop (Model 8): use spindle_nodes='massless'")
-    p = resolve(overrides)
+    exc = as_excitation(excitation)
+    p = resolve(overrides, exc is not None)
     end = m.end if end is None else End(end)
     dur = m.duration_s if duration is None else float(duration)
     dt = p["filter_period"]
@@ -97,7 +99,7 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
         raise ValueError(f"duration {dur} s is shorter than one filter_period")
     spindle = spindle_nodes if m.spindle else None
     method = method or ("Radau" if spindle == "massive" else "DOP853")
-    mod = RunModel(p, f, load, m.fv, m.fl, spindle, m.hard_stop, node_mass, rel)
+    mod = RunModel(p, f, load, m.fv, m.fl, spindle, m.hard_stop, node_mass, rel, activation=exc is not None)
     rhs = mod.make_rhs()
     clock = Clock(reflex_phase is ReflexPhase.INTEGRATED, bool(twitch))
     trel = p["release_time"]
@@ -105,12 +107,12 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
     Lo = p["ce_optimal_length"]
     nfev = 0
 
-    def integrate(ta, tb, y, tlast, fvh, free, dense=False):
+    def integrate(ta, tb, y, tlast, fvh, free, dense=False, u=0.0):
         nonlocal nfev
         if tb <= ta:
             return y, None
         sol = solve_ivp(rhs, (ta, tb), y, method=method, rtol=rtol, atol=atol, dense_output=dense,
-                        args=(tlast, fvh, bool(free)))
+                        args=(tlast, fvh, bool(free), u))
         if not sol.success:
             raise RuntimeError(f"reference integration failed on [{ta}, {tb}]: {sol.message}")
         nfev += sol.nfev
@@ -121,8 +123,9 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
     counts = np.zeros(n, dtype=np.int64)
     y = mod.initial_state()
 
-    if m.fv or m.reflex:
-        # fv / the Ia rate can change at every hit: restart the integrator at every hit
+    act = np.full(n, np.nan)
+    if m.fv or m.reflex or exc is not None:
+        # fv / the Ia rate / the excitation can change at every hit: restart the integrator there
         buf_v = np.zeros(taps)
         buf_s = np.zeros(taps)
         released = False
@@ -151,6 +154,9 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
                 tlast = t
                 nstim += 1
             flv = mod.fl(L / Lo) if m.fl else 1.0
+            u = exc.at(t) if exc is not None else 0.0
+            if exc is not None:
+                act[k] = y[-1]
             rec[k] = (y[0], y[2], y[4], vce, vf, fvh, flv, ls, vsf, tsp, ia, F, mod.twitch(t - tlast))
             counts[k] = nstim
             if k == n - 1:
@@ -162,14 +168,14 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
             events.sort(key=lambda e: e[0])
             ta = t
             for te, kind in events:
-                y, _ = integrate(ta, te, y, tlast, fvh, free)
+                y, _ = integrate(ta, te, y, tlast, fvh, free, u=u)
                 ta = te
                 if kind == "stim":
                     tlast = te
                     nstim += 1
                 else:
                     released = free = True
-            y, _ = integrate(ta, t_end, y, tlast, fvh, free)
+            y, _ = integrate(ta, t_end, y, tlast, fvh, free, u=u)
     else:
         # No fv and no reflex: the held inputs never change, the stimulus train is fixed in
         # advance.  Integrate breakpoint to breakpoint, samples from the dense output.
@@ -243,7 +249,7 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
         "ce_velocity_filtered_cm_s": r["vf"] * 1e2,
         "se_force_N": kse * (r["x3"] - r["x2"] - se0),
         "se_left_force_N": kse * (r["x1"] - se0),
-        "ce_force_N": p["newtons_per_gram"] * r["h"] * r["fv"] * r["fl"],
+        "ce_force_N": (p["ce_max_force"] * act if exc is not None else p["newtons_per_gram"] * r["h"]) * r["fv"] * r["fl"],
         "fv_factor": r["fv"],
         "fl_factor": r["fl"],
         "spindle_se_length_mm": r["ls"] * 1e3,
@@ -253,6 +259,8 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
         "stimulus_frequency_hz": r["F"],
         "stimulus_count": counts,
     }
+    if exc is not None:
+        cols["activation"] = act
     df = pd.DataFrame(cols)
     df.attrs["musclepipe"] = {
         "solver": "reference",

@@ -74,8 +74,9 @@ class RunModel:
     """Right-hand side and derived quantities of one run (plain floats, no kernel code)."""
 
     def __init__(self, p: Mapping[str, float], f: int, load: float, fv_on: bool, fl_on: bool,
-                 spindle: str | None, stop: bool, node_mass: float, relations: Relations):
+                 spindle: str | None, stop: bool, node_mass: float, relations: Relations, activation: bool = False):
         self.p = p
+        self.activation = activation  # an excitation drives the CE: the activation state is y[-1]
         self.f = f
         self.load = float(load)
         self.fv_on, self.fl_on = fv_on, fl_on
@@ -105,6 +106,8 @@ class RunModel:
             ls_init = p["ce_initial_length"] - 2.0 * p["spindle_tissue_rest_length"] - p["spindle_pe_initial_length"]
             xc = xb + ls_init  # the second tissue spring starts at its natural length
             y += [xa, 0.0, xb, 0.0, xc, 0.0]
+        if self.activation:
+            y.append(0.0)  # at rest
         return np.array(y, dtype=float)
 
     # --- relations ------------------------------------------------------------------------
@@ -174,15 +177,24 @@ class RunModel:
         mb, m3, mn, load = self.mb, self.m3, self.mn, self.load
         fl_on, spindle = self.fl_on, self.spindle
         fl, chain, tensions = self.fl, self.chain, self.massive_tensions
+        activation = self.activation
+        fmax = p.get("ce_max_force", 0.0)
+        tact, tdeact = p.get("activation_time_constant", 1.0), p.get("deactivation_time_constant", 1.0)
 
-        def rhs(t, y, tlast, fvh, free):
+        def rhs(t, y, tlast, fvh, free, u=0.0):
             s = y.tolist()
             x1, v1, x2, v2, x3, v3 = s[0], s[1], s[2], s[3], s[4], s[5]
-            tau = t - tlast
-            h = a1 * math.exp(-tau / t1) - a2 * math.exp(-tau / t2)
             L = x2 - x1
             Ld = v2 - v1
-            fce = gain * h * fvh
+            if activation:  # first-order activation dynamics (He, Levine & Loeb 1991)
+                a = s[-1]
+                tail = [(u - a) * (u / tact + (1.0 - u) / tdeact)]
+                fce = fmax * a * fvh
+            else:
+                tail = []
+                tau = t - tlast
+                h = a1 * math.exp(-tau / t1) - a2 * math.exp(-tau / t2)
+                fce = gain * h * fvh
             if fl_on:
                 fce *= fl(L / Lo)
             muscle = fce + kpe * (L - pe0) + bpe * Ld  # pulls Body1 right, Body2 left
@@ -193,13 +205,13 @@ class RunModel:
             else:
                 d3 = [0.0, 0.0]
             if spindle is None:
-                return [v1, (muscle - left) / mb, v2, (right - muscle) / mb] + d3
+                return [v1, (muscle - left) / mb, v2, (right - muscle) / mb] + d3 + tail
             if spindle == "massless":
                 T, lpd, _, _, _ = chain(L, Ld, s[6])
-                return [v1, (muscle + T - left) / mb, v2, (right - muscle - T) / mb] + d3 + [lpd]
+                return [v1, (muscle + T - left) / mb, v2, (right - muscle - T) / mb] + d3 + [lpd] + tail
             ta, tp, ts, tb = tensions(s)
             return ([v1, (muscle + ta - left) / mb, v2, (right - muscle - tb) / mb] + d3
-                    + [s[7], (tp - ta) / mn, s[9], (ts - tp) / mn, s[11], (tb - ts) / mn])
+                    + [s[7], (tp - ta) / mn, s[9], (ts - tp) / mn, s[11], (tb - ts) / mn] + tail)
 
         return rhs
 

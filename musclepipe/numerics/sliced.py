@@ -21,6 +21,7 @@ import pandas as pd
 from musclepipe.errors import SimulationDiverged
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics import kernel, limits
+from musclepipe.numerics.options import SimOptions, options_of
 from musclepipe.numerics.quantities import WINDOW_S, ending_point, hold_end, saturation_point
 from musclepipe.numerics.solve import (
     call_kernel,
@@ -39,16 +40,20 @@ SLICE_BYTES = 8 << 20
 
 
 class SlicedRun:
-    """One run of :func:`musclepipe.simulate` (same arguments, same checks), computed in slices."""
+    """One run of :func:`musclepipe.simulate` (same arguments, or ``options=``
+    :class:`~musclepipe.numerics.options.SimOptions`; same checks), computed in slices."""
 
     def __init__(self, model, frequency, load=0.0, duration=None, overrides=None, *, twitch=False, end=None,
-                 reflex_phase=ReflexPhase.PRODUCT, substeps=None, columns=None, relations=None) -> None:
-        (self.setup, self.spec, self.parameters, self._substeps, self.columns,
-         self.n_samples) = prepare_single(model, frequency, load, duration, overrides, twitch, end, reflex_phase,
-                                          substeps, columns, relations)
+                 reflex_phase=ReflexPhase.PRODUCT, substeps=None, columns=None, relations=None, excitation=None,
+                 options: SimOptions | None = None) -> None:
+        self.options = options_of(options, duration=duration, twitch=twitch, end=end, reflex_phase=reflex_phase,
+                                  substeps=substeps, columns=columns, relations=relations, excitation=excitation)
+        self.setup, self.spec, self.parameters, self.n_samples = prepare_single(model, frequency, load, overrides,
+                                                                                self.options)
+        self.columns = self.options.columns
         self.dt = float(self.parameters["filter_period"])
-        self._args, nsub = kernel_inputs(self.setup, [self.spec], [self.parameters], self._substeps, self.n_samples,
-                                         self.columns)
+        self._args, nsub = kernel_inputs(self.setup, [self.spec], [self.parameters], self.options.substeps,
+                                         self.n_samples, self.columns)
         self.substeps = int(nsub[0])
 
     @property

@@ -8,7 +8,6 @@ row per sample hit (every ``filter_period``, 1e-4 s by default), in the thesis's
 from __future__ import annotations
 
 import copy
-import difflib
 import functools
 import math
 import operator
@@ -20,45 +19,22 @@ import pandas as pd
 
 from musclepipe.errors import InputError, SimulationDiverged
 from musclepipe.model.catalogue import End, Model, get_model
-from musclepipe.model.parameters import check_number, resolve
-from musclepipe.model.validate import check_bool, check_choice, check_mapping, check_real
-from musclepipe.model.protocols import (
-    Protocol,
-    ReflexPhase,
-    Stimulation,
-    default_protocol,
-)
-from musclepipe.model.relations import THESIS_RELATIONS, Relations, as_relations, check_frequency
+from musclepipe.model.parameters import ACTIVATION, check_number, resolve
+from musclepipe.model.protocols import Excitation, Protocol, ReflexPhase, Stimulation, default_protocol
+from musclepipe.model.relations import THESIS_RELATIONS, Relations, check_frequency
+from musclepipe.model.validate import check_mapping, check_real
 from musclepipe.numerics import buffers, frames, kernel, lanes, layout, limits, watch
+from musclepipe.numerics.options import COLUMNS, SimOptions, check_columns, options_of
 from musclepipe.numerics.steps import FINE_FACTOR, FINE_WINDOW_TAUS, auto_substeps, check_substeps, fine_window
 from musclepipe.numerics.tables import kernel_tables
 from musclepipe.numerics.version import SIMULATOR_VERSION
 
-__all__ = ["COLUMNS", "SIMULATOR_VERSION", "BatchResult", "RunSpec", "FINE_FACTOR", "FINE_WINDOW_TAUS",
+__all__ = ["COLUMNS", "SIMULATOR_VERSION", "BatchResult", "RunSpec", "SimOptions", "FINE_FACTOR", "FINE_WINDOW_TAUS",
            "auto_substeps", "check_columns", "check_frequency", "check_substeps", "chunk_runs", "fine_window",
            "simulate", "simulate_batch"]
 
 
-#: Every sample column but ``time_s`` (always present), in DataFrame order; each one's kernel
-#: column and scale from SI (:data:`musclepipe.numerics.layout.COLUMNS`).
-COLUMNS = layout.COLUMN_NAMES
 _FRAME = {c.name: (i, c.scale) for i, c in enumerate(layout.COLUMNS)}
-
-
-def check_columns(columns: object) -> tuple[str, ...]:
-    """The sample columns to compute and keep (None: all of :data:`COLUMNS`), in frame order."""
-    if columns is None:
-        return COLUMNS
-    if (isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__")
-            or not all(isinstance(c, str) for c in columns)):  # type: ignore[union-attr]
-        raise InputError(f"columns {columns!r} is not a list of column names")
-    wanted = set(columns) - {"time_s"}  # type: ignore[arg-type]
-    for name in sorted(wanted):
-        if name not in _FRAME:
-            close = difflib.get_close_matches(name, COLUMNS, n=3, cutoff=0.5)
-            hint = f"did you mean {', '.join(close)}?" if close else f"columns are time_s, {', '.join(COLUMNS)}"
-            raise InputError(f"unknown column {name!r}; {hint}")
-    return tuple(c for c in COLUMNS if c in wanted)
 
 
 @dataclass(frozen=True)
@@ -101,6 +77,8 @@ class _Setup:
     protocol: Protocol
     duration: float
     relations: Relations = THESIS_RELATIONS
+    excitation: Excitation | None = None
+    options: SimOptions = SimOptions()
 
     @functools.cached_property
     def attrs_parts(self) -> tuple[dict, dict]:
@@ -110,18 +88,28 @@ class _Setup:
         head = {"model": self.model.number, "model_name": self.model.name, "protocol": pr.name,
                 "end": pr.end.name.lower(), "stimulation": pr.stimulation.name.lower(),
                 "reflex_phase": pr.reflex_phase.name.lower()}
+        if self.excitation is not None:  # absent for the thesis's twitch train: its attrs are as they were
+            head["excitation"] = self.excitation.metadata()
         return head, {"relations": self.relations.metadata(), "simulator_version": SIMULATOR_VERSION}
 
+    @property
+    def activation(self) -> bool:
+        """Whether the CE is excitation-driven (the activation part) instead of twitch-driven."""
+        return self.excitation is not None
 
-def _setup(model, duration, twitch, end, reflex_phase, relations=None) -> _Setup:
+
+def _setup(model, opts: SimOptions) -> _Setup:
     m = model if isinstance(model, Model) else get_model(model)
     proto = Protocol(
-        end=check_choice("end", end, End) if end is not None else default_protocol(m).end,
-        stimulation=Stimulation.SINGLE_TWITCH if check_bool("twitch", twitch) else Stimulation.TETANUS,
-        reflex_phase=check_choice("reflex_phase", reflex_phase, ReflexPhase),
+        end=opts.end if opts.end is not None else default_protocol(m).end,
+        stimulation=Stimulation.SINGLE_TWITCH if opts.twitch else Stimulation.TETANUS,
+        reflex_phase=opts.reflex_phase,
     )
-    dur = m.duration_s if duration is None else check_number("duration", duration, "s", positive=True)
-    return _Setup(m, proto, dur, as_relations(relations))
+    if opts.excitation is not None and m.reflex:
+        raise InputError(f"model {m.number} has a reflex, which acts on the stimulus train; an excitation "
+                         "drives the CE in place of that train: use a model without a reflex (1-6, 9)")
+    dur = m.duration_s if opts.duration is None else opts.duration
+    return _Setup(m, proto, dur, opts.relations, opts.excitation, opts)
 
 
 def _n_samples(duration: float, dt: float) -> int:
@@ -136,6 +124,10 @@ def _n_samples(duration: float, dt: float) -> int:
 
 
 _BY_LAYOUT = operator.itemgetter(*layout.PARAMETERS)  # a run's parameters in the kernel's order
+#: The activation part's parameters, present in a run's only with an excitation (or overridden):
+#: the kernel's matrix has their rows in every run, read only with the part.
+_ACTIVATION_DEFAULTS = {p.name: p.value for p in ACTIVATION}
+_ACTIVATION_NAME = ACTIVATION[0].name
 
 
 def kernel_inputs(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict], substeps, n_samples,
@@ -143,13 +135,19 @@ def kernel_inputs(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict
     """run_lanes' arguments for the runs but the span, (P, runs, tabs, parts, proto, output), with
     ``output.out`` still empty (shape (R, len(columns), 0)), and each run's substeps."""
     R = len(specs)
-    prm = np.array([_BY_LAYOUT(p) for p in params], dtype=np.float64).T.copy()
+    prm = np.array([_BY_LAYOUT(p if _ACTIVATION_NAME in p else {**_ACTIVATION_DEFAULTS, **p}) for p in params],
+                   dtype=np.float64).T.copy()
+    exc = setup.excitation
+    nodes = 1 if exc is None else len(exc.times)
     freqs = [check_frequency(s.frequency, s.tables(setup.relations)) for s in specs]
     nsub = np.array([auto_substeps(p) if substeps is None else int(substeps) for p in params], dtype=np.int64)
     runs = layout.Runs(
         load=np.array([s.load for s in specs], dtype=np.float64), frequency=np.array(freqs, dtype=np.float64),
         n_sub=nsub, n_fine=nsub * FINE_FACTOR, fine=np.array([fine_window(p) for p in params], dtype=np.int64),
-        n_samples=n_samples)
+        n_samples=n_samples,
+        exc_t=np.tile(np.array(exc.times if exc else (0.0,), dtype=np.float64), (R, 1)),
+        exc_u=np.tile(np.array(exc.levels if exc else (0.0,), dtype=np.float64), (R, 1)),
+        exc_n=np.full(R, nodes, dtype=np.int64))
     output = layout.Output(cols=np.array([_FRAME[c][0] for c in columns], dtype=np.int64),
                            scale=np.array([_FRAME[c][1] for c in columns], dtype=np.float64),
                            out=np.empty((R, len(columns), 0)), status=np.zeros(R, dtype=np.int64),
@@ -159,7 +157,7 @@ def kernel_inputs(setup: _Setup, specs: Sequence[RunSpec], params: Sequence[dict
                            last=np.zeros((R, len(last_columns))))
     m, pr = setup.model, setup.protocol
     parts = layout.Parts(fl=kernel.flag(m.fl), spindle=kernel.flag(m.spindle), fv=m.fv, stop=m.hard_stop,
-                         reflex=m.reflex)
+                         reflex=m.reflex, activation=kernel.flag(setup.activation))
     proto = layout.Protocol(end_mode=int(pr.end), single_twitch=pr.stimulation is Stimulation.SINGLE_TWITCH,
                             integrated_phase=pr.reflex_phase is ReflexPhase.INTEGRATED)
     tabs = kernel_tables([s.tables(setup.relations) for s in specs], freqs)
@@ -246,7 +244,8 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
              overrides: Mapping[str, object] | None = None, *, twitch: bool = False,
              end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
              substeps: int | None = None, columns: Sequence[str] | None = None,
-             relations: Relations | str | None = None) -> pd.DataFrame:
+             relations: Relations | str | None = None, excitation: object = None,
+             options: SimOptions | None = None) -> pd.DataFrame:
     """Simulate one thesis model and return its samples.
 
     model: 1-9 (SPEC §5) or a :class:`~musclepipe.model.catalogue.Model` (``docs/extending.md``); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
@@ -255,9 +254,15 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     stimulus at t = 0 (Figs 5.7-5.10); end: replace the model's end condition; reflex_phase:
     thesis product form or integrated phase (Models 7-8); substeps: RK4 steps per sample
     interval (default from :func:`auto_substeps`); columns: the sample columns to keep
-    (default all of :data:`COLUMNS`; ``time_s`` is always there); relations: the fv/fl tables,
+    (default all of :data:`COLUMNS` but ``activation``, which comes with an excitation;
+    ``time_s`` is always there); relations: the fv/fl tables,
     a :class:`~musclepipe.model.relations.Relations` or a path to a TOML/CSV file (default the
-    thesis's, :func:`musclepipe.model.relations.load_relations`).
+    thesis's, :func:`musclepipe.model.relations.load_relations`); excitation: drive the CE by
+    an activation state that follows this excitation (a level in [0, 1] or ``{"times": [...],
+    "levels": [...]}``, :class:`~musclepipe.model.protocols.Excitation`) instead of the
+    thesis's twitch train (the frequency still picks the fv/fl tables; not with a reflex or a
+    single twitch); options: all of these but the duration as one
+    :class:`~musclepipe.numerics.options.SimOptions` (then not as keywords).
 
     Raises :class:`InputError` for bad input (one line naming the argument,
     :mod:`musclepipe.model.validate`), for results that would not fit in the memory budget and
@@ -267,10 +272,12 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     (:mod:`musclepipe.numerics.watch`).  ``df.attrs["musclepipe"]`` holds the model, protocol
     and all parameters.
     """
-    setup, spec, p, substeps, columns, n = prepare_single(model, frequency, load, duration, overrides, twitch, end,
-                                                          reflex_phase, substeps, columns, relations)
+    opts = options_of(options, duration=duration, twitch=twitch, end=end, reflex_phase=reflex_phase,
+                      substeps=substeps, columns=columns, relations=relations, excitation=excitation)
+    setup, spec, p, n = prepare_single(model, frequency, load, overrides, opts)
+    columns = opts.columns
     limits.check_memory(f"duration {setup.duration:g} s", len(columns), n, p["filter_taps"], hint=STREAM_HINT)
-    out, status, fail, nsub, _ = _kernel_call(setup, [spec], [p], substeps, n, columns)
+    out, status, fail, nsub, _ = _kernel_call(setup, [spec], [p], opts.substeps, n, columns)
     if status[0] != kernel.STATUS_OK:
         raise SimulationDiverged(diverged_message(setup, spec, float(fail[0]), int(nsub[0])), float(fail[0]))
     return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
@@ -281,17 +288,14 @@ STREAM_HINT = ("pass fewer columns or a shorter duration, or write it to a file 
                "musclepipe.simulate_to(path, ...), as musclepipe run does by itself (docs/limits.md)")
 
 
-def prepare_single(model, frequency, load, duration, overrides, twitch, end, reflex_phase, substeps, columns,
-                   relations):
-    """:func:`simulate`'s checks of its input: (setup, spec, resolved parameters, substeps,
-    columns, samples); bad input raises :class:`InputError` before anything runs."""
-    setup = _setup(model, duration, twitch, end, reflex_phase, relations)
+def prepare_single(model, frequency, load, overrides, opts: SimOptions):
+    """:func:`simulate`'s checks of its input: (setup, spec, resolved parameters, samples); bad
+    input raises :class:`InputError` before anything runs."""
+    setup = _setup(model, opts)
     spec = RunSpec(check_frequency(frequency, setup.relations), check_number("load", load, "N"),
                    check_mapping("overrides", overrides))
-    p = resolve(spec.overrides)
-    substeps = check_substeps(substeps)
-    columns = check_columns(columns)
-    return setup, spec, p, substeps, columns, _n_samples(setup.duration, p["filter_period"])
+    p = resolve(spec.overrides, setup.activation)
+    return setup, spec, p, _n_samples(setup.duration, p["filter_period"])
 
 
 #: Output bytes per kernel call in :func:`simulate_batch`: chunks of whole LANES blocks up to
@@ -322,10 +326,11 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
                    twitch: bool = False, end: End | None = None,
                    reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
                    substeps: int | None = None, columns: Sequence[str] | None = None,
-                   relations: Relations | str | None = None) -> list[BatchResult]:
+                   relations: Relations | str | None = None, excitation: object = None,
+                   options: SimOptions | None = None) -> list[BatchResult]:
     """Simulate many loads/parameter sets/frequencies of one model, LANES runs at a time.
 
-    Options as :func:`simulate`.  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
+    Options as :func:`simulate` (every run of the call has the same excitation).  Runs are grouped by ``filter_period`` and ``filter_taps`` (a
     kernel call's runs share the sample clock), ordered by frequency and step counts within a
     group (results come back in the order of ``specs``) and advanced together by
     :func:`musclepipe.numerics.lanes.run_lanes`; a run's numbers do not depend on its neighbours (the
@@ -335,11 +340,13 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     returns; the kernel calls themselves are chunked by :data:`CHUNK_BYTES`), raises
     :class:`InputError` before anything runs.
     """
-    setup, specs, params, substeps, columns = prepare_batch(model, specs, duration, twitch, end, reflex_phase,
-                                                            substeps, relations, columns)
+    opts = options_of(options, duration=duration, twitch=twitch, end=end, reflex_phase=reflex_phase,
+                      substeps=substeps, columns=columns, relations=relations, excitation=excitation)
+    setup, specs, params = prepare_batch(model, specs, opts)
+    columns = opts.columns
     results: list[BatchResult | None] = [None] * len(specs)
     # every result is kept until the call returns: all of them must fit, with one call's work
-    for part, out, status, fail, nsub, _ in kernel_calls(setup, specs, params, substeps, columns, keep_all=True):
+    for part, out, status, fail, nsub, _ in kernel_calls(setup, specs, params, opts.substeps, columns, keep_all=True):
         for j, i in enumerate(part):
             if status[j] == kernel.STATUS_OK:
                 frame = _frame(setup, specs[i], params[i], out[j], int(nsub[j]), columns)
@@ -350,14 +357,12 @@ def simulate_batch(model: int, specs: Sequence[RunSpec], duration: float | None 
     return results  # type: ignore[return-value]
 
 
-def prepare_batch(model, specs, duration, twitch, end, reflex_phase, substeps, relations, columns=None):
+def prepare_batch(model, specs, opts: SimOptions):
     """:func:`simulate_batch`'s checks of its input: (setup, normalised specs, their resolved
-    parameters, substeps, columns); bad input raises :class:`InputError` before anything runs."""
-    setup = _setup(model, duration, twitch, end, reflex_phase, relations)
-    substeps = check_substeps(substeps)
-    columns = check_columns(columns)
+    parameters); bad input raises :class:`InputError` before anything runs."""
+    setup = _setup(model, opts)
     specs = [_normalised(s, setup.relations) for s in _check_specs(specs)]
-    return setup, specs, [resolve(s.overrides) for s in specs], substeps, columns
+    return setup, specs, [resolve(s.overrides, setup.activation) for s in specs]
 
 
 def kernel_calls(setup: _Setup, specs: list[RunSpec], params: list[dict], substeps, columns: tuple[str, ...],

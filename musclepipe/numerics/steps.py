@@ -25,8 +25,9 @@ def auto_substeps(p: Mapping[str, float]) -> int:
     """RK4 steps per sample interval so that |h * lambda| <= 1 for the fastest mode.
 
     Rates (1/s): the PE damper on the Body1-Body2 relative mode (reduced mass M/4), the
-    tendon/PE oscillation of one body, Body3 on its tendon, and the spindle pole (free and in
-    contact with the Model 8 stop).  Thesis defaults give one step (h * lambda = 0.98).
+    tendon/PE oscillation of one body, Body3 on its tendon, the spindle pole (free and in
+    contact with the Model 8 stop) and, with an excitation, the activation (1 / tau(u) lies
+    between 1 / tau_act and 1 / tau_deact).  Thesis defaults give one step (h * lambda = 0.98).
     """
     M, k = p["muscle_mass"], p["se_stiffness"]
     kspin = 0.5 * p["spindle_tissue_stiffness"]
@@ -37,6 +38,8 @@ def auto_substeps(p: Mapping[str, float]) -> int:
     ]
     if p["spindle_pe_damping"] > 0:
         rates.append((p["spindle_pe_stiffness"] + kspin) / p["spindle_pe_damping"])
+    if "activation_time_constant" in p:  # a run with an excitation: da/dt has rates 1/tau_act .. 1/tau_deact
+        rates.append(1.0 / min(p["activation_time_constant"], p["deactivation_time_constant"]))
     n = p["filter_period"] * max(rates) / 1.0 - 1e-12
     if not n <= limits.MAX_SUBSTEPS:  # also NaN/inf from extreme overrides
         raise InputError(f"these parameters need {n:.3g} RK4 steps per sample interval (the fastest mode, "
