@@ -65,6 +65,9 @@ def test_each_column_alone_in_a_block_equals_the_full_run(model):
              mp.RunSpec(40, 8.0)]
     full = [mp.simulate(model, s.frequency, s.load, 0.1, s.overrides) for s in specs]
     for col in solve.COLUMNS:
+        if col not in full[0]:  # the activation part's column: NaN without an excitation
+            assert mp.simulate(model, 100, 5.0, 0.01, columns=[col])[col].isna().all()
+            continue
         part = mp.simulate_batch(model, specs, 0.1, columns=[col])
         for ref, res in zip(full, part):
             assert list(res.frame.columns) == ["time_s", col]

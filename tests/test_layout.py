@@ -11,7 +11,8 @@ from musclepipe.numerics.working import LANES
 
 def test_the_frame_columns_are_the_declared_ones_in_order():
     df = mp.simulate(5, 100, 0.0, 0.01)
-    assert list(df.columns) == ["time_s", *(c.name for c in layout.COLUMNS)]
+    # without an excitation, every column but the activation part's
+    assert list(df.columns) == ["time_s", *(c.name for c in layout.COLUMNS if not c.activation)]
     assert solve.COLUMNS == tuple(c.name for c in layout.COLUMNS)
     # each declared scale is the unit change from the SI name to the frame's
     assert df.total_length_mm.iloc[0] == 1e3 * 0.05 and df.ce_length_mm.iloc[0] == 1e3 * 0.04

@@ -112,9 +112,9 @@ ACTIVATION: tuple[Parameter, ...] = (
        "eq. 4.1 at 100 Hz (tetanic_mean_force)",
        "CE force at full activation (fv = fl = 1): the mean CE force of the thesis's 100 Hz tetanus", nonnegative=True,
        plausible_range=(0.01, 1e3)),
-    _P("activation_time_constant", 0.015, "s", "He, Levine & Loeb (1991); OpenSim, MuJoCo default",
+    _P("activation_time_constant", 0.015, "s", "OpenSim Thelen2003Muscle default",
        "tau_act: time constant of activation (u = 1)", positive=True),
-    _P("deactivation_time_constant", 0.05, "s", "He, Levine & Loeb (1991); OpenSim, MuJoCo default",
+    _P("deactivation_time_constant", 0.05, "s", "OpenSim Thelen2003Muscle default",
        "tau_deact: time constant of deactivation (u = 0)", positive=True),
 )
 
