@@ -127,3 +127,43 @@ def test_bad_excitations_are_refused_with_one_line(kwargs, match):
 def test_a_reflex_model_refuses_an_excitation():
     with pytest.raises(InputError, match="has a reflex"):
         mp.simulate(7, 100, 2.0, 0.01, excitation=1.0)
+
+
+def test_a_sweep_config_takes_an_excitation_per_grid():
+    from musclepipe.pipeline.chunks import _simulate
+    from musclepipe.pipeline.config import ConfigError, config_from_dict
+    from musclepipe.pipeline.expand import expand
+
+    raw = {"sweep": {"name": "exc", "models": 4, "frequencies": 100, "loads": [0.0, 2.0], "duration": 0.05,
+                     "grid": [{"label": "twitch"}, {"label": "ramp", "excitation": RAMP},
+                              {"label": "level", "excitation": 0.5}]}}
+    runs = expand(config_from_dict(raw))
+    assert [r.excitation for r in runs[:2]] == [None, None]
+    assert "excitation" not in runs[0].config and "ce_max_force" not in runs[0].config["parameters"]
+    assert runs[2].config["excitation"] == RAMP and runs[2].config["parameters"]["ce_max_force"] == 17.42
+    assert runs[4].excitation.levels == (0.5,)
+    assert len({r.run_id for r in runs}) == 6 and len({r.group_key() for r in runs}) == 3
+    results, _ = _simulate([runs[2], runs[3]])
+    run, frame, error = results[0]
+    assert run is runs[2] and error is None
+    alone = mp.simulate(4, 100, 0.0, 0.05, excitation=RAMP)
+    np.testing.assert_array_equal(frame.activation.to_numpy(), alone.activation.to_numpy())
+    bad = {"sweep": {**raw["sweep"], "grid": [{"excitation": {"times": [0.0], "level": [1.0]}}]}}
+    with pytest.raises(ConfigError, match=r"sweep.grid\[0\].excitation: .*needs exactly the keys"):
+        config_from_dict(bad)
+
+
+def test_the_run_command_takes_an_excitation(tmp_path):
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from musclepipe.cli.main import app
+
+    out = tmp_path / "a.parquet"
+    res = CliRunner().invoke(app, ["run", "-m", "1", "-f", "100", "-T", "0.05", "--excitation", "1", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    df = pd.read_parquet(out)
+    assert df.activation.iloc[150] == pytest.approx(1.0 - 1.0 / math.e, abs=1e-9)
+    res = CliRunner().invoke(app, ["run", "-m", "1", "-f", "100", "-T", "0.05", "--excitation", "1.5",
+                                   "-o", str(tmp_path / "b.parquet")])
+    assert res.exit_code == 2 and "excitation" in res.output and not (tmp_path / "b.parquet").exists()

@@ -105,6 +105,7 @@ def run(
     substeps: Optional[str] = typer.Option(None, "--substeps", metavar="N", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
     relations: Optional[Path] = typer.Option(None, "--relations", help="fv/fl tables (.toml or .csv) replacing the thesis's at the frequencies they give (docs/extending.md)"),
+    excitation: Optional[str] = typer.Option(None, "--excitation", metavar="LEVEL", help="drive the CE by an activation state following this constant excitation, 0-1, instead of the twitch train (docs/extending.md)"),
 ) -> None:
     """Simulate one model and write one row per sample (1e-4 s) to a Parquet, CSV or MATLAB file.
 
@@ -119,7 +120,7 @@ def run(
             outputs = RunOutputs(out, rrd)  # every path checked before any work
             check_frequency(frequency, relations)
             message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
-                           reflex_phase, substeps, relations)
+                           reflex_phase, substeps, relations, excitation)
         except SimulationDiverged as exc:
             _fail(str(exc), 1)
         except MusclepipeError as exc:
@@ -129,12 +130,14 @@ def run(
     typer.echo(message)
 
 
-def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations) -> str:
+def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations,
+         excitation=None) -> str:
     """Simulate, write the outputs (all or none; in slices when the run is long,
     :meth:`~musclepipe.cli.run_output.RunOutputs.simulate`) and say what was written."""
     return outputs.simulate(model, frequency, dict(
         load=load, duration=duration, overrides=sets, twitch=twitch, end=None if end is None else End[end.name.upper()],
         reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
+        excitation=excitation,
     ), {"command": " ".join(sys.argv)}, RUN_MEMORY_FACTOR)
 
 

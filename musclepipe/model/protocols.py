@@ -70,7 +70,7 @@ class Excitation:
             if isinstance(raw, (str, bytes, Mapping)) or not hasattr(raw, "__iter__"):
                 raise InputError(f"excitation {name} {raw!r} is not a list of numbers")
         times = tuple(check_real(f"excitation times[{i}]", t, "s", nonnegative=True) for i, t in enumerate(self.times))
-        levels = tuple(check_real(f"excitation levels[{i}]", u, "1", nonnegative=True, maximum=1.0,
+        levels = tuple(check_real(f"excitation levels[{i}]", u, "0-1", nonnegative=True, maximum=1.0,
                                   why_max="an excitation is a fraction of full excitation")
                        for i, u in enumerate(self.levels))
         if not times or len(times) != len(levels):
@@ -113,6 +113,6 @@ def as_excitation(raw: object) -> Excitation | None:
             raise InputError(f"excitation {dict(raw)!r} needs exactly the keys times and levels, "
                              f"not {', '.join(sorted(map(str, keys))) or 'none'}")
         return Excitation(raw["times"], raw["levels"])
-    level = check_real("excitation", raw, "1 (a fraction of full excitation)", nonnegative=True, maximum=1.0,
+    level = check_real("excitation", raw, "0-1", nonnegative=True, maximum=1.0,
                        why_max="an excitation is a fraction of full excitation")
     return Excitation((0.0,), (level,))

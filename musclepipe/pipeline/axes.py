@@ -29,8 +29,8 @@ from musclepipe.pipeline.errors import ConfigError
 
 #: keys of [sweep] that are axes (also allowed in [[sweep.grid]]), in expansion order
 AXES = ("models", "frequencies", "loads", "duration", "twitch", "end", "reflex_phase", "substeps")
-SWEEP_KEYS = ("name", "description", "set", "output", "grid", "release_time", "relations") + AXES
-GRID_KEYS = ("label", "set", "release_time") + AXES
+SWEEP_KEYS = ("name", "description", "set", "output", "grid", "release_time", "relations", "excitation") + AXES
+GRID_KEYS = ("label", "set", "release_time", "excitation") + AXES
 OUTPUT_KEYS = ("traces", "every", "precision", "columns")
 #: keys that, overridden, *select* among the values of a grid that sets them (see config)
 SELECT_KEYS = ("models", "frequencies")

@@ -93,7 +93,7 @@ def _simulate(runs: list[Run]):
     alone, so one bad combination fails one run, not its chunk."""
     first = runs[0]
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
-              substeps=first.substeps, relations=unpack_relations(first.relations))
+              substeps=first.substeps, relations=unpack_relations(first.relations), excitation=first.excitation)
     if first.output.traces:
         from musclepipe.numerics.solve import simulate_batch as batch
 

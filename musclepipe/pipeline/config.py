@@ -16,6 +16,9 @@ Shape (every axis takes one value or a list; a list makes it a grid axis)::
     reflex_phase = "product"         # product (thesis) | integrated (Models 7-8)
     release_time = 1.0               # s, Model 9 (a parameter: same as set.release_time)
     substeps = 1                     # RK4 steps per 1e-4 s; default: from the parameters
+    excitation = 0.5                 # drive the CE by an activation state instead of the twitch
+                                     #    train: a level 0-1 or {times = [...], levels = [...]}
+                                     #    (piecewise linear; one per grid, not an axis)
     [sweep.set]                      # parameter overrides (`musclepipe params` lists them)
     se_stiffness = [1500, 3000]
     [sweep.output]                   # what each run's file keeps (default: everything)
@@ -43,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from musclepipe.errors import InputError
+from musclepipe.model.protocols import Excitation, as_excitation
 from musclepipe.model.parameters import BY_NAME
 from musclepipe.numerics.layout import COLUMN_NAMES as COLUMNS
 from musclepipe.pipeline.axes import (
@@ -96,6 +100,7 @@ class Grid:
     reflex_phase: tuple[str, ...]
     substeps: tuple[int | None, ...]  # None: auto from the parameters
     params: tuple[tuple[str, tuple[float, ...]], ...]  # sorted by name
+    excitation: Excitation | None = None  # None: the thesis's twitch train
 
     def axes(self) -> list[tuple[str, tuple]]:
         return [(a, getattr(self, a)) for a in AXES] + [(f"set.{k}", v) for k, v in self.params]
@@ -291,6 +296,15 @@ def _output(raw) -> Output:
     return Output(every, precision, columns, traces)
 
 
+def _excitation(loc: str, grid: dict, sweep: dict) -> Excitation | None:
+    """The grid's excitation (its own, else the sweep's), checked."""
+    where, raw = (f"{loc}.excitation", grid["excitation"]) if "excitation" in grid else ("sweep.excitation", sweep.get("excitation"))
+    try:
+        return as_excitation(raw)
+    except InputError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
 def _validate(sweep: dict, default_name: str, path, sha, overrides, selections=None) -> SweepConfig:
     selections = selections or {}
     _check_keys("sweep", sweep, SWEEP_KEYS)
@@ -341,7 +355,7 @@ def _validate(sweep: dict, default_name: str, path, sha, overrides, selections=N
         for pname in sorted(st):
             p_loc = f"{loc}.set.{pname}" if (g and pname in (g.get("set") or {})) else f"sweep.set.{pname}"
             params.append((pname, axis(p_loc, st[pname], param_check(pname), integer=BY_NAME[pname].integer)))
-        grids.append(Grid(index=index, label=label, params=tuple(params), **axes))
+        grids.append(Grid(index=index, label=label, params=tuple(params), excitation=_excitation(loc, g, sweep), **axes))
     if not grids:
         sel = " ".join(f"{k}={v}" for k, v in selections.items())
         raise ConfigError(f"the overrides {sel} select no grid of the sweep (each grid sets its own models/frequencies)")

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from musclepipe.model.catalogue import End, get_model
 from musclepipe.model.parameters import resolve
-from musclepipe.model.protocols import ReflexPhase
+from musclepipe.model.protocols import Excitation, ReflexPhase
 from musclepipe.numerics.steps import auto_substeps, fine_window
 from musclepipe.numerics.version import SIMULATOR_VERSION
 from musclepipe.pipeline.config import Output, SweepConfig, unpack_relations
@@ -48,6 +48,7 @@ class Run:
     grids: tuple[int, ...] = ()  # grids of the sweep that name this run
     labels: tuple[str, ...] = ()
     relations: tuple | None = field(default=None, compare=False, repr=False)  # config.pack_relations
+    excitation: Excitation | None = None  # None: the thesis's twitch train
 
     @property
     def relpath(self) -> str:
@@ -56,7 +57,7 @@ class Run:
     def group_key(self) -> tuple:
         """Runs with equal keys can share one kernel call without changing a single bit."""
         return (self.model, self.duration, self.twitch, self.end, self.reflex_phase, self.substeps,
-                self.fine_window, self.filter_period, self.output, self.config.get("relations"))
+                self.fine_window, self.filter_period, self.output, self.config.get("relations"), self.excitation)
 
     def describe(self) -> str:
         parts = [f"model={self.model}", f"f={self.frequency}Hz", f"load={self.load:g}N", f"T={self.duration:g}s"]
@@ -86,12 +87,12 @@ _FREQ, _LOAD = "\x01frequency\x01", "\x01load\x01"
 @functools.lru_cache(maxsize=4096)
 def _template(model: int, duration: float | None, twitch: bool, end: str | None, reflex_phase: str,
               substeps: int | None, overrides: tuple[tuple[str, float], ...], output: Output,
-              relations: tuple | None, version: str):
+              relations: tuple | None, version: str, excitation: Excitation | None = None):
     """Everything of a run but its frequency and load, computed once per parameter set: a
     100,000-run grid resolves its parameters and serialises its config a handful of times,
     not 100,000 (13.6 s -> ~1 s: ``python benchmarks/bench_datapath.py``)."""
     m = get_model(model)
-    params = resolve(dict(overrides))
+    params = resolve(dict(overrides), excitation is not None)
     dur = float(m.duration_s if duration is None else duration) + 0.0
     end_name = (m.end if end is None else End[end.upper()]).name.lower()
     phase = ReflexPhase[reflex_phase.upper()].name.lower()
@@ -108,6 +109,8 @@ def _template(model: int, duration: float | None, twitch: bool, end: str | None,
         "output": output.canonical(),
         "simulator_version": version,
     }
+    if excitation is not None:  # the twitch train: no key, so the thesis's run ids stay as they were
+        config["excitation"] = excitation.metadata()
     if relations is not None:  # thesis tables: no key, so the thesis's run ids stay as they were
         config["relations"] = unpack_relations(relations).digest
     text = canonical_json(config)
@@ -118,10 +121,12 @@ def _template(model: int, duration: float | None, twitch: bool, end: str | None,
 
 def make_run(model: int, frequency: int, load: float, duration: float | None, twitch: bool,
              end: str | None, reflex_phase: str, substeps: int | None,
-             overrides: dict[str, float], output: Output, relations: tuple | None = None) -> Run:
+             overrides: dict[str, float], output: Output, relations: tuple | None = None,
+             excitation: Excitation | None = None) -> Run:
     ov = tuple(sorted((k, float(v)) for k, v in overrides.items()))
     base, (head, mid, tail), dur, end_name, phase, nsub, fine, period = _template(
-        int(model), duration, bool(twitch), end, reflex_phase, substeps, ov, output, relations, SIMULATOR_VERSION)
+        int(model), duration, bool(twitch), end, reflex_phase, substeps, ov, output, relations, SIMULATOR_VERSION,
+        excitation)
     frequency, load = int(frequency), float(load) + 0.0
     config = dict(base, frequency_hz=frequency, load_N=load)  # the nested dicts are shared, never changed
     # == canonical_json(config): json writes ints and finite floats as their repr
@@ -130,7 +135,7 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
     run_id = hashlib.sha256(f"{head}{frequency!r}{mid}{load!r}{tail}".encode()).hexdigest()[:16]
     return Run(run_id=run_id, model=base["model"], frequency=frequency, load=load, duration=dur, twitch=bool(twitch),
                end=end_name, reflex_phase=phase, substeps=nsub, overrides=ov, output=output, fine_window=fine,
-               filter_period=period, config=config, relations=relations)
+               filter_period=period, config=config, relations=relations, excitation=excitation)
 
 
 def expand_grid(grid, output: Output, relations: tuple | None = None):
@@ -140,7 +145,7 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
             grid.models, grid.frequencies, grid.loads, grid.duration, grid.twitch, grid.end,
             grid.reflex_phase, grid.substeps, *[vals for _, vals in grid.params]):
         yield make_run(model, freq, load, dur, twitch, end, phase, nsub, overrides=dict(zip(names, pv)),
-                       output=output, relations=relations)
+                       output=output, relations=relations, excitation=grid.excitation)
 
 
 #: Most runs a sweep may have unless the caller raises it (``--max-runs``): expanded, a run
