@@ -48,10 +48,10 @@ from numba import njit
 
 from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Twitch, prologue, rk4_step
 from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, held_of, load_lane
-from musclepipe.numerics.layout import NEEDS_ENERGY, NEEDS_FL, NFIX, NMECH, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs, Span
+from musclepipe.numerics.layout import NEEDS_ENERGY, NEEDS_FL, NFIX, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs, Span
 from musclepipe.numerics.output import flush, gather
 from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, excitation_at, fl_full, fv_held, fv_pick, ia_rate, spindle
-from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of
+from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of, mech_rows
 from musclepipe.numerics.working import LANES, at, geometry, working_length
 
 __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", "working_length"]
@@ -239,7 +239,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
         need_energy = need_energy or NEEDS_ENERGY[last_cols[ci]]
         need_fl = need_fl or (has_fl and NEEDS_FL[last_cols[ci]])
     # the leading state rows the vector steps change (with the energy terms when they are integrated)
-    saved = NSTATE if need_energy else NMECH
+    saved = NSTATE if need_energy else mech_rows(parts)
     kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
     # the output block: the kept columns of kb samples (and room for the last-sample columns)
     B = np.zeros(max(kb * max(1, ncols), nlast) * LANES)

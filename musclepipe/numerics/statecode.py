@@ -103,6 +103,19 @@ store = _compile("store", "W, j, s, e", [f"W[at({getattr(ROW, n)}, j)] = s.{n}" 
                  + [f"W[at({getattr(ROW, n)}, j)] = e[{i}]" for i, n in enumerate(ENERGY)] + ["return"])
 
 
+def _saved_rows() -> list[str]:
+    lines = ["n = 0"]
+    for i, n in enumerate(MECH):
+        v = _BY_NAME[n]
+        lines.append(f"n = {i + 1}" if not v.part else f"n = {i + 1} if len(parts.{v.part}) > 0 else n")
+    return [*lines, "return n"]
+
+
+#: How many leading state rows the RK4 steps change in a model with these parts, without the
+#: energy terms: up to its last present state of :data:`Mech` (a compile-time constant).
+mech_rows = _compile("mech_rows", "parts", _saved_rows())
+
+
 def _sum(terms: list[str]) -> str:
     """((t0 + t1) + t2) + ...: the order of the checksum, left to right in STATE order."""
     out = terms[0]
