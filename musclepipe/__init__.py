@@ -55,6 +55,7 @@ _EXPORTS = {
     "THESIS": "musclepipe.model.parameters",
     "Parameter": "musclepipe.model.parameters",
     "resolve": "musclepipe.model.parameters",
+    "Excitation": "musclepipe.model.protocols",
     "Protocol": "musclepipe.model.protocols",
     "ReflexPhase": "musclepipe.model.protocols",
     "Stimulation": "musclepipe.model.protocols",
@@ -72,6 +73,7 @@ _EXPORTS = {
     "auto_substeps": "musclepipe.numerics.solve",
     "simulate": "musclepipe.numerics.solve",
     "simulate_batch": "musclepipe.numerics.solve",
+    "SimOptions": "musclepipe.numerics.options",
     "simulate_to": "musclepipe.pipeline.stream",  # a long run written slice by slice (docs/limits.md)
     "sweep": "musclepipe.pipeline.sweep",
     "plot": "musclepipe.analysis.plotting",

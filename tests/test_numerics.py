@@ -107,3 +107,31 @@ def test_release_at_a_stimulus_instant_is_not_delayed():
     before = mp.simulate(9, 60, 2.0, duration=1.03, overrides={"release_time": 61 / 60 - 1e-9})
     assert at.total_length_mm.iloc[10167] != 50.0
     assert abs(at.total_length_mm - before.total_length_mm).max() < 1e-6
+
+
+def test_sim_options_are_the_keywords_as_one_frozen_value():
+    import dataclasses
+
+    from musclepipe.errors import InputError
+    from musclepipe.numerics.options import SimOptions
+    from musclepipe.numerics.sliced import SlicedRun
+
+    opts = SimOptions(duration=0.05, columns=["ce_length_mm", "se_force_N"], substeps=2, reflex_phase="integrated")
+    assert opts.columns == ("ce_length_mm", "se_force_N") and opts.substeps == 2  # checked and normalised
+    by_kw = mp.simulate(7, 40, 2.0, 0.05, columns=["se_force_N", "ce_length_mm"], substeps=2,
+                        reflex_phase="integrated")
+    np.testing.assert_array_equal(mp.simulate(7, 40, 2.0, options=opts).to_numpy(), by_kw.to_numpy())
+    batch = mp.simulate_batch(7, [mp.RunSpec(40, 2.0)], options=opts)
+    np.testing.assert_array_equal(batch[0].frame.to_numpy(), by_kw.to_numpy())
+    rows = np.concatenate([r.copy() for _, r in SlicedRun(7, 40, 2.0, options=opts).slices(97)], axis=1)
+    np.testing.assert_array_equal(rows, by_kw.drop(columns="time_s").to_numpy().T)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.substeps = 3  # type: ignore[misc]
+    with pytest.raises(InputError, match="not both"):
+        mp.simulate(7, 40, 2.0, options=opts, substeps=4)
+    with pytest.raises(InputError, match="substeps"):
+        SimOptions(substeps=0)
+    with pytest.raises(InputError, match="unknown column"):
+        SimOptions(columns=["se_force"])
+    with pytest.raises(InputError, match="is not a SimOptions"):
+        mp.simulate(7, 40, 2.0, options={"substeps": 2})

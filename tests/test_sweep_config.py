@@ -388,5 +388,6 @@ def test_output_column_names_match_what_simulate_returns():
     import musclepipe as mp
     from musclepipe.pipeline.config import FRAME_COLUMNS
 
-    assert tuple(mp.simulate(4, 100, 0.0, 0.001).columns) == FRAME_COLUMNS
-    assert FRAME_COLUMNS[0] == "time_s" and len(FRAME_COLUMNS) == 20
+    # every column a run can have (the activation part's with an excitation)
+    assert tuple(mp.simulate(4, 100, 0.0, 0.001, excitation=0.0).columns) == FRAME_COLUMNS
+    assert FRAME_COLUMNS[0] == "time_s" and len(FRAME_COLUMNS) == 21

@@ -160,7 +160,7 @@ def write_sliced(run: SlicedRun, path: str | Path, metadata: dict | None = None,
 
 def simulate_to(path: str | Path, model, frequency, load=0.0, duration=None, overrides=None, *, twitch=False,
                 end=None, reflex_phase=ReflexPhase.PRODUCT, substeps=None, columns=None, relations=None,
-                metadata: dict | None = None, slice_samples: int | None = None) -> Streamed:
+                metadata: dict | None = None, slice_samples: int | None = None, excitation=None) -> Streamed:
     """Simulate one run, as :func:`musclepipe.simulate` with the same arguments and checks, and
     write its samples to ``path`` (``.parquet`` or ``.csv``) as they are computed, in slices of
     ``slice_samples`` samples (default: :data:`~musclepipe.numerics.sliced.SLICE_BYTES` of them); memory is bounded by the slice, not by
@@ -172,5 +172,5 @@ def simulate_to(path: str | Path, model, frequency, load=0.0, duration=None, ove
     :class:`~musclepipe.errors.SimulationDiverged` (nothing written) and
     :class:`~musclepipe.pipeline.io.WriteFailed` (an OSError naming the path)."""
     run = SlicedRun(model, frequency, load, duration, overrides, twitch=twitch, end=end, reflex_phase=reflex_phase,
-                    substeps=substeps, columns=columns, relations=relations)
+                    substeps=substeps, columns=columns, relations=relations, excitation=excitation)
     return write_sliced(run, path, metadata, slice_samples)
