@@ -63,6 +63,9 @@ class Run:
         parts = [f"model={self.model}", f"f={self.frequency}Hz", f"load={self.load:g}N", f"T={self.duration:g}s"]
         if self.twitch:
             parts.append("twitch")
+        if self.excitation is not None:
+            parts.append("excitation=" + (f"{self.excitation.levels[0]:g}" if len(self.excitation.times) == 1
+                                          else f"{len(self.excitation.times)} nodes"))
         if self.end != get_model(self.model).end.name.lower():
             parts.append(f"end={self.end}")
         if self.reflex_phase != "product":
