@@ -38,7 +38,7 @@ from musclepipe.cli.options import fail as _fail
 from musclepipe.cli.tabular import Format, emit_markdown, emit_table, format_option
 from musclepipe.errors import InputError, MusclepipeError, SimulationDiverged
 from musclepipe.model.catalogue import MODELS, End
-from musclepipe.model.parameters import THESIS, implausible, unknown_name_error
+from musclepipe.model.parameters import BY_NAME, implausible, unknown_name_error
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.model.units import ImplausibleValue
 
@@ -83,7 +83,7 @@ def parse_sets(items: List[str], strict: bool = False) -> dict[str, str]:
     with a unit, ``30mm``); values are checked by :func:`parameters.resolve`.  A bare number outside
     the parameter's plausible range warns in one line, or is an error with ``strict``."""
     out: dict[str, str] = {}
-    names = {p.name for p in THESIS}
+    names = set(BY_NAME)
     for item in items:
         if "=" not in item:
             raise InputError(f"--set {item!r} is not NAME=VALUE")
@@ -117,6 +117,7 @@ def run(
     substeps: Optional[str] = typer.Option(None, "--substeps", metavar="N", help="RK4 steps per 1e-4 s interval (default: from the parameters)"),
     rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording (.rrd) laid out like the thesis's scopes"),
     relations: Optional[Path] = typer.Option(None, "--relations", help="fv/fl tables (.toml or .csv) replacing the thesis's at the frequencies they give (docs/extending.md)"),
+    excitation: Optional[str] = typer.Option(None, "--excitation", metavar="LEVEL", help="drive the CE by an activation state following this constant excitation, 0-1, instead of the twitch train (docs/extending.md)"),
 ) -> None:
     """Simulate one model and write one row per sample (1e-4 s) to a Parquet, CSV or MATLAB file.
 
@@ -133,7 +134,7 @@ def run(
             check_frequency(frequency, relations)
             with compile_notice(model):  # numba's first compile of this model, said on a terminal
                 message = _run(outputs, model, frequency, load, duration, parse_sets(sets, strict), twitch, end,
-                               reflex_phase, substeps, relations)
+                               reflex_phase, substeps, relations, excitation)
         except SimulationDiverged as exc:
             _fail(str(exc), 1)
         except MusclepipeError as exc:
@@ -143,12 +144,14 @@ def run(
     typer.echo(message)
 
 
-def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations) -> str:
+def _run(outputs, model, frequency, load, duration, sets, twitch, end, reflex_phase, substeps, relations,
+         excitation=None) -> str:
     """Simulate, write the outputs (all or none; in slices when the run is long,
     :meth:`~musclepipe.cli.run_output.RunOutputs.simulate`) and say what was written."""
     return outputs.simulate(model, frequency, dict(
         load=load, duration=duration, overrides=sets, twitch=twitch, end=None if end is None else End[end.name.upper()],
         reflex_phase=ReflexPhase[reflex_phase.name.upper()], substeps=substeps, relations=relations,
+        excitation=excitation,
     ), {"command": " ".join(sys.argv)}, RUN_MEMORY_FACTOR)
 
 
@@ -160,12 +163,12 @@ RUN_MEMORY_FACTOR = 1.25
 
 @app.command()
 def params(fmt: Format = format_option()) -> None:
-    """Print the thesis parameter set: name, value, unit, plausible range, source."""
+    """Print every parameter: the thesis's set, then the named options (twitch factors, excitation-driven activation)."""
     def span(p) -> str:
         return "-" if p.plausible is None else f"{p.plausible[0]:g} - {p.plausible[1]:g}"
 
-    emit_table("thesis parameters (Zeren 2007)", ("name", "value", "unit", "plausible", "source", "description"),
-               [(p.name, f"{p.value:g}", p.unit, span(p), p.source, p.description) for p in THESIS], fmt, width=180)
+    emit_table("parameters (Zeren 2007, then options)", ("name", "value", "unit", "plausible", "source", "description"),
+               [(p.name, f"{p.value:g}", p.unit, span(p), p.source, p.description) for p in BY_NAME.values()], fmt, width=180)
 
 
 @app.command()

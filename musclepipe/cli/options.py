@@ -74,9 +74,9 @@ def complete_frequency(incomplete: str) -> list[str]:
 
 def complete_set(incomplete: str) -> list[str]:
     """Shell completion of ``--set``: the parameter names, as ``NAME=``."""
-    from musclepipe.model.parameters import THESIS
+    from musclepipe.model.parameters import BY_NAME
 
-    return [f"{p.name}=" for p in THESIS if p.name.startswith(incomplete)]
+    return [f"{name}=" for name in BY_NAME if name.startswith(incomplete)]
 
 
 MODEL_METAVAR = "[1-9]"

@@ -8,11 +8,14 @@ unit scale to the DataFrame and what they need).  The declarations are namedtupl
 ints: numba freezes global tuples into the machine code, so ``ROW.x1`` is a compile-time
 constant and costs nothing over a hand-numbered literal.
 
-Adding a part with its own state (``docs/extending.md``): add its state to :data:`STATE`, its
-parameters to :data:`PARAMETERS` (and to :mod:`musclepipe.model.parameters`), its constants to
-:data:`CONSTS`, its lane rows to :data:`LANE_ROWS` and its output to :data:`COLUMNS`.
-numba's cache does not notice a change in this module alone; :mod:`musclepipe.numerics.jitcache`
-clears the kernel's cache files when it changes.
+Adding a part with its own state (``docs/extending.md``): declare the state in :data:`STATES`
+(its part, whether it is an energy term, its initial value), its parameters in
+:data:`PARAMETERS` (and :mod:`musclepipe.model.parameters`), its constants in :data:`CONSTS`;
+the RK4 stages, the loads and stores of its lane rows, the saved copy and the divergence
+checksum are written from these (:mod:`musclepipe.numerics.statecode`).  Its derivative is one
+keyword of :data:`Rates` in :func:`musclepipe.numerics.kernel._rhs`, and an output column one
+:data:`COLUMNS` entry.  numba's cache does not notice a change in this module alone;
+:mod:`musclepipe.numerics.jitcache` clears the kernel's cache files when it changes.
 """
 
 from __future__ import annotations
@@ -37,25 +40,62 @@ PARAMETERS = (
     "spindle_pe_damping", "spindle_pe_rest_length", "spindle_pe_initial_length",
     "spindle_se_stiffness", "spindle_se_rest_length", "spindle_se_stop_length",
     "reflex_velocity_gain", "reflex_velocity_exponent", "reflex_length_gain", "reflex_mean_rate",
-    "reflex_reference_length",
+    "reflex_reference_length", "ce_max_force", "activation_time_constant", "deactivation_time_constant",
 )
 PAR = _index("Par", PARAMETERS)
 
+class StateVar(NamedTuple):
+    """One integrated state, advanced by the RK4 steps (:mod:`musclepipe.numerics.statecode`
+    writes every per-state line of the kernel from these): its name (``ST.<name>``, lane row
+    ``ROW.<name>``, field of :data:`Mech` or of the energy terms); the compile-time part of
+    :class:`Parts` that has it ("" every model; a state of an absent part is neither integrated
+    nor stored); whether it is an energy term (integrated only when an energy column is kept,
+    and not an input of the right-hand side); its value at t = 0, an expression of parameter
+    names (:data:`PARAMETERS`)."""
+
+    name: str
+    part: str = ""
+    energy: bool = False
+    initial: str = "0.0"
+
+
 #: The integrated state: positions and velocities of Body1-3, the spindle pole length, then the
-#: work and dissipation terms integrated in the same RK4 steps (kernel.py's docstring).
-STATE = ("x1", "v1", "x2", "v2", "x3", "v3", "lp", "work_ce", "work_load", "diss_pe", "diss_pole")
+#: work and dissipation terms integrated in the same RK4 steps (kernel.py's docstring).  The
+#: energy terms come last: the leading states are :data:`Mech`, the input of the right-hand side.
+STATES = (
+    StateVar("x1", initial="se_rest_length"),
+    StateVar("v1"),
+    StateVar("x2", initial="se_rest_length + ce_initial_length"),
+    StateVar("v2"),
+    StateVar("x3", initial="2.0 * se_rest_length + ce_initial_length"),
+    StateVar("v3"),
+    StateVar("lp", "spindle", initial="spindle_pe_initial_length"),
+    StateVar("act", "activation"),
+    StateVar("work_ce", energy=True),
+    StateVar("work_load", energy=True),
+    StateVar("diss_pe", energy=True),
+    StateVar("diss_pole", "spindle", energy=True),
+)
+STATE = tuple(v.name for v in STATES)
 ST = _index("St", STATE)
 NSTATE = len(STATE)
-#: How many leading state entries the vector steps change: the mechanics, with the pole, with the
-#: energy terms.
-SAVED_MECHANICS = ST.v3 + 1
-SAVED_SPINDLE = ST.lp + 1
-SAVED_ENERGY = ST.diss_pole + 1
+#: The states the right-hand side reads (every one but the energy terms), in STATE order.
+MECH = tuple(v.name for v in STATES if not v.energy)
+NMECH = len(MECH)
+#: The energy terms, in STATE order.
+ENERGY = tuple(v.name for v in STATES if v.energy)
+#: The state one RK4 step advances (the work terms are its increments' tail).
+Mech = namedtuple("Mech", MECH)
+#: The derivatives of the states, in STATE order, and (last) whether a stage left the held fl piece.
+Rates = namedtuple("Rates", (*STATE, "left"))
+if STATE[:NMECH] != MECH:
+    raise AssertionError("the energy terms must follow the other states in STATES")
 
 #: Derived per-run constants computed once in the prologue (rows of ``D``): inverse masses and
 #: Lo, the RK4 step hs (and the fine step hsf) with the twitch decays q = exp(-h / (2 tau)) per
-#: half step, half the tissue stiffness and the chain compliance.
-DERIVED = ("inv_m", "inv_ml", "inv_lo", "q1", "q2", "hs", "kt2", "csp", "q1f", "q2f", "hsf")
+#: half step, half the tissue stiffness and the chain compliance, the inverse (de)activation time
+#: constants.
+DERIVED = ("inv_m", "inv_ml", "inv_lo", "q1", "q2", "hs", "kt2", "csp", "q1f", "q2f", "hsf", "inv_tact", "inv_tdeact")
 DER = _index("Der", DERIVED)
 ND = len(DERIVED)
 
@@ -70,24 +110,24 @@ CONSTS = (
     ("kp", "P", "spindle_pe_stiffness"), ("lp0", "P", "spindle_pe_rest_length"),
     ("ls0", "P", "spindle_se_rest_length"), ("lstop", "P", "spindle_se_stop_length"),
     ("lt0", "P", "spindle_tissue_rest_length"), ("mm", "P", "muscle_mass"), ("ml", "P", "load_mass"),
+    ("fmax", "P", "ce_max_force"), ("iact", "D", "inv_tact"), ("ideact", "D", "inv_tdeact"),
 )
 Consts = namedtuple("Consts", [name for name, _, _ in CONSTS])
 NC = len(CONSTS)
-#: (0 for P / 1 for D, row) of each constant, in :class:`Consts` order.
-CONST_SOURCE = np.array([(0, getattr(PAR, n)) if src == "P" else (1, getattr(DER, n)) for _, src, n in CONSTS],
-                        dtype=np.int64)
 
 
 class Parts(NamedTuple):
-    """A model's parts as the kernel sees them.  fl and spindle are compile-time parts (``()``
-    absent, ``(1,)`` present: the tuple's length is part of its type, so a model's kernel has no
-    code for parts it lacks); the others are run-time booleans (kernel.py's docstring)."""
+    """A model's parts as the kernel sees them.  fl, spindle and activation (the excitation-driven
+    CE, in place of the twitch) are compile-time parts (``()`` absent, ``(1,)`` present: the
+    tuple's length is part of its type, so a model's kernel has no code for parts it lacks); the
+    others are run-time booleans (kernel.py's docstring)."""
 
     fl: tuple
     spindle: tuple
     fv: bool
     stop: bool
     reflex: bool
+    activation: tuple = ()
 
 
 class Protocol(NamedTuple):
@@ -101,7 +141,9 @@ class Protocol(NamedTuple):
 
 class Runs(NamedTuple):
     """Per-run arrays (R,) of a kernel call: load ef (N), base frequency (Hz), RK4 steps per
-    interval, steps in the first ``fine`` intervals after a stimulus; and the sample hits."""
+    interval, steps in the first ``fine`` intervals after a stimulus; the sample hits; the
+    excitation's nodes (R, K): times (s) and levels, exc_n (R,) of them in use
+    (:class:`musclepipe.model.protocols.Excitation`; read only with the activation part)."""
 
     load: np.ndarray
     frequency: np.ndarray
@@ -109,6 +151,9 @@ class Runs(NamedTuple):
     n_fine: np.ndarray
     fine: np.ndarray
     n_samples: int
+    exc_t: np.ndarray
+    exc_u: np.ndarray
+    exc_n: np.ndarray
 
 
 class Output(NamedTuple):
@@ -163,7 +208,8 @@ class Geometry(NamedTuple):
 class Column(NamedTuple):
     """An output column: DataFrame name, kernel (SI) name, scale from SI to the frame's unit, the
     lane row that holds it at a sample hit ("" when computed), whether it needs the energy
-    states, and whether it is NaN without a spindle."""
+    states, whether it is NaN without a spindle, and whether it is NaN without the activation
+    part (and left out of a run's default columns then)."""
 
     name: str
     si_name: str
@@ -171,6 +217,7 @@ class Column(NamedTuple):
     row: str = ""
     energy: bool = False
     spindle: bool = False
+    activation: bool = False
 
 
 COLUMNS = (
@@ -193,11 +240,23 @@ COLUMNS = (
     Column("dissipated_J", "dissipated_J", 1.0, energy=True),
     Column("stored_energy_change_J", "stored_energy_change_J", 1.0, energy=True),
     Column("stimulus_count", "stimulus_count", 1.0, "nstim"),
+    Column("activation", "activation", 1.0, "act", activation=True),
 )
 #: The DataFrame names of the sample columns, in order (``time_s`` is always there too).
 COLUMN_NAMES = tuple(c.name for c in COLUMNS)
 COL = _index("Col", [c.si_name for c in COLUMNS])
 NCOL = len(COLUMNS)
+
+#: Parameters and derived constants the sample loop reads from lane rows of their own (and not
+#: as :class:`Consts`): (row, "P" parameter or "D" derived, its name), copied into each lane by
+#: :func:`musclepipe.numerics.lane_paths.load_lane`: the release time, the twitch time constants,
+#: the usual and the fine RK4 step with their twitch decays, the reflex's gains.
+LANE_COPIES = (
+    ("trel", "P", "release_time"), ("t1", "P", "twitch_tau1"), ("t2", "P", "twitch_tau2"),
+    ("hs", "D", "hs"), ("q1", "D", "q1"), ("q2", "D", "q2"), ("hsf", "D", "hsf"), ("q1f", "D", "q1f"),
+    ("q2f", "D", "q2f"), ("rvg", "P", "reflex_velocity_gain"), ("rve", "P", "reflex_velocity_exponent"),
+    ("rlg", "P", "reflex_length_gain"), ("rmr", "P", "reflex_mean_rate"), ("rref", "P", "reflex_reference_length"),
+)
 
 #: The rows of the lanes' working array W (musclepipe.numerics.lanes), LANES entries each: the
 #: state with the twitch exponentials, the constants, then one row per per-lane quantity.
@@ -205,12 +264,14 @@ LANE_ROWS = (
     *STATE, "e1", "e2",
     *(f"c_{name}" for name, _, _ in CONSTS),
     # parameters and derived constants the sample loop reads
-    "trel", "t1", "t2", "hs", "q1", "q2", "hsf", "q1f", "q2f", "rvg", "rve", "rlg", "rmr", "rref",
+    *(name for name, _, _ in LANE_COPIES),
     # per run: step counts, fine window, base frequency, load, initial energy, its run index
     "nsub", "nfine", "fine", "f0", "ef", "e0", "run",
     # the sample loop's state: released, intervals since the last stimulus, stimuli, filter sums,
     # divergence (status, time, sample), held fv, free end, steps this interval, inner event
     "rel", "since", "nstim", "sumv", "sums", "stat", "fail", "failk", "fvh", "free", "nsk", "hasev",
+    # the excitation held over the interval and the node the last hit found it on
+    "exc", "exc_i",
     # the sample's quantities: CE velocity and the ring value it replaces, spindle SE velocity,
     # the ring value it replaces, SE length, tension, Ia rate, stimulus frequency, phases at the
     # interval's start and end, filtered velocities
@@ -233,6 +294,18 @@ ROW = _index("Row", LANE_ROWS)
 NFIX = len(LANE_ROWS)
 #: Rows of W holding the constants, in Consts order.
 C0 = getattr(ROW, f"c_{CONSTS[0][0]}")
+
+
+def _sources(entries, rows) -> np.ndarray:
+    """(0 for P / 1 for D, its row there, the lane row) of each (field, source, name) entry."""
+    return np.array([(0, getattr(PAR, n), r) if src == "P" else (1, getattr(DER, n), r)
+                     for (_, src, n), r in zip(entries, rows)], dtype=np.int64)
+
+
+#: (0 for P / 1 for D, row there, lane row) of each :data:`LANE_COPIES` entry.
+COPY_SOURCE = _sources(LANE_COPIES, [getattr(ROW, name) for name, _, _ in LANE_COPIES])
+#: (0 for P / 1 for D, row there, lane row) of each constant, in :class:`Consts` order.
+CONST_SOURCE = _sources(CONSTS, range(C0, C0 + NC))
 #: The lane row of each output column (-1: computed from the state, musclepipe.numerics.output).
 ROW_OF = np.array([getattr(ROW, c.row) if c.row else -1 for c in COLUMNS], dtype=np.int64)
 #: Whether each output column needs fl at the sample hit.
@@ -241,6 +314,8 @@ NEEDS_FL = np.array([c.si_name in ("ce_force_N", "fl_factor") for c in COLUMNS],
 NEEDS_ENERGY = np.array([c.energy for c in COLUMNS], dtype=np.bool_)
 #: Whether each output column is NaN in a model without a spindle.
 SPINDLE_ONLY = np.array([c.spindle for c in COLUMNS], dtype=np.bool_)
+#: Whether each output column is NaN without the activation part.
+ACTIVATION_ONLY = np.array([c.activation for c in COLUMNS], dtype=np.bool_)
 
 #: fl pieces (musclepipe.numerics.tables): per piece its start ratio, (a, k, o, cap) of
 #: w = min((r - a) k, cap) - o, lo and d of fl = lo + w d.
