@@ -284,16 +284,35 @@ def status(
 
 def verify(
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
+    repair: bool = typer.Option(False, "--repair", help="also remove summary rows that repeat a run (one row per run stays)"),
 ) -> None:
     """Check every file in DIR whole (size and SHA-256 recorded when written, every Parquet page's
-    checksum); move damaged ones to DIR/quarantine (the next sweep recomputes them); exit 1 if any."""
-    import time
-
+    checksum); move damaged ones to DIR/quarantine (the next sweep recomputes them); report
+    summary rows that repeat a run (--repair removes them); exit 1 if anything is wrong."""
     from musclepipe.pipeline.integrity import dataset_files, read_record
 
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
+    from musclepipe.pipeline import locks
+
+    # no sweep writes while the files are checked and repaired (a sweep waits, then resumes)
+    try:
+        lock = locks.acquire(root, notify=lambda line: typer.echo(line, err=True), what="verify")
+    except KeyboardInterrupt:
+        _fail("interrupted while waiting for the sweep that holds the data directory; nothing was changed", 130)
+    try:
+        _verify(root, data, repair, dataset_files, read_record)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _verify(root: Path, data: str, repair: bool, dataset_files, read_record) -> None:
+    import time
+
+    from musclepipe.pipeline.duplicates import find_duplicates, remove_duplicates
+
     t0 = time.perf_counter()
     files = list(dataset_files(root))
     unrecorded = sum(1 for f in files if f.suffix == ".parquet" and read_record(f) is None)
@@ -307,7 +326,16 @@ def verify(
                + (f" (moved to {root / 'quarantine'}; `musclepipe sweep` recomputes them)" if bad else "")
                + (f"; {unrecorded} without a recorded checksum (checked by footer and page checksums)"
                   if unrecorded else ""))
-    if bad:
+    try:
+        dups = remove_duplicates(root) if repair else find_duplicates(root)
+    except OSError as exc:
+        _fail(os_error_line(exc, "verify --repair" if repair else "verify"), 1)
+    if dups.rows and repair:
+        typer.echo(f"{data}: removed {dups.line()}; one row per run is left")
+    elif dups.rows:
+        typer.echo(f"{data}: {dups.line()}: readers count those runs more than once; "
+                   f"`musclepipe verify --repair` removes them", err=True)
+    if bad or (dups.rows and not repair):
         raise typer.Exit(1)
 
 

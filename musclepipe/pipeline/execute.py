@@ -20,12 +20,13 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from musclepipe.errors import InputError
-from musclepipe.pipeline import executors
+from musclepipe.pipeline import executors, locks
 from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: for benchmarks/
     Chunk,
     _end,
@@ -197,12 +198,16 @@ def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_
         from musclepipe.pipeline.integrity import heal as _heal
 
         summary.quarantined = [str(p.path) for p in _heal(data)]
-    summarised = summarised_ids(data)
-    done = complete_runs(data, runs, summarised)
-    todo = runs if force else [r for r in runs if r.run_id not in done]
-    summary.cached = len(runs) - len(todo)
+    # one sweep at a time writes here (.locks): taken before reading what is complete, so a
+    # sweep that waited finds the runs the other one wrote complete
+    lock = locks.acquire(data, stop, notify=_note_stderr, what=f"sweep {config.name}")
     held: list = []  # the backend, once there is one
+    todo = runs
     try:
+        summarised = summarised_ids(data)
+        done = complete_runs(data, runs, summarised)
+        todo = runs if force else [r for r in runs if r.run_id not in done]
+        summary.cached = len(runs) - len(todo)
         if not stop.requested:
             _execute(config, runs, todo, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
                      progress, summarised, summary, stop, held)
@@ -215,6 +220,8 @@ def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_
             backend.close()
         if stop.requested:
             remove_stale_temp_files(data)  # what killed workers were writing
+        if lock is not None:
+            lock.release()
     summary.interrupted = stop.requested
     if todo or summary.interrupted:
         _count_on_disk(summary, data, runs, todo, force)
@@ -280,6 +287,10 @@ def _count_on_disk(summary: Summary, data: Path, runs: list[Run], todo: list[Run
         summary.computed = sum(r.run_id in done for r in todo)
     failed_ids = {r.run_id for r, _ in summary.failed}
     summary.missing = sum(1 for r in runs if r.run_id not in done and r.run_id not in failed_ids)
+
+
+def _note_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _cpu_count() -> int:
