@@ -92,6 +92,18 @@ def _worker_pids(address: str, deadline: float) -> dict[str, int]:
 @pytest.fixture
 def cluster(tmp_path):
     """(address, [worker w0, worker w1] as Popen, {name: task pid}) of a loopback cluster."""
+    for address, _, workers, pids in _cluster(tmp_path):
+        yield address, workers, pids
+
+
+@pytest.fixture
+def cluster_and_scheduler(tmp_path):
+    """(address, the scheduler as Popen) of a loopback cluster of two workers."""
+    for address, scheduler, _, _ in _cluster(tmp_path):
+        yield address, scheduler
+
+
+def _cluster(tmp_path):
     assert DASK.exists(), f"no dask CLI beside {sys.executable}"
     deadline = time.monotonic() + 90
     sched_file = tmp_path / "scheduler.json"
@@ -113,7 +125,7 @@ def cluster(tmp_path):
                         "--host", "127.0.0.1", "--no-dashboard", "--name", f"w{i}",
                         "--local-directory", tmp_path / f"w{i}", "--death-timeout", "30")
                    for i in range(2)]
-        yield address, workers, _worker_pids(address, deadline)
+        yield address, procs[0], workers, _worker_pids(address, deadline)
     finally:
         _stop(procs[::-1])  # workers first, then the scheduler
 
@@ -217,3 +229,58 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_changes_no_bit(tmp_path, cl
     assert set(local_files) == expected
     for run_id, path in complete_ids(data).items():
         _assert_same_bits(path, local_files[run_id])
+
+
+LOST_CONFIG = """
+[sweep]
+name = "lost"
+models = 4
+frequencies = [20, 40, 60, 80, 100]
+loads = {start = 0.0, stop = 40.0, step = 0.1}  # 2,000 runs: far more than run before the kill
+duration = 0.2
+[sweep.output]
+traces = false
+"""
+#: what the sweep may take to end once its scheduler is gone: Dask's 10 s of reconnecting
+#: (``Client(timeout="10s")``), then at most 30 s
+LOST_BOUND_S = 40
+
+
+@pytest.mark.parametrize("then", ["wait", "ctrl-c"])
+def test_a_lost_scheduler_ends_the_sweep_in_one_line(tmp_path, cluster_and_scheduler, then):
+    """The scheduler SIGKILLed mid-sweep: the sweep ends (exit 1) within Dask's reconnect time
+    plus 30 s, with one line naming the address and saying a re-run resumes; or, Ctrl-C'd
+    while Dask still tries to reconnect, exits 130 at once.  No traceback either way."""
+    address, scheduler = cluster_and_scheduler
+    cfg = tmp_path / "lost.toml"
+    cfg.write_text(LOST_CONFIG)
+    data = tmp_path / "data"
+    sweep = subprocess.Popen(cli("sweep", cfg, "--data", data, "--scheduler", address, "--chunk-size", "5"),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _wait_for("a few chunks written", lambda: len(list((data / "summary").glob("*.parquet"))) >= 3,
+                  time.monotonic() + 60, [sweep], poll=0.01)
+        os.killpg(scheduler.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        if then == "ctrl-c":
+            time.sleep(1.0)
+            os.killpg(sweep.pid, signal.SIGINT)
+        out, err = sweep.communicate(timeout=LOST_BOUND_S + 20)
+        took = time.monotonic() - killed
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+            sweep.wait(timeout=10)
+    assert "Traceback" not in err, err
+    if then == "ctrl-c":
+        assert sweep.returncode == 130, (out, err)
+        assert took < 1.0 + 10, took
+        assert "run the same command again to resume" in err
+    else:
+        assert sweep.returncode == 1, (out, err)
+        assert took < LOST_BOUND_S, took
+        (line,) = [ln for ln in err.splitlines() if ln.strip()]
+        assert line.startswith(f"error: lost the Dask scheduler {address}") and "to resume" in line, line
+    m = re.search(r"(\d+) computed, 0 already complete, 0 failed, (\d+) missing", out)
+    assert m and int(m[1]) >= 15 and int(m[1]) + int(m[2]) == 2000, out
+    assert len(complete_ids(data)) == 0  # summaries only

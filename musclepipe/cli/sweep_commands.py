@@ -208,6 +208,10 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
     if s.interrupted:
         typer.echo(f"interrupted: {s.missing} runs missing; run the same command again to resume", err=True)
         raise typer.Exit(130)
+    if s.lost:
+        typer.echo(f"error: {s.lost}: {s.missing} runs not done (those written are kept); "
+                   f"run the same command again, with a scheduler, to resume", err=True)
+        raise typer.Exit(1)
     if rrd is not None:
         try:
             _record(runs, data, rrd)

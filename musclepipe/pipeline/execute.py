@@ -63,10 +63,11 @@ class Summary:
     executor: str = ""
     manifest: str = ""
     quarantined: list = field(default_factory=list)  # damaged files moved aside before the sweep
+    lost: str = ""  # why the executor stopped mid-sweep (a lost Dask scheduler), or ""
 
     @property
     def ok(self) -> bool:
-        return not (self.failed or self.errors or self.missing or self.interrupted)
+        return not (self.failed or self.errors or self.missing or self.interrupted or self.lost)
 
 
 #: seconds that running chunks may take to finish after the first signal (a second one, or
@@ -98,7 +99,15 @@ def _drive(backend: executors.Backend, chunks: list[Chunk], in_flight: dict, cou
     while in_flight and not stop.requested:
         finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         _collect(finished, in_flight, count)
+        why = backend.lost() if backend.lost is not None else None
+        if why is not None:
+            raise BackendLost(why)
         top_up()
+
+
+class BackendLost(Exception):
+    """The executor can run nothing more (:attr:`executors.Backend.lost`): the sweep ends, and
+    what was written stays for the next one."""
 
 
 def _collect(finished, in_flight: dict, count) -> None:
@@ -128,6 +137,8 @@ def _wind_down(backend: executors.Backend, in_flight: dict, count, stop: StopReq
     while in_flight and not stop.hurry and time.monotonic() < deadline:
         finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         _collect(finished, in_flight, count)
+        if backend.lost is not None and backend.lost() is not None:
+            break  # nothing in flight can finish now
     backend.kill()
 
 
@@ -273,6 +284,9 @@ def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, d
         _drive(backend, chunks, in_flight, count, stop)
     except KeyboardInterrupt:  # the first signal, in a chunk computed in this process
         stop.interrupted()
+    except BackendLost as exc:
+        summary.lost = str(exc)
+        return
     if stop.requested:
         if progress is not None:
             progress.note("interrupted: finishing running chunks")

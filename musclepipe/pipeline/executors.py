@@ -56,17 +56,25 @@ class Backend:
     killer: Callable[[], None] | None = None
     #: chunks run in this thread (a signal may cut one short)
     in_process: bool = False
+    #: why the executor can run nothing more (a lost Dask scheduler), or None while it can;
+    #: the sweep loop asks between waits, since such an executor's futures never complete
+    lost: Callable[[], str | None] | None = None
 
     def kill(self) -> None:
         if self.killer is not None:
             self.killer()
 
     def close(self) -> None:
-        try:
-            self.executor.shutdown(**self.shutdown)
-        finally:
-            for close in self.closers:
+        """Shut the executor down and close what it started.  A Dask client whose scheduler is
+        gone, or going (reconnecting), raises from each of these (ClosedClientError,
+        CommClosedError, a timeout): there is nothing left to stop then, and the sweep says
+        what happened in its own line, so that is not raised."""
+        for close in [lambda: self.executor.shutdown(**self.shutdown), *self.closers]:
+            try:
                 close()
+            except Exception:  # noqa: BLE001 - see above
+                if self.lost is None:
+                    raise
 
 
 def inline() -> Backend:
@@ -185,5 +193,17 @@ def dask(scheduler: str | None = None, local_workers: int | None = None, cluster
         raise InputError(f"no Dask workers at {client.scheduler.address}: {exc}") from None
     n = len(client.nthreads())
     workers = max(1, n)
-    return Backend(client.get_executor(pure=False), f"dask {client.scheduler.address} ({n} workers)",
-                   workers, 2 * workers, closers, {"wait": False})
+    address = client.scheduler.address
+    # the client's own "Failed to reconnect to scheduler ..., closing client": the sweep says
+    # it in one line of its own (lost_scheduler) and ends
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+    return Backend(client.get_executor(pure=False), f"dask {address} ({n} workers)",
+                   workers, 2 * workers, closers, {"wait": False}, lost=lambda: lost_scheduler(client, address))
+
+
+def lost_scheduler(client, address: str) -> str | None:
+    """A line when ``client`` has lost its scheduler for good: Dask tries to reconnect for the
+    client's timeout (10 s for ``--scheduler``), then closes it; its futures never complete."""
+    if client.status in ("closing", "closed"):
+        return f"lost the Dask scheduler {address}"
+    return None
