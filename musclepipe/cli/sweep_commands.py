@@ -106,8 +106,9 @@ def sweep(
 def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd,
            max_runs, strict, fmt=Format.auto) -> None:
     from musclepipe.errors import InputError
-    from musclepipe.pipeline import expand, load_config
+    from musclepipe.pipeline import load_config
     from musclepipe.pipeline.expand import MAX_RUNS
+    from musclepipe.pipeline.plan import Plan
 
     if strict:
         from musclepipe.cli.options import strict_warnings
@@ -117,7 +118,7 @@ def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_
     try:
         with stop.raising():  # reading and expanding write nothing: a signal may stop them anywhere
             cfg = load_config(config, overrides or [])
-            runs = expand(cfg, max_runs=limit)
+            runs = Plan.of_config(cfg, max_runs=limit)  # counted, not made: made a block at a time
     except InputError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:
@@ -155,25 +156,44 @@ def _record(runs, data, rrd: Path) -> None:
     from musclepipe.pipeline.store import complete_ids, load_run
 
     done = complete_ids(Path(data))
-    ids = [r.run_id for r in runs if r.run_id in done]
+    ids = [r.run_id for block in runs.blocks() for r in block if r.run_id in done]
     if ids:
         write_recording((load_run(Path(data), i) for i in ids), rrd, every=10, recording_name=f"sweep {len(ids)} runs")
         typer.echo(f"wrote {rrd} ({len(ids)} runs)")
 
 
-def _dry_run(cfg, runs, data, fmt) -> None:
-    from musclepipe.pipeline.store import failed_ids
-    from musclepipe.pipeline.summaries import complete_runs
+#: runs a dry run lists (the counts are of all of them)
+DRY_RUN_HEAD = 20
 
-    done = complete_runs(Path(data), runs) if data else set()
-    failed = failed_ids(Path(data)) if data else {}
-    state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
-    title = (f"sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
-             + (f"; in {data}: {sum(s == 'complete' for s in state.values())} complete, "
-                f"{sum(s == 'failed' for s in state.values())} failed, {sum(s == 'todo' for s in state.values())} to run"
-                if data else ""))
+
+def _dry_run(cfg, plan, data, fmt) -> None:
+    """The first DRY_RUN_HEAD runs and the counts of all, a block at a time (a 10^7-run sweep
+    is never held)."""
+    import numpy as np
+
+    from musclepipe.pipeline.execute import survey
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.store import failed_ids
+
+    head = []
+    for block in plan.blocks():
+        head += block[:DRY_RUN_HEAD - len(head)]
+        if len(head) >= DRY_RUN_HEAD:
+            break
+    state = {}
+    title = f"sweep {cfg.name}: {plan.total} runs from {len(cfg.grids)} grid(s)"
+    if data:
+        sv = survey(plan, Path(data))
+        failed = np.unique(ids_u64(list(failed_ids(Path(data)))))
+        is_failed = sv.todo & isin_sorted(failed, sv.ids)
+        n_failed = int(is_failed.sum())
+        title += f"; in {data}: {plan.total - sv.n_todo} complete, {n_failed} failed, {sv.n_todo - n_failed} to run"
+        for r, todo, bad in zip(head, sv.todo, is_failed):
+            state[r.run_id] = "failed" if bad else "todo" if todo else "complete"
     columns = ["run_id", "state", "run", "labels"] if data else ["run_id", "run", "labels"]
-    rows = [[r.run_id, *([state[r.run_id]] if data else []), r.describe(), "; ".join(r.labels)] for r in runs]
+    rows = [[r.run_id, *([state[r.run_id]] if data else []), r.describe(), "; ".join(r.labels)] for r in head]
+    if plan.total > len(head):
+        title += f" (the first {len(head)} listed)"
     emit_table(title, columns, rows, fmt)
 
 
@@ -255,19 +275,31 @@ def status(
         typer.echo(f"no readable sweep manifest in {data}: the next `musclepipe sweep` of each config writes it again")
     elif not manifests:
         typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
+    import numpy as np
+
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.record import manifest_ids, manifest_runs
+
+    # counted as sorted uint64 ids (8 bytes a run), not sets of strings: a manifest may list 10^7
+    done_u = np.unique(ids_u64(list(done)))
+    traced_u, failed_u = np.unique(ids_u64(list(traced))), np.unique(ids_u64(list(failed)))
     rows = []
     for m in manifests:
-        ids = [r["run_id"] for r in m.get("runs", [])]
-        c = sum(i in done for i in ids)
-        t = sum(i in traced for i in ids)
-        f = sum(i not in done and i in failed for i in ids)
+        try:
+            ids = manifest_ids(root, m)
+        except (OSError, ValueError) as exc:  # a record file gone or damaged: the next sweep writes it again
+            typer.echo(f"sweep {m.get('name', '?')}: cannot read its record {m.get('record')}: {exc}", err=True)
+            continue
+        is_done, is_failed = isin_sorted(done_u, ids), isin_sorted(failed_u, ids)
+        c, t = int(is_done.sum()), int(isin_sorted(traced_u, ids).sum())
+        f = int((~is_done & is_failed).sum())
         rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f, t,
-                     " ".join(m.get("overrides") or []) or "-", m))
+                     " ".join(m.get("overrides") or []) or "-", (m, ~is_done)))
     if rows:
         emit_table(f"sweeps in {data}", ["sweep", "id", "runs", "complete", "failed", "missing", "traced", "overrides"],
                    [r[:-1] for r in rows], fmt)
     if rows and verbose:
-        lost = [(m.get("name", "?"), r) for *_, m in rows for r in m.get("runs", []) if r["run_id"] not in done]
+        lost = [(m.get("name", "?"), r) for *_, (m, mask) in rows for r in manifest_runs(root, m, mask)]
         if lost:
             emit_table(f"runs not complete in {data}", ["sweep", "run_id", "state", "run", "error"],
                        [[name, r["run_id"], "failed" if r["run_id"] in failed else "missing", r.get("describe", ""),

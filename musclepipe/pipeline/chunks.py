@@ -67,21 +67,60 @@ def n_samples(run: Run) -> int:
 def plan_chunks(runs: list[Run], data_dir: str, force: bool, context: dict, workers: int,
                 chunk_size: int | None = None) -> list[Chunk]:
     """Group runs that may share a kernel call; cut groups into chunks; longest first."""
-    groups: dict[tuple, list[Run]] = {}
-    for r in runs:
-        groups.setdefault(r.group_key(), []).append(r)
-    auto = max(1, math.ceil(len(runs) / (4 * max(1, workers))))  # >= 4 chunks per worker
-    chunks = []
-    for group in groups.values():
-        if group[0].output.traces:
-            cap = max(1, MAX_CHUNK_SAMPLES // n_samples(group[0]))
-            size = max(1, min(chunk_size or min(auto, MAX_CHUNK_RUNS), cap))
-        else:  # memory is bounded by _batches, whatever the chunk's size
-            size = max(1, chunk_size or min(auto, MAX_SUMMARY_CHUNK_RUNS))
-        for i in range(0, len(group), size):
-            chunks.append(Chunk(data_dir, tuple(group[i:i + size]), force, context))
+    chunks = list(stream_chunks([runs], len(runs), data_dir, force, context, workers, chunk_size))
     chunks.sort(key=lambda c: -len(c.runs) * n_samples(c.first))
     return chunks
+
+
+def chunk_sizer(n: int, workers: int, chunk_size: int | None = None):
+    """The runs of a chunk whose first run is ``run``, in a sweep of ``n`` runs to do on
+    ``workers``: at least 4 chunks per worker, at most MAX_CHUNK_RUNS with traces (and
+    MAX_CHUNK_SAMPLES samples), MAX_SUMMARY_CHUNK_RUNS without (memory is bounded by
+    :func:`_batches` then, whatever the chunk's size)."""
+    auto = max(1, math.ceil(n / (4 * max(1, workers))))
+
+    def size(run: Run) -> int:
+        if run.output.traces:
+            cap = max(1, MAX_CHUNK_SAMPLES // n_samples(run))
+            return max(1, min(chunk_size or min(auto, MAX_CHUNK_RUNS), cap))
+        return max(1, chunk_size or min(auto, MAX_SUMMARY_CHUNK_RUNS))
+
+    return size
+
+
+def stream_chunks(blocks, n: int, data_dir: str, force: bool, context: dict, workers: int,
+                  chunk_size: int | None = None, summarised=None):
+    """The chunks of ``n`` runs that come in ``blocks`` (lists), made as the runs come: runs that
+    may share a kernel call (:meth:`Run.group_key`) are collected per group, and a group's runs
+    go out as a chunk each time it holds a chunk's worth (the rest at the end), so at most a
+    chunk's worth per group is held.  The chunks are the same as cutting each group of the
+    whole list in order.  ``summarised``: sorted uint64 ids of runs that have a summary row
+    already (a chunk then computes them for their traces only)."""
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+
+    size = chunk_sizer(n, workers, chunk_size)
+
+    def chunk(runs):
+        done = frozenset()
+        if summarised is not None and len(summarised):
+            mask = isin_sorted(summarised, ids_u64([r.run_id for r in runs]))
+            done = frozenset(r.run_id for r, m in zip(runs, mask) if m)
+        return Chunk(data_dir, tuple(runs), force, context, done)
+
+    groups: dict[tuple, tuple[int, list]] = {}
+    for block in blocks:
+        for r in block:
+            key = r.group_key()
+            g = groups.get(key)
+            if g is None:
+                g = groups[key] = (size(r), [])
+            g[1].append(r)
+            if len(g[1]) >= g[0]:
+                yield chunk(g[1])
+                groups[key] = (g[0], [])
+    for _, rest in groups.values():
+        if rest:
+            yield chunk(rest)
 
 
 def _simulate(runs: list[Run]):

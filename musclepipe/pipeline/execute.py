@@ -19,29 +19,35 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import math
 import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from musclepipe.errors import InputError
 from musclepipe.pipeline import executors, locks
-from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: for benchmarks/
+from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up, plan_chunks: for benchmarks/
     Chunk,
     _end,
     _phase,
+    chunk_sizer,
     now_iso,
     plan_chunks,
     run_chunk,
+    stream_chunks,
     warm_up,
 )
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.provenance import provenance
-from musclepipe.pipeline.store import remove_stale_temp_files, write_manifest
-from musclepipe.pipeline.summaries import complete_runs, drop_rewritten, summarised_ids
+from musclepipe.pipeline.plan import Plan, ids_u64, isin_sorted, summarised_u64, traced_u64
+from musclepipe.pipeline.store import remove_stale_temp_files
+from musclepipe.pipeline.summaries import drop_rewritten_u64
 
 # ----------------------------------------------------------------------------- the sweep
 
@@ -147,7 +153,6 @@ class _Counter:
     """Adds each chunk's outcomes to the summary and advances the progress bar."""
 
     summary: Summary
-    by_id: dict
     progress: object = None
 
     def __call__(self, chunk: Chunk, outcomes: list[dict] | None, error: str | None) -> None:
@@ -155,6 +160,7 @@ class _Counter:
         ok = bad = 0
         if error is not None:
             s.errors.append((None, f"{len(chunk.runs)} runs lost: {error}"))
+        by_id = None
         for o in outcomes or ():
             st = o["status"]
             if st == "ok":
@@ -166,21 +172,84 @@ class _Counter:
             elif st == "cached":
                 s.cached += 1
                 ok += 1
-            elif st == "failed":
-                s.failed.append((self.by_id[o["run_id"]], o["error"]))
-                bad += 1
             else:
-                s.errors.append((self.by_id[o["run_id"]], o["error"]))
+                by_id = by_id or {r.run_id: r for r in chunk.runs}
+                (s.failed if st == "failed" else s.errors).append((by_id[o["run_id"]], o["error"]))
                 bad += 1
         if self.progress is not None:
             self.progress.advance(ok, bad)
 
 
-def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike, *, jobs: int | None = None,
-              force: bool = False, scheduler: str | None = None, dask_local: int | None = None,
-              dask_cluster=None, chunk_size: int | None = None, progress=None, heal: bool = True,
-              stop: StopRequest | None = None) -> Summary:
+@dataclass
+class Survey:
+    """What the driver holds of a sweep while it runs: per run its id (uint64, 8 bytes) and
+    whether it is to run (1 byte), in the plan's order; the sorted ids summarised when it began."""
+
+    ids: np.ndarray
+    todo: np.ndarray
+    summarised: np.ndarray
+    models: set = field(default_factory=set)  # of the runs to do
+
+    @property
+    def n_todo(self) -> int:
+        return int(self.todo.sum())
+
+
+def complete_u64(data: Path, traces: bool) -> np.ndarray:
+    """Sorted ids of the complete runs: summarised, and traced when the sweep keeps traces."""
+    done = summarised_u64(data)
+    return done[isin_sorted(traced_u64(data), done)] if traces else done
+
+
+def survey(plan: Plan, data: Path, force: bool = False, record=None, stop: StopRequest | None = None) -> Survey:
+    """One pass over the plan's runs, a block at a time: their ids, which are to run (not
+    complete, or all with ``force``), and each block handed to ``record`` (the manifest being
+    written), if given.  A stop request ends it early (the survey is then partial)."""
+    summarised = summarised_u64(data)
+    done = summarised[isin_sorted(traced_u64(data), summarised)] if plan.traces else summarised
+    ids, todo, models = [], [], set()
+    for block in plan.row_blocks():
+        u = ids_u64([r[0] for r in block])
+        ids.append(u)
+        todo.append(np.ones(len(u), dtype=bool) if force else ~isin_sorted(done, u))
+        if todo[-1].any():
+            models.update({r[1] for r, t in zip(block, todo[-1]) if t})
+        if record is not None:
+            record.add(block, u)
+        if stop is not None and stop.requested:
+            break
+    cat = (lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dtype=dt))
+    return Survey(cat(ids, np.uint64), cat(todo, bool), summarised, models)
+
+
+def _todo_blocks(plan: Plan, sv: Survey):
+    """The plan's runs that are to run, a block at a time (the runs made again, in the same order)."""
+    pos = 0
+    for block in plan.blocks():
+        mask = sv.todo[pos:pos + len(block)]
+        pos += len(block)
+        if mask.all():
+            yield block
+        elif mask.any():
+            yield [r for r, t in zip(block, mask) if t]
+
+
+def as_plan(config: SweepConfig, runs, max_runs: int | None = None) -> Plan:
+    """``runs`` as a :class:`Plan`: a Plan as it is, a list of runs, or (None) the config's own
+    runs, made lazily."""
+    if isinstance(runs, Plan):
+        return runs
+    return Plan.of_config(config, max_runs) if runs is None else Plan.of_runs(config, list(runs))
+
+
+def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str | os.PathLike, *,
+              jobs: int | None = None, force: bool = False, scheduler: str | None = None,
+              dask_local: int | None = None, dask_cluster=None, chunk_size: int | None = None, progress=None,
+              heal: bool = True, stop: StopRequest | None = None, max_runs: int | None = None) -> Summary:
     """Run what is missing of ``runs`` into ``data_dir``; return a :class:`Summary`.
+
+    ``runs``: a list (``expand(config)``, ``point_runs``), or None for the config's own runs,
+    made a block at a time and never held whole (:mod:`.plan`; refused above ``max_runs``).
 
     ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.integrity.heal`,
     the cheap check), so that this sweep recomputes their runs; they are listed in
@@ -193,16 +262,17 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     set (the CLI's, installed for the whole command); by default one installed for this call.
     A stop ends the sweep with ``Summary.interrupted``; it is never raised."""
     stop = StopRequest() if stop is None else stop
+    plan = as_plan(config, runs, max_runs)
     with stop.installed():
-        return _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+        return _run_sweep(config, plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
                           progress, heal, stop)
 
 
-def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size, progress,
-               heal, stop: StopRequest) -> Summary:
+def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+               progress, heal, stop: StopRequest) -> Summary:
     t_start = time.perf_counter()
     data = Path(data_dir).resolve()
-    summary = Summary(config.name, len(runs))
+    summary = Summary(config.name, plan.total)
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
     if heal and data.is_dir():
@@ -213,15 +283,11 @@ def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_
     # sweep that waited finds the runs the other one wrote complete
     lock = locks.acquire(data, stop, notify=_note_stderr, what=f"sweep {config.name}")
     held: list = []  # the backend, once there is one
-    todo = runs
+    sv = None
     try:
-        summarised = summarised_ids(data)
-        done = complete_runs(data, runs, summarised)
-        todo = runs if force else [r for r in runs if r.run_id not in done]
-        summary.cached = len(runs) - len(todo)
         if not stop.requested:
-            _execute(config, runs, todo, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-                     progress, summarised, summary, stop, held)
+            sv = _execute(config, plan, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
+                          chunk_size, progress, summary, stop, held)
     except KeyboardInterrupt:  # the first signal, in work done in this process (stop.raising)
         stop.interrupted()
     finally:
@@ -234,35 +300,54 @@ def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_
         if lock is not None:
             lock.release()
     summary.interrupted = stop.requested
-    if todo or summary.interrupted:
-        _count_on_disk(summary, data, runs, todo, force)
+    if sv is None or len(sv.ids) < plan.total:  # stopped before (or while) the runs were surveyed
+        sv = survey(plan, data, force)
+    summary.cached = plan.total - sv.n_todo
+    if sv.n_todo or summary.interrupted or summary.lost:
+        _count_on_disk(summary, data, plan, sv, force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
 
 
-def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-             progress, summarised, summary: Summary, stop: StopRequest, held: list) -> None:
-    """Write the manifest, start the executor (appended to ``held``) and run the chunks."""
-    backend = None
-    if todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
-        backend = executors.dask(scheduler, dask_local, dask_cluster)  # before anything is written
-        held.append(backend)
+def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
+             chunk_size, progress, summary: Summary, stop: StopRequest, held: list) -> Survey:
+    """Survey the runs (writing the manifest's record meanwhile), start the executor (appended
+    to ``held``), write the manifest and run the chunks."""
+    from musclepipe.pipeline.record import RecordWriter
+    from musclepipe.pipeline.store import check_data_dir
+
+    check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
+    record = RecordWriter(data, config, now_iso())
     try:
-        (data / ("runs" if any(r.output.traces for r in runs) else "summary")).mkdir(parents=True, exist_ok=True)
-        summary.manifest = str(write_manifest(data, config, runs, now_iso()))
-        remove_stale_temp_files(data)
-    except OSError as exc:
-        raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
-    if not todo or stop.requested:
-        return
-    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), len(todo))
-    chunks = plan_chunks(todo, str(data), force, {}, workers, chunk_size)
+        try:
+            sv = survey(plan, data, force, record, stop)
+        except OSError as exc:
+            raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
+        if stop.requested:
+            return sv
+        backend = None
+        if sv.n_todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
+            backend = executors.dask(scheduler, dask_local, dask_cluster)  # before the manifest is written
+            held.append(backend)
+        try:
+            (data / ("runs" if plan.traces else "summary")).mkdir(parents=True, exist_ok=True)
+            summary.manifest = str(record.finish())
+            remove_stale_temp_files(data)
+        except OSError as exc:
+            raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
+    finally:
+        record.discard()
+    if not sv.n_todo or stop.requested:
+        return sv
+    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), sv.n_todo)
     if backend is None:
         if progress is not None:
             progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
-            warm_up({r.model for r in todo})  # forked workers inherit the loaded kernels
-        workers = min(workers, len(chunks))
+            warm_up(sv.models)  # forked workers inherit the loaded kernels
+        size = chunk_sizer(sv.n_todo, workers, chunk_size)
+        n_chunks = _count_chunks(plan, sv, size)
+        workers = min(workers, n_chunks)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
@@ -272,13 +357,12 @@ def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, d
         "provenance": provenance(backend.name),
     }
     # rows already written are not written again (a traced sweep over summarised runs)
-    if force:
-        summarised = drop_rewritten(data, {r.run_id for r in todo})
-    chunks = [Chunk(c.data_dir, c.runs, c.force, context, frozenset(r.run_id for r in c.runs) & summarised)
-              for c in chunks]
-    count = _Counter(summary, {r.run_id: r for r in todo}, progress)
+    summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if force else sv.summarised
+    chunks = stream_chunks(_todo_blocks(plan, sv), sv.n_todo, str(data), force, context, workers, chunk_size,
+                           summarised if plan.traces or force else None)
+    count = _Counter(summary, progress)
     if progress is not None:
-        progress.start(len(runs), summary.cached)
+        progress.start(plan.total, plan.total - sv.n_todo)
     in_flight: dict = {}  # future -> chunk
     try:
         _drive(backend, chunks, in_flight, count, stop)
@@ -286,21 +370,39 @@ def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, d
         stop.interrupted()
     except BackendLost as exc:
         summary.lost = str(exc)
-        return
+        return sv
     if stop.requested:
         if progress is not None:
             progress.note("interrupted: finishing running chunks")
         _wind_down(backend, in_flight, count, stop)
+    return sv
 
 
-def _count_on_disk(summary: Summary, data: Path, runs: list[Run], todo: list[Run], force: bool) -> None:
+def _count_chunks(plan: Plan, sv: Survey, size) -> int:
+    """How many chunks the runs to do make (to start no more local workers than chunks), from
+    the runs per group, without keeping them."""
+    groups: dict[tuple, list] = {}
+    for block in _todo_blocks(plan, sv):
+        for r in block:
+            g = groups.get(r.group_key())
+            if g is None:
+                groups[r.group_key()] = [size(r), 1]
+            else:
+                g[1] += 1
+        if len(groups) and sum(math.ceil(n / s) for s, n in groups.values()) > 64:
+            break  # enough to keep any local pool busy
+    return sum(math.ceil(n / s) for s, n in groups.values())
+
+
+def _count_on_disk(summary: Summary, data: Path, plan: Plan, sv: Survey, force: bool) -> None:
     """``computed`` and ``missing`` from the runs complete on disk now: chunks that finished
     while a stop was handled, or in a worker killed before it could report, count too."""
-    done = complete_runs(data, runs)
+    done = complete_u64(data, plan.traces)
+    there = isin_sorted(done, sv.ids)
     if not force:
-        summary.computed = sum(r.run_id in done for r in todo)
-    failed_ids = {r.run_id for r, _ in summary.failed}
-    summary.missing = sum(1 for r in runs if r.run_id not in done and r.run_id not in failed_ids)
+        summary.computed = int((there & sv.todo).sum())
+    failed = isin_sorted(np.unique(ids_u64([r.run_id for r, _ in summary.failed])), sv.ids)
+    summary.missing = int((~there & ~failed).sum())
 
 
 def _note_stderr(line: str) -> None:

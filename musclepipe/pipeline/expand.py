@@ -59,15 +59,26 @@ class Run:
                 self.fine_window, self.filter_period, self.output, self.config.get("relations"))
 
     def describe(self) -> str:
-        parts = [f"model={self.model}", f"f={self.frequency}Hz", f"load={self.load:g}N", f"T={self.duration:g}s"]
-        if self.twitch:
-            parts.append("twitch")
-        if self.end != get_model(self.model).end.name.lower():
-            parts.append(f"end={self.end}")
-        if self.reflex_phase != "product":
-            parts.append(f"reflex_phase={self.reflex_phase}")
-        parts += [f"{k}={v:g}" for k, v in self.overrides]
-        return " ".join(parts)
+        return describe_run(self.model, self.frequency, self.load, self.duration, self.twitch, self.end,
+                            self.reflex_phase, self.overrides)
+
+
+def describe_run(model, frequency, load, duration, twitch, end, reflex_phase, overrides) -> str:
+    """``model=4 f=100Hz load=0N T=2s se_stiffness=1500``: what a run is, in one line."""
+    return f"model={model} f={frequency}Hz load={load:g}N {_describe_tail(model, duration, twitch, end, reflex_phase, overrides)}"
+
+
+@functools.lru_cache(maxsize=4096)
+def _describe_tail(model, duration, twitch, end, reflex_phase, overrides) -> str:
+    parts = [f"T={duration:g}s"]
+    if twitch:
+        parts.append("twitch")
+    if end != get_model(model).end.name.lower():
+        parts.append(f"end={end}")
+    if reflex_phase != "product":
+        parts.append(f"reflex_phase={reflex_phase}")
+    parts += [f"{k}={v:g}" for k, v in overrides]
+    return " ".join(parts)
 
 
 def canonical_json(obj) -> str:
@@ -133,6 +144,24 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
                filter_period=period, config=config, relations=relations)
 
 
+def grid_rows(grid, output: Output, relations: tuple | None = None):
+    """What a sweep's record and survey need of each run of one grid, in :func:`expand_grid`'s
+    order, without making the runs: (run_id, model, frequency, describe).  The id is
+    :func:`make_run`'s, from the same template (~3 us a run instead of ~10)."""
+    names = [name for name, _ in grid.params]
+    order = sorted(range(len(names)), key=names.__getitem__)
+    for (model, freq, load, dur, twitch, end, phase, nsub, *pv) in itertools.product(
+            grid.models, grid.frequencies, grid.loads, grid.duration, grid.twitch, grid.end,
+            grid.reflex_phase, grid.substeps, *[vals for _, vals in grid.params]):
+        ov = tuple((names[i], float(pv[i])) for i in order)
+        base, (head, mid, tail), dur_s, end_name, phase_name, *_ = _template(
+            int(model), dur, bool(twitch), end, phase, nsub, ov, output, relations, SIMULATOR_VERSION)
+        frequency, load = int(freq), float(load) + 0.0
+        run_id = hashlib.sha256(f"{head}{frequency!r}{mid}{load!r}{tail}".encode()).hexdigest()[:16]
+        yield (run_id, base["model"], frequency,
+               describe_run(base["model"], frequency, load, dur_s, bool(twitch), end_name, phase_name, ov))
+
+
 def expand_grid(grid, output: Output, relations: tuple | None = None):
     """The runs of one grid, in product order (models outermost, then frequencies, loads, ...)."""
     names = [name for name, _ in grid.params]
@@ -170,37 +199,105 @@ def check_run_count(config: SweepConfig, max_runs: int = MAX_RUNS) -> int:
 
 
 def expand(config: SweepConfig, max_runs: int = MAX_RUNS) -> list[Run]:
-    """Every run of the sweep, once each (a run named by several grids keeps its first place).
+    """Every run of the sweep, once each (a run named by several grids keeps its first place),
+    as one list: :func:`iter_blocks` joined.  A sweep itself never holds this list
+    (:class:`musclepipe.pipeline.plan.Plan`); it is for callers that want the runs in hand.
 
     The runs are counted first (:func:`check_run_count`): a sweep of more than ``max_runs``
-    is refused before one is made.  The cyclic garbage collector is paused meanwhile: the runs
-    are new objects without cycles, and its passes over a growing heap cost half the time of a
-    100,000-run expansion."""
+    is refused before one is made."""
     check_run_count(config, max_runs)
+    return [r for block in iter_blocks(config) for r in block]
+
+
+def _no_gc(blocks):
+    """The cyclic garbage collector paused while ``blocks`` makes runs: they are new objects
+    without cycles, and its passes over a growing heap cost half the time of a 100,000-run
+    expansion."""
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return _expand(config)
+        yield from blocks
     finally:
         if enabled:
             gc.enable()
 
 
-def _expand(config: SweepConfig) -> list[Run]:
-    runs: dict[str, Run] = {}
-    grids: dict[str, list[int]] = {}
-    labels: dict[str, list[str]] = {}
+def iter_blocks(config: SweepConfig, block: int = 4096):
+    """The runs of the sweep in :func:`expand`'s order, ``block`` at a time (lists), each once,
+    with ``grids`` and ``labels`` set: a sweep of any size is made without holding it.
+
+    One grid names each of its runs once (its axes hold distinct canonical values, and a run's
+    id hashes every one of them).  Several grids may share runs: their ids are computed first
+    (:func:`_first_places`, 8 bytes a run), so a shared run keeps its first place and names
+    every grid that has it."""
+    yield from _no_gc(_blocks(config, block))
+
+
+def _blocks(config: SweepConfig, block: int, rows: bool = False):
+    """Runs (or, with ``rows``, :func:`grid_rows`' tuples plus the labels) in blocks."""
+    keep, shared = _first_places(config) if len(config.grids) > 1 else (None, {})
+    buf: list = []
+    pos = 0
     for g in config.grids:
-        for r in expand_grid(g, config.output, config.relations):
-            if r.run_id not in runs:
-                runs[r.run_id] = r
-                grids[r.run_id], labels[r.run_id] = [], []
-            if g.index not in grids[r.run_id]:
-                grids[r.run_id].append(g.index)
-            if g.label and g.label not in labels[r.run_id]:
-                labels[r.run_id].append(g.label)
-    for i, r in runs.items():
-        # set on runs made above and seen by no one else yet (dataclasses.replace: 40 us a run)
-        object.__setattr__(r, "grids", tuple(grids[i]))
-        object.__setattr__(r, "labels", tuple(labels[i]))
-    return list(runs.values())
+        own = ((g.index,), (g.label,) if g.label else ())
+        for r in (grid_rows if rows else expand_grid)(g, config.output, config.relations):
+            if keep is None or keep[pos]:
+                if rows:
+                    buf.append((*r, shared.get(r[0], own)[1]))
+                else:
+                    grids, labels = shared.get(r.run_id, own)
+                    # set on runs made here and seen by no one else yet (dataclasses.replace: 40 us a run)
+                    object.__setattr__(r, "grids", grids)
+                    object.__setattr__(r, "labels", labels)
+                    buf.append(r)
+                if len(buf) == block:
+                    yield buf
+                    buf = []
+            pos += 1
+    if buf:
+        yield buf
+
+
+def iter_row_blocks(config: SweepConfig, block: int = 4096):
+    """:func:`iter_blocks`, as (run_id, model, frequency, describe, labels) tuples, not runs."""
+    yield from _no_gc(_blocks(config, block, rows=True))
+
+
+_FIRST: dict[int, tuple] = {}
+
+
+def _first_places(config: SweepConfig):
+    """For a config of several grids: which positions (over its grids' runs in order) are a
+    run's first, and, for the runs named by more than one grid, every grid and label naming
+    them.  The ids are kept as 8-byte integers, so a 10^7-run config costs ~100 MB here."""
+    import numpy as np
+
+    hit = _FIRST.get(id(config))
+    if hit is not None and hit[0] is config:
+        return hit[1]
+    parts, where = [], []
+    for g in config.grids:
+        ids = [int(r[0], 16) for r in _no_gc(grid_rows(g, config.output, config.relations))]
+        parts.append(np.array(ids, dtype=np.uint64))
+        where.append(np.full(len(ids), g.index, dtype=np.int32))
+    ids = np.concatenate(parts)
+    grid_of = np.concatenate(where)
+    uniq, first, counts = np.unique(ids, return_index=True, return_counts=True)
+    keep = np.zeros(len(ids), dtype=bool)
+    keep[first] = True
+    shared = {}
+    label_of = {g.index: g.label for g in config.grids}
+    for v in uniq[counts > 1]:
+        gs = tuple(dict.fromkeys(grid_of[ids == v].tolist()))
+        labels = tuple(dict.fromkeys(label_of[i] for i in gs if label_of[i]))
+        shared[f"{int(v):016x}"] = (gs, labels)
+    _FIRST.clear()
+    _FIRST[id(config)] = (config, (keep, shared))
+    return keep, shared
+
+
+def unique_count(config: SweepConfig) -> int:
+    """The number of distinct runs of the sweep (:func:`count_runs` less the runs shared by grids)."""
+    if len(config.grids) <= 1:
+        return count_runs(config)
+    return int(_first_places(config)[0].sum())

@@ -134,7 +134,8 @@ def _json_problem(path: Path, size: int) -> str | None:
         doc = json.loads(Path(path).read_bytes())
     except ValueError:
         return f"not valid JSON ({size} bytes)"
-    if Path(path).parent.name == "sweeps" and not (isinstance(doc, dict) and isinstance(doc.get("runs"), list)):
+    if Path(path).parent.name == "sweeps" and not (isinstance(doc, dict) and (
+            isinstance(doc.get("runs"), list) or isinstance(doc.get("record"), str))):  # runs inline, or in a record file
         return f"not a sweep manifest (JSON without a list of runs, {size} bytes)"
     return None
 

@@ -179,23 +179,19 @@ def manifest_digest(run_ids) -> str:
 
 
 def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
+    """The manifest of a sweep whose runs are in hand (:mod:`.record`; a sweep writes its own
+    as it plans its runs)."""
+    from musclepipe.pipeline.plan import BLOCK
+    from musclepipe.pipeline.record import RecordWriter
+
     check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
-    digest = manifest_digest(r.run_id for r in runs)
-    path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
-    if path.exists() and check_file(path) is None:  # a damaged one is written again
-        return path
-    write_json_atomic(path, {
-        "name": config.name,
-        "description": config.description,
-        "config": None if config.path is None else str(Path(config.path).resolve()),
-        "config_sha256": config.source_sha256,
-        "overrides": list(config.overrides),
-        "created": created,
-        "digest": digest,
-        "runs": [{"run_id": r.run_id, "path": f"{RUNS}/{r.relpath}", "describe": r.describe(),
-                  "labels": list(r.labels)} for r in runs],
-    })
-    return path
+    rec = RecordWriter(Path(data), config, created)
+    try:
+        for i in range(0, len(runs), BLOCK):
+            rec.add([(r.run_id, r.model, r.frequency, r.describe(), r.labels) for r in runs[i:i + BLOCK]])
+        return rec.finish()
+    finally:
+        rec.discard()
 
 
 def _sweep_contexts(data: Path):
@@ -255,7 +251,7 @@ def read_manifests(data: Path) -> list[dict]:
                 m = json.loads(f.read_text())
             except (OSError, ValueError):
                 continue
-            if not (isinstance(m, dict) and isinstance(m.get("runs"), list)):
+            if not (isinstance(m, dict) and (isinstance(m.get("runs"), list) or isinstance(m.get("record"), str))):
                 continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)

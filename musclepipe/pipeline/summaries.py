@@ -193,6 +193,23 @@ def drop_rewritten(data: Path, run_ids: set[str]) -> set[str]:
     return kept
 
 
+def drop_rewritten_u64(data: Path, run_ids):
+    """:func:`drop_rewritten` for ids as a sorted uint64 array; the ids kept, sorted."""
+    import numpy as np
+
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+
+    kept = []
+    for name, ids in summary_index(data).items():
+        u = ids_u64(ids)
+        inside = isin_sorted(run_ids, u)
+        if inside.all():
+            Path(name).unlink(missing_ok=True)
+        else:
+            kept.append(u[inside])
+    return np.unique(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.uint64)
+
+
 def complete_runs(data: Path, runs, summarised: set[str] | None = None) -> set[str]:
     """The ids of ``runs`` that are complete: summarised, and traced where the run keeps traces."""
     from musclepipe.pipeline.store import complete_ids

@@ -24,10 +24,9 @@ def sweep(config: str | os.PathLike | Mapping, data: str | os.PathLike, override
     :func:`~musclepipe.pipeline.execute.run_sweep`'s (``chunk_size``, ``dask_local``, ...)."""
     from musclepipe.pipeline.config import config_from_dict, load_config
     from musclepipe.pipeline.execute import run_sweep
-    from musclepipe.pipeline.expand import expand
 
     if isinstance(config, Mapping):
         cfg = config_from_dict(dict(config) if "sweep" in config else {"sweep": dict(config)}, list(overrides))
     else:
         cfg = load_config(config, list(overrides))
-    return run_sweep(cfg, expand(cfg), data, jobs=jobs, force=force, **options)
+    return run_sweep(cfg, None, data, jobs=jobs, force=force, **options)  # its runs made lazily

@@ -1,0 +1,150 @@
+"""A sweep's runs as a plan: made a block at a time, never held whole.
+
+A sweep of 10^7 runs cannot hold 10^7 :class:`~musclepipe.pipeline.expand.Run` objects (~1 kB
+each: a resolved config per run) or sets of their ids as strings (~70 B each).  So the driver
+keeps, per run, only its id as a 64-bit integer (a run id *is* 16 hex digits: 8 bytes) and one
+byte saying whether it is to run; the runs themselves are made again, :data:`BLOCK` at a time,
+when their chunks are submitted (:meth:`Plan.blocks`), and what is complete on disk is a sorted
+``uint64`` array looked up with ``searchsorted`` (:func:`summarised_u64`).
+
+:class:`Plan` wraps either a config (the runs made lazily by
+:func:`musclepipe.pipeline.expand.iter_blocks`) or a list of runs a caller made itself (the
+sensitivity and identify studies).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+#: runs made at a time: big enough that per-block costs vanish, small enough that a block's
+#: Run objects (~1 kB each) stay a few MB
+BLOCK = 4096
+
+_HEX = np.full(256, 255, dtype=np.uint8)
+for _i, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"ABCDEF"):
+    _HEX[_c] = 10 + _i
+_SHIFTS = np.arange(60, -1, -4, dtype=np.uint64)
+
+
+def ids_u64(run_ids) -> np.ndarray:
+    """Hex run ids (16 digits) -> uint64, in order."""
+    return np.fromiter((int(i, 16) for i in run_ids), dtype=np.uint64, count=len(run_ids))
+
+
+def u64_hex(values) -> list[str]:
+    return [f"{v:016x}" for v in np.asarray(values, dtype=np.uint64).tolist()]
+
+
+def arrow_u64(column) -> np.ndarray:
+    """A pyarrow string (or dictionary) column of run ids -> uint64, without a Python string
+    per id: the 16 bytes of each id are read from the column's buffer and decoded at once."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    out = []
+    for a in chunks:
+        if pa.types.is_dictionary(a.type):
+            a = a.dictionary_decode()
+        if len(a) == 0:
+            continue
+        a = a.cast(pa.string())
+        lengths = pc.binary_length(a)
+        if a.null_count or pc.min(lengths).as_py() != 16 or pc.max(lengths).as_py() != 16:
+            out.append(ids_u64(a.to_pylist()))  # not our ids: the slow way, with its own errors
+            continue
+        offsets = np.frombuffer(a.buffers()[1], dtype=np.int32)[a.offset:a.offset + len(a) + 1]
+        raw = np.frombuffer(a.buffers()[2], dtype=np.uint8)[offsets[0]:offsets[-1]].reshape(-1, 16)
+        nib = _HEX[raw]
+        if (nib == 255).any():
+            raise ValueError("a run id that is not 16 hex digits")
+        out.append((nib.astype(np.uint64) << _SHIFTS).sum(axis=1, dtype=np.uint64))
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.uint64)
+
+
+def isin_sorted(sorted_values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``np.isin(x, sorted_values)`` for a sorted array: a binary search per element."""
+    if len(sorted_values) == 0 or len(x) == 0:
+        return np.zeros(len(x), dtype=bool)
+    pos = np.searchsorted(sorted_values, x)
+    pos[pos == len(sorted_values)] = 0
+    return sorted_values[pos] == x
+
+
+def summarised_u64(data: Path) -> np.ndarray:
+    """The sorted, unique ids (uint64) of the runs that have a summary row: the ``run_id``
+    column of every readable summary file, a record batch at a time (a damaged file is left
+    out, as :func:`musclepipe.pipeline.summaries.summary_index` leaves it out)."""
+    from musclepipe.pipeline.summaries import _read, summary_files
+
+    files = summary_files(Path(data))
+    if not files:
+        return np.zeros(0, dtype=np.uint64)
+    parts = []
+    try:
+        import pyarrow.dataset as ds
+
+        fmt = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+            page_checksum_verification=True))
+        for batch in ds.dataset([str(f) for f in files], format=fmt).to_batches(columns=["run_id"]):
+            parts.append(arrow_u64(batch.column(0)))
+    except Exception:  # noqa: BLE001 - a damaged file: read file by file, leaving it out
+        table, _ = _read(files, ["run_id"])
+        parts = [] if table is None else [arrow_u64(table.column("run_id"))]
+    return np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.uint64)
+
+
+def traced_u64(data: Path) -> np.ndarray:
+    """The sorted ids of the runs with a sound trace file."""
+    from musclepipe.pipeline.store import complete_ids
+
+    return np.unique(ids_u64(list(complete_ids(Path(data)))))
+
+
+@dataclass
+class Plan:
+    """The runs of a sweep, in order, each once: ``total`` of them, made by ``blocks()``."""
+
+    config: object
+    total: int
+    make_blocks: Callable[[], Iterator[list]]
+    traces: bool
+    #: the same runs as (run_id, model, frequency, describe, labels) tuples, made faster
+    make_rows: Callable[[], Iterator[list]] | None = None
+
+    def blocks(self) -> Iterator[list]:
+        return self.make_blocks()
+
+    def row_blocks(self) -> Iterator[list]:
+        """The runs as (run_id, model, frequency, describe, labels) tuples, a block at a time."""
+        if self.make_rows is not None:
+            return self.make_rows()
+        return ([(r.run_id, r.model, r.frequency, r.describe(), r.labels) for r in b] for b in self.blocks())
+
+    @classmethod
+    def of_config(cls, config, max_runs: int | None = None) -> "Plan":
+        """The runs of ``config``, made lazily; refused (one line) above ``max_runs``."""
+        from musclepipe.pipeline.expand import MAX_RUNS, check_run_count, iter_blocks, iter_row_blocks, unique_count
+
+        check_run_count(config, MAX_RUNS if max_runs is None else max_runs)
+        return cls(config, unique_count(config), lambda: iter_blocks(config, BLOCK), config.output.traces,
+                   lambda: iter_row_blocks(config, BLOCK))
+
+    @classmethod
+    def of_runs(cls, config, runs: list) -> "Plan":
+        """Runs a caller made (``expand``, ``point_runs``): ids repeated in the list run once."""
+        seen: dict = {}
+        for r in runs:
+            seen.setdefault(r.run_id, r)
+        runs = list(seen.values())
+        return cls(config, len(runs), lambda: (runs[i:i + BLOCK] for i in range(0, len(runs), BLOCK)),
+                   any(r.output.traces for r in runs))
+
+
+__all__ = ["Plan", "BLOCK", "ids_u64", "u64_hex", "arrow_u64", "isin_sorted", "summarised_u64", "traced_u64"]
