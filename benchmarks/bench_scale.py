@@ -86,7 +86,8 @@ def one(n: int, duration: float, tmp: Path, code: Path | None, jobs: int) -> dic
            "--max-runs", str(n)]
     workers = [0]
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # cwd: not this checkout, whose folder would come first on sys.path (python -c)
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp)
 
     def watch():
         while p.poll() is None:

@@ -70,34 +70,56 @@ def arrow_u64(column) -> np.ndarray:
 
 def isin_sorted(sorted_values: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``np.isin(x, sorted_values)`` for a sorted array: a binary search per element."""
+    out = np.zeros(len(x), dtype=bool)
     if len(sorted_values) == 0 or len(x) == 0:
-        return np.zeros(len(x), dtype=bool)
-    pos = np.searchsorted(sorted_values, x)
-    pos[pos == len(sorted_values)] = 0
-    return sorted_values[pos] == x
+        return out
+    step = 1 << 20  # a block at a time: the positions (8 bytes each) of a million, not of all
+    for i in range(0, len(x), step):
+        xs = x[i:i + step]
+        pos = np.searchsorted(sorted_values, xs)
+        pos[pos == len(sorted_values)] = 0
+        out[i:i + step] = sorted_values[pos] == xs
+    return out
 
 
 def summarised_u64(data: Path) -> np.ndarray:
     """The sorted, unique ids (uint64) of the runs that have a summary row: the ``run_id``
-    column of every readable summary file, a record batch at a time (a damaged file is left
-    out, as :func:`musclepipe.pipeline.summaries.summary_index` leaves it out)."""
-    from musclepipe.pipeline.summaries import _read, summary_files
+    column of every readable summary file, one file at a time, every page checksum verified (a
+    damaged file is left out, as :func:`musclepipe.pipeline.summaries.summary_index` leaves it
+    out).  File by file, not one dataset scan: a scan's read-ahead buffers, kept by Arrow's
+    memory pool, grew the driver by ~110 bytes a run."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-    files = summary_files(Path(data))
-    if not files:
-        return np.zeros(0, dtype=np.uint64)
-    parts = []
-    try:
-        import pyarrow.dataset as ds
+    from musclepipe.pipeline.summaries import summary_files
 
-        fmt = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
-            page_checksum_verification=True))
-        for batch in ds.dataset([str(f) for f in files], format=fmt).to_batches(columns=["run_id"]):
-            parts.append(arrow_u64(batch.column(0)))
-    except Exception:  # noqa: BLE001 - a damaged file: read file by file, leaving it out
-        table, _ = _read(files, ["run_id"])
-        parts = [] if table is None else [arrow_u64(table.column("run_id"))]
-    return np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.uint64)
+    files, total = [], 0
+    for f in summary_files(Path(data)):
+        try:
+            n = pq.ParquetFile(f).metadata.num_rows
+        except (OSError, pa.ArrowException):
+            continue
+        files.append((f, n))
+        total += n
+    out = np.empty(total, dtype=np.uint64)  # filled in place: no list of parts, no concatenated copy
+    at = 0
+    for f, n in files:
+        try:
+            col = pq.read_table(f, columns=["run_id"], page_checksum_verification=True).column("run_id")
+        except (OSError, pa.ArrowException):
+            continue
+        if len(col) != n:
+            continue
+        out[at:at + n] = arrow_u64(col)
+        at += n
+    out = out[:at]
+    out.sort()
+    if len(out) < 2:
+        return out
+    first = np.empty(len(out), dtype=bool)
+    first[0] = True
+    np.not_equal(out[1:], out[:-1], out=first[1:])
+    return out[first]
 
 
 def traced_u64(data: Path) -> np.ndarray:

@@ -113,7 +113,9 @@ class RecordWriter:
         from musclepipe.pipeline.integrity import check_file
         from musclepipe.pipeline.io import write_json_atomic
 
-        ids = np.sort(np.concatenate(self.ids)) if self.ids else np.zeros(0, dtype=np.uint64)
+        ids = np.concatenate(self.ids) if self.ids else np.zeros(0, dtype=np.uint64)
+        self.ids = []  # the blocks' ids: no longer held while the sweep runs
+        ids.sort()
         digest = digest_u64(ids)
         del ids
         base = self.data / SWEEPS / f"{self.config.name}.{digest}"
