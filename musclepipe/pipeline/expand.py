@@ -172,10 +172,11 @@ def expand_grid(grid, output: Output, relations: tuple | None = None):
                        output=output, relations=relations)
 
 
-#: Most runs a sweep may have unless the caller raises it (``--max-runs``): expanded, a run
-#: holds ~1 kB in the sweeping process (a dry run's listing ~3.4 kB) and takes 10-100 us to
-#: make, so 10^6 runs are 1-3 GB and 10-100 s before the first kernel call (docs/limits.md);
-#: the thesis's sweeps have a few hundred runs, a fine 2-D sensitivity map 10^4-10^5.
+#: Most runs a sweep may have unless the caller raises it (``--max-runs``): a sweep holds ~17
+#: bytes a run (:mod:`.plan`; a list from :func:`expand` ~1 kB a run), but each run costs the
+#: driver ~16 us of CPU and the disk ~80 bytes, so a grid past 10^6 runs is more often a typo
+#: than a plan (docs/limits.md); the thesis's sweeps have a few hundred runs, a fine 2-D
+#: sensitivity map 10^4-10^5.
 MAX_RUNS = 1_000_000
 
 
