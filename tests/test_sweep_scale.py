@@ -24,16 +24,11 @@ from musclepipe.cli.tabular import markdown_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 
-BIG = """
-[sweep]
-name = "{name}"
-models = 4
-frequencies = [20, 40, 60, 80, 100]
-loads = {{start = 0.0, stop = {stop}, step = 0.001}}
-duration = {duration}
-[sweep.output]
-traces = false
-"""
+def _grid(name: str, n_loads: int, duration: float) -> str:
+    """A summaries-only Model-4 config: 5 frequencies x ``n_loads`` loads 1 mN apart."""
+    return (f'[sweep]\nname = "{name}"\nmodels = 4\nfrequencies = [20, 40, 60, 80, 100]\n'
+            f"loads = {{start = 0.0, stop = {n_loads / 1000}, step = 0.001}}\nduration = {duration}\n"
+            "[sweep.output]\ntraces = false\n")
 
 
 def cli(*args):
@@ -98,7 +93,7 @@ def test_ids_as_integers_round_trip_and_the_digest_is_the_manifests():
 def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after_kill_9(tmp_path):
     n = INLINE_RUNS + 1000  # 11,000 runs of 10 ms: past the inline JSON list
     cfg = tmp_path / "big.toml"
-    cfg.write_text(BIG.format(name="big", stop=2.2, duration=0.01))
+    cfg.write_text(_grid("big", 2200, 0.01))
     data = tmp_path / "data"
     p = subprocess.Popen(cli("sweep", cfg, "--data", data, "--jobs", "2", "--chunk-size", "50"),
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
@@ -132,7 +127,7 @@ def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after
 
 def test_a_dry_run_of_a_million_runs_lists_its_head_and_counts_in_bounded_memory(tmp_path):
     cfg = tmp_path / "million.toml"
-    cfg.write_text(BIG.format(name="million", stop=200.0, duration=2.0))  # 5 x 200,000 loads
+    cfg.write_text(_grid("million", 200_000, 2.0))  # 5 x 200,000 loads
     peak_file = tmp_path / "peak_kb"
     child = ("import atexit, re, sys; from musclepipe.cli.main import main; "
              f"atexit.register(lambda: open({str(peak_file)!r}, 'w').write("

@@ -45,7 +45,16 @@ from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.provenance import provenance
-from musclepipe.pipeline.plan import Plan, ids_u64, isin_sorted, summarised_u64, traced_u64
+from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep's parts, for callers
+    Plan,
+    Survey,
+    as_plan,
+    complete_u64,
+    ids_u64,
+    isin_sorted,
+    survey,
+    todo_blocks,
+)
 from musclepipe.pipeline.store import remove_stale_temp_files
 from musclepipe.pipeline.summaries import drop_rewritten_u64
 
@@ -180,68 +189,6 @@ class _Counter:
             self.progress.advance(ok, bad)
 
 
-@dataclass
-class Survey:
-    """What the driver holds of a sweep while it runs: per run its id (uint64, 8 bytes) and
-    whether it is to run (1 byte), in the plan's order; the sorted ids summarised when it began."""
-
-    ids: np.ndarray
-    todo: np.ndarray
-    summarised: np.ndarray
-    models: set = field(default_factory=set)  # of the runs to do
-
-    @property
-    def n_todo(self) -> int:
-        return int(self.todo.sum())
-
-
-def complete_u64(data: Path, traces: bool) -> np.ndarray:
-    """Sorted ids of the complete runs: summarised, and traced when the sweep keeps traces."""
-    done = summarised_u64(data)
-    return done[isin_sorted(traced_u64(data), done)] if traces else done
-
-
-def survey(plan: Plan, data: Path, force: bool = False, record=None, stop: StopRequest | None = None) -> Survey:
-    """One pass over the plan's runs, a block at a time: their ids, which are to run (not
-    complete, or all with ``force``), and each block handed to ``record`` (the manifest being
-    written), if given.  A stop request ends it early (the survey is then partial)."""
-    summarised = summarised_u64(data)
-    done = summarised[isin_sorted(traced_u64(data), summarised)] if plan.traces else summarised
-    ids, todo, models = [], [], set()
-    for block in plan.row_blocks():
-        u = ids_u64([r[0] for r in block])
-        ids.append(u)
-        todo.append(np.ones(len(u), dtype=bool) if force else ~isin_sorted(done, u))
-        if todo[-1].any():
-            models.update({r[1] for r, t in zip(block, todo[-1]) if t})
-        if record is not None:
-            record.add(block, u)
-        if stop is not None and stop.requested:
-            break
-    cat = (lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dtype=dt))
-    return Survey(cat(ids, np.uint64), cat(todo, bool), summarised, models)
-
-
-def _todo_blocks(plan: Plan, sv: Survey):
-    """The plan's runs that are to run, a block at a time (the runs made again, in the same order)."""
-    pos = 0
-    for block in plan.blocks():
-        mask = sv.todo[pos:pos + len(block)]
-        pos += len(block)
-        if mask.all():
-            yield block
-        elif mask.any():
-            yield [r for r, t in zip(block, mask) if t]
-
-
-def as_plan(config: SweepConfig, runs, max_runs: int | None = None) -> Plan:
-    """``runs`` as a :class:`Plan`: a Plan as it is, a list of runs, or (None) the config's own
-    runs, made lazily."""
-    if isinstance(runs, Plan):
-        return runs
-    return Plan.of_config(config, max_runs) if runs is None else Plan.of_runs(config, list(runs))
-
-
 def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str | os.PathLike, *,
               jobs: int | None = None, force: bool = False, scheduler: str | None = None,
               dask_local: int | None = None, dask_cluster=None, chunk_size: int | None = None, progress=None,
@@ -358,7 +305,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
     }
     # rows already written are not written again (a traced sweep over summarised runs)
     summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if force else sv.summarised
-    chunks = stream_chunks(_todo_blocks(plan, sv), sv.n_todo, str(data), force, context, workers, chunk_size,
+    chunks = stream_chunks(todo_blocks(plan, sv), sv.n_todo, str(data), force, context, workers, chunk_size,
                            summarised if plan.traces or force else None)
     count = _Counter(summary, progress)
     if progress is not None:
@@ -382,7 +329,7 @@ def _count_chunks(plan: Plan, sv: Survey, size) -> int:
     """How many chunks the runs to do make (to start no more local workers than chunks), from
     the runs per group, without keeping them."""
     groups: dict[tuple, list] = {}
-    for block in _todo_blocks(plan, sv):
+    for block in todo_blocks(plan, sv):
         for r in block:
             g = groups.get(r.group_key())
             if g is None:

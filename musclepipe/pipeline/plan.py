@@ -14,7 +14,7 @@ sensitivity and identify studies).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -169,4 +169,67 @@ class Plan:
                    any(r.output.traces for r in runs))
 
 
-__all__ = ["Plan", "BLOCK", "ids_u64", "u64_hex", "arrow_u64", "isin_sorted", "summarised_u64", "traced_u64"]
+@dataclass
+class Survey:
+    """What the driver holds of a sweep while it runs: per run its id (uint64, 8 bytes) and
+    whether it is to run (1 byte), in the plan's order; the sorted ids summarised when it began."""
+
+    ids: np.ndarray
+    todo: np.ndarray
+    summarised: np.ndarray
+    models: set = field(default_factory=set)  # of the runs to do
+
+    @property
+    def n_todo(self) -> int:
+        return int(self.todo.sum())
+
+
+def complete_u64(data: Path, traces: bool) -> np.ndarray:
+    """Sorted ids of the complete runs: summarised, and traced when the sweep keeps traces."""
+    done = summarised_u64(data)
+    return done[isin_sorted(traced_u64(data), done)] if traces else done
+
+
+def survey(plan: Plan, data: Path, force: bool = False, record=None, stop=None) -> Survey:
+    """One pass over the plan's runs, a block at a time: their ids, which are to run (not
+    complete, or all with ``force``), and each block handed to ``record`` (the manifest being
+    written), if given.  A stop request ends it early (the survey is then partial)."""
+    summarised = summarised_u64(data)
+    done = summarised[isin_sorted(traced_u64(data), summarised)] if plan.traces else summarised
+    ids, todo, models = [], [], set()
+    for block in plan.row_blocks():
+        u = ids_u64([r[0] for r in block])
+        ids.append(u)
+        todo.append(np.ones(len(u), dtype=bool) if force else ~isin_sorted(done, u))
+        if todo[-1].any():
+            models.update({r[1] for r, t in zip(block, todo[-1]) if t})
+        if record is not None:
+            record.add(block, u)
+        if stop is not None and stop.requested:
+            break
+    cat = (lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dtype=dt))
+    return Survey(cat(ids, np.uint64), cat(todo, bool), summarised, models)
+
+
+def todo_blocks(plan: Plan, sv: Survey):
+    """The plan's runs that are to run, a block at a time (the runs made again, in the same order)."""
+    pos = 0
+    for block in plan.blocks():
+        mask = sv.todo[pos:pos + len(block)]
+        pos += len(block)
+        if mask.all():
+            yield block
+        elif mask.any():
+            yield [r for r, t in zip(block, mask) if t]
+
+
+def as_plan(config, runs, max_runs: int | None = None) -> Plan:
+    """``runs`` as a :class:`Plan`: a Plan as it is, a list of runs, or (None) the config's own
+    runs, made lazily."""
+    if isinstance(runs, Plan):
+        return runs
+    return Plan.of_config(config, max_runs) if runs is None else Plan.of_runs(config, list(runs))
+
+
+__all__ = ["Plan", "Survey", "survey", "todo_blocks", "as_plan", "complete_u64", "BLOCK", "ids_u64", "u64_hex",
+           "arrow_u64", "isin_sorted", "summarised_u64", "traced_u64"]
