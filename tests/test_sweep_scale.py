@@ -143,3 +143,24 @@ def test_a_dry_run_of_a_million_runs_lists_its_head_and_counts_in_bounded_memory
     peak_mb = int(peak_file.read_text()) / 1024
     assert peak_mb < 400, peak_mb  # a list of the runs: ~1.3 GB
     assert not (tmp_path / "D").exists()
+
+
+def test_ctrl_c_while_a_million_runs_are_surveyed_stops_at_once_and_leaves_nothing(tmp_path):
+    cfg = tmp_path / "million.toml"
+    cfg.write_text(_grid("million", 200_000, 2.0))
+    data = tmp_path / "data"
+    p = subprocess.Popen(cli("sweep", cfg, "--data", data, "--max-runs", "1000000"), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not (data / ".sweep.lock").exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)  # the lock is taken just before the survey
+    time.sleep(0.5)
+    assert p.poll() is None
+    os.killpg(p.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err, err
+    assert time.monotonic() - t0 < 5
+    assert "stopped before any run started (1000000 runs planned)" in err and "to resume" in err
+    assert not list((data / "sweeps").glob("*")) if (data / "sweeps").exists() else True
+    assert not list(data.rglob(".*.tmp"))

@@ -212,6 +212,9 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
                       chunk_size=chunk_size, progress=progress, heal=False, stop=stop)  # healed above, with its lines
     except InputError as exc:
         _fail(str(exc))
+    if not s.counted:  # a signal while the runs were being surveyed (or the lock awaited)
+        _fail(f"interrupted: stopped before any run started ({s.total} runs planned); "
+              f"run the same command again to resume", 130)
     rate = f", {s.computed / s.wall_s:.1f} runs/s" if s.computed and s.wall_s > 0 else ""
     mb = f", {s.bytes / 1e6:.1f} MB written" if s.bytes else ""
     typer.echo(f"sweep {s.name}: {s.total} runs: {s.computed} computed, {s.cached} already complete, "

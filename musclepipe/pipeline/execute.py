@@ -79,6 +79,7 @@ class Summary:
     manifest: str = ""
     quarantined: list = field(default_factory=list)  # damaged files moved aside before the sweep
     lost: str = ""  # why the executor stopped mid-sweep (a lost Dask scheduler), or ""
+    counted: bool = True  # False: stopped before its runs were surveyed (cached, missing unknown)
 
     @property
     def ok(self) -> bool:
@@ -230,11 +231,11 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
     # sweep that waited finds the runs the other one wrote complete
     lock = locks.acquire(data, stop, notify=_note_stderr, what=f"sweep {config.name}")
     held: list = []  # the backend, once there is one
-    sv = None
+    surveyed: list = []  # the survey, once made (a signal may end _execute after it)
     try:
         if not stop.requested:
-            sv = _execute(config, plan, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
-                          chunk_size, progress, summary, stop, held)
+            _execute(config, plan, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
+                     chunk_size, progress, summary, stop, held, surveyed)
     except KeyboardInterrupt:  # the first signal, in work done in this process (stop.raising)
         stop.interrupted()
     finally:
@@ -247,8 +248,13 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
         if lock is not None:
             lock.release()
     summary.interrupted = stop.requested
-    if sv is None or len(sv.ids) < plan.total:  # stopped before (or while) the runs were surveyed
-        sv = survey(plan, data, force)
+    sv = surveyed[0] if surveyed else None
+    if sv is None or len(sv.ids) < plan.total:
+        # stopped before (or while) the runs were surveyed: nothing ran, and counting them
+        # would take as long as the survey (a minute at 10^7 runs) after a Ctrl-C
+        summary.counted = False
+        summary.wall_s = time.perf_counter() - t_start
+        return summary
     summary.cached = plan.total - sv.n_todo
     if sv.n_todo or summary.interrupted or summary.lost:
         _count_on_disk(summary, data, plan, sv, force)
@@ -257,7 +263,7 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
 
 
 def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
-             chunk_size, progress, summary: Summary, stop: StopRequest, held: list) -> Survey:
+             chunk_size, progress, summary: Summary, stop: StopRequest, held: list, surveyed: list) -> Survey:
     """Survey the runs (writing the manifest's record meanwhile), start the executor (appended
     to ``held``), write the manifest and run the chunks."""
     from musclepipe.pipeline.record import RecordWriter
@@ -268,6 +274,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
     try:
         try:
             sv = survey(plan, data, force, record, stop)
+            surveyed.append(sv)
         except OSError as exc:
             raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
         if stop.requested:
