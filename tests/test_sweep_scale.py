@@ -123,6 +123,13 @@ def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after
     assert [row[2:6] for row in markdown_rows(st.stdout) if row[0] == "big"] == [[str(n), str(n), "0", "0"]], st.stdout
     v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
     assert v.returncode == 0 and "0 damaged" in v.stdout, (v.stdout, v.stderr)
+    # a damaged manifest, then a damaged record: each rebuilt from the config its runs record
+    for damaged in (manifest, data / "sweeps" / doc["record"]):
+        damaged.write_bytes(b"")
+        st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True, timeout=120)
+        assert "rebuilt from the config its runs record" in st.stderr, st.stderr
+        assert [row[2:6] for row in markdown_rows(st.stdout) if row[0] == "big"] == [[str(n), str(n), "0", "0"]], st
+        assert pq.ParquetFile(data / "sweeps" / doc["record"]).metadata.num_rows == n
 
 
 def test_a_dry_run_of_a_million_runs_lists_its_head_and_counts_in_bounded_memory(tmp_path):

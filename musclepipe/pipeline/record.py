@@ -107,9 +107,10 @@ class RecordWriter:
             self._tmp.unlink(missing_ok=True)
             self._tmp = None
 
-    def finish(self) -> Path:
+    def finish(self, expect: str | None = None) -> Path | None:
         """Write the manifest (and move the runs' file into place); its path.  An existing sound
-        manifest of the same digest is kept as it is."""
+        manifest of the same digest is kept as it is.  ``expect``: write nothing (and return
+        None) unless the runs' digest is this one (a manifest rebuilt under its old name)."""
         from musclepipe.pipeline.integrity import check_file
         from musclepipe.pipeline.io import write_json_atomic
 
@@ -118,6 +119,9 @@ class RecordWriter:
         ids.sort()
         digest = digest_u64(ids)
         del ids
+        if expect is not None and digest != expect:
+            self.discard()
+            return None
         base = self.data / SWEEPS / f"{self.config.name}.{digest}"
         path = base.with_name(base.name + ".json")
         runs_file = base.with_name(base.name + RUNS_SUFFIX)

@@ -219,8 +219,10 @@ def rebuild_manifest(data: Path, name: str) -> Path | None:
     config is gone or changed: the next ``sweep`` of it writes the manifest again)."""
     from musclepipe.pipeline.chunks import now_iso
     from musclepipe.pipeline.config import load_config
-    from musclepipe.pipeline.expand import expand
+    from musclepipe.pipeline.plan import Plan
+    from musclepipe.pipeline.record import RUNS_SUFFIX, RecordWriter
 
+    name = name[:-len(RUNS_SUFFIX)] + ".json" if name.endswith(RUNS_SUFFIX) else name  # a record file
     try:
         sweep_name, digest, _ = name.rsplit(".", 2)
     except ValueError:
@@ -228,15 +230,22 @@ def rebuild_manifest(data: Path, name: str) -> Path | None:
     for ctx in _sweep_contexts(data):
         if ctx.get("name") != sweep_name or not Path(ctx["config"]).is_file():
             continue
+        rec = None
         try:
             config = load_config(ctx["config"], ctx.get("overrides") or [])
-            if config.source_sha256 != ctx.get("config_sha256"):
+            if config.source_sha256 != ctx.get("config_sha256") or config.name != sweep_name:
                 continue  # edited since: its runs may be other runs
-            runs = expand(config)
+            rec = RecordWriter(Path(data), config, now_iso())
+            for block in Plan.of_config(config).row_blocks():  # a block at a time, as a sweep does
+                rec.add(block)
+            path = rec.finish(expect=digest)
+            if path is not None:
+                return path
         except (MusclepipeError, OSError):
             continue
-        if manifest_digest(r.run_id for r in runs) == digest and config.name == sweep_name:
-            return write_manifest(data, config, runs, now_iso())
+        finally:
+            if rec is not None:
+                rec.discard()
     return None
 
 
