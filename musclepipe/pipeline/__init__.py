@@ -8,9 +8,12 @@ hive-partitioned Parquet dataset, run in-process, on a local process pool or on 
 
 Modules: config (the TOML schema and its validation), axes (what each axis may hold, ranges),
 overrides (Hydra's grammar via hydra-core, and applying overrides), expand (config -> runs and
-their ids), chunks (runs grouped for one kernel call; what a worker does), executors
-(concurrent.futures executors: inline, process pool, Dask), execute (the sweep loop), store (the
-data directory), io (the one Parquet writer and metadata reader, atomic files), provenance.
+their ids), plan (a sweep's runs made a block at a time; ids as uint64), chunks (runs grouped for
+one kernel call; what a worker does), executors (concurrent.futures executors: inline, process
+pool, Dask), execute (the sweep loop), locks (one sweep at a time per data directory), record
+(the manifest, its runs as Parquet row groups), duplicates (repeated summary rows, for verify),
+store (the data directory), io (the one Parquet writer and metadata reader, atomic files),
+provenance.
 
 The names below are loaded on first use (PEP 562), so ``import musclepipe.pipeline`` costs
 nothing until one is used: pyarrow, pandas, hydra and distributed load only where they are needed.
@@ -31,7 +34,7 @@ _WHERE = {
     "Grid": "config", "Output": "config", "SweepConfig": "config", "config_from_dict": "config",
     "load_config": "config",
     "Summary": "execute", "run_sweep": "execute",
-    "Run": "expand", "expand": "expand", "make_run": "expand", "run_id_of": "expand",
+    "Run": "expand", "expand": "expand", "make_run": "expand", "run_id_of": "expand", "Plan": "plan",
     "parse_override": "overrides",
     "read_metadata": "io", "write_parquet": "io",
     "complete_ids": "store", "dataset": "store", "failed_ids": "store", "load_run": "store",
