@@ -127,3 +127,30 @@ def test_verify_reports_repeated_rows_and_repair_leaves_one_per_run(tmp_path):
     pd.testing.assert_frame_equal(after, before, check_exact=True)  # the rows kept are the rows
     v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
     assert v.returncode == 0 and "duplicate" not in v.stdout + v.stderr, (v.stdout, v.stderr)
+
+
+def test_rows_repeated_by_files_written_since_a_sweep_began_are_counted():
+    """What a Dask sweep checks at its end (a retried or orphaned task's file): only the files
+    written since it began are read."""
+    import tempfile
+
+    import numpy as np
+
+    from musclepipe.pipeline.duplicates import repeated_since
+    from musclepipe.pipeline.plan import summarised_u64
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        data = tmp / "data"
+        r = subprocess.run(cli("sweep", _config(tmp, "since", 2.0), "--data", data, "--jobs", "1"),
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        rows = read_summaries(data).to_pylist()
+        before = {f.name for f in summary_files(data)}
+        summarised = summarised_u64(data)
+        assert repeated_since(data, before, summarised) == 0
+        write_summaries(data, rows[:4], {})  # 4 runs summarised before the sweep began
+        assert repeated_since(data, before, summarised) == 4
+        write_summaries(data, rows[3:5], {})  # 2 more, one of them also in the file above
+        assert repeated_since(data, before, summarised) == 4 + 2 + 1
+        assert repeated_since(data, before, np.zeros(0, dtype=np.uint64)) == 1  # within the new files

@@ -93,6 +93,39 @@ def remove_duplicates(data: str | os.PathLike) -> Duplicates:
     return found
 
 
+def repeated_since(data: str | os.PathLike, before: set[str], summarised) -> int:
+    """Rows that files written since ``before`` (the summary files' names when a sweep began)
+    repeat: among themselves, or runs in ``summarised`` (the sorted uint64 ids summarised
+    then).  Reads only the new files' ``run_id`` column (8 bytes a run).  A Dask sweep asks this
+    at its end: a task that a lost client left running, or one retried while its first worker
+    still ran, may have written runs the sweep also wrote."""
+    import numpy as np
+
+    from musclepipe.pipeline.plan import arrow_u64, isin_sorted
+    from musclepipe.pipeline.summaries import summary_files
+
+    parts = []
+    for f in summary_files(Path(data)):
+        if f.name in before:
+            continue
+        try:
+            parts.append(arrow_u64(_read_ids(f)))
+        except (OSError, ValueError):
+            continue
+    if not parts:
+        return 0
+    new = np.concatenate(parts)
+    new.sort()
+    within = int((new[1:] == new[:-1]).sum()) if len(new) > 1 else 0
+    return within + int(isin_sorted(summarised, new).sum())
+
+
+def _read_ids(path: Path):
+    from musclepipe.pipeline.io import read_table
+
+    return read_table(path, columns=["run_id"]).column("run_id")
+
+
 def _ids(path: Path) -> list[str]:
     from musclepipe.pipeline.io import read_table
 
@@ -102,4 +135,4 @@ def _ids(path: Path) -> list[str]:
         return []  # unreadable: left out of the dataset (and of find_duplicates) as well
 
 
-__all__ = ["Duplicates", "find_duplicates", "remove_duplicates"]
+__all__ = ["Duplicates", "find_duplicates", "remove_duplicates", "repeated_since"]

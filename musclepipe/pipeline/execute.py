@@ -56,7 +56,7 @@ from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep
     todo_blocks,
 )
 from musclepipe.pipeline.store import remove_stale_temp_files
-from musclepipe.pipeline.summaries import drop_rewritten_u64
+from musclepipe.pipeline.summaries import drop_rewritten_u64, summary_files
 
 # ----------------------------------------------------------------------------- the sweep
 
@@ -318,6 +318,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
     if progress is not None:
         progress.start(plan.total, plan.total - sv.n_todo)
     in_flight: dict = {}  # future -> chunk
+    before = {f.name for f in summary_files(data)} if backend.lost is not None else None
     try:
         _drive(backend, chunks, in_flight, count, stop)
     except KeyboardInterrupt:  # the first signal, in a chunk computed in this process
@@ -329,7 +330,23 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
         if progress is not None:
             progress.note("interrupted: finishing running chunks")
         _wind_down(backend, in_flight, count, stop)
+    elif before is not None:
+        _remove_repeats(data, before, sv, summary)
     return sv
+
+
+def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> None:
+    """After a Dask sweep: rows its files repeat (:func:`.duplicates.repeated_since`) are removed
+    at once, under the lock the sweep holds, with one line; none is the usual case."""
+    from musclepipe.pipeline.duplicates import remove_duplicates, repeated_since
+
+    if repeated_since(data, before, sv.summarised):
+        try:
+            found = remove_duplicates(data)
+        except OSError as exc:
+            summary.errors.append((None, f"repeated summary rows left ({exc}); `musclepipe verify --repair` removes them"))
+            return
+        _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
 
 
 def _count_chunks(plan: Plan, sv: Survey, size) -> int:
