@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from musclepipe.pipeline import expand, load_config
-from musclepipe.pipeline.chunks import plan_chunks, stream_chunks
+from musclepipe.pipeline.chunks import chunk_sizer, plan_chunks, stream_chunks
 from musclepipe.pipeline.expand import expand_grid, iter_blocks, iter_row_blocks
 from musclepipe.pipeline.plan import arrow_u64, ids_u64, isin_sorted, summarised_u64
 from musclepipe.pipeline.record import INLINE_RUNS, digest_u64
@@ -66,13 +66,21 @@ def test_lazy_runs_are_expands_runs_in_its_order_with_its_grids_and_labels():
     assert any(len(r.grids) > 1 for r in thesis)  # the case the first-place pass is for
 
 
-def test_streamed_chunks_are_plan_chunks():
+def test_streamed_chunks_cut_each_group_in_order():
+    """Chunks made as blocks of runs arrive are each group's runs (those that may share a kernel
+    call) cut in order: the chunks of the whole list, whatever the blocks."""
     runs = expand(load_config(ROOT / "configs" / "thesis.toml"))
     blocks = [runs[i:i + 13] for i in range(0, len(runs), 13)]
     for size in (None, 3, 16):
-        a = plan_chunks(runs, "/x", False, {}, 2, size)
-        b = list(stream_chunks(blocks, len(runs), "/x", False, {}, 2, size))
-        assert sorted(tuple(r.run_id for r in c.runs) for c in a) == sorted(tuple(r.run_id for r in c.runs) for c in b)
+        sizer = chunk_sizer(len(runs), 2, size)
+        groups: dict = {}
+        for r in runs:
+            groups.setdefault(r.group_key(), []).append(r)
+        expected = sorted(tuple(r.run_id for r in g[i:i + sizer(g[0])])
+                          for g in groups.values() for i in range(0, len(g), sizer(g[0])))
+        got = sorted(tuple(r.run_id for r in c.runs) for c in stream_chunks(blocks, len(runs), "/x", False, {}, 2, size))
+        assert got == expected, size
+        assert sorted(tuple(r.run_id for r in c.runs) for c in plan_chunks(runs, "/x", False, {}, 2, size)) == expected
 
 
 def test_ids_as_integers_round_trip_and_the_digest_is_the_manifests():
