@@ -106,8 +106,9 @@ def sweep(
 def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_local, chunk_size, rrd,
            max_runs, strict, fmt=Format.auto) -> None:
     from musclepipe.errors import InputError
-    from musclepipe.pipeline import expand, load_config
+    from musclepipe.pipeline import load_config
     from musclepipe.pipeline.expand import MAX_RUNS
+    from musclepipe.pipeline.plan import Plan
 
     if strict:
         from musclepipe.cli.options import strict_warnings
@@ -117,7 +118,7 @@ def _sweep(stop, config, overrides, data, jobs, dry_run, force, scheduler, dask_
     try:
         with stop.raising():  # reading and expanding write nothing: a signal may stop them anywhere
             cfg = load_config(config, overrides or [])
-            runs = expand(cfg, max_runs=limit)
+            runs = Plan.of_config(cfg, max_runs=limit)  # counted, not made: made a block at a time
     except InputError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:
@@ -155,25 +156,44 @@ def _record(runs, data, rrd: Path) -> None:
     from musclepipe.pipeline.store import complete_ids, load_run
 
     done = complete_ids(Path(data))
-    ids = [r.run_id for r in runs if r.run_id in done]
+    ids = [r.run_id for block in runs.blocks() for r in block if r.run_id in done]
     if ids:
         write_recording((load_run(Path(data), i) for i in ids), rrd, every=10, recording_name=f"sweep {len(ids)} runs")
         typer.echo(f"wrote {rrd} ({len(ids)} runs)")
 
 
-def _dry_run(cfg, runs, data, fmt) -> None:
-    from musclepipe.pipeline.store import failed_ids
-    from musclepipe.pipeline.summaries import complete_runs
+#: runs a dry run lists (the counts are of all of them)
+DRY_RUN_HEAD = 20
 
-    done = complete_runs(Path(data), runs) if data else set()
-    failed = failed_ids(Path(data)) if data else {}
-    state = {r.run_id: ("complete" if r.run_id in done else "failed" if r.run_id in failed else "todo") for r in runs}
-    title = (f"sweep {cfg.name}: {len(runs)} runs from {len(cfg.grids)} grid(s)"
-             + (f"; in {data}: {sum(s == 'complete' for s in state.values())} complete, "
-                f"{sum(s == 'failed' for s in state.values())} failed, {sum(s == 'todo' for s in state.values())} to run"
-                if data else ""))
+
+def _dry_run(cfg, plan, data, fmt) -> None:
+    """The first DRY_RUN_HEAD runs and the counts of all, a block at a time (a 10^7-run sweep
+    is never held)."""
+    import numpy as np
+
+    from musclepipe.pipeline.execute import survey
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.store import failed_ids
+
+    head = []
+    for block in plan.blocks():
+        head += block[:DRY_RUN_HEAD - len(head)]
+        if len(head) >= DRY_RUN_HEAD:
+            break
+    state = {}
+    title = f"sweep {cfg.name}: {plan.total} runs from {len(cfg.grids)} grid(s)"
+    if data:
+        sv = survey(plan, Path(data))
+        failed = np.unique(ids_u64(list(failed_ids(Path(data)))))
+        is_failed = sv.todo & isin_sorted(failed, sv.ids)
+        n_failed = int(is_failed.sum())
+        title += f"; in {data}: {plan.total - sv.n_todo} complete, {n_failed} failed, {sv.n_todo - n_failed} to run"
+        for r, todo, bad in zip(head, sv.todo, is_failed):
+            state[r.run_id] = "failed" if bad else "todo" if todo else "complete"
     columns = ["run_id", "state", "run", "labels"] if data else ["run_id", "run", "labels"]
-    rows = [[r.run_id, *([state[r.run_id]] if data else []), r.describe(), "; ".join(r.labels)] for r in runs]
+    rows = [[r.run_id, *([state[r.run_id]] if data else []), r.describe(), "; ".join(r.labels)] for r in head]
+    if plan.total > len(head):
+        title += f" (the first {len(head)} listed)"
     emit_table(title, columns, rows, fmt)
 
 
@@ -192,6 +212,9 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
                       chunk_size=chunk_size, progress=progress, heal=False, stop=stop)  # healed above, with its lines
     except InputError as exc:
         _fail(str(exc))
+    if not s.counted:  # a signal while the runs were being surveyed (or the lock awaited)
+        _fail(f"interrupted: stopped before any run started ({s.total} runs planned); "
+              f"run the same command again to resume", 130)
     rate = f", {s.computed / s.wall_s:.1f} runs/s" if s.computed and s.wall_s > 0 else ""
     mb = f", {s.bytes / 1e6:.1f} MB written" if s.bytes else ""
     typer.echo(f"sweep {s.name}: {s.total} runs: {s.computed} computed, {s.cached} already complete, "
@@ -208,6 +231,10 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
     if s.interrupted:
         typer.echo(f"interrupted: {s.missing} runs missing; run the same command again to resume", err=True)
         raise typer.Exit(130)
+    if s.lost:
+        typer.echo(f"error: {s.lost}: {s.missing} runs not done (those written are kept); "
+                   f"run the same command again, with a scheduler, to resume", err=True)
+        raise typer.Exit(1)
     if rrd is not None:
         try:
             _record(runs, data, rrd)
@@ -251,19 +278,31 @@ def status(
         typer.echo(f"no readable sweep manifest in {data}: the next `musclepipe sweep` of each config writes it again")
     elif not manifests:
         typer.echo(f"no sweeps in {data} (no {root / 'sweeps'}/*.json)")
+    import numpy as np
+
+    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.record import manifest_ids, manifest_runs
+
+    # counted as sorted uint64 ids (8 bytes a run), not sets of strings: a manifest may list 10^7
+    done_u = np.unique(ids_u64(list(done)))
+    traced_u, failed_u = np.unique(ids_u64(list(traced))), np.unique(ids_u64(list(failed)))
     rows = []
     for m in manifests:
-        ids = [r["run_id"] for r in m.get("runs", [])]
-        c = sum(i in done for i in ids)
-        t = sum(i in traced for i in ids)
-        f = sum(i not in done and i in failed for i in ids)
+        try:
+            ids = manifest_ids(root, m)
+        except (OSError, ValueError) as exc:  # a record file gone or damaged: the next sweep writes it again
+            typer.echo(f"sweep {m.get('name', '?')}: cannot read its record {m.get('record')}: {exc}", err=True)
+            continue
+        is_done, is_failed = isin_sorted(done_u, ids), isin_sorted(failed_u, ids)
+        c, t = int(is_done.sum()), int(isin_sorted(traced_u, ids).sum())
+        f = int((~is_done & is_failed).sum())
         rows.append((m.get("name", "?"), m.get("digest", ""), len(ids), c, f, len(ids) - c - f, t,
-                     " ".join(m.get("overrides") or []) or "-", m))
+                     " ".join(m.get("overrides") or []) or "-", (m, ~is_done)))
     if rows:
         emit_table(f"sweeps in {data}", ["sweep", "id", "runs", "complete", "failed", "missing", "traced", "overrides"],
                    [r[:-1] for r in rows], fmt)
     if rows and verbose:
-        lost = [(m.get("name", "?"), r) for *_, m in rows for r in m.get("runs", []) if r["run_id"] not in done]
+        lost = [(m.get("name", "?"), r) for *_, (m, mask) in rows for r in manifest_runs(root, m, mask)]
         if lost:
             emit_table(f"runs not complete in {data}", ["sweep", "run_id", "state", "run", "error"],
                        [[name, r["run_id"], "failed" if r["run_id"] in failed else "missing", r.get("describe", ""),
@@ -284,16 +323,35 @@ def status(
 
 def verify(
     data: str = typer.Option(..., "--data", "-d", metavar="DIR", help="data directory of the sweeps"),
+    repair: bool = typer.Option(False, "--repair", help="also remove summary rows that repeat a run (one row per run stays)"),
 ) -> None:
     """Check every file in DIR whole (size and SHA-256 recorded when written, every Parquet page's
-    checksum); move damaged ones to DIR/quarantine (the next sweep recomputes them); exit 1 if any."""
-    import time
-
+    checksum); move damaged ones to DIR/quarantine (the next sweep recomputes them); report
+    summary rows that repeat a run (--repair removes them); exit 1 if anything is wrong."""
     from musclepipe.pipeline.integrity import dataset_files, read_record
 
     root = Path(data)
     if not root.is_dir():
         _fail(f"--data {data!r} is not a directory")
+    from musclepipe.pipeline import locks
+
+    # no sweep writes while the files are checked and repaired (a sweep waits, then resumes)
+    try:
+        lock = locks.acquire(root, notify=lambda line: typer.echo(line, err=True), what="verify")
+    except KeyboardInterrupt:
+        _fail("interrupted while waiting for the sweep that holds the data directory; nothing was changed", 130)
+    try:
+        _verify(root, data, repair, dataset_files, read_record)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _verify(root: Path, data: str, repair: bool, dataset_files, read_record) -> None:
+    import time
+
+    from musclepipe.pipeline.duplicates import find_duplicates, remove_duplicates
+
     t0 = time.perf_counter()
     files = list(dataset_files(root))
     unrecorded = sum(1 for f in files if f.suffix == ".parquet" and read_record(f) is None)
@@ -307,7 +365,16 @@ def verify(
                + (f" (moved to {root / 'quarantine'}; `musclepipe sweep` recomputes them)" if bad else "")
                + (f"; {unrecorded} without a recorded checksum (checked by footer and page checksums)"
                   if unrecorded else ""))
-    if bad:
+    try:
+        dups = remove_duplicates(root) if repair else find_duplicates(root)
+    except OSError as exc:
+        _fail(os_error_line(exc, "verify --repair" if repair else "verify"), 1)
+    if dups.rows and repair:
+        typer.echo(f"{data}: removed {dups.line()}; one row per run is left")
+    elif dups.rows:
+        typer.echo(f"{data}: {dups.line()}: readers count those runs more than once; "
+                   f"`musclepipe verify --repair` removes them", err=True)
+    if bad or (dups.rows and not repair):
         raise typer.Exit(1)
 
 

@@ -19,28 +19,44 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from musclepipe.errors import InputError
-from musclepipe.pipeline import executors
-from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up: for benchmarks/
+from musclepipe.pipeline import executors, locks
+from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up, plan_chunks: for benchmarks/
     Chunk,
     _end,
     _phase,
+    chunk_sizer,
     now_iso,
     plan_chunks,
     run_chunk,
+    stream_chunks,
     warm_up,
 )
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.provenance import provenance
-from musclepipe.pipeline.store import remove_stale_temp_files, write_manifest
-from musclepipe.pipeline.summaries import complete_runs, drop_rewritten, summarised_ids
+from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep's parts, for callers
+    Plan,
+    Survey,
+    as_plan,
+    complete_u64,
+    ids_u64,
+    isin_sorted,
+    survey,
+    todo_blocks,
+)
+from musclepipe.pipeline.store import remove_stale_temp_files
+from musclepipe.pipeline.summaries import drop_rewritten_u64, summary_files
 
 # ----------------------------------------------------------------------------- the sweep
 
@@ -62,10 +78,12 @@ class Summary:
     executor: str = ""
     manifest: str = ""
     quarantined: list = field(default_factory=list)  # damaged files moved aside before the sweep
+    lost: str = ""  # why the executor stopped mid-sweep (a lost Dask scheduler), or ""
+    counted: bool = True  # False: stopped before its runs were surveyed (cached, missing unknown)
 
     @property
     def ok(self) -> bool:
-        return not (self.failed or self.errors or self.missing or self.interrupted)
+        return not (self.failed or self.errors or self.missing or self.interrupted or self.lost)
 
 
 #: seconds that running chunks may take to finish after the first signal (a second one, or
@@ -97,7 +115,15 @@ def _drive(backend: executors.Backend, chunks: list[Chunk], in_flight: dict, cou
     while in_flight and not stop.requested:
         finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         _collect(finished, in_flight, count)
+        why = backend.lost() if backend.lost is not None else None
+        if why is not None:
+            raise BackendLost(why)
         top_up()
+
+
+class BackendLost(Exception):
+    """The executor can run nothing more (:attr:`executors.Backend.lost`): the sweep ends, and
+    what was written stays for the next one."""
 
 
 def _collect(finished, in_flight: dict, count) -> None:
@@ -127,6 +153,8 @@ def _wind_down(backend: executors.Backend, in_flight: dict, count, stop: StopReq
     while in_flight and not stop.hurry and time.monotonic() < deadline:
         finished, _ = cf.wait(in_flight, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         _collect(finished, in_flight, count)
+        if backend.lost is not None and backend.lost() is not None:
+            break  # nothing in flight can finish now
     backend.kill()
 
 
@@ -135,7 +163,6 @@ class _Counter:
     """Adds each chunk's outcomes to the summary and advances the progress bar."""
 
     summary: Summary
-    by_id: dict
     progress: object = None
 
     def __call__(self, chunk: Chunk, outcomes: list[dict] | None, error: str | None) -> None:
@@ -143,6 +170,7 @@ class _Counter:
         ok = bad = 0
         if error is not None:
             s.errors.append((None, f"{len(chunk.runs)} runs lost: {error}"))
+        by_id = None
         for o in outcomes or ():
             st = o["status"]
             if st == "ok":
@@ -154,21 +182,22 @@ class _Counter:
             elif st == "cached":
                 s.cached += 1
                 ok += 1
-            elif st == "failed":
-                s.failed.append((self.by_id[o["run_id"]], o["error"]))
-                bad += 1
             else:
-                s.errors.append((self.by_id[o["run_id"]], o["error"]))
+                by_id = by_id or {r.run_id: r for r in chunk.runs}
+                (s.failed if st == "failed" else s.errors).append((by_id[o["run_id"]], o["error"]))
                 bad += 1
         if self.progress is not None:
             self.progress.advance(ok, bad)
 
 
-def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike, *, jobs: int | None = None,
-              force: bool = False, scheduler: str | None = None, dask_local: int | None = None,
-              dask_cluster=None, chunk_size: int | None = None, progress=None, heal: bool = True,
-              stop: StopRequest | None = None) -> Summary:
+def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str | os.PathLike, *,
+              jobs: int | None = None, force: bool = False, scheduler: str | None = None,
+              dask_local: int | None = None, dask_cluster=None, chunk_size: int | None = None, progress=None,
+              heal: bool = True, stop: StopRequest | None = None, max_runs: int | None = None) -> Summary:
     """Run what is missing of ``runs`` into ``data_dir``; return a :class:`Summary`.
+
+    ``runs``: a list (``expand(config)``, ``point_runs``), or None for the config's own runs,
+    made a block at a time and never held whole (:mod:`.plan`; refused above ``max_runs``).
 
     ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.integrity.heal`,
     the cheap check), so that this sweep recomputes their runs; they are listed in
@@ -181,31 +210,32 @@ def run_sweep(config: SweepConfig, runs: list[Run], data_dir: str | os.PathLike,
     set (the CLI's, installed for the whole command); by default one installed for this call.
     A stop ends the sweep with ``Summary.interrupted``; it is never raised."""
     stop = StopRequest() if stop is None else stop
+    plan = as_plan(config, runs, max_runs)
     with stop.installed():
-        return _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+        return _run_sweep(config, plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
                           progress, heal, stop)
 
 
-def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size, progress,
-               heal, stop: StopRequest) -> Summary:
+def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
+               progress, heal, stop: StopRequest) -> Summary:
     t_start = time.perf_counter()
     data = Path(data_dir).resolve()
-    summary = Summary(config.name, len(runs))
+    summary = Summary(config.name, plan.total)
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
     if heal and data.is_dir():
         from musclepipe.pipeline.integrity import heal as _heal
 
         summary.quarantined = [str(p.path) for p in _heal(data)]
-    summarised = summarised_ids(data)
-    done = complete_runs(data, runs, summarised)
-    todo = runs if force else [r for r in runs if r.run_id not in done]
-    summary.cached = len(runs) - len(todo)
+    # one sweep at a time writes here (.locks): taken before reading what is complete, so a
+    # sweep that waited finds the runs the other one wrote complete
+    lock = locks.acquire(data, stop, notify=_note_stderr, what=f"sweep {config.name}")
     held: list = []  # the backend, once there is one
+    surveyed: list = []  # the survey, once made (a signal may end _execute after it)
     try:
         if not stop.requested:
-            _execute(config, runs, todo, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-                     progress, summarised, summary, stop, held)
+            _execute(config, plan, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
+                     chunk_size, progress, summary, stop, held, surveyed)
     except KeyboardInterrupt:  # the first signal, in work done in this process (stop.raising)
         stop.interrupted()
     finally:
@@ -215,36 +245,63 @@ def _run_sweep(config, runs, data_dir, jobs, force, scheduler, dask_local, dask_
             backend.close()
         if stop.requested:
             remove_stale_temp_files(data)  # what killed workers were writing
+        if lock is not None:
+            lock.release()
     summary.interrupted = stop.requested
-    if todo or summary.interrupted:
-        _count_on_disk(summary, data, runs, todo, force)
+    sv = surveyed[0] if surveyed else None
+    if sv is None or len(sv.ids) < plan.total:
+        # stopped before (or while) the runs were surveyed: nothing ran, and counting them
+        # would take as long as the survey (a minute at 10^7 runs) after a Ctrl-C
+        summary.counted = False
+        summary.wall_s = time.perf_counter() - t_start
+        return summary
+    summary.cached = plan.total - sv.n_todo
+    if sv.n_todo or summary.interrupted or summary.lost:
+        _count_on_disk(summary, data, plan, sv, force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
 
 
-def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-             progress, summarised, summary: Summary, stop: StopRequest, held: list) -> None:
-    """Write the manifest, start the executor (appended to ``held``) and run the chunks."""
-    backend = None
-    if todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
-        backend = executors.dask(scheduler, dask_local, dask_cluster)  # before anything is written
-        held.append(backend)
+def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
+             chunk_size, progress, summary: Summary, stop: StopRequest, held: list, surveyed: list) -> Survey:
+    """Survey the runs (writing the manifest's record meanwhile), start the executor (appended
+    to ``held``), write the manifest and run the chunks."""
+    from musclepipe.pipeline.record import RecordWriter
+    from musclepipe.pipeline.store import check_data_dir
+
+    check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
+    record = RecordWriter(data, config, now_iso())
     try:
-        (data / ("runs" if any(r.output.traces for r in runs) else "summary")).mkdir(parents=True, exist_ok=True)
-        summary.manifest = str(write_manifest(data, config, runs, now_iso()))
-        remove_stale_temp_files(data)
-    except OSError as exc:
-        raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
-    if not todo or stop.requested:
-        return
-    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), len(todo))
-    chunks = plan_chunks(todo, str(data), force, {}, workers, chunk_size)
+        try:
+            sv = survey(plan, data, force, record, stop)
+            surveyed.append(sv)
+        except OSError as exc:
+            raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
+        if stop.requested:
+            return sv
+        backend = None
+        if sv.n_todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
+            backend = executors.dask(scheduler, dask_local, dask_cluster)  # before the manifest is written
+            held.append(backend)
+        try:
+            (data / ("runs" if plan.traces else "summary")).mkdir(parents=True, exist_ok=True)
+            summary.manifest = str(record.finish())
+            remove_stale_temp_files(data)
+        except OSError as exc:
+            raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
+    finally:
+        record.discard()
+    if not sv.n_todo or stop.requested:
+        return sv
+    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), sv.n_todo)
     if backend is None:
         if progress is not None:
             progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
-            warm_up({r.model for r in todo})  # forked workers inherit the loaded kernels
-        workers = min(workers, len(chunks))
+            warm_up(sv.models)  # forked workers inherit the loaded kernels
+        size = chunk_sizer(sv.n_todo, workers, chunk_size)
+        n_chunks = _count_chunks(plan, sv, size)
+        workers = min(workers, n_chunks)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
@@ -254,32 +311,73 @@ def _execute(config, runs, todo, data: Path, data_dir, jobs, force, scheduler, d
         "provenance": provenance(backend.name),
     }
     # rows already written are not written again (a traced sweep over summarised runs)
-    if force:
-        summarised = drop_rewritten(data, {r.run_id for r in todo})
-    chunks = [Chunk(c.data_dir, c.runs, c.force, context, frozenset(r.run_id for r in c.runs) & summarised)
-              for c in chunks]
-    count = _Counter(summary, {r.run_id: r for r in todo}, progress)
+    summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if force else sv.summarised
+    chunks = stream_chunks(todo_blocks(plan, sv), sv.n_todo, str(data), force, context, workers, chunk_size,
+                           summarised if plan.traces or force else None)
+    count = _Counter(summary, progress)
     if progress is not None:
-        progress.start(len(runs), summary.cached)
+        progress.start(plan.total, plan.total - sv.n_todo)
     in_flight: dict = {}  # future -> chunk
+    before = {f.name for f in summary_files(data)} if backend.lost is not None else None
     try:
         _drive(backend, chunks, in_flight, count, stop)
     except KeyboardInterrupt:  # the first signal, in a chunk computed in this process
         stop.interrupted()
+    except BackendLost as exc:
+        summary.lost = str(exc)
+        return sv
     if stop.requested:
         if progress is not None:
             progress.note("interrupted: finishing running chunks")
         _wind_down(backend, in_flight, count, stop)
+    elif before is not None:
+        _remove_repeats(data, before, sv, summary)
+    return sv
 
 
-def _count_on_disk(summary: Summary, data: Path, runs: list[Run], todo: list[Run], force: bool) -> None:
+def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> None:
+    """After a Dask sweep: rows its files repeat (:func:`.duplicates.repeated_since`) are removed
+    at once, under the lock the sweep holds, with one line; none is the usual case."""
+    from musclepipe.pipeline.duplicates import remove_duplicates, repeated_since
+
+    if repeated_since(data, before, sv.summarised):
+        try:
+            found = remove_duplicates(data)
+        except OSError as exc:
+            summary.errors.append((None, f"repeated summary rows left ({exc}); `musclepipe verify --repair` removes them"))
+            return
+        _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
+
+
+def _count_chunks(plan: Plan, sv: Survey, size) -> int:
+    """How many chunks the runs to do make (to start no more local workers than chunks), from
+    the runs per group, without keeping them."""
+    groups: dict[tuple, list] = {}
+    for block in todo_blocks(plan, sv):
+        for r in block:
+            g = groups.get(r.group_key())
+            if g is None:
+                groups[r.group_key()] = [size(r), 1]
+            else:
+                g[1] += 1
+        if len(groups) and sum(math.ceil(n / s) for s, n in groups.values()) > 64:
+            break  # enough to keep any local pool busy
+    return sum(math.ceil(n / s) for s, n in groups.values())
+
+
+def _count_on_disk(summary: Summary, data: Path, plan: Plan, sv: Survey, force: bool) -> None:
     """``computed`` and ``missing`` from the runs complete on disk now: chunks that finished
     while a stop was handled, or in a worker killed before it could report, count too."""
-    done = complete_runs(data, runs)
+    done = complete_u64(data, plan.traces)
+    there = isin_sorted(done, sv.ids)
     if not force:
-        summary.computed = sum(r.run_id in done for r in todo)
-    failed_ids = {r.run_id for r, _ in summary.failed}
-    summary.missing = sum(1 for r in runs if r.run_id not in done and r.run_id not in failed_ids)
+        summary.computed = int((there & sv.todo).sum())
+    failed = isin_sorted(np.unique(ids_u64([r.run_id for r, _ in summary.failed])), sv.ids)
+    summary.missing = int((~there & ~failed).sum())
+
+
+def _note_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _cpu_count() -> int:

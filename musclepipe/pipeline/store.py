@@ -179,23 +179,19 @@ def manifest_digest(run_ids) -> str:
 
 
 def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
+    """The manifest of a sweep whose runs are in hand (:mod:`.record`; a sweep writes its own
+    as it plans its runs)."""
+    from musclepipe.pipeline.plan import BLOCK
+    from musclepipe.pipeline.record import RecordWriter
+
     check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
-    digest = manifest_digest(r.run_id for r in runs)
-    path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
-    if path.exists() and check_file(path) is None:  # a damaged one is written again
-        return path
-    write_json_atomic(path, {
-        "name": config.name,
-        "description": config.description,
-        "config": None if config.path is None else str(Path(config.path).resolve()),
-        "config_sha256": config.source_sha256,
-        "overrides": list(config.overrides),
-        "created": created,
-        "digest": digest,
-        "runs": [{"run_id": r.run_id, "path": f"{RUNS}/{r.relpath}", "describe": r.describe(),
-                  "labels": list(r.labels)} for r in runs],
-    })
-    return path
+    rec = RecordWriter(Path(data), config, created)
+    try:
+        for i in range(0, len(runs), BLOCK):
+            rec.add([(r.run_id, r.model, r.frequency, r.describe(), r.labels) for r in runs[i:i + BLOCK]])
+        return rec.finish()
+    finally:
+        rec.discard()
 
 
 def _sweep_contexts(data: Path):
@@ -223,8 +219,10 @@ def rebuild_manifest(data: Path, name: str) -> Path | None:
     config is gone or changed: the next ``sweep`` of it writes the manifest again)."""
     from musclepipe.pipeline.chunks import now_iso
     from musclepipe.pipeline.config import load_config
-    from musclepipe.pipeline.expand import expand
+    from musclepipe.pipeline.plan import Plan
+    from musclepipe.pipeline.record import RUNS_SUFFIX, RecordWriter
 
+    name = name[:-len(RUNS_SUFFIX)] + ".json" if name.endswith(RUNS_SUFFIX) else name  # a record file
     try:
         sweep_name, digest, _ = name.rsplit(".", 2)
     except ValueError:
@@ -232,15 +230,22 @@ def rebuild_manifest(data: Path, name: str) -> Path | None:
     for ctx in _sweep_contexts(data):
         if ctx.get("name") != sweep_name or not Path(ctx["config"]).is_file():
             continue
+        rec = None
         try:
             config = load_config(ctx["config"], ctx.get("overrides") or [])
-            if config.source_sha256 != ctx.get("config_sha256"):
+            if config.source_sha256 != ctx.get("config_sha256") or config.name != sweep_name:
                 continue  # edited since: its runs may be other runs
-            runs = expand(config)
+            rec = RecordWriter(Path(data), config, now_iso())
+            for block in Plan.of_config(config).row_blocks():  # a block at a time, as a sweep does
+                rec.add(block)
+            path = rec.finish(expect=digest)
+            if path is not None:
+                return path
         except (MusclepipeError, OSError):
             continue
-        if manifest_digest(r.run_id for r in runs) == digest and config.name == sweep_name:
-            return write_manifest(data, config, runs, now_iso())
+        finally:
+            if rec is not None:
+                rec.discard()
     return None
 
 
@@ -255,7 +260,7 @@ def read_manifests(data: Path) -> list[dict]:
                 m = json.loads(f.read_text())
             except (OSError, ValueError):
                 continue
-            if not (isinstance(m, dict) and isinstance(m.get("runs"), list)):
+            if not (isinstance(m, dict) and (isinstance(m.get("runs"), list) or isinstance(m.get("record"), str))):
                 continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)
