@@ -51,9 +51,13 @@ def _reference(cfg):
     return [(i, tuple(grids[i]), tuple(labels[i]), r.config) for i, r in runs.items()]
 
 
-def test_lazy_runs_are_expands_runs_in_its_order_with_its_grids_and_labels():
-    """Several grids that share runs (the thesis config) and one grid with a parameter axis."""
-    for path, overrides in ((ROOT / "configs" / "thesis.toml", []), (ROOT / "configs" / "example.toml", [])):
+def test_lazy_runs_are_expands_runs_in_its_order_with_its_grids_and_labels(tmp_path):
+    """Several grids that share runs (the thesis config), one grid with a parameter axis, and grids
+    with an excitation (its own key in the run id and the description)."""
+    exc = tmp_path / "exc.toml"
+    exc.write_text('[sweep]\nname = "exc"\nmodels = [4]\nfrequencies = [100]\nloads = [1.0, 2.0]\nduration = 0.05\n'
+                   '[[sweep.grid]]\nexcitation = 0.5\n[[sweep.grid]]\nexcitation = {times = [0, 0.02], levels = [0, 1]}\n')
+    for path, overrides in ((ROOT / "configs" / "thesis.toml", []), (ROOT / "configs" / "example.toml", []), (exc, [])):
         cfg = load_config(path, overrides)
         runs = expand(cfg)
         lazy = [r for b in iter_blocks(cfg, block=7) for r in b]
