@@ -1,13 +1,15 @@
 """Weighted output-error least squares over all trials at once, multi-start, with linearised
-(Gauss-Newton) 95 % intervals and a model-fit check.
+(Gauss-Newton) 95 % intervals that hold under correlated residuals, a model-fit check whose
+power grows with the data, and a refit with a wider prior where a parameter ends on its bound.
 
 The cost is sum over trials and samples of ((sim - data) / sigma)^2 for the total length and
 the tendon force (:mod:`musclepipe.studies.identify.forward`), minimised by
 :func:`scipy.optimize.least_squares` (trust-region reflective, inside the prior's bounds) from
 the prior's nominal point and from ``starts - 1`` points drawn uniformly in the bounds.  The
-covariance is s^2 (J^T J)^-1 on the unknowns the data reach, with J the whitened Jacobian at the
-optimum and s^2 = SSR / (N - p); the residual-to-noise ratio sqrt(SSR / N) is ~1 when the model
-explains the data down to the noise measured in the hold.
+covariance (:mod:`.residuals`) is a sandwich with a Newey-West meat per trial (``"hac"``) or
+s^2 (J^T J)^-1 (``"iid"``), on the unknowns the data reach, J the whitened Jacobian at the
+optimum.  The fit check (:mod:`.residuals`) compares the residuals with the noise measured on
+samples the fit does not need; when it fails no node is claimed identified.
 """
 
 from __future__ import annotations
@@ -21,12 +23,12 @@ import numpy as np
 from scipy import optimize, stats
 
 from musclepipe.studies.identify import noise as noise_mod
+from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.forward import Forward, Simulated
 from musclepipe.studies.identify.fvform import NodeForm
-from musclepipe.studies.identify.prior import Prior, default_prior
+from musclepipe.studies.identify.prior import Prior, default_prior, widened
 from musclepipe.studies.identify.trials import Trial, check_trials
 
-MISFIT_RATIO = 1.1  # residual / noise above this: the model does not explain the data
 MAX_HALFWIDTH = 0.03  # fv/fv(0) interval half-width above which a node is not claimed identified
 Z95 = float(stats.norm.ppf(0.975))
 #: Fitted time after the release, stage by stage (None: all): an oscillation's phase error grows
@@ -38,6 +40,8 @@ NOISE_FLOOR = 1e-9
 #: Stop when an iteration lowers the cost by less than FTOL of it: with ~N/2 = 8000 that is
 #: 0.08, far below a change the data could tell (a cost change of 0.5 is one sd of chi^2/2 ... 1).
 FTOL = 1e-5  # noise-free (simulated) data: whitening stays finite; the fit check then warns
+COVARIANCES = ("hac", "iid")
+ON_BOUND = 0.005  # a parameter within 0.5 % of a bound (relative to the bound) is on it
 
 
 @dataclass
@@ -64,17 +68,27 @@ class Identification:
     starts: list[float]  # cost of every start
     seconds: float
     evaluations: int
+    covariance: str = "hac"
+    #: per trial and channel ("length", "force"): residual autocorrelation at residuals.LAGS
+    acf: list[tuple[str, str, np.ndarray]] = ()
+    lags: list[int] = ()  # Newey-West bandwidth per trial
+    checks: tuple[rs.ChannelCheck, ...] = ()
+    bounds: dict[str, tuple[float, float]] = None  # name -> (low, high) physical, as finally fitted
+    on_bound: dict[str, bool] = None
+    widened: list[str] = ()  # what the prior widening did, one line each
 
     @property
     def fits(self) -> bool:
-        return self.ratio_to_noise <= MISFIT_RATIO
+        return all(c.ok for c in self.checks)
 
     def warning(self) -> str | None:
         if self.fits:
             return None
-        return (f"warning: the model does not fit these data (residual/noise {self.ratio_to_noise:.3g} > "
-                f"{MISFIT_RATIO}; length {self.ratio_by_signal[0]:.3g}, force {self.ratio_by_signal[1]:.3g}): "
-                "its structure or fixed parameters differ from the muscle's, so the intervals are not trustworthy")
+        worst = max(self.checks, key=lambda c: max(c.z_variance, c.z_low_frequency))
+        return (f"warning: the model does not fit these data ({worst.channel}: variance z {worst.z_variance:.3g}, "
+                f"low-frequency z {worst.z_low_frequency:.3g} > {rs.Z_MISFIT:.3g}; residual/noise "
+                f"{self.ratio_to_noise:.3g}): its structure, fv form or fixed parameters differ from the muscle's, "
+                "so no fv node is claimed identified")
 
 
 def _solve(fw: Forward, x0: np.ndarray, max_nfev: int):
@@ -124,44 +138,128 @@ def _covariance(J: np.ndarray, active: np.ndarray, s2: float) -> np.ndarray:
     return cov
 
 
+def _rows(fw: Forward) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per trial, the residual rows of its length and its force samples (sample for sample)."""
+    rows, at = [], 0
+    for keep in fw.keep:
+        n = int(keep.sum())
+        rows.append((np.arange(at, at + n), np.arange(at + n, at + 2 * n)))
+        at += 2 * n
+    return rows
+
+
+def _segments(r: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+    """r split into its runs of consecutive True in mask."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > 1) + 1
+    return [r[part] for part in np.split(idx, cut)]
+
+
+def fit_checks(trials: list[Trial], fw: Forward, r: np.ndarray, given: bool) -> tuple[rs.ChannelCheck, ...]:
+    """The fit check of :mod:`.residuals`, on the samples the noise levels were not read from."""
+    rows = _rows(fw)
+    rest = noise_mod.uses_rest(trials)
+    Ls = noise_mod.length_samples(trials)
+    Fs, f_dof = noise_mod.force_samples(trials)
+    seg_l, seg_f = [], []
+    for t, keep, (il, jf) in zip(trials, fw.keep, rows):
+        tk = t.time_s[keep]
+        seg_l += _segments(r[il], tk >= t.release_time_s)
+        seg_f += _segments(r[jf], ~noise_mod.force_window(t, rest)[keep])
+    rate = float(np.median([t.rate_hz for t in trials]))
+    n_l = None if given else sum(d.size - 1 for d in Ls)
+    n_f = None if given else f_dof
+    return (rs.check_channel("length", seg_l, rs.pooled_rho(Ls), n_l, rate),
+            rs.check_channel("force", seg_f, rs.pooled_rho(Fs), n_f, rate))
+
+
+def _fit(trials, prior, sig, starts, seed, max_nfev, x_start=None):
+    """Every start's staged fit; the best result, its costs and the simulate_batch calls."""
+    fw = Forward(trials, prior, sig)
+    if x_start is not None:
+        x0s = [np.clip(x_start, fw.lower, fw.upper)]
+    else:
+        rng = np.random.default_rng(seed)
+        x0s = [fw.x0.copy()]
+        for _ in range(max(1, starts) - 1):
+            x0 = rng.uniform(fw.lower, fw.upper)
+            # fv unknowns start near the prior table: far-off tables are not a plausible muscle
+            x0[:fw.n_fv] = np.clip(fw.x0[:fw.n_fv] * rng.uniform(0.8, 1.2, fw.n_fv), fw.lower[:fw.n_fv],
+                                   fw.upper[:fw.n_fv])
+            x0s.append(x0)
+    # the starts run side by side: the kernel releases the GIL, so each core takes one
+    with ThreadPoolExecutor(max_workers=min(len(x0s), os.cpu_count() or 1)) as pool:
+        done = list(pool.map(lambda x0: _one_start(Forward(trials, prior, sig), x0, max_nfev), x0s))
+    best = min(done, key=lambda d: d[1])[0]
+    fw.calls = sum(n for _, _, n in done)
+    return fw, best.x.copy(), [c for _, c, _ in done]
+
+
+def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
+    """Per free parameter (and the force scale): (at its low bound, at its high bound)."""
+    out = {}
+    for j in range(fw.n_fv, x.size):
+        lo, hi = fw.lower[j], fw.upper[j]
+        out[fw.names[j]] = (abs(x[j] - lo) <= ON_BOUND * abs(lo), abs(x[j] - hi) <= ON_BOUND * abs(hi))
+    return out
+
+
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
-             starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH) -> Identification:
+             starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH,
+             covariance: str = "hac", prior_widen: float = 4.0) -> Identification:
     """fv/fv(0), the force scale and the free parameters from quick-release trials (module doc).
 
     ``noise``: (length mm, force N) standard deviations; default estimated from the data
-    (:mod:`musclepipe.studies.identify.noise`).  A node is ``identified`` when it lies within the
-    filtered CE velocities the fitted runs explore and its 95 % half-width is <= ``max_halfwidth``.
+    (:mod:`musclepipe.studies.identify.noise`).  A node is ``identified`` when the fit check
+    passes, it lies within the filtered CE velocities the fitted runs explore and its 95 %
+    half-width is <= ``max_halfwidth``.  ``covariance``: "hac" or "iid" (:mod:`.residuals`).
+    A free parameter that ends within 0.5 % of a bound is refitted once with that bound widened
+    ``prior_widen`` times (:func:`~musclepipe.studies.identify.prior.widened`; 1: never).
     """
+    if covariance not in COVARIANCES:
+        raise ValueError(f"covariance {covariance!r} is not one of {COVARIANCES}")
     t0 = time.perf_counter()
     trials = check_trials(list(trials))
     prior = default_prior() if prior is None else prior
     given = noise is not None
     sig = tuple(float(s) for s in (noise if given else noise_mod.estimate(trials)))
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
-    fw = Forward(trials, prior, sig)
-    rng = np.random.default_rng(seed)
-    x0s = [fw.x0.copy()]
-    for _ in range(max(1, starts) - 1):
-        x0 = rng.uniform(fw.lower, fw.upper)
-        # fv unknowns start near the prior table: far-off tables are not a plausible muscle
-        x0[:fw.n_fv] = np.clip(fw.x0[:fw.n_fv] * rng.uniform(0.8, 1.2, fw.n_fv), fw.lower[:fw.n_fv], fw.upper[:fw.n_fv])
-        x0s.append(x0)
-    # the starts run side by side: the kernel releases the GIL, so each core takes one
-    with ThreadPoolExecutor(max_workers=min(len(x0s), os.cpu_count() or 1)) as pool:
-        done = list(pool.map(lambda x0: _one_start(Forward(trials, prior, sig), x0, max_nfev), x0s))
-    costs = [c for _, c, _ in done]
-    best = min(done, key=lambda d: d[1])[0]
-    fw.calls = sum(n for _, _, n in done)
-    x = best.x.copy()
+    fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
+    calls = fw.calls
+    notes = []
+    hit = {k: v for k, v in _on_bound(fw, x).items() if any(v) and k != "force_scale"}
+    if hit and prior_widen > 1:
+        sides = {k: ("low" if v[0] else "high") for k, v in hit.items()}
+        wider, notes = widened(prior, sides, prior_widen)
+        phys = {**fw.parameters(x)}
+        x_start = np.concatenate([x[:fw.n_fv + 1], [phys[f.name] / f.nominal for f in wider.free]])
+        fw2, x2, costs2 = _fit(trials, wider, sig, 1, seed, max_nfev, x_start)
+        calls += fw2.calls
+        notes.append(f"refitted from the optimum with the wider prior: cost {min(costs):.6g} -> {min(costs2):.6g}")
+        fw, x, prior, costs = fw2, x2, wider, costs + costs2
     fw.set_window(None)
     sim = fw.evaluate(x)
     active = fw.active(x, sim.vf_range)
     # unknowns the fitted runs never reach: back to the prior (nothing in the data moved them)
     x[:fw.n_fv] = np.where(active[:fw.n_fv], x[:fw.n_fv], fw.form.x0)
-    J = np.vstack([fw.jacobian(x, sim), fw.prior_jacobian()])
-    N, p = sim.residuals.size, int(active.sum())
-    ssr = float(sim.residuals @ sim.residuals)
-    cov = _covariance(J, np.ones(x.size, bool), max(1.0, ssr / max(1, N - p)))
+    Jd = fw.jacobian(x, sim)
+    P = fw.prior_jacobian()
+    r = sim.residuals
+    N, p = r.size, int(active.sum())
+    ssr = float(r @ r)
+    rows = _rows(fw)
+    acf, lags = [], []
+    for t, (il, jf) in zip(trials, rows):
+        a_l, a_f = rs.autocorrelation(r[il]), rs.autocorrelation(r[jf])
+        acf += [(t.name, "length", a_l), (t.name, "force", a_f)]
+        lags.append(rs.bandwidth(il.size, max(a_l[0], a_f[0])))
+    if covariance == "hac":
+        cov = rs.sandwich(Jd, r, P, rows, lags)
+    else:
+        cov = _covariance(np.vstack([Jd, P]), np.ones(x.size, bool), max(1.0, ssr / max(1, N - p)))
+    checks = fit_checks(trials, fw, r, given)
     nf = fw.n_fv
     G = fw.form.gradient(x[:nf])
     cov_fv = cov[:nf, :nf]
@@ -170,21 +268,23 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     nodes = fw.form.nodes
     lo, hi = sim.vf_range
     ratio_sd[nodes == 0.0] = 0.0  # fv/fv(0) = 1 at v = 0 by definition
-    identified = (nodes >= lo) & (nodes <= hi) & np.isfinite(ratio_sd) & (Z95 * ratio_sd <= max_halfwidth)
+    fit_ok = all(c.ok for c in checks)
+    identified = (fit_ok & (nodes >= lo) & (nodes <= hi) & np.isfinite(ratio_sd)
+                  & (Z95 * ratio_sd <= max_halfwidth))
     identified |= nodes == 0.0
     params = {"force_scale": (float(x[nf]), float(np.sqrt(cov[nf, nf])), 1.0)}
+    bounds = {"force_scale": (float(fw.lower[nf]), float(fw.upper[nf]))}
     for j, f in enumerate(prior.free):
         i = nf + 1 + j
         params[f.name] = (f.nominal * float(x[i]), f.nominal * float(np.sqrt(cov[i, i])), f.nominal)
+        bounds[f.name] = (f.low, f.high)
+    on_bound = {k: bool(any(v)) for k, v in _on_bound(fw, x).items()}
     by = []
     for part in (0, 1):  # length, force residuals of every trial
-        chunks, at = [], 0
-        for keep in fw.keep:
-            n = int(keep.sum())
-            chunks.append(sim.residuals[at + part * n:at + (part + 1) * n])
-            at += 2 * n
-        r = np.concatenate(chunks)
-        by.append(float(np.sqrt(r @ r / r.size)))
+        rr = np.concatenate([r[rw[part]] for rw in rows])
+        by.append(float(np.sqrt(rr @ rr / rr.size)))
+    fw.calls = calls
     return Identification(fw.frequency, fw.names, x, cov, nodes, fw.ratios(x), ratio_sd, identified, sim.vf_range,
                           sig, given, float(np.sqrt(ssr / N)), (by[0], by[1]), sim, trials, prior, params, costs,
-                          time.perf_counter() - t0, fw.calls)
+                          time.perf_counter() - t0, fw.calls, covariance, acf, lags, checks, bounds, on_bound,
+                          notes)

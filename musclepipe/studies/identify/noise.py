@@ -29,16 +29,21 @@ def _pooled(sq: float, dof: int) -> float:
     return float(np.sqrt(sq / dof)) if dof > 0 else float("nan")
 
 
-def length_noise(trials: list[Trial]) -> float:
-    sq, dof = 0.0, 0
+def length_samples(trials: list[Trial]) -> list[np.ndarray]:
+    """Per trial, the length's deviations from its mean before the release (noise alone)."""
+    out = []
     for t in trials:
         held = t.length_mm[t.time_s < t.release_time_s]
-        sq += float(np.sum((held - held.mean()) ** 2))
-        dof += held.size - 1
-    return _pooled(sq, dof)
+        out.append(held - held.mean())
+    return out
 
 
-def _periodic_residual(t: np.ndarray, y: np.ndarray, frequency: float) -> tuple[float, int]:
+def length_noise(trials: list[Trial]) -> float:
+    samples = length_samples(trials)
+    return _pooled(sum(float(d @ d) for d in samples), sum(d.size - 1 for d in samples))
+
+
+def _periodic_residual(t: np.ndarray, y: np.ndarray, frequency: float) -> tuple[np.ndarray, int]:
     rate = 1.0 / np.median(np.diff(t))
     k_max = int(np.floor((0.5 * rate - 1e-9) / frequency))
     tc = (t - t.mean()) / max(float(np.ptp(t)), 1e-12)  # scaled: the columns stay well conditioned
@@ -48,20 +53,40 @@ def _periodic_residual(t: np.ndarray, y: np.ndarray, frequency: float) -> tuple[
         cols += [np.cos(w), np.sin(w), tc * np.cos(w), tc * np.sin(w)]
     A = np.column_stack(cols)
     coef, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ coef
-    return float(r @ r), y.size - A.shape[1]
+    return y - A @ coef, y.size - A.shape[1]
+
+
+def force_window(t: Trial, use_rest: bool) -> np.ndarray:
+    """Which of the trial's samples the force noise is read from (pre-stimulus rest, or the late hold)."""
+    if use_rest:
+        return t.time_s < 0
+    return (t.time_s >= max(0.0, t.release_time_s - LATE_HOLD_S)) & (t.time_s < t.release_time_s)
+
+
+def uses_rest(trials: list[Trial]) -> bool:
+    return sum(int(np.sum(t.time_s < 0)) for t in trials) >= MIN_REST * len(trials)
+
+
+def force_samples(trials: list[Trial]) -> tuple[list[np.ndarray], int]:
+    """Per trial, the force's noise samples (rest minus its mean, or the late hold's residual from
+    the drift and harmonics), and the pooled degrees of freedom."""
+    rest = uses_rest(trials)
+    out, dof = [], 0
+    for t in trials:
+        w = force_window(t, rest)
+        if rest:
+            r = t.force_N[w] - t.force_N[w].mean()
+            d = r.size - 1
+        else:
+            r, d = _periodic_residual(t.time_s[w], t.force_N[w], t.frequency_hz)
+        out.append(r)
+        dof += d
+    return out, dof
 
 
 def force_noise(trials: list[Trial]) -> float:
-    rest = [t.force_N[t.time_s < 0] for t in trials]
-    if sum(r.size for r in rest) >= MIN_REST * len(trials):
-        return _pooled(sum(float(np.sum((r - r.mean()) ** 2)) for r in rest), sum(r.size - 1 for r in rest))
-    sq, dof = 0.0, 0
-    for t in trials:
-        w = (t.time_s >= max(0.0, t.release_time_s - LATE_HOLD_S)) & (t.time_s < t.release_time_s)
-        s, d = _periodic_residual(t.time_s[w], t.force_N[w], t.frequency_hz)
-        sq, dof = sq + s, dof + d
-    return _pooled(sq, dof)
+    samples, dof = force_samples(trials)
+    return _pooled(sum(float(r @ r) for r in samples), dof)
 
 
 def estimate(trials: list[Trial]) -> tuple[float, float]:

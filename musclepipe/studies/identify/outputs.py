@@ -1,13 +1,17 @@
-"""An identification's files: fv.csv, parameters.csv, correlation.csv, summary.txt, fit.png."""
+"""An identification's files: fv.csv, parameters.csv, correlation.csv, summary.txt, summary.json,
+fit.png; each written to a temporary name and moved into place (a reader never sees half a file)."""
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from musclepipe.model.relations import THESIS_RELATIONS
+from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.fit import Z95, Identification
 
 
@@ -18,9 +22,12 @@ def fv_table(res: Identification) -> pd.DataFrame:
 
 
 def parameter_table(res: Identification) -> pd.DataFrame:
-    rows = [{"name": k, "estimate": e, "ci_low": e - Z95 * sd, "ci_high": e + Z95 * sd, "nominal": nom}
+    """One row per unknown but the fv table's: estimate, 95 % interval, nominal value, and whether
+    it ended within 0.5 % of a bound of the prior it was finally fitted with."""
+    rows = [{"name": k, "estimate": e, "ci_low": e - Z95 * sd, "ci_high": e + Z95 * sd, "nominal": nom,
+             "on_bound": bool((res.on_bound or {}).get(k, False))}
             for k, (e, sd, nom) in res.parameters.items()]
-    return pd.DataFrame(rows, columns=["name", "estimate", "ci_low", "ci_high", "nominal"])
+    return pd.DataFrame(rows, columns=["name", "estimate", "ci_low", "ci_high", "nominal", "on_bound"])
 
 
 def correlation_table(res: Identification) -> pd.DataFrame:
@@ -43,9 +50,41 @@ def summary_lines(res: Identification) -> list[str]:
              f"explored_filtered_velocity_cm_s = {res.vf_range[0]:.4g} .. {res.vf_range[1]:.4g}",
              f"identified_nodes_cm_s = {', '.join(f'{v:g}' for v in res.nodes[res.identified])}",
              f"start_costs = {', '.join(f'{c:.6g}' for c in res.starts)}",
-             f"seconds = {res.seconds:.1f}  (simulate_batch calls: {res.evaluations})"]
+             f"covariance = {res.covariance}" + ("  (sandwich, Newey-West meat per trial; lags "
+                                                 f"{', '.join(map(str, res.lags))})" if res.covariance == "hac" else
+                                                 "  (s^2 (J^T J)^-1)"),
+             f"fit_ok = {str(res.fits).lower()}  (each z <= {rs.Z_MISFIT:.3g})"]
+    for c in res.checks:
+        lines.append(f"fit_check {c.channel}: noise lag-1 autocorrelation {c.noise_rho:.3f}; variance {c.mean_square:.4f} "
+                     f"over {c.n_test} samples, z {c.z_variance:.2f}; low frequency {c.block_ratio:.4f} over "
+                     f"{c.n_blocks} blocks of {c.block}, z {c.z_low_frequency:.2f}")
+    lines += [f"prior: {n}" for n in res.widened]
+    lines += [f"on_bound: {k}" for k, v in (res.on_bound or {}).items() if v]
+    lines.append("residual_autocorrelation (trial, channel: lags " + ", ".join(map(str, rs.LAGS)) + ")")
+    lines += [f"  {name}, {ch}: {', '.join(f'{v:+.3f}' for v in a)}" for name, ch, a in res.acf]
+    lines.append(f"seconds = {res.seconds:.1f}  (simulate_batch calls: {res.evaluations})")
     w = res.warning()
     return lines + ([w] if w else [])
+
+
+def summary_json(res: Identification) -> dict:
+    """The machine-readable summary: fit_ok, the fit check, the autocorrelations, the bounds."""
+    return {"frequency_hz": res.frequency, "trials": len(res.trials), "fit_ok": bool(res.fits),
+            "covariance": res.covariance, "newey_west_lags": [int(v) for v in res.lags],
+            "noise_length_mm": res.noise[0], "noise_force_N": res.noise[1], "noise_given": res.noise_given,
+            "residual_to_noise": res.ratio_to_noise,
+            "fit_check": [{"channel": c.channel, "noise_rho": c.noise_rho, "n_test": c.n_test,
+                           "mean_square": c.mean_square, "z_variance": c.z_variance, "block": c.block,
+                           "n_blocks": c.n_blocks, "block_ratio": c.block_ratio,
+                           "z_low_frequency": c.z_low_frequency, "ok": c.ok} for c in res.checks],
+            "z_threshold": rs.Z_MISFIT,
+            "residual_autocorrelation": [{"trial": n, "channel": ch, "lags": list(rs.LAGS),
+                                          "acf": [float(v) for v in a]} for n, ch, a in res.acf],
+            "explored_filtered_velocity_cm_s": list(map(float, res.vf_range)),
+            "identified_nodes_cm_s": [float(v) for v in res.nodes[res.identified]],
+            "on_bound": [k for k, v in (res.on_bound or {}).items() if v],
+            "bounds": {k: list(v) for k, v in (res.bounds or {}).items()},
+            "prior_widened": list(res.widened), "seconds": res.seconds}
 
 
 def plot(res: Identification, path: Path) -> None:
@@ -88,13 +127,23 @@ def plot(res: Identification, path: Path) -> None:
     plt.close(fig)
 
 
+def _atomic(path: Path, write) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
 def write_outputs(res: Identification, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / n for n in ("fv.csv", "parameters.csv", "correlation.csv", "summary.txt", "fit.png")]
-    fv_table(res).to_csv(paths[0], index=False)
-    parameter_table(res).to_csv(paths[1], index=False)
-    correlation_table(res).to_csv(paths[2])
-    paths[3].write_text("\n".join(summary_lines(res)) + "\n")
-    plot(res, paths[4])
-    return paths
+    writers = {"fv.csv": lambda p: fv_table(res).to_csv(p, index=False),
+               "parameters.csv": lambda p: parameter_table(res).to_csv(p, index=False),
+               "correlation.csv": lambda p: correlation_table(res).to_csv(p),
+               "summary.txt": lambda p: p.write_text("\n".join(summary_lines(res)) + "\n"),
+               "summary.json": lambda p: p.write_text(json.dumps(summary_json(res), indent=1) + "\n"),
+               "fit.png": lambda p: plot(res, p)}
+    return [_atomic(out / name, w) for name, w in writers.items()]

@@ -143,3 +143,27 @@ def load_prior(path: str | Path) -> Prior:
         if any(b <= a for a, b in zip(nodes, nodes[1:])) or 0.0 not in nodes:
             raise InputError(f"{where}: fv velocity_cm_s must increase strictly and include 0")
     return Prior(free_t, fixed, form, nodes)
+
+
+def widened(prior: Prior, sides: Mapping[str, str], factor: float) -> tuple[Prior, list[str]]:
+    """The prior with each named parameter's bound on ``sides[name]`` ("low" or "high") moved
+    ``factor`` times as far from the nominal value: in log scale for a positive parameter (so a
+    low bound stays > 0: 0.75 x nominal widened 4 x is 0.75^4 = 0.32 x, 1.25 x is 2.44 x), else
+    linearly, a non-negative one's low bound stopping at 0.  Also one line per change."""
+    free, notes = [], []
+    for f in prior.free:
+        side = sides.get(f.name)
+        if side is None:
+            free.append(f)
+            continue
+        p = BY_NAME[f.name]
+        old = f.low if side == "low" else f.high
+        if old > 0 and f.nominal > 0:
+            new = f.nominal * (old / f.nominal) ** factor
+        else:
+            new = f.nominal + factor * (old - f.nominal)
+            if side == "low" and (p.nonnegative or p.positive):
+                new = max(new, 0.0)
+        free.append(Free(f.name, f.nominal, new if side == "low" else f.low, new if side == "high" else f.high))
+        notes.append(f"{f.name} ended on its {side} bound {old:.6g}: bound widened {factor:g} x to {new:.6g}")
+    return Prior(tuple(free), prior.fixed, prior.form, prior.nodes_cm_s), notes

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from musclepipe.model.relations import THESIS_RELATIONS, Relations
+from musclepipe.model.relations import THESIS_RELATIONS, Relations, interp_extrap
 from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import RunSpec, auto_substeps, simulate_batch
 from musclepipe.model.parameters import resolve
@@ -53,6 +53,56 @@ class Muscle:
 
     def overrides(self) -> dict:
         return {**self.parameters, "filter_taps": float(self.filter_taps)}
+
+    def ratio_at(self, v) -> np.ndarray:
+        """The hidden fv/fv(0) at velocities v (cm/s), as the simulator reads its table."""
+        return interp_extrap(self.nodes, self.ratios, v)
+
+
+#: the dense grid a continuous hidden fv is tabulated on (cm/s): 0.5 cm/s apart, to +-66
+DENSE_CM_S = tuple(float(v) for v in np.round(np.arange(-66.0, 66.0 + 1e-9, 0.5), 6))
+
+
+def hill_curve(v, vmax: float, k: float, fecc: float, ve: float) -> np.ndarray:
+    """fv/fv(0): Hill (1938), (f + k)(v + k vmax) = (1 + k) k vmax, for shortening (v > 0);
+    1 + (fecc - 1) (-v) / (ve - v) for lengthening (the FitzHugh (1977) / Katz (1939) saturating
+    branch, from 1 at v = 0 to the plateau fecc)."""
+    v = np.asarray(v, float)
+    vs, vl = np.maximum(v, 0.0), np.minimum(v, 0.0)
+    short = (1 + k) * k * vmax / (vs + k * vmax) - k
+    length = 1 + (fecc - 1) * (-vl) / (ve - vl)
+    return np.where(v >= 0, short, length)
+
+
+def hill_muscle(rng: np.random.Generator, frequency: int = 100) -> tuple[Muscle, tuple[float, ...]]:
+    """A hidden muscle whose fv is a continuous Hill curve (vmax U(35, 55) cm/s, k U(0.2, 0.4),
+    eccentric plateau U(1.3, 1.6) reached at U(3, 8) cm/s), tabulated every 0.5 cm/s; the other
+    parameters drawn as :func:`hidden_muscle` does.  Also the Hill parameters."""
+    base = hidden_muscle(rng, frequency)
+    h = (rng.uniform(35, 55), rng.uniform(0.2, 0.4), rng.uniform(1.3, 1.6), rng.uniform(3, 8))
+    ratios = tuple(float(r) for r in hill_curve(DENSE_CM_S, *h))
+    return Muscle(frequency, DENSE_CM_S, ratios, base.fv0, base.parameters, base.filter_taps), h
+
+
+def sagged(muscle: Muscle, depth: float = 0.002) -> Muscle:
+    """The muscle with fv lowered by ``depth`` x fv(0) halfway between its nodes (the table then
+    has the midpoints as nodes too): a shape no table on the original nodes can take."""
+    x = np.asarray(muscle.nodes, float)
+    y = np.asarray(muscle.ratios, float)
+    mid = 0.5 * (x[1:] + x[:-1])
+    xs = np.sort(np.concatenate([x, mid]))
+    ys = interp_extrap(x, y, xs) - np.isin(xs, mid) * depth
+    return Muscle(muscle.frequency, tuple(map(float, xs)), tuple(map(float, ys)), muscle.fv0, muscle.parameters,
+                  muscle.filter_taps)
+
+
+def off_prior(muscle: Muscle, scale: dict | None = None) -> Muscle:
+    """The muscle with parameters scaled outside the default prior's +-25 % (default: the
+    tendon stiffness x 1.4, the parallel damper x 0.6, both relative to the thesis values)."""
+    scale = {"se_stiffness": 1.4, "pe_damping": 0.6} if scale is None else scale
+    p = resolve()
+    params = {**muscle.parameters, **{k: p[k] * v for k, v in scale.items()}}
+    return Muscle(muscle.frequency, muscle.nodes, muscle.ratios, muscle.fv0, params, muscle.filter_taps)
 
 
 def hidden_muscle(rng: np.random.Generator, frequency: int = 100, filter_taps: int = 500) -> Muscle:
@@ -90,12 +140,12 @@ def isometric_force(muscle: Muscle, hold_ce_m: float | None = None, release_s: f
 
 def thesis_trials(muscle: Muscle, rng: np.random.Generator, fractions=LOAD_FRACTIONS, length_noise_mm: float = 1e-3,
                   force_noise_frac: float = 0.01, rate_hz: float = 1000.0, offset_s: float = 3.5e-4,
-                  duration: float = 1.2, refine: int = TRUTH_SUBSTEPS) -> list[Trial]:
+                  duration: float = 1.2, refine: int = TRUTH_SUBSTEPS, rho: float = 0.0) -> list[Trial]:
     """Noisy trials of the thesis protocol on ``muscle`` (module doc); noise in 1 um and 1 % of
-    the measured isometric force by default."""
+    the measured isometric force by default, AR(1) with lag-1 correlation ``rho`` (0: white)."""
     fmax = isometric_force(muscle, refine=refine)
     frames = run_protocol(muscle, [q * fmax for q in fractions], duration=duration, refine=refine)
-    return [measured(fr, f"load{j}", rng, rate_hz, length_noise_mm, force_noise_frac * fmax, offset_s)
+    return [measured(fr, f"load{j}", rng, rate_hz, length_noise_mm, force_noise_frac * fmax, offset_s, rho)
             for j, fr in enumerate(frames)]
 
 
@@ -120,10 +170,10 @@ def protocol_frames(muscle: Muscle, protocol: Protocol, refine: int = TRUTH_SUBS
 
 def protocol_trials(muscle: Muscle, protocol: Protocol, rng: np.random.Generator | None, length_noise_mm: float = 1e-3,
                     force_noise_frac: float = 0.01, rate_hz: float = 1000.0, offset_s: float = 3.5e-4,
-                    refine: int = TRUTH_SUBSTEPS) -> list[Trial]:
+                    refine: int = TRUTH_SUBSTEPS, rho: float = 0.0) -> list[Trial]:
     """Trials of any protocol on ``muscle`` as a rig records them (as :func:`thesis_trials`); the
     force noise is ``force_noise_frac`` of the isometric force at the thesis's clamp (50 mm),
     i.e. one transducer whatever the protocol."""
     sigma_f = force_noise_frac * isometric_force(muscle, refine=refine)
-    return [measured(fr, f"trial{j}", rng, rate_hz, length_noise_mm, sigma_f, offset_s)
+    return [measured(fr, f"trial{j}", rng, rate_hz, length_noise_mm, sigma_f, offset_s, rho)
             for j, fr in enumerate(protocol_frames(muscle, protocol, refine))]

@@ -149,12 +149,25 @@ def to_frame(trials: list[Trial]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
+def _ar1(z: np.ndarray, rho: float) -> np.ndarray:
+    """White Gaussian z as a stationary AR(1) with lag-1 correlation rho and z's variance."""
+    if rho == 0.0:
+        return z
+    from scipy.signal import lfilter
+
+    c = math.sqrt(1 - rho * rho)
+    return np.concatenate([z[:1], lfilter([c], [1.0, -rho], z[1:], zi=[rho * z[0]])[0]])
+
+
 def measured(frame: pd.DataFrame, name: str, rng: np.random.Generator | None = None, rate_hz: float = 1000.0,
-             length_noise_mm: float = 0.0, force_noise_N: float = 0.0, offset_s: float = 0.0) -> Trial:
+             length_noise_mm: float = 0.0, force_noise_N: float = 0.0, offset_s: float = 0.0,
+             rho: float = 0.0) -> Trial:
     """A simulated Model 9 frame as an experimenter's trial: resampled at ``rate_hz`` from
     ``offset_s`` (linear interpolation of the solver's samples; the default rate divides the
-    solver's 10 kHz, so it is plain decimation), with independent Gaussian noise added.  Only the
-    protocol (frequency, load, release time) is taken from the frame's attrs."""
+    solver's 10 kHz, so it is plain decimation), with Gaussian noise added: independent from
+    sample to sample, or with ``rho`` > 0 a stationary AR(1) with that lag-1 correlation and the
+    same marginal sd.  Only the protocol (frequency, load, release time) is taken from the frame's
+    attrs."""
     meta = frame.attrs["musclepipe"]
     t_sim = frame["time_s"].to_numpy()
     n = int(math.floor((t_sim[-1] - offset_s) * rate_hz + 1e-9)) + 1
@@ -162,7 +175,7 @@ def measured(frame: pd.DataFrame, name: str, rng: np.random.Generator | None = N
     length = np.interp(t, t_sim, frame["total_length_mm"].to_numpy())
     force = np.interp(t, t_sim, frame["se_force_N"].to_numpy())
     if rng is not None:
-        length = length + rng.normal(0.0, length_noise_mm, n)
-        force = force + rng.normal(0.0, force_noise_N, n)
+        length = length + _ar1(rng.normal(0.0, length_noise_mm, n), rho)
+        force = force + _ar1(rng.normal(0.0, force_noise_N, n), rho)
     return Trial(name, int(meta["frequency_hz"]), float(meta["load_N"]), float(meta["parameters"]["release_time"]),
                  t, length, force)

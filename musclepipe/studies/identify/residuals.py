@@ -1,0 +1,158 @@
+"""What the fit's residuals say: their autocorrelation, a covariance that holds when they are
+correlated, and whether the model explains the data.
+
+**Covariance.**  The sandwich A^-1 M A^-1 with A = J^T J (the whitened Jacobian, the weak fv
+prior's rows included) and a Newey-West (Bartlett-kernel HAC) meat per trial: the scores
+g_t = sum over the channels of J_t r_t at each sample time t of a trial, M = sum over trials of
+sum over lags |l| <= L of (1 - |l| / (L + 1)) sum_t g_t g_{t-l}^T, plus the prior's P^T P.  The
+trials are independent (one sweep of the rig each); within a trial the samples need not be.
+The bandwidth L is Andrews' (1991) AR(1) plug-in for the Bartlett kernel,
+1.1447 (alpha n)^(1/3), alpha = 4 rho^2 / ((1 - rho)^2 (1 + rho)^2), with rho the trial's lag-1
+residual autocorrelation (the larger of its two channels), and never below Newey and West's
+4 (n / 100)^(2/9).  With white residuals the sandwich is s^2 (J^T J)^-1 up to its sampling
+noise (``--covariance iid`` keeps that one, max(1, SSR / (N - p)) as s^2).
+
+**Fit check.**  The noise levels come from samples the model does not need (the clamped length
+before the release; the force's late hold, or pre-stimulus rest); the test uses only the other
+samples, so it is a comparison of two independent estimates of one variance.  Two statistics per
+channel, each a z score against its distribution when the model is right and the noise is
+stationary with the AR(1) autocorrelation measured on the noise samples themselves:
+
+- *variance*: the mean squared whitened residual over the test samples, against 1;
+- *low frequency*: the mean of the whitened residuals over blocks of ``BLOCK_S`` (longer where
+  the noise is correlated: at least 5 correlation lengths), squared and summed over blocks, against
+  its chi-square; a misfit is smooth in time, so it adds coherently within a block where the
+  noise averages out, and the test's power grows with the number of blocks, i.e. with the data.
+
+The fit passes when every z is below :data:`Z_MISFIT` (a one-sided 0.001 / 4 level: four
+tests).  Correlated noise moves neither statistic (its autocorrelation is measured and allowed
+for); a model error moves both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+ALPHA = 1e-3  # a fit that is right fails the check once in a thousand data sets
+Z_MISFIT = float(stats.norm.isf(ALPHA / 4))
+BLOCK_S = 0.01  # the low-frequency test's shortest block
+RHO_MAX = 0.97  # correlations above this are treated as this (a bandwidth that stays finite)
+LAGS = (1, 2, 5, 10)  # autocorrelation lags reported
+
+
+def autocorrelation(x: np.ndarray, lags=LAGS) -> np.ndarray:
+    """Sample autocorrelation of x (its mean removed) at ``lags``."""
+    x = np.asarray(x, float) - np.mean(x)
+    d = float(x @ x)
+    return np.array([float(x[k:] @ x[:-k]) / d if 0 < k < x.size and d > 0 else 0.0 for k in lags])
+
+
+def pooled_rho(series: list[np.ndarray]) -> float:
+    """Lag-1 autocorrelation pooled over series (each its own mean removed), clipped to [0, RHO_MAX]."""
+    num = den = 0.0
+    for s in series:
+        s = np.asarray(s, float) - np.mean(s)
+        num += float(s[1:] @ s[:-1])
+        den += float(s @ s)
+    return float(np.clip(num / den if den > 0 else 0.0, 0.0, RHO_MAX))
+
+
+def bandwidth(n: int, rho: float) -> int:
+    """Newey-West lags: Andrews' AR(1) plug-in for the Bartlett kernel, at least 4 (n/100)^(2/9)."""
+    rho = float(np.clip(rho, 0.0, RHO_MAX))
+    alpha = 4 * rho ** 2 / ((1 - rho) ** 2 * (1 + rho) ** 2)
+    L = max(1.1447 * (alpha * n) ** (1 / 3), 4 * (n / 100) ** (2 / 9))
+    return int(min(np.ceil(L), n - 1))
+
+
+def newey_west(g: np.ndarray, lags: int) -> np.ndarray:
+    """sum_{|l| <= lags} (1 - |l|/(lags+1)) sum_t g_t g_{t-l}^T for scores g (samples x unknowns)."""
+    S = g.T @ g
+    for l in range(1, lags + 1):
+        G = g[l:].T @ g[:-l]
+        S += (1 - l / (lags + 1)) * (G + G.T)
+    return S
+
+
+def _pinv_active(A: np.ndarray, active: np.ndarray) -> np.ndarray:
+    p = A.shape[0]
+    inv = np.full((p, p), np.nan)
+    a = np.flatnonzero(active)
+    w, V = np.linalg.eigh(A[np.ix_(a, a)])
+    keep = w > w.max() * 1e-20
+    inv[np.ix_(a, a)] = (V[:, keep] / w[keep]) @ V[:, keep].T
+    return inv
+
+
+def sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray, trial_rows: list[tuple[np.ndarray, np.ndarray]],
+             lags: list[int]) -> np.ndarray:
+    """HAC covariance (module doc).  ``trial_rows``: per trial the row indices of its length and
+    force residuals, sample for sample; ``lags``: the bandwidth per trial."""
+    A = J.T @ J + P.T @ P
+    M = P.T @ P
+    for (il, jf), L in zip(trial_rows, lags):
+        g = J[il] * r[il, None] + J[jf] * r[jf, None]
+        M += newey_west(g, L)
+    active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
+    Ai = _pinv_active(A, active)
+    Ai0 = np.nan_to_num(Ai)
+    cov = Ai0 @ M @ Ai0
+    n, p = r.size, int(active.sum())
+    cov *= n / max(1, n - p)  # the small-sample correction (scores use fitted residuals)
+    cov[~np.isfinite(Ai)] = np.nan
+    return cov
+
+
+def ar1_mean_var(B: int, rho: float) -> float:
+    """Variance of the mean of B consecutive samples of a unit-variance AR(1)."""
+    k = np.arange(1, B)
+    return float((B + 2 * np.sum((B - k) * rho ** k)) / B ** 2)
+
+
+def kappa(rho: float) -> float:
+    """Variance of the mean square of n unit-variance AR(1) Gaussian samples, times n / 2."""
+    return (1 + rho ** 2) / (1 - rho ** 2)
+
+
+@dataclass(frozen=True)
+class ChannelCheck:
+    """One channel's fit check: test samples, mean square, its z, blocks, low-frequency z."""
+
+    channel: str
+    noise_rho: float  # lag-1 autocorrelation of the noise samples
+    n_test: int
+    mean_square: float
+    z_variance: float
+    block: int  # samples per block
+    n_blocks: int
+    block_ratio: float  # the block statistic over its expectation
+    z_low_frequency: float
+
+    @property
+    def ok(self) -> bool:
+        return self.z_variance <= Z_MISFIT and self.z_low_frequency <= Z_MISFIT
+
+
+def check_channel(channel: str, segments: list[np.ndarray], noise_rho: float, n_noise: int | None,
+                  rate_hz: float) -> ChannelCheck:
+    """The two statistics (module doc) on the whitened test ``segments`` (each contiguous);
+    ``n_noise``: the samples the noise level was estimated from (None: it was given)."""
+    rho = float(np.clip(noise_rho, 0.0, RHO_MAX))
+    x = np.concatenate(segments) if segments else np.zeros(0)
+    n = x.size
+    ms = float(x @ x / n) if n else 1.0
+    est = 0.0 if n_noise is None else 2 * kappa(rho) / max(1, n_noise)
+    z_var = (ms - 1.0) / np.sqrt(2 * kappa(rho) / max(1, n) + est) if n else 0.0
+    B = max(int(round(BLOCK_S * rate_hz)), int(np.ceil(5 * (1 + rho) / (1 - rho))))
+    means = [s[i:i + B].mean() for s in segments for i in range(0, s.size - B + 1, B)]
+    nb = len(means)
+    if nb:
+        X = float(np.sum(np.square(means))) / ar1_mean_var(B, rho)
+        ratio = X / nb
+        z_lf = (ratio - 1.0) / np.sqrt(2.0 / nb + est)
+    else:
+        ratio, z_lf = 1.0, 0.0
+    return ChannelCheck(channel, rho, n, ms, float(z_var), B, nb, float(ratio), float(z_lf))
