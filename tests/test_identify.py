@@ -137,7 +137,7 @@ def test_outputs_and_cli(hidden_cases, tmp_path):
     par = pd.read_csv(tmp_path / "o" / "parameters.csv")
     assert list(par.columns) == ["name", "estimate", "ci_low", "ci_high", "nominal"]
     assert {"force_scale", "se_stiffness", "load_mass"} <= set(par.name)
-    assert (tmp_path / "o" / "fit.png").stat().st_size > 10_000 and len(paths) == 5
+    assert (tmp_path / "o" / "fit.png").stat().st_size > 10_000 and len(paths) == 8
     # the file route gives the same trials to the estimator (a CSV round trip, no fit here)
     from musclepipe.studies.identify.trials import from_frame
     back = from_frame(to_frame(trials))

@@ -257,7 +257,7 @@ def test_hill_form_recovers_a_hidden_hill_curve(designed_fits):
 
 
 @pytest.mark.parametrize("text, words", [
-    ('[fv]\nform = "hyperbola"\n', "fv form 'hyperbola' is not one of nodes, hill"),
+    ('[fv]\nform = "hyperbola"\n', "fv form 'hyperbola' is not one of nodes, table, hill, spline"),
     ('[fv]\nform = "hill"\nshape = 2\n', "[fv] takes form and velocity_cm_s"),
     ('[fv]\nform = "hill"\nvelocity_cm_s = [-5, 5, 10]\n', "must increase strictly and include 0"),
 ])

@@ -1,21 +1,25 @@
 """``musclepipe identify``: fv and the muscle's parameters from quick-release trials (a thin layer
-over :mod:`musclepipe.studies.identify`; docs/identify.md).  Bad input: one line, exit 2."""
+over :mod:`musclepipe.studies.identify`; docs/identify.md).  Bad input: one line, exit 2; with
+``--strict``, a fit that fails the fit check exits 3 (after writing its files)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
+MISFIT_EXIT = 3
+
 
 def identify(
-    trials: Optional[Path] = typer.Argument(None, help="CSV or Parquet: trial, frequency_hz, load_N, release_time_s, time_s, total_length_mm, force_N"),
-    out: Path = typer.Option(..., "--out", "-o", help="directory for fv.csv, parameters.csv, correlation.csv, summary.txt, fit.png"),
+    trials: Optional[Path] = typer.Argument(None, help="CSV/TSV/TXT, Parquet or MAT: trial, frequency_hz, load_N, release_time_s, time_s, total_length_mm, force_N (other names with --map; units in header brackets)"),
+    out: Path = typer.Option(..., "--out", "-o", help="directory for fv.csv, parameters.csv, correlation.csv, trials.csv, forms.csv, summary.txt, summary.json, fit.png"),
+    map_: Optional[List[str]] = typer.Option(None, "--map", help="OURS=THEIRS: the file's name for one of our columns (repeatable)"),
     prior: Optional[Path] = typer.Option(None, "--prior", help="PRIORS.toml: free parameters, nominal values, bounds, fv form"),
     data: Optional[Path] = typer.Option(None, "--data", help="take the thesis protocol's trials from this quick-release sweep dataset instead"),
     config: Optional[Path] = typer.Option(None, "--config", help="with --data: every Model 9 run of this protocol config (e.g. configs/identify-protocol.toml) instead of the thesis protocol's"),
-    frequency: int = typer.Option(100, "--frequency", "-f", help="with --data: the frequency's trials"),
+    frequency: Optional[int] = typer.Option(None, "--frequency", "-f", help="with --data: the frequency's trials (default 100); with TRIALS: the frequency of a file without a frequency column"),
     rate_hz: float = typer.Option(1000.0, "--rate-hz", help="with --data: resample (decimate) to this rate"),
     length_noise_um: float = typer.Option(1.0, "--length-noise-um", help="with --data: Gaussian length noise added (um)"),
     force_noise: float = typer.Option(0.01, "--force-noise", help="with --data: Gaussian force noise added (fraction of Fmax)"),
@@ -23,6 +27,11 @@ def identify(
     noise_length_mm: Optional[float] = typer.Option(None, "--noise-length-mm", help="length noise sd (default: estimated from the hold)"),
     noise_force_n: Optional[float] = typer.Option(None, "--noise-force-n", help="force noise sd (default: estimated from the hold)"),
     starts: int = typer.Option(2, "--starts", help="multi-start: the prior's nominal point and STARTS-1 random points"),
+    fv_form: Optional[str] = typer.Option(None, "--fv-form", help="table, hill, spline or auto (default: the prior's, else table)"),
+    velocities: Optional[str] = typer.Option(None, "--velocities", help="comma-separated velocities (cm/s) for fv.csv (default: the thesis table's nodes)"),
+    covariance: str = typer.Option("hac", "--covariance", help="hac (sandwich, Newey-West per trial) or iid (s^2 (J^T J)^-1)"),
+    prior_widen: float = typer.Option(4.0, "--prior-widen", help="a parameter ending on a prior bound is refitted with that bound this many times as far out (1: never)"),
+    strict: bool = typer.Option(False, "--strict", help="exit 3 when the fit check fails (the files are written)"),
 ) -> None:
     """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
     measured total length and tendon force, by output-error least squares over all trials."""
@@ -30,8 +39,12 @@ def identify(
 
     try:
         from musclepipe.errors import InputError
-        from musclepipe.studies.identify import identify as run_identify, load_prior, read_trials
+        from musclepipe.studies.identify import load_prior
+        from musclepipe.studies.identify.fit import COVARIANCES
+        from musclepipe.studies.identify.forms import identify_forms, parse_form
         from musclepipe.studies.identify.outputs import summary_lines, write_outputs
+        from musclepipe.studies.identify.rigfile import parse_map
+        from musclepipe.studies.identify.trials import read_rig
         from musclepipe.studies.identify.sweepdata import trials_from_config, trials_from_sweep
 
         if (trials is None) == (data is None):
@@ -42,20 +55,34 @@ def identify(
             raise InputError(f"--starts {starts} must be >= 1")
         if config is not None and data is None:
             raise InputError("--config goes with --data DIR")
+        if covariance not in COVARIANCES:
+            raise InputError(f"--covariance {covariance!r} is not one of {', '.join(COVARIANCES)}")
+        if not prior_widen >= 1:
+            raise InputError(f"--prior-widen {prior_widen!r} must be >= 1")
+        if map_ and trials is None:
+            raise InputError("--map goes with a TRIALS file")
         pr = load_prior(prior) if prior is not None else None
+        form, report_at = parse_form(fv_form, velocities)
         sampling = dict(rate_hz=rate_hz, length_noise_um=length_noise_um, force_noise_frac=force_noise, seed=seed)
-        tr = (read_trials(trials) if trials is not None else
-              trials_from_sweep(data, frequency, **sampling) if config is None else
-              trials_from_config(data, config, frequency, **sampling))
+        found = {}
+        if trials is not None:
+            tr, found = read_rig(trials, parse_map(map_), frequency)
+        else:
+            tr = (trials_from_sweep(data, frequency or 100, **sampling) if config is None else
+                  trials_from_config(data, config, frequency or 100, **sampling))
         noise = None if noise_length_mm is None else (noise_length_mm, noise_force_n)
-        res = run_identify(tr, pr, noise=noise, starts=starts, seed=seed)
-        paths = write_outputs(res, out)
+        res = identify_forms(tr, pr, form, noise=noise, starts=starts, seed=seed, covariance=covariance,
+                             prior_widen=prior_widen, velocities=report_at)
+        paths = write_outputs(res, out, detected=found)
     except MusclepipeError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
     for line in summary_lines(res):
-        typer.echo(line, err=line.startswith("warning"))
+        if not line.startswith("  "):  # the per-trial autocorrelations: summary.txt only
+            typer.echo(line, err=line.startswith("warning"))
     typer.echo(f"wrote {', '.join(p.name for p in paths)} to {out}")
+    if strict and not res.fits:
+        raise typer.Exit(MISFIT_EXIT)
 
 
 def register(app: typer.Typer) -> None:

@@ -25,7 +25,7 @@ from scipy import optimize, stats
 from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.forward import Forward, Simulated
-from musclepipe.studies.identify.fvform import NodeForm
+from musclepipe.studies.identify.fvform import HillForm, NodeForm
 from musclepipe.studies.identify.prior import Prior, default_prior, widened
 from musclepipe.studies.identify.trials import Trial, check_trials
 
@@ -76,10 +76,23 @@ class Identification:
     bounds: dict[str, tuple[float, float]] = None  # name -> (low, high) physical, as finally fitted
     on_bound: dict[str, bool] = None
     widened: list[str] = ()  # what the prior widening did, one line each
+    form: str = "table"
+    #: every form tried (``--fv-form auto``) or the one fitted: name, unknowns, SSR, BIC, fit_ok, chosen
+    forms: list[dict] = ()
+    cov_iid: np.ndarray | None = None  # s^2 (J^T J)^-1 beside the HAC one, for comparison
 
     @property
     def fits(self) -> bool:
         return all(c.ok for c in self.checks)
+
+    def score(self) -> dict:
+        """The form's score (:mod:`.forms`): BIC = SSR + k ln N on the whitened residuals."""
+        r = self.sim.residuals
+        k = int(np.sum(np.isfinite(np.diag(self.cov))))
+        ssr = float(r @ r)
+        return {"form": self.form, "unknowns": k, "samples": int(r.size), "ssr": ssr,
+                "bic": ssr + k * float(np.log(r.size)), "residual_to_noise": self.ratio_to_noise,
+                "fit_ok": bool(self.fits), "chosen": True}
 
     def warning(self) -> str | None:
         if self.fits:
@@ -197,6 +210,24 @@ def _fit(trials, prior, sig, starts, seed, max_nfev, x_start=None):
     return fw, best.x.copy(), [c for _, c, _ in done]
 
 
+def _form_parameters(fw: Forward, x: np.ndarray, cov: np.ndarray) -> dict[str, tuple[float, float, float]]:
+    """A continuous form's own parameters, (estimate, sd, nan: no thesis value): the hill form's
+    four unknowns and a/F0, b (sd by the delta method); none for the table and the spline."""
+    if not isinstance(fw.form, HillForm):
+        return {}
+    nf = fw.n_fv
+    u, C = x[:nf], np.nan_to_num(cov[:nf, :nf])
+    out = {n: (float(u[j]), float(np.sqrt(max(C[j, j], 0.0))), float("nan")) for j, n in enumerate(fw.form.names)}
+    for name, value in fw.form.derived(u).items():
+        g = np.zeros(nf)
+        for j in range(nf):
+            e = np.zeros(nf)
+            e[j] = 1e-6 * max(1.0, abs(u[j]))
+            g[j] = (fw.form.derived(u + e)[name] - fw.form.derived(u - e)[name]) / (2 * e[j])
+        out[name] = (value, float(np.sqrt(max(g @ C @ g, 0.0))), float("nan"))
+    return out
+
+
 def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
     """Per free parameter (and the force scale): (at its low bound, at its high bound)."""
     out = {}
@@ -208,7 +239,7 @@ def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
 
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
              starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH,
-             covariance: str = "hac", prior_widen: float = 4.0) -> Identification:
+             covariance: str = "hac", prior_widen: float = 4.0, velocities=None) -> Identification:
     """fv/fv(0), the force scale and the free parameters from quick-release trials (module doc).
 
     ``noise``: (length mm, force N) standard deviations; default estimated from the data
@@ -217,6 +248,8 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     half-width is <= ``max_halfwidth``.  ``covariance``: "hac" or "iid" (:mod:`.residuals`).
     A free parameter that ends within 0.5 % of a bound is refitted once with that bound widened
     ``prior_widen`` times (:func:`~musclepipe.studies.identify.prior.widened`; 1: never).
+    ``velocities``: where fv/fv(0) is reported (cm/s; default the prior's nodes, i.e. the thesis
+    table's).
     """
     if covariance not in COVARIANCES:
         raise ValueError(f"covariance {covariance!r} is not one of {COVARIANCES}")
@@ -255,17 +288,15 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         a_l, a_f = rs.autocorrelation(r[il]), rs.autocorrelation(r[jf])
         acf += [(t.name, "length", a_l), (t.name, "force", a_f)]
         lags.append(rs.bandwidth(il.size, max(a_l[0], a_f[0])))
-    if covariance == "hac":
-        cov = rs.sandwich(Jd, r, P, rows, lags)
-    else:
-        cov = _covariance(np.vstack([Jd, P]), np.ones(x.size, bool), max(1.0, ssr / max(1, N - p)))
+    cov_iid = _covariance(np.vstack([Jd, P]), np.ones(x.size, bool), max(1.0, ssr / max(1, N - p)))
+    cov = rs.sandwich(Jd, r, P, rows, lags) if covariance == "hac" else cov_iid
     checks = fit_checks(trials, fw, r, given)
     nf = fw.n_fv
-    G = fw.form.gradient(x[:nf])
+    nodes = np.asarray(prior.nodes(fw.frequency) if velocities is None else velocities, float)
+    G = fw.form.gradient_at(x[:nf], nodes)
     cov_fv = cov[:nf, :nf]
     ratio_var = np.einsum("ij,jk,ik->i", G, np.nan_to_num(cov_fv, nan=0.0), G)
     ratio_sd = np.sqrt(np.maximum(ratio_var, 0.0))
-    nodes = fw.form.nodes
     lo, hi = sim.vf_range
     ratio_sd[nodes == 0.0] = 0.0  # fv/fv(0) = 1 at v = 0 by definition
     fit_ok = all(c.ok for c in checks)
@@ -274,6 +305,7 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     identified |= nodes == 0.0
     params = {"force_scale": (float(x[nf]), float(np.sqrt(cov[nf, nf])), 1.0)}
     bounds = {"force_scale": (float(fw.lower[nf]), float(fw.upper[nf]))}
+    params.update(_form_parameters(fw, x, cov))
     for j, f in enumerate(prior.free):
         i = nf + 1 + j
         params[f.name] = (f.nominal * float(x[i]), f.nominal * float(np.sqrt(cov[i, i])), f.nominal)
@@ -284,7 +316,8 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         rr = np.concatenate([r[rw[part]] for rw in rows])
         by.append(float(np.sqrt(rr @ rr / rr.size)))
     fw.calls = calls
-    return Identification(fw.frequency, fw.names, x, cov, nodes, fw.ratios(x), ratio_sd, identified, sim.vf_range,
+    return Identification(fw.frequency, fw.names, x, cov, nodes, fw.form.at(x[:nf], nodes), ratio_sd, identified,
+                          sim.vf_range,
                           sig, given, float(np.sqrt(ssr / N)), (by[0], by[1]), sim, trials, prior, params, costs,
                           time.perf_counter() - t0, fw.calls, covariance, acf, lags, checks, bounds, on_bound,
-                          notes)
+                          notes, "table" if prior.form == "nodes" else prior.form, (), cov_iid)

@@ -1,5 +1,5 @@
-"""An identification's files: fv.csv, parameters.csv, correlation.csv, summary.txt, summary.json,
-fit.png; each written to a temporary name and moved into place (a reader never sees half a file)."""
+"""An identification's files: fv.csv, parameters.csv, correlation.csv, trials.csv, forms.csv,
+summary.txt, summary.json, fit.png; each written to a temporary name and moved into place (a reader never sees half a file)."""
 
 from __future__ import annotations
 
@@ -39,10 +39,27 @@ def correlation_table(res: Identification) -> pd.DataFrame:
     return pd.DataFrame(c, index=pd.Index(names, name="name"), columns=names)
 
 
+def trials_table(res: Identification, detected: dict[str, float] | None = None) -> pd.DataFrame:
+    """One row per trial: its protocol as the fit used it, and whether its release time was
+    detected from the traces (the file had none) or read."""
+    detected = detected or {}
+    return pd.DataFrame([{"trial": t.name, "frequency_hz": t.frequency_hz, "load_N": t.load_N,
+                          "release_time_s": t.release_time_s, "release_detected": t.name in detected,
+                          "hold_length_mm": t.hold_length_mm, "samples": t.time_s.size, "rate_hz": t.rate_hz}
+                         for t in res.trials])
+
+
+def forms_table(res: Identification) -> pd.DataFrame:
+    cols = ["form", "unknowns", "samples", "ssr", "bic", "residual_to_noise", "fit_ok", "chosen"]
+    return pd.DataFrame(list(res.forms) or [res.score()], columns=cols)
+
+
 def summary_lines(res: Identification) -> list[str]:
     src = "given" if res.noise_given else "estimated from the hold"
     lines = [f"frequency_hz = {res.frequency}",
              f"trials = {len(res.trials)}",
+             f"fv_form = {res.form}" + (f"  (auto, by BIC among {', '.join(f['form'] for f in res.forms)})"
+                                        if len(res.forms) > 1 else ""),
              f"noise_length_mm = {res.noise[0]:.6g}  ({src})",
              f"noise_force_N = {res.noise[1]:.6g}  ({src})",
              f"residual_to_noise = {res.ratio_to_noise:.4f}  (length {res.ratio_by_signal[0]:.4f}, "
@@ -69,7 +86,8 @@ def summary_lines(res: Identification) -> list[str]:
 
 def summary_json(res: Identification) -> dict:
     """The machine-readable summary: fit_ok, the fit check, the autocorrelations, the bounds."""
-    return {"frequency_hz": res.frequency, "trials": len(res.trials), "fit_ok": bool(res.fits),
+    return {"frequency_hz": res.frequency, "trials": len(res.trials), "fit_ok": bool(res.fits), "fv_form": res.form,
+            "forms": list(res.forms) or [res.score()],
             "covariance": res.covariance, "newey_west_lags": [int(v) for v in res.lags],
             "noise_length_mm": res.noise[0], "noise_force_N": res.noise[1], "noise_given": res.noise_given,
             "residual_to_noise": res.ratio_to_noise,
@@ -137,12 +155,15 @@ def _atomic(path: Path, write) -> Path:
     return path
 
 
-def write_outputs(res: Identification, out: str | Path) -> list[Path]:
+def write_outputs(res: Identification, out: str | Path, detected: dict[str, float] | None = None) -> list[Path]:
+    """Every file into ``out``; ``detected``: the release times found in the traces (trials.csv)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     writers = {"fv.csv": lambda p: fv_table(res).to_csv(p, index=False),
                "parameters.csv": lambda p: parameter_table(res).to_csv(p, index=False),
                "correlation.csv": lambda p: correlation_table(res).to_csv(p),
+               "trials.csv": lambda p: trials_table(res, detected).to_csv(p, index=False),
+               "forms.csv": lambda p: forms_table(res).to_csv(p, index=False),
                "summary.txt": lambda p: p.write_text("\n".join(summary_lines(res)) + "\n"),
                "summary.json": lambda p: p.write_text(json.dumps(summary_json(res), indent=1) + "\n"),
                "fit.png": lambda p: plot(res, p)}

@@ -14,7 +14,7 @@ nodes (§4.3.2.2).  PRIORS.toml::
     [fixed]                      # parameters held at a value other than the thesis's
     pe_rest_length = 0.04
     [fv]
-    form = "nodes"               # or "hill" (a Hill curve, an eccentric branch)
+    form = "table"               # or "hill" (a Hill curve, an eccentric branch), "spline"; "nodes" = "table"
     velocity_cm_s = [-11, -5.5, 0, 5.5, 11, 22]   # the nodes (default: the thesis table's)
 """
 
@@ -33,7 +33,7 @@ from musclepipe.model.relations import THESIS_RELATIONS
 
 DEFAULT_FREE = ("se_stiffness", "pe_damping", "pe_stiffness", "muscle_mass", "load_mass")
 DEFAULT_RELATIVE = 0.25
-FORMS = ("nodes", "hill")
+FORMS = ("nodes", "table", "hill", "spline")  # nodes: the table (the name prior files used first)
 #: Parameters a trial's protocol sets (not unknowns): the clamp's length, the release time.
 PROTOCOL = ("ce_initial_length", "release_time")
 

@@ -5,8 +5,9 @@ release-time or frequency column.
   whitespace; a decimal comma with semicolons), ``.parquet``, ``.mat`` (MATLAB v5/v7: one
   vector per variable, all of one length; v7.3 files are HDF5 and not read).
 - **Names**: a column is ours when its name without the unit, lower-cased with spaces as
-  underscores, is ours or ours without its unit suffix (``Time (ms)`` is ``time_s``,
-  ``total length [um]`` is ``total_length_mm``); ``--map OURS=THEIRS`` names any other.
+  underscores, is ours, ours without its unit suffix, or an alias (:data:`ALIASES`:
+  ``Time (ms)`` is ``time_s``, ``Length [um]`` is ``total_length_mm``, ``Sweep`` is ``trial``);
+  ``--map OURS=THEIRS`` names any other.
 - **Units**: a unit in brackets or parentheses at the end of a header (``Force (mN)``,
   ``Length [um]``, ``Time (ms)``) is read with pint and the column converted to ours (s, mm, N,
   Hz); no unit means ours.
@@ -33,6 +34,10 @@ from musclepipe.studies.identify.trials import COLUMNS
 UNITS = {"trial": None, "frequency_hz": "Hz", "load_N": "N", "release_time_s": "s", "time_s": "s",
          "total_length_mm": "mm", "force_N": "N"}
 SUFFIX = re.compile(r"_(hz|n|s|mm)$", re.I)
+#: other names a column is taken for without --map (compared as the names are: lower case,
+#: spaces as underscores, the unit left out)
+ALIASES = {"total_length_mm": ("length",), "force_N": ("tension",), "release_time_s": ("release",),
+           "trial": ("sweep",)}
 UNIT_IN_HEADER = re.compile(r"^(.*?)\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]\s*$")
 TEXT = (".csv", ".tsv", ".txt")
 SEPARATORS = (";", "\t", ",", r"\s+")
@@ -158,7 +163,7 @@ def standardise(df: pd.DataFrame, path: str | Path, mapping: dict[str, str] | No
     for ours in COLUMNS:
         if ours in found:
             continue
-        names = {ours.lower(), SUFFIX.sub("", ours.lower())}
+        names = {ours.lower(), SUFFIX.sub("", ours.lower()), *ALIASES.get(ours, ())}
         hit = [h for h in headers if h not in found.values() and (_key(h) in names or _key(parsed[h][0]) in names)]
         if len(hit) > 1:
             raise InputError(f"{path}: columns {', '.join(map(repr, hit))} could all be {ours}; name one with "
@@ -176,7 +181,8 @@ def standardise(df: pd.DataFrame, path: str | Path, mapping: dict[str, str] | No
         bad = ~np.isfinite(v)
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(f"{path}: column {h!r}, row {i + 1}: {col.iloc[i]!r} is not a finite number")
+            raise InputError(f"{path}: column {h!r}, row {i + 1}: {col.iloc[i]!r} is not a number (NaN, empty, "
+                             "text or infinite)")
         out[ours] = v * (_factor(path, h, unit, UNITS[ours]) if unit else 1.0)
     return pd.DataFrame(out)
 
@@ -185,14 +191,17 @@ def detect_release(time_s: np.ndarray, length_mm: np.ndarray, window_s: float = 
                    step_s: float = 5e-5) -> float:
     """The release time of one trial, from its length trace: the clamp holds the length (noise
     only) until the release, then the bodies start from rest, so the length departs as
-    L0 + c2 (t - tr)^2 + c3 (t - tr)^3.  The first sample that leaves the held level by 8 noise
-    sd (the sd of the first half's sample-to-sample differences / sqrt 2) and stays out for 5
-    samples gives a rough tr; tr is then the grid point (``step_s``) within 10 ms before it whose
-    least-squares fit of that onset over ``window_s`` leaves the least residual.  Raises
-    InputError when the length never leaves its held level."""
+    L0 + c2 (t - tr)^2 + c3 (t - tr)^3.  The first sample that leaves the held level (the first
+    half's median) by 8 noise sd (the sd of the first half's sample-to-sample differences /
+    sqrt 2) and stays out for 5 samples gives a rough time; tr is the grid point (``step_s``)
+    within 10 ms before it whose least-squares fit of that onset, over the same samples (20 ms
+    before the rough time to ``window_s`` after it) for every candidate, leaves the least
+    residual.  Raises InputError when the length never leaves its held level."""
     t = np.asarray(time_s, float)
     L = np.asarray(length_mm, float)
-    half = max(10, t.size // 2)
+    if t.size < 40:
+        raise InputError(f"{t.size} samples: too few to find the release in (give release_time_s)")
+    half = t.size // 2
     sd = float(np.std(np.diff(L[:half])) / np.sqrt(2))
     level = float(np.median(L[:half]))
     thr = max(8 * sd, 1e-9 * max(1.0, abs(level)))
@@ -200,15 +209,15 @@ def detect_release(time_s: np.ndarray, length_mm: np.ndarray, window_s: float = 
     run = np.convolve(out.astype(int), np.ones(5, int), "valid") == 5
     if not run.any():
         raise InputError("the length never leaves its held level: no release found")
-    k = int(np.argmax(run))
-    rough = float(t[k])
+    rough = float(t[int(np.argmax(run))])
+    w = (t >= rough - 0.02) & (t <= rough + window_s)
+    tw, Lw = t[w], L[w]
     best, best_ssr = rough, np.inf
     for tr in np.arange(rough - 0.01, rough + step_s / 2, step_s):
-        w = (t >= tr - 0.02) & (t <= tr + window_s)
-        u = np.maximum(t[w] - tr, 0.0)
+        u = np.maximum(tw - tr, 0.0)
         A = np.column_stack([np.ones(u.size), u ** 2, u ** 3])
-        coef, *_ = np.linalg.lstsq(A, L[w], rcond=None)
-        ssr = float(np.sum((L[w] - A @ coef) ** 2))
+        coef, *_ = np.linalg.lstsq(A, Lw, rcond=None)
+        ssr = float(np.sum((Lw - A @ coef) ** 2))
         if ssr < best_ssr:
             best, best_ssr = float(tr), ssr
     return best

@@ -26,6 +26,7 @@ from musclepipe.model.relations import THESIS_RELATIONS, Relations, interp_extra
 from musclepipe.numerics.quantities import saturation_point
 from musclepipe.numerics.solve import RunSpec, auto_substeps, simulate_batch
 from musclepipe.model.parameters import resolve
+from musclepipe.studies.identify.fvform import dense_grid
 from musclepipe.studies.identify.protocol import Protocol
 from musclepipe.studies.identify.trials import Trial, measured
 
@@ -59,8 +60,9 @@ class Muscle:
         return interp_extrap(self.nodes, self.ratios, v)
 
 
-#: the dense grid a continuous hidden fv is tabulated on (cm/s): 0.5 cm/s apart, to +-66
-DENSE_CM_S = tuple(float(v) for v in np.round(np.arange(-66.0, 66.0 + 1e-9, 0.5), 6))
+#: the dense grid a continuous hidden fv is tabulated on (cm/s): half the spacing of the fit's own
+#: (fvform.dense_grid), so the data's curve is 4 x closer to the continuous one than the fit's
+DENSE_CM_S = tuple(float(v) for v in dense_grid(0.5))
 
 
 def hill_curve(v, vmax: float, k: float, fecc: float, ve: float) -> np.ndarray:
@@ -76,7 +78,7 @@ def hill_curve(v, vmax: float, k: float, fecc: float, ve: float) -> np.ndarray:
 
 def hill_muscle(rng: np.random.Generator, frequency: int = 100) -> tuple[Muscle, tuple[float, ...]]:
     """A hidden muscle whose fv is a continuous Hill curve (vmax U(35, 55) cm/s, k U(0.2, 0.4),
-    eccentric plateau U(1.3, 1.6) reached at U(3, 8) cm/s), tabulated every 0.5 cm/s; the other
+    eccentric plateau U(1.3, 1.6) reached at U(3, 8) cm/s), tabulated on :data:`DENSE_CM_S`; the other
     parameters drawn as :func:`hidden_muscle` does.  Also the Hill parameters."""
     base = hidden_muscle(rng, frequency)
     h = (rng.uniform(35, 55), rng.uniform(0.2, 0.4), rng.uniform(1.3, 1.6), rng.uniform(3, 8))

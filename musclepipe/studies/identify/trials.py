@@ -122,23 +122,20 @@ def from_frame(df: pd.DataFrame, source: str = "trials") -> list[Trial]:
     return check_trials(trials, source)
 
 
-def read_trials(path: str | Path) -> list[Trial]:
-    """Trials from a CSV or Parquet file with :data:`COLUMNS`; bad input: one-line InputError."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"trials file {str(path)!r} does not exist")
-    try:
-        if p.suffix.lower() == ".parquet":
-            df = pd.read_parquet(p)
-        elif p.suffix.lower() == ".csv":
-            df = pd.read_csv(p)
-        else:
-            raise InputError(f"trials file {str(path)!r}: expected a .csv or .parquet file")
-    except InputError:
-        raise
-    except Exception as e:  # a parser's own error, as one line
-        raise InputError(f"trials file {str(path)!r} could not be read: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
-    return from_frame(df, str(p))
+def read_trials(path: str | Path, mapping: dict[str, str] | None = None, frequency: int | None = None) -> list[Trial]:
+    """Trials from a TRIALS file or a rig's own export (:mod:`.rigfile`: its formats, column
+    names, units, a detected release time, ``frequency`` for a missing frequency column); bad
+    input: one-line InputError.  :func:`read_rig` also says which release times were detected."""
+    return read_rig(path, mapping, frequency)[0]
+
+
+def read_rig(path: str | Path, mapping: dict[str, str] | None = None, frequency: int | None = None
+             ) -> tuple[list[Trial], dict[str, float]]:
+    """:func:`read_trials`, and {trial: detected release time (s)} for a file without one."""
+    from musclepipe.studies.identify.rigfile import rig_frame
+
+    df, found = rig_frame(path, mapping, frequency)
+    return from_frame(df, str(path)), found
 
 
 def to_frame(trials: list[Trial]) -> pd.DataFrame:
