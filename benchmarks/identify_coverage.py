@@ -11,6 +11,16 @@ and the residual-to-noise ratios.  The data are integrated 4 x finer than the si
 RK4 step count (``--refine``, :data:`~musclepipe.studies.identify.synthetic.TRUTH_SUBSTEPS`).
 Prints Markdown; ``--csv PATH`` keeps the per-node rows.
 
+``--cases`` runs data that depart from the model class (issue 20), each on ``--protocols``:
+``white`` (the above), ``ar0.5`` / ``ar0.8`` (AR(1) noise at 1 kHz, the same marginal sd),
+``hill`` (a continuous Hill fv, :func:`~musclepipe.studies.identify.synthetic.hill_muscle`),
+``sag`` (fv 0.2 % of fv(0) lower halfway between the thesis's nodes), ``off`` (k_SE x 1.4,
+b x 0.6 of the thesis values: outside the default prior's +-25 %).  One row per case and
+protocol: fits passing the fit check, identified nodes, their coverage and rms error (truth
+read off the hidden fv at the reported velocities), the HAC / iid sd ratio, the parameters'
+coverage, seconds.  ``--discretisation`` instead measures each case's noise-free data at the
+default 4 x against 16 x the simulator's RK4 step count, in noise sd.
+
 ``--protocol designed`` records instead the protocol of ``--config`` (default
 configs/identify-protocol.toml, written by ``musclepipe identify-design``; issue 13 item 5) on
 each hidden muscle: its clamps and record lengths, its loads as the same fractions of the
@@ -30,7 +40,130 @@ import pandas as pd
 
 from musclepipe.studies.identify import identify
 from musclepipe.studies.identify.fit import Z95
-from musclepipe.studies.identify.synthetic import TRUTH_SUBSTEPS, hidden_muscle, protocol_trials, thesis_trials
+from musclepipe.studies.identify.forms import identify_forms
+from musclepipe.studies.identify.synthetic import (TRUTH_SUBSTEPS, hidden_muscle, hill_muscle, off_prior,
+                                                   protocol_trials, sagged, thesis_trials)
+
+CASES = ("white", "ar0.5", "ar0.8", "hill", "sag", "off")
+
+
+def case_muscle(case: str, rng):
+    """The hidden muscle and the noise's AR(1) coefficient of a case (module doc)."""
+    if case == "hill":
+        return hill_muscle(rng)[0], 0.0
+    m = hidden_muscle(rng)
+    if case == "sag":
+        m = sagged(m)
+    elif case == "off":
+        m = off_prior(m)
+    return m, (float(case[2:]) if case.startswith("ar") else 0.0)
+
+
+def case_trials(case, protocol, seed, refine=TRUTH_SUBSTEPS, noise=True):
+    rng = np.random.default_rng(seed)
+    muscle, rho = case_muscle(case, rng)
+    kw = dict(refine=refine, rho=rho) if noise else dict(refine=refine, length_noise_mm=0.0, force_noise_frac=0.0)
+    trials = thesis_trials(muscle, rng, **kw) if protocol is None else protocol_trials(muscle, protocol, rng, **kw)
+    return muscle, trials
+
+
+def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows):
+    """One case on one protocol: the row of the cases table."""
+    ok = ids = cov = 0
+    err2, ratios, pcov, t0 = [], [], [], time.perf_counter()
+    for seed in range(first, first + seeds):
+        muscle, trials = case_trials(case, protocol, seed)
+        res = identify_forms(trials, None, fv_form, starts=starts, seed=seed)
+        ok += res.fits
+        truth = muscle.ratio_at(res.nodes)
+        for v, r, sd, idf, t in zip(res.nodes, res.ratios, res.ratio_sd, res.identified, truth):
+            if idf and v != 0:
+                ids += 1
+                cov += abs(r - t) <= Z95 * sd
+                err2.append((r - t) ** 2)
+                csv_rows.append({"case": case, "protocol": name, "seed": seed, "form": res.form,
+                                 "velocity_cm_s": v, "error": r - t, "sd": sd, "covered": abs(r - t) <= Z95 * sd})
+        nf = len(res.names) - len(res.prior.free) - 1
+        d_hac, d_iid = np.diag(res.cov)[nf:], np.diag(res.cov_iid)[nf:]
+        ratios.append(float(np.median(np.sqrt(d_hac / d_iid))))
+        for f in res.prior.free:
+            est, sd, _ = res.parameters[f.name]
+            pcov.append(abs(est - muscle.parameters[f.name]) <= Z95 * sd)
+        print(f"  {case} {name} seed {seed}: form {res.form}, fit_ok {res.fits}, identified "
+              f"{', '.join(f'{v:g}' for v in res.nodes[res.identified & (res.nodes != 0)])}, "
+              f"HAC/iid sd (parameters, median) {ratios[-1]:.2f}, on bound {[k for k, v in res.on_bound.items() if v]}, "
+              f"{res.seconds:.0f} s", flush=True)
+    return {"case": case, "protocol": name, "seeds": seeds, "fit_ok": ok, "identified": ids,
+            "coverage": cov / ids if ids else float("nan"), "rms": float(np.sqrt(np.mean(err2))) if err2 else float("nan"),
+            "hac_iid": float(np.median(ratios)), "param_coverage": float(np.mean(pcov)),
+            "seconds": time.perf_counter() - t0}
+
+
+def discretisation(cases, protocols, first):
+    """Noise-free data at 4 x and at 16 x the simulator's RK4 steps: their difference in noise sd
+    (1 um, 1 % of the isometric force)."""
+    from musclepipe.studies.identify.synthetic import isometric_force
+
+    print("\n| case | protocol | rms length diff (noise sd) | max | rms force diff (noise sd) | max |\n|---|---|---|---|---|---|")
+    for case in cases:
+        for name, protocol in protocols:
+            _, a = case_trials(case, protocol, first, TRUTH_SUBSTEPS, noise=False)
+            muscle, b = case_trials(case, protocol, first, 4 * TRUTH_SUBSTEPS, noise=False)
+            sf = 0.01 * isometric_force(muscle)
+            dl = np.concatenate([x.length_mm - y.length_mm for x, y in zip(a, b)]) / 1e-3
+            df = np.concatenate([x.force_N - y.force_N for x, y in zip(a, b)]) / sf
+            print(f"| {case} | {name} | {np.sqrt(np.mean(dl ** 2)):.2e} | {np.max(np.abs(dl)):.2e} | "
+                  f"{np.sqrt(np.mean(df ** 2)):.2e} | {np.max(np.abs(df)):.2e} |", flush=True)
+
+
+def cases_figure(csv_paths, path) -> None:
+    """error / sd of every identified node, per case and protocol, against +-1.96 (``--figure``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    df = pd.concat([pd.read_csv(p) for p in csv_paths], ignore_index=True)
+    groups = list(df.groupby(["case", "protocol"], sort=False))
+    fig, ax = plt.subplots(figsize=(1.1 * len(groups) + 2, 3.6))
+    rng = np.random.default_rng(0)
+    for i, ((case, proto), g) in enumerate(groups):
+        z = (g.error / g.sd).to_numpy()
+        ax.plot(i + rng.uniform(-0.15, 0.15, z.size), z, "o", ms=3, alpha=0.7, color="C0" if proto == "thesis" else "C1")
+        ax.text(i, 4.3, f"{np.mean(np.abs(z) <= Z95):.0%}\nn={z.size}", ha="center", va="bottom", fontsize=7)
+    ax.axhline(Z95, color="k", lw=0.7, ls="--")
+    ax.axhline(-Z95, color="k", lw=0.7, ls="--")
+    ax.set_xticks(range(len(groups)), [f"{c}\n{p}" for (c, p), _ in groups], fontsize=7)
+    ax.set_ylim(-5, 5.6)
+    ax.set_ylabel("error / sd, identified nodes")
+    ax.set_title("identify on data off its model class: error in units of the reported sd (95 %: dashed)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def cases_main(args) -> None:
+    protocols = [(p, None if p == "thesis" else designed_protocol(args.config)) for p in args.protocols.split(",")]
+    cases = args.cases.split(",")
+    for c in cases:
+        if c not in CASES:
+            raise SystemExit(f"unknown case {c!r}; one of {', '.join(CASES)}")
+    if args.discretisation:
+        return discretisation(cases, protocols, args.first)
+    rows, csv_rows = [], []
+    for case in cases:
+        for name, protocol in protocols:
+            rows.append(run_case(case, protocol, name, args.seeds, args.first, args.starts, args.fv_form, csv_rows))
+            if args.csv:
+                pd.DataFrame(csv_rows).to_csv(args.csv, index=False)
+    print(f"\n| case | protocol | seeds | fit_ok | identified nodes (v != 0) | coverage | rms error (fv(0)) | "
+          f"HAC/iid sd, parameters | parameter coverage | seconds |\n|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {r['protocol']} | {r['seeds']} | {r['fit_ok']}/{r['seeds']} | {r['identified']} | "
+              f"{r['coverage']:.1%} | {r['rms']:.2e} | {r['hac_iid']:.2f} | {r['param_coverage']:.1%} | "
+              f"{r['seconds']:.0f} |")
+
+
 
 
 def designed_protocol(path):
@@ -83,7 +216,17 @@ def main() -> None:
     ap.add_argument("--protocol", choices=("thesis", "designed"), default="thesis")
     ap.add_argument("--config", default="configs/identify-protocol.toml", help="with --protocol designed")
     ap.add_argument("--from-csv", default=None, help="only print the per-node summary of a --csv file written before")
+    ap.add_argument("--cases", default=None, help=f"comma-separated, of {', '.join(CASES)} (module doc)")
+    ap.add_argument("--protocols", default="thesis,designed", help="with --cases: thesis, designed or both")
+    ap.add_argument("--fv-form", default=None, help="with --cases: table, hill, spline or auto (default table)")
+    ap.add_argument("--discretisation", action="store_true", help="with --cases: the data's RK4 error only")
+    ap.add_argument("--figure", default=None, help="write the error/sd figure of the --figure-from CSVs (--csv of --cases runs)")
+    ap.add_argument("--figure-from", nargs="*", default=(), help="with --figure")
     args = ap.parse_args()
+    if args.figure:
+        return cases_figure(args.figure_from, args.figure)
+    if args.cases:
+        return cases_main(args)
     if args.from_csv:
         return per_node(pd.read_csv(args.from_csv))
     design = designed_protocol(args.config) if args.protocol == "designed" else None

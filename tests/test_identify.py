@@ -135,7 +135,7 @@ def test_outputs_and_cli(hidden_cases, tmp_path):
     assert list(fv.columns) == ["velocity_cm_s", "fv_ratio", "ci_low", "ci_high", "identified"]
     assert np.allclose(fv.ci_high - fv.fv_ratio, Z95 * res.ratio_sd)
     par = pd.read_csv(tmp_path / "o" / "parameters.csv")
-    assert list(par.columns) == ["name", "estimate", "ci_low", "ci_high", "nominal"]
+    assert list(par.columns) == ["name", "estimate", "ci_low", "ci_high", "nominal", "on_bound"]
     assert {"force_scale", "se_stiffness", "load_mass"} <= set(par.name)
     assert (tmp_path / "o" / "fit.png").stat().st_size > 10_000 and len(paths) == 8
     # the file route gives the same trials to the estimator (a CSV round trip, no fit here)

@@ -204,7 +204,7 @@ def designed_fits():
     from dataclasses import replace
 
     from musclepipe.studies.identify import identify
-    from musclepipe.studies.identify.synthetic import hidden_muscle, protocol_trials
+    from musclepipe.studies.identify.synthetic import DENSE_CM_S, hidden_muscle, protocol_trials
 
     m = nominal_muscle()
     p = from_config(ROOT / "configs" / "identify-protocol.toml", lambda ce, r: isometric_force(m, ce, r))
@@ -217,7 +217,9 @@ def designed_fits():
     def hill_case():
         rng = np.random.default_rng(7)
         base = hidden_muscle(rng)
-        muscle = replace(base, ratios=tuple(float(r) for r in hill_ratios(base.nodes, *HILL_TRUTH)))
+        # the curve itself, as a dense table (the simulator's linear interpolation between the
+        # thesis's nodes would be another fv, which the hill form cannot take)
+        muscle = replace(base, nodes=DENSE_CM_S, ratios=tuple(float(r) for r in hill_ratios(DENSE_CM_S, *HILL_TRUTH)))
         return muscle, identify(protocol_trials(muscle, p, rng), replace(default_prior(), form="hill"), starts=1, seed=7)
 
     with ThreadPoolExecutor(max_workers=2) as pool:

@@ -55,7 +55,7 @@ def test_hac_sandwich_covers_under_ar1(rho):
 
 def test_bandwidth_grows_with_correlation():
     assert rs.bandwidth(1200, 0.0) == 7  # Newey-West's 4 (n/100)^(2/9) rounded up
-    assert 30 <= rs.bandwidth(1200, 0.8) <= 36  # Andrews: 1.1447 (alpha n)^(1/3) = 32.9
+    assert 62 <= rs.bandwidth(1200, 0.8) <= 68  # 2 x Andrews: 2 x 1.1447 (alpha n)^(1/3) = 65.8
     assert rs.bandwidth(1200, 0.99) == rs.bandwidth(1200, rs.RHO_MAX)
 
 

@@ -1,8 +1,10 @@
 """fv identified from quick-release trials, the muscle's parameters unknown (issue 13).
 
 ``identify(trials)`` fits Model 9 (§4.3.9) to measured total length and tendon force by weighted
-output-error least squares (:mod:`.fit`), ``write_outputs`` writes fv.csv, parameters.csv,
-correlation.csv, summary.txt and fit.png (:mod:`.outputs`).  :mod:`.search` designs a protocol for it
+output-error least squares (:mod:`.fit`), with intervals that hold under correlated residuals and
+a fit check (:mod:`.residuals`); :mod:`.forms` chooses the fv form (:mod:`.fvform`);
+:mod:`.rigfile` reads a rig's own export; ``write_outputs`` writes fv.csv, parameters.csv,
+correlation.csv, trials.csv, forms.csv, summary.txt, summary.json and fit.png (:mod:`.outputs`).  :mod:`.search` designs a protocol for it
 by the fit's Fisher information (:mod:`.design`, :mod:`.protocol`; ``musclepipe identify-design``).  ``docs/identify.md`` says what the
 method is given and how well it does.
 """

@@ -2,14 +2,21 @@
 correlated, and whether the model explains the data.
 
 **Covariance.**  The sandwich A^-1 M A^-1 with A = J^T J (the whitened Jacobian, the weak fv
-prior's rows included) and a Newey-West (Bartlett-kernel HAC) meat per trial: the scores
-g_t = sum over the channels of J_t r_t at each sample time t of a trial, M = sum over trials of
-sum over lags |l| <= L of (1 - |l| / (L + 1)) sum_t g_t g_{t-l}^T, plus the prior's P^T P.  The
-trials are independent (one sweep of the rig each); within a trial the samples need not be.
-The bandwidth L is Andrews' (1991) AR(1) plug-in for the Bartlett kernel,
-1.1447 (alpha n)^(1/3), alpha = 4 rho^2 / ((1 - rho)^2 (1 + rho)^2), with rho the trial's lag-1
-residual autocorrelation (the larger of its two channels), and never below Newey and West's
-4 (n / 100)^(2/9).  With white residuals the sandwich is s^2 (J^T J)^-1 up to its sampling
+prior's rows included) and a meat that holds for noise correlated in time: per trial and
+sensor, the residuals' autocovariances gamma_l = sum_t r_t r_{t-l} / n up to lag L, Bartlett
+weighted, M = sum over trials and sensors of sum_{|l| <= L} (1 - |l| / (L + 1)) gamma_l
+sum_t J_t J_{t-l}^T, plus the prior's P^T P.  That is the Newey-West (Bartlett HAC) estimator
+with the noise taken as stationary within a trial: the scores' own products J_t r_t r_{t-l} J_{t-l}
+would read the fit's projection (a fitted residual has the components along J's columns
+removed, so near the samples that pin an unknown it is anti-correlated) and on white noise gave
+sd 0.75-0.82 x the right one at 7-20 lags; gamma_l, an average over all n samples, is off by
+O(p / n).  Trials are independent (one sweep of the rig each), and the two sensors; within a
+trial the samples need not be.  The bandwidth L is twice Andrews' (1991) AR(1) plug-in for the
+Bartlett kernel, 2 x 1.1447 (alpha n)^(1/3), alpha = 4 rho^2 / ((1 - rho)^2 (1 + rho)^2), with
+rho the trial's lag-1 residual autocorrelation (the larger of its two sensors), and never below
+Newey and West's 4 (n / 100)^(2/9): twice, because the taper's bias (-2 sum_l l rho^l / (L + 1)
+of the long-run variance) is what the estimate's noise is not, here, with 7 trials x 2 sensors
+averaging the latter.  With white residuals the sandwich is s^2 (J^T J)^-1 up to its sampling
 noise (``--covariance iid`` keeps that one, max(1, SSR / (N - p)) as s^2).
 
 **Fit check.**  The noise levels come from samples the model does not need (the clamped length
@@ -61,20 +68,12 @@ def pooled_rho(series: list[np.ndarray]) -> float:
 
 
 def bandwidth(n: int, rho: float) -> int:
-    """Newey-West lags: Andrews' AR(1) plug-in for the Bartlett kernel, at least 4 (n/100)^(2/9)."""
+    """Newey-West lags: twice Andrews' AR(1) plug-in for the Bartlett kernel (module doc), at least
+    4 (n/100)^(2/9)."""
     rho = float(np.clip(rho, 0.0, RHO_MAX))
     alpha = 4 * rho ** 2 / ((1 - rho) ** 2 * (1 + rho) ** 2)
-    L = max(1.1447 * (alpha * n) ** (1 / 3), 4 * (n / 100) ** (2 / 9))
+    L = max(2 * 1.1447 * (alpha * n) ** (1 / 3), 4 * (n / 100) ** (2 / 9))
     return int(min(np.ceil(L), n - 1))
-
-
-def newey_west(g: np.ndarray, lags: int) -> np.ndarray:
-    """sum_{|l| <= lags} (1 - |l|/(lags+1)) sum_t g_t g_{t-l}^T for scores g (samples x unknowns)."""
-    S = g.T @ g
-    for l in range(1, lags + 1):
-        G = g[l:].T @ g[:-l]
-        S += (1 - l / (lags + 1)) * (G + G.T)
-    return S
 
 
 def _pinv_active(A: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -92,16 +91,19 @@ def sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray, trial_rows: list[tuple
     """HAC covariance (module doc).  ``trial_rows``: per trial the row indices of its length and
     force residuals, sample for sample; ``lags``: the bandwidth per trial."""
     A = J.T @ J + P.T @ P
-    M = P.T @ P
-    for (il, jf), L in zip(trial_rows, lags):
-        g = J[il] * r[il, None] + J[jf] * r[jf, None]
-        M += newey_west(g, L)
     active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
     Ai = _pinv_active(A, active)
     Ai0 = np.nan_to_num(Ai)
+    M = P.T @ P
+    for rows, L in zip(trial_rows, lags):
+        for idx in rows:
+            Jc, rc = J[idx], r[idx]
+            n = rc.size
+            M += float(rc @ rc) / n * (Jc.T @ Jc)
+            for l in range(1, min(L, n - 1) + 1):
+                G = Jc[l:].T @ Jc[:-l]
+                M += (1 - l / (L + 1)) * float(rc[l:] @ rc[:-l]) / n * (G + G.T)
     cov = Ai0 @ M @ Ai0
-    n, p = r.size, int(active.sum())
-    cov *= n / max(1, n - p)  # the small-sample correction (scores use fitted residuals)
     cov[~np.isfinite(Ai)] = np.nan
     return cov
 
