@@ -6,17 +6,17 @@ prior's rows included) and a meat that holds for noise correlated in time: per t
 sensor, the residuals' autocovariances gamma_l = sum_t r_t r_{t-l} / n up to lag L, Bartlett
 weighted, M = sum over trials and sensors of sum_{|l| <= L} (1 - |l| / (L + 1)) gamma_l
 sum_t J_t J_{t-l}^T, plus the prior's P^T P.  That is the Newey-West (Bartlett HAC) estimator
-with the noise taken as stationary within a trial: the scores' own products J_t r_t r_{t-l} J_{t-l}
-would read the fit's projection (a fitted residual has the components along J's columns
-removed, so near the samples that pin an unknown it is anti-correlated) and on white noise gave
-sd 0.75-0.82 x the right one at 7-20 lags; gamma_l, an average over all n samples, is off by
-O(p / n).  Trials are independent (one sweep of the rig each), and the two sensors; within a
+with the noise taken as stationary within a trial.  Not the scores' own products
+J_t r_t r_{t-l} J_{t-l}: those read the fit's projection (a fitted residual has its components
+along J's columns removed, so near the samples that pin an unknown it is anti-correlated) and
+understate the variance the more lags they sum; gamma_l, an average over all n samples, is off
+by O(p / n).  Trials are independent (one sweep of the rig each), and the two sensors; within a
 trial the samples need not be.  The bandwidth L is twice Andrews' (1991) AR(1) plug-in for the
 Bartlett kernel, 2 x 1.1447 (alpha n)^(1/3), alpha = 4 rho^2 / ((1 - rho)^2 (1 + rho)^2), with
 rho the trial's lag-1 residual autocorrelation (the larger of its two sensors), and never below
-Newey and West's 4 (n / 100)^(2/9): twice, because the taper's bias (-2 sum_l l rho^l / (L + 1)
-of the long-run variance) is what the estimate's noise is not, here, with 7 trials x 2 sensors
-averaging the latter.  With white residuals the sandwich is s^2 (J^T J)^-1 up to its sampling
+Newey and West's 4 (n / 100)^(2/9): twice, to halve the taper's bias, -2 sum_l l rho^l / (L + 1)
+of the long-run variance (-13 % at rho = 0.8, n = 1200 with Andrews' L), at the cost of a
+noisier estimate, which the sum over trials and sensors averages.  With white residuals the sandwich is s^2 (J^T J)^-1 up to its sampling
 noise (``--covariance iid`` keeps that one, max(1, SSR / (N - p)) as s^2).
 
 **Fit check.**  The noise levels come from samples the model does not need (the clamped length
