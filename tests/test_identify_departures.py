@@ -77,11 +77,13 @@ def test_parameters_off_the_prior_refitted_wider(fits):
 
 def test_hill_fv_with_the_hill_form(fits):
     """A continuous Hill fv fitted with --fv-form hill: the fit check passes, and every node it
-    identifies (at least 5.5 and 11 cm/s) is within 3 sd; a/F0 and b are in parameters."""
+    identifies (at least 5.5 cm/s; 11 where the explored velocity reaches it) is within 3 sd; a/F0
+    and b are in parameters."""
     muscle, _, res = fits["hill"]
     assert res.fits, res.warning()
     ok, within = _within(res, muscle)
-    assert {5.5, 11.0} <= set(res.nodes[ok]) and np.all(within[ok])
+    assert 5.5 in set(res.nodes[ok]) and np.all(within[ok])
+    assert (11.0 in set(res.nodes[ok])) == (res.vf_range[1] >= 11.0)
     assert {"vmax_cm_s", "hill_a_over_F0", "hill_b_cm_s", "ecc_plateau"} <= set(res.parameters)
 
 
