@@ -269,6 +269,12 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         phys = {**fw.parameters(x)}
         x_start = np.concatenate([x[:fw.n_fv + 1], [phys[f.name] / f.nominal for f in wider.free]])
         fw2, x2, costs2 = _fit(trials, wider, sig, 1, seed, max_nfev, x_start)
+        # from that far off (the first fit's residual is large) the staged fit can stop on its
+        # evaluation budget: the whole record once more from where it ended, kept if better
+        fw2.set_window(None)
+        polish = _solve(fw2, x2, max_nfev)
+        if 2 * polish.cost < min(costs2):
+            x2, costs2 = polish.x.copy(), [*costs2, float(2 * polish.cost)]
         calls += fw2.calls
         notes.append(f"refitted from the optimum with the wider prior: cost {min(costs):.6g} -> {min(costs2):.6g}")
         fw, x, prior, costs = fw2, x2, wider, costs + costs2
