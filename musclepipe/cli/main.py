@@ -182,8 +182,10 @@ def tables(
     )
 
     from musclepipe.cli.progress import busy
+    from musclepipe.cli.whole_data import heal_or_refuse
 
     try:
+        heal_or_refuse(data, "tables")  # never a partial dataset
         with busy("tables: reading the runs"):
             ledger = claims_frame(data) if claims else None
             text = claims_markdown(ledger) if claims else tables_markdown(data)
@@ -212,11 +214,12 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     from musclepipe.analysis.points import POINTS
     from musclepipe.analysis.points import analyze as _analyze
     from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, os_error_line
+    from musclepipe.cli.whole_data import heal_or_refuse
 
     _check_data(data)
     try:
-        heal(data)  # damaged files to DIR/quarantine, one line each
+        heal_or_refuse(data, "analyze")  # damaged files to DIR/quarantine, one line each; never a partial dataset
         with busy("analyze: reading the runs"):
             points = _analyze(data)
     except OSError as exc:  # a full or read-only disk: the points file is written whole or not at all
@@ -236,14 +239,15 @@ def compare(
     from musclepipe.analysis.points import compare as _compare
     from musclepipe.analysis.tables import FAILING, KNOWN_DEVIATION
     from musclepipe.cli.progress import busy
-    from musclepipe.cli.sweep_commands import _check_data, heal, os_error_line
+    from musclepipe.cli.sweep_commands import _check_data, os_error_line
+    from musclepipe.cli.whole_data import heal_or_refuse
     from musclepipe.pipeline.io import write_atomic
 
     _check_data(data)
     if out.is_dir():
         _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
     try:
-        heal(data)  # a damaged points file goes to DIR/quarantine: "run analyze first"
+        heal_or_refuse(data, "compare")  # a damaged points file goes to DIR/quarantine: "run analyze first"
         with busy("compare: reading the points"):
             rows = _compare(data)
         write_atomic(out, lambda tmp: rows.to_csv(tmp, index=False))  # whole or not at all

@@ -6,7 +6,10 @@ atomically and fsyncs): a disk or copy that truncates it, zeroes it or flips a b
 * **cheap** (:func:`check_file`, ``full=False``): size, ``PAR1`` at both ends, a footer length
   that fits.  One ``stat`` and one 4-byte and one 8-byte read a file: what ``status``,
   ``analyze`` and ``sweep`` run on every file, every time.  It catches a truncated, zero-byte or
-  garbage file, not a flipped byte inside it.
+  garbage file, not a flipped byte inside it.  A summary file (``DIR/summary``: what every
+  command reads) is read whole there as well, every page's checksum verified
+  (:func:`pages_problem`): a flipped byte in any of its columns makes the file damaged, so its
+  runs count as missing, not only one in the ``run_id`` column that says which runs it holds.
 * **full** (``full=True``, ``musclepipe verify``): also the size and SHA-256 recorded in the
   file's sidecar when it was written (:func:`musclepipe.pipeline.io.sidecar_path`), and every
   page read with its Parquet page checksum verified.
@@ -127,6 +130,46 @@ def _full_parquet(path: Path, size: int) -> str | None:
     return None
 
 
+#: (path, size, mtime_ns, inode) -> what :func:`pages_problem` found: a file read whole once per
+#: process however many readers ask (``heal``, then the reads of :mod:`.summaries`)
+_PAGES_SEEN: dict[tuple, str | None] = {}
+
+
+def pages_problem(path: str | os.PathLike) -> str | None:
+    """What is wrong with a Parquet file read whole, every page's checksum verified (None: it
+    reads whole).  Remembered by size, mtime and inode, so a file is read once a command."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"unreadable: {exc.strerror or exc}"
+    key = (str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key not in _PAGES_SEEN:
+        try:
+            pf = pq.ParquetFile(path, page_checksum_verification=True)
+            for i in range(pf.num_row_groups):
+                pf.read_row_group(i)
+            _PAGES_SEEN[key] = None
+        except (OSError, pa.ArrowException) as exc:
+            _PAGES_SEEN[key] = f"unreadable: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+    return _PAGES_SEEN[key]
+
+
+def whole_files(files) -> tuple[list[Path], list[Path]]:
+    """``files`` split into those that read whole (every page's checksum verified) and those
+    that do not: what a reader of the summaries uses, so that a damaged page makes the file's
+    runs missing instead of being read around (a read of one column never opens the others)."""
+    good, bad = [], []
+    for f in files:
+        (bad if pages_problem(f) else good).append(Path(f))
+    return good, bad
+
+
 def _json_problem(path: Path, size: int) -> str | None:
     if size == 0:
         return "zero-byte file"
@@ -147,7 +190,12 @@ def check_file(path: str | os.PathLike, full: bool = False) -> str | None:
         size = path.stat().st_size
         if path.suffix == ".json":
             return _json_problem(path, size)
-        return _parquet_footer(path, size) or (_full_parquet(path, size) if full else None)
+        found = _parquet_footer(path, size)
+        if found is None and full:
+            return _full_parquet(path, size)
+        if found is None and path.parent.name == "summary":  # read by every command: read whole
+            return pages_problem(path)
+        return found
     except FileNotFoundError:
         return None  # gone (moved or replaced meanwhile): nothing to report
     except OSError as exc:
@@ -217,6 +265,39 @@ def heal(data: str | os.PathLike, full: bool = False, move: bool = True) -> list
     return out
 
 
+def unrecovered(data: str | os.PathLike) -> list[tuple[Path, list[str]]]:
+    """The summary files in the quarantine whose runs are not summarised again yet, each with
+    those run ids: while there are any, the dataset is partial (a reader of it would silently
+    use fewer runs than its sweeps hold).  A file whose ``run_id`` column cannot be read is left
+    out (which runs it held is unknown)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from musclepipe.pipeline.summaries import summarised_ids
+
+    root = Path(data) / QUARANTINE / "summary"
+    if not root.is_dir():
+        return []
+    held = []
+    for f in sorted(root.glob("*.parquet*")):
+        if f.name.startswith(".") or f.name.endswith(".reason"):
+            continue
+        try:
+            ids = pq.read_table(f, columns=["run_id"], page_checksum_verification=True).column("run_id").to_pylist()
+        except (OSError, pa.ArrowException):
+            continue
+        held.append((f, [str(i) for i in ids]))
+    if not held:
+        return []
+    there = summarised_ids(Path(data))
+    out = []
+    for f, ids in held:
+        lost = sorted(set(ids) - there)
+        if lost:
+            out.append((f, lost))
+    return out
+
+
 def _rebuild(data: Path, path: Path) -> bool:
     """A quarantined manifest written again from the runs' records, where their config is
     unchanged (:func:`musclepipe.pipeline.store.rebuild_manifest`): ``status`` lists the sweep
@@ -229,5 +310,5 @@ def _rebuild(data: Path, path: Path) -> bool:
         return False
 
 
-__all__ = ["check_file", "quarantine", "heal", "dataset_files", "read_record", "Problem", "DamagedFile",
+__all__ = ["check_file", "pages_problem", "whole_files", "unrecovered", "quarantine", "heal", "dataset_files", "read_record", "Problem", "DamagedFile",
            "QUARANTINE"]

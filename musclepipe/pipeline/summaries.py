@@ -114,11 +114,14 @@ def _read(files: list[Path], columns: list[str] | None):
     def read(fs):
         return ds.dataset([str(f) for f in fs], format=fmt).to_table(columns=columns)
 
+    from musclepipe.pipeline.integrity import whole_files
+
+    files, damaged = whole_files(files)  # a damaged page in any column, not only those read
     try:
-        return read(files), []
+        return (read(files) if files else None), damaged
     except (pa.ArrowException, OSError):
         pass
-    good, bad = [], []
+    good, bad = [], damaged
     for f in files:
         try:
             pq.read_table(f, columns=columns, page_checksum_verification=True)
