@@ -273,8 +273,10 @@ def status(
     ssize = sum(p.stat().st_size for p in sfiles if p.exists())
     size = sum(p.stat().st_size for p in traced.values() if p.exists())
     stale = len(stale_temp_files(root))
-    damaged = damaged_summary_files(root) if sfiles else []
-    for p in damaged:
+    said = {p.path for p in damaged}  # heal's lines named these already
+    for p in (damaged_summary_files(root) if sfiles else []):
+        if p in said:
+            continue
         typer.echo(f"unreadable summary file {p} (its runs count as missing; the next sweep computes them)", err=True)
     typer.echo(f"{data}: {len(done)} complete runs ({len(sfiles)} summary files, {ssize / 1e6:.1f} MB), "
                f"{len(traced)} run files ({size / 1e6:.1f} MB), {len(failed)} failure records"
@@ -302,9 +304,11 @@ def verify(
         bad = heal(root, full=True)
     except OSError as exc:
         _fail(os_error_line(exc, "verify"), 1)
+    moved = sum(p.moved_to is not None for p in bad)  # not moved: a read-only directory (said per file)
     typer.echo(f"{data}: {len(files)} files ({nbytes / 1e6:.1f} MB) checked in {time.perf_counter() - t0:.2f} s: "
                f"{len(files) - len(bad)} sound, {len(bad)} damaged"
-               + (f" (moved to {root / 'quarantine'}; `musclepipe sweep` recomputes them)" if bad else "")
+               + (f" ({moved} moved to {root / 'quarantine'}; `musclepipe sweep` recomputes them)" if moved else "")
+               + (f" ({len(bad) - moved} left in place: they could not be moved)" if len(bad) > moved else "")
                + (f"; {unrecorded} without a recorded checksum (checked by footer and page checksums)"
                   if unrecorded else ""))
     if bad:

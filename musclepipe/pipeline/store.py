@@ -14,7 +14,6 @@ damaged one is not (:func:`musclepipe.pipeline.integrity.heal` moves it to ``DIR
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import pyarrow as pa
 
 from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
-from musclepipe.pipeline.integrity import DamagedFile, check_file
+from musclepipe.pipeline.integrity import DamagedFile, check_file, read_manifest, seal
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
@@ -116,10 +115,13 @@ def failed_ids(data: Path) -> dict[str, Path]:
 
 
 def read_failure(path: Path) -> dict:
+    from musclepipe.pipeline.integrity import load_json
+
     try:
-        return json.loads(Path(path).read_text())
+        rec = load_json(Path(path).read_bytes(), "a failure record")  # depth-bounded
     except (OSError, ValueError):
-        return {"error": "unreadable failure record"}
+        rec = None
+    return rec if isinstance(rec, dict) else {"error": "unreadable failure record"}
 
 
 def _temp_files(data: Path):
@@ -184,7 +186,7 @@ def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
     path = Path(data) / SWEEPS / f"{config.name}.{digest}.json"
     if path.exists() and check_file(path) is None:  # a damaged one is written again
         return path
-    write_json_atomic(path, {
+    write_json_atomic(path, seal({  # sealed: a manifest edited by hand is found and rebuilt
         "name": config.name,
         "description": config.description,
         "config": None if config.path is None else str(Path(config.path).resolve()),
@@ -194,7 +196,7 @@ def write_manifest(data: Path, config, runs: list[Run], created: str) -> Path:
         "digest": digest,
         "runs": [{"run_id": r.run_id, "path": f"{RUNS}/{r.relpath}", "describe": r.describe(),
                   "labels": list(r.labels)} for r in runs],
-    })
+    }))
     return path
 
 
@@ -251,12 +253,9 @@ def read_manifests(data: Path) -> list[dict]:
         for f in sorted(root.glob("*.json")):
             if f.name.startswith("."):
                 continue
-            try:
-                m = json.loads(f.read_text())
-            except (OSError, ValueError):
-                continue
-            if not (isinstance(m, dict) and isinstance(m.get("runs"), list)):
-                continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
+            m = read_manifest(f)  # depth-bounded, checked against its schema and seal
+            if m is None:
+                continue  # not a sound manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)
     return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))
