@@ -26,6 +26,18 @@ def identify(
 ) -> None:
     """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
     measured total length and tendon force, by output-error least squares over all trials."""
+    from musclepipe.cli.run_output import call_in_thread, interruptible
+
+    with interruptible() as stopped:  # a signal stops the fit, whichever thread is busy (docs/limits.md)
+        call_in_thread(lambda: _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um,
+                                         force_noise, seed, noise_length_mm, noise_force_n, starts))
+    if stopped.code:
+        typer.echo(f"error: {stopped.name}: stopped, nothing was written", err=True)
+        raise typer.Exit(stopped.code)
+
+
+def _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um, force_noise, seed,
+              noise_length_mm, noise_force_n, starts) -> None:
     from musclepipe.errors import MusclepipeError
 
     try:
@@ -48,11 +60,19 @@ def identify(
               trials_from_sweep(data, frequency, **sampling) if config is None else
               trials_from_config(data, config, frequency, **sampling))
         noise = None if noise_length_mm is None else (noise_length_mm, noise_force_n)
+        from musclepipe.studies.identify.limits import check as check_limits
+
+        check_limits(tr, pr, starts)  # trial length, memory, work: refused before any simulation
         res = run_identify(tr, pr, noise=noise, starts=starts, seed=seed)
         paths = write_outputs(res, out)
     except MusclepipeError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
+    except OSError as exc:  # a full or read-only disk, a name too long: one line
+        from musclepipe.cli.sweep_commands import os_error_line
+
+        typer.echo(f"error: {os_error_line(exc, 'identify')}", err=True)
+        raise typer.Exit(1)
     for line in summary_lines(res):
         typer.echo(line, err=line.startswith("warning"))
     typer.echo(f"wrote {', '.join(p.name for p in paths)} to {out}")

@@ -136,20 +136,31 @@ class Terminated(BaseException):
 class Stopped:
     code: int = 0
     name: str = ""
-
-
-def _raise_terminated(signum, frame) -> None:
-    raise Terminated()
+    signals: int = 0
 
 
 @contextlib.contextmanager
 def interruptible():
     """Turn Ctrl-C and SIGTERM inside the block into ``stopped.code`` 130 / 143 (no traceback).
 
-    The kernel call under it is watched (:mod:`musclepipe.numerics.watch`), so the signal is
-    handled within a fraction of a second; :meth:`RunOutputs.write` removes what it began."""
+    The first signal stops every kernel call at its next sample hit, in whichever thread it runs
+    (:func:`musclepipe.numerics.watch.cancel_all`: ``identify``'s fit runs its starts in threads
+    that no ``KeyboardInterrupt`` reaches), and raises in the main thread; later signals only
+    stop again, so that the clean-up they interrupt still runs.  A kernel call in the main thread
+    is watched (:mod:`musclepipe.numerics.watch`), so the signal is handled within a fraction of a
+    second; :meth:`RunOutputs.write` removes what it began."""
+    from musclepipe.numerics import watch
+
     stopped = Stopped()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+
+    def handler(signum, frame) -> None:
+        stopped.signals += 1
+        watch.cancel_all()
+        if stopped.signals == 1:
+            raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(sig) is not signal.SIG_IGN}  # ignored (nohup) stays ignored
     try:
         yield stopped
     except KeyboardInterrupt:
@@ -159,8 +170,51 @@ def interruptible():
         _ignore_signals()
         stopped.code, stopped.name = 143, "terminated"
     finally:
+        watch.reset()
         if not stopped.code:  # stopped: both stay ignored until the exit (finalisation would put SIG_DFL back)
-            signal.signal(signal.SIGTERM, previous)
+            for sig, old in previous.items():
+                signal.signal(sig, old)
+
+
+def call_in_thread(fn):
+    """``fn()`` in a thread of its own while the main thread waits in short joins, so that a
+    signal's handler runs at once (inside :func:`interruptible`: it stops every kernel call).
+
+    A process-directed signal may be delivered to any thread; its Python handler runs only when
+    the main thread next executes bytecode.  A main thread blocked without a timeout (``identify``'s
+    fit waits on its starts' futures) therefore ran it only when the fit ended, minutes later.
+    When the wait is interrupted, the worker is asked to stop (:func:`musclepipe.numerics.watch.cancel_all`)
+    and joined before the exception goes on; further signals do not cut that join short."""
+    import threading
+
+    from musclepipe.numerics import watch
+
+    box: dict = {}
+    done = threading.Event()  # not Thread.join: an interrupted join marks a live thread stopped (bpo-45274)
+
+    def work() -> None:
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - raised again in the main thread below
+            box["error"] = exc
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="musclepipe-command", daemon=True).start()
+    try:
+        while not done.wait(watch.POLL_S):
+            pass
+    except BaseException:
+        watch.cancel_all()
+        while not done.is_set():
+            try:
+                done.wait(watch.POLL_S)
+            except BaseException:  # noqa: BLE001, S112 - the first signal is already on its way
+                continue
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")
 
 
 def _ignore_signals() -> None:

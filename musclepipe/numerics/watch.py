@@ -1,4 +1,4 @@
-"""A long kernel call that still honours signals (issue 12: Ctrl-C was ignored for minutes).
+"""A long kernel call that still honours signals, in whichever thread it runs.
 
 CPython runs a signal's Python handler (``KeyboardInterrupt`` for SIGINT) only in the main
 thread and only between bytecodes, so while the main thread sits in one compiled kernel call a
@@ -11,6 +11,10 @@ the caller: nothing keeps computing behind its back.  One sample interval is bou
 (:data:`musclepipe.numerics.limits.MAX_SUBSTEPS`), so the stop comes within about a second.
 
 Short calls (most of them: a thesis run is ~10 ms) are made directly: a thread costs ~0.1 ms.
+
+Work that runs kernel calls in threads of its own (``identify``'s multi-start fit) is out of
+reach of the main thread's exception: :func:`cancel_all` sets the stop flag of every kernel call
+running now, in any thread, and makes new ones raise :class:`Cancelled` until :func:`reset`.
 """
 
 from __future__ import annotations
@@ -27,8 +31,44 @@ WATCH_STEPS = 1_000_000
 POLL_S = 0.05
 
 
+class Cancelled(KeyboardInterrupt):
+    """A kernel call in any thread refused or cut short by :func:`cancel_all`."""
+
+
+#: the ``stop`` flags of the kernel calls running now, in any thread (id -> flag), and whether
+#: :func:`cancel_all` was called: a signal handler in the main thread stops them all at once
+_running: dict[int, np.ndarray] = {}
+_cancelled = threading.Event()
+
+
+def cancel_all() -> None:
+    """Stop every kernel call running in any thread at its next sample hit, and refuse new ones
+    (:class:`Cancelled`) until :func:`reset`: what a signal handler calls when the work runs in
+    threads of its own (``musclepipe identify``'s fit), which no ``KeyboardInterrupt`` reaches."""
+    _cancelled.set()
+    for flag in list(_running.values()):
+        flag[0] = 1
+
+
+def reset() -> None:
+    """Allow kernel calls again after :func:`cancel_all` (the cancelled work has ended)."""
+    _cancelled.clear()
+
+
 def call_watched(fn: Callable[[], None], stop: np.ndarray, steps: float) -> None:
     """Run ``fn()`` (a kernel call that watches ``stop``) so that signals are handled meanwhile."""
+    if _cancelled.is_set():
+        raise Cancelled
+    _running[id(stop)] = stop
+    try:
+        _call_watched(fn, stop, steps)
+    finally:
+        _running.pop(id(stop), None)
+    if _cancelled.is_set():  # stopped part-way: its results are not a run's
+        raise Cancelled
+
+
+def _call_watched(fn: Callable[[], None], stop: np.ndarray, steps: float) -> None:
     if steps < WATCH_STEPS or threading.current_thread() is not threading.main_thread():
         fn()  # signals are delivered to the main thread only: elsewhere a thread would not help
         return
