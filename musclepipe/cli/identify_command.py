@@ -46,6 +46,9 @@ def _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise
         from musclepipe.studies.identify.outputs import summary_lines, write_outputs
         from musclepipe.studies.identify.sweepdata import trials_from_config, trials_from_sweep
 
+        from musclepipe.cli.oserrors import check_names
+
+        check_names(out, "--out")  # written after the fit: a name it cannot take is refused first
         if (trials is None) == (data is None):
             raise InputError("give either TRIALS or --data DIR (not both)")
         if (noise_length_mm is None) != (noise_force_n is None):
@@ -69,10 +72,12 @@ def _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
     except OSError as exc:  # a full or read-only disk, a name too long: one line
+        from musclepipe.cli.oserrors import unexpected_os_error_line
         from musclepipe.cli.sweep_commands import os_error_line
 
-        typer.echo(f"error: {os_error_line(exc, 'identify')}", err=True)
-        raise typer.Exit(1)
+        bad_input = unexpected_os_error_line(exc)
+        typer.echo(bad_input or f"error: {os_error_line(exc, 'identify')}", err=True)
+        raise typer.Exit(1 if bad_input is None else 2)
     for line in summary_lines(res):
         typer.echo(line, err=line.startswith("warning"))
     typer.echo(f"wrote {', '.join(p.name for p in paths)} to {out}")

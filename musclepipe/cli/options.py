@@ -113,6 +113,13 @@ def run_app(app) -> int:
         print("error: aborted", file=sys.stderr)
         return 130
     except Exception as exc:
+        if isinstance(exc, OSError):  # a name too long is bad input wherever it meets the disk
+            from musclepipe.cli.oserrors import unexpected_os_error_line
+
+            line = unexpected_os_error_line(exc)
+            if line is not None:
+                print(line, file=sys.stderr)
+                return 2
         if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
             raise  # not a usage error: a bug, shown as one
         # typer's value coercion (pydantic) prefixes a parser's ValueError with "Value error, "

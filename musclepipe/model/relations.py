@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import hashlib
 import json
 import math
@@ -23,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-from musclepipe.errors import InputError
+from musclepipe.errors import InputError, read_utf8
 
 #: The frequencies the thesis has tables for (§4.3.2.2 i).
 FREQUENCIES_HZ: tuple[int, ...] = (20, 40, 60, 80, 100)
@@ -174,7 +175,7 @@ def _frequency(where: str, relation: str, key: object) -> int:
 
 def _from_toml(path: Path) -> dict[str, dict[int, tuple[list, list]]]:
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(read_utf8(path, "relations file"))
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not valid TOML ({e})") from None
     out: dict[str, dict[int, tuple[list, list]]] = {"fv": {}, "fl": {}}
@@ -195,7 +196,7 @@ def _from_toml(path: Path) -> dict[str, dict[int, tuple[list, list]]]:
 
 def _from_csv(path: Path) -> dict[str, dict[int, tuple[list, list]]]:
     out: dict[str, dict[int, tuple[list, list]]] = {"fv": {}, "fl": {}}
-    with path.open(newline="") as fh:
+    with io.StringIO(read_utf8(path, "relations file"), newline="") as fh:
         reader = csv.DictReader(fh)
         if reader.fieldnames is None or [c.strip() for c in reader.fieldnames] != ["relation", "frequency_hz", "x", "factor"]:
             raise InputError(f"{path}: the header must be relation,frequency_hz,x,factor")

@@ -27,7 +27,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
-from musclepipe.errors import InputError
+from musclepipe.errors import InputError, read_utf8
 from musclepipe.model.parameters import BY_NAME, resolve, unknown_name_error
 from musclepipe.model.relations import THESIS_RELATIONS
 
@@ -106,7 +106,7 @@ def load_prior(path: str | Path) -> Prior:
     if not p.is_file():
         raise InputError(f"prior file {str(path)!r} does not exist")
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(read_utf8(p, "prior file"))  # not UTF-8: one line
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{p}: not valid TOML ({e})") from None
     where = str(p)
