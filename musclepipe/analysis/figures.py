@@ -18,6 +18,7 @@ from pathlib import Path
 from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource, as_source
 from musclepipe.model.relations import FREQUENCIES_HZ
 from musclepipe.model.thesis import reference_tables
+from musclepipe.pipeline.io import save_figure, write_csv_atomic
 
 #: The configs whose runs the figures draw.
 FIGURE_CONFIGS = (THESIS_CONFIG, FIGURES_CONFIG, QUICK_RELEASE_CONFIG)
@@ -160,7 +161,7 @@ def draw(fig: Figure, source=None):
 def _save(f, out_dir: Path, number: str) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"fig_{number.replace('.', '_')}.png"
-    f.savefig(path)
+    save_figure(f, path)  # whole or not at all (a full disk left a 0-byte PNG)
     return path
 
 
@@ -185,7 +186,7 @@ def render_all(out_dir: str | Path, source=None, progress=None) -> list[Path]:
         step(f"Fig {fig.number}")
     paths += render_quick_release(out_dir, source)
     step("quick release")
-    captions_frame(FIGURES, source).to_csv(Path(out_dir) / CAPTIONS_CSV, index=False)
+    write_csv_atomic(captions_frame(FIGURES, source), Path(out_dir) / CAPTIONS_CSV, index=False)
     step("captions")
     return paths
 

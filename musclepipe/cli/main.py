@@ -326,6 +326,10 @@ def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", hel
             paths = render_all(out, data, progress=bar.advance)  # the PNGs and captions.csv for the report
     except MusclepipeError as exc:
         _fail(str(exc))
+    except OSError as exc:  # a full or read-only disk: each file is written whole or not at all
+        from musclepipe.cli.sweep_commands import os_error_line
+
+        _fail(os_error_line(exc, "figures"), 1)
     typer.echo(f"wrote {len(paths)} figures to {out}")
 
 

@@ -213,3 +213,20 @@ def read_metadata(source) -> dict:
         schema = pq.read_schema(source)
     raw = (schema.metadata or {}).get(METADATA_KEY)
     return {} if raw is None else json.loads(raw)
+
+
+def save_figure(fig, path: str | os.PathLike, **savefig_kwargs) -> Path:
+    """``fig.savefig(path)`` written atomically (:func:`write_atomic`): a full or read-only disk
+    leaves no half-written image and no temporary file, and raises :class:`WriteFailed`.  The
+    format is the suffix of ``path`` (the temporary name ends in ``.tmp``)."""
+    path = Path(path)
+    fmt = savefig_kwargs.pop("format", path.suffix.lstrip(".") or None)
+    write_atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, **savefig_kwargs))
+    return path
+
+
+def write_csv_atomic(frame, path: str | os.PathLike, **to_csv_kwargs) -> Path:
+    """``frame.to_csv(path)`` written atomically (:func:`write_atomic`)."""
+    path = Path(path)
+    write_atomic(path, lambda tmp: frame.to_csv(tmp, **to_csv_kwargs))
+    return path

@@ -11,6 +11,7 @@ from musclepipe.analysis.quickrelease.inversion import roundtrip_table
 from musclepipe.analysis.quickrelease.prose import notes_markdown
 from musclepipe.analysis.quickrelease.runs import source
 from musclepipe.analysis.quickrelease.scoring import quick_release_table
+from musclepipe.pipeline.io import write_bytes_atomic, write_csv_atomic
 
 
 #: What :func:`write_report` writes (``musclepipe report --quick-release DIR`` reads the CSVs).
@@ -29,12 +30,12 @@ def write_report(directory: str | Path = "reports", data=None) -> dict[str, Path
     d.mkdir(parents=True, exist_ok=True)
     table = quick_release_table(src)
     csv = d / TABLE_CSV
-    table.to_csv(csv, index=False, float_format="%.10g")
+    write_csv_atomic(table, csv, index=False, float_format="%.10g")  # each file whole or not at all
     diag = d / DIAGNOSIS_CSV
-    diagnosis(src).to_csv(diag, index=False, float_format="%.10g")
+    write_csv_atomic(diagnosis(src), diag, index=False, float_format="%.10g")
     rt = roundtrip_table(src)
     trip = d / ROUNDTRIP_CSV
-    rt.to_csv(trip, index=False, float_format="%.10g")
+    write_csv_atomic(rt, trip, index=False, float_format="%.10g")
     md = d / NOTES_MD
-    md.write_text(notes_markdown(table, roundtrip=rt, src=src))
+    write_bytes_atomic(md, notes_markdown(table, roundtrip=rt, src=src).encode())
     return {"csv": csv, "diagnosis": diag, "roundtrip": trip, "notes": md}

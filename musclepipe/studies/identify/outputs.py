@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.model.relations import THESIS_RELATIONS
+from musclepipe.pipeline.io import save_figure, write_bytes_atomic, write_csv_atomic
 from musclepipe.studies.identify.fit import Z95, Identification
 
 
@@ -84,7 +85,7 @@ def plot(res: Identification, path: Path) -> None:
            title=f"fv estimate, {res.frequency} Hz (residual/noise {res.ratio_to_noise:.3g})")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)  # whole or not at all
     plt.close(fig)
 
 
@@ -92,9 +93,9 @@ def write_outputs(res: Identification, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / n for n in ("fv.csv", "parameters.csv", "correlation.csv", "summary.txt", "fit.png")]
-    fv_table(res).to_csv(paths[0], index=False)
-    parameter_table(res).to_csv(paths[1], index=False)
-    correlation_table(res).to_csv(paths[2])
-    paths[3].write_text("\n".join(summary_lines(res)) + "\n")
+    write_csv_atomic(fv_table(res), paths[0], index=False)  # each file whole or not at all
+    write_csv_atomic(parameter_table(res), paths[1], index=False)
+    write_csv_atomic(correlation_table(res), paths[2])
+    write_bytes_atomic(paths[3], ("\n".join(summary_lines(res)) + "\n").encode())
     plot(res, paths[4])
     return paths
