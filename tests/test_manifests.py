@@ -55,7 +55,7 @@ CASES = {"deep": (_deep, "nested 100000 deep"), "number": (_runs_hold_a_number, 
 @pytest.mark.parametrize("command", ["status", "sweep"])
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_bad_manifest_is_one_line_quarantined_and_rebuilt(data, case, command):  # noqa: F811
-    from musclepipe.pipeline.integrity import read_manifest
+    from musclepipe.pipeline.jsonfiles import read_manifest
 
     cfg, d = data
     (manifest,) = (d / "sweeps").glob("*.json")
@@ -77,7 +77,7 @@ def test_a_bad_manifest_is_one_line_quarantined_and_rebuilt(data, case, command)
 
 
 def test_json_depth_ignores_brackets_inside_strings():
-    from musclepipe.pipeline.integrity import MAX_JSON_DEPTH, json_depth
+    from musclepipe.pipeline.jsonfiles import MAX_JSON_DEPTH, json_depth
 
     assert json_depth(b'{"a": ["[[[[", {"b": "}}}"}]}') == 3
     assert json_depth(b'"\\"[[["') == 0

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from musclepipe.errors import MusclepipeError
 from musclepipe.pipeline.io import _fsync_dir, _mkdirs, sidecar_path, write_bytes_atomic
+from musclepipe.pipeline.jsonfiles import load_json, manifest_problem
 
 QUARANTINE = "quarantine"
 MAGIC = b"PAR1"
@@ -168,114 +169,6 @@ def whole_files(files) -> tuple[list[Path], list[Path]]:
     for f in files:
         (bad if pages_problem(f) else good).append(Path(f))
     return good, bad
-
-
-# ----------------------------------------------------------------------------- JSON and manifests
-
-#: Nesting a JSON file of the dataset may have: a manifest is 3 deep (object, runs, a run's
-#: labels), a failure record 2.  Deeper is refused before it is parsed: Python's parser recurses
-#: once per level, and 100,000 levels raised RecursionError in ``status``.
-MAX_JSON_DEPTH = 32
-
-#: Where a manifest records the SHA-256 of its own content (every other key, canonical JSON), so
-#: that a hand edit is found (:func:`seal`, :func:`manifest_problem`)
-SEAL = "content_sha256"
-
-_STRINGS = None  # a compiled regex of JSON strings (made on first use)
-
-
-def json_depth(raw: bytes) -> int:
-    """How deep the arrays and objects of the JSON text ``raw`` nest, without parsing it (the
-    strings are taken out first: a bracket inside one does not count)."""
-    global _STRINGS
-    import re
-
-    import numpy as np
-
-    if _STRINGS is None:
-        _STRINGS = re.compile(rb'"(?:[^"\\]|\\.)*"')
-    bare = np.frombuffer(_STRINGS.sub(b'""', raw), dtype=np.uint8)
-    step = (np.isin(bare, (ord("["), ord("{"))).astype(np.int64)
-            - np.isin(bare, (ord("]"), ord("}"))).astype(np.int64))
-    return int(np.cumsum(step).max(initial=0))
-
-
-def load_json(raw: bytes, what: str = "JSON"):
-    """``raw`` parsed, or ValueError (one line) when it is not JSON or nests deeper than
-    :data:`MAX_JSON_DEPTH`."""
-    depth = json_depth(raw)
-    if depth > MAX_JSON_DEPTH:
-        raise ValueError(f"{what} nested {depth} deep (at most {MAX_JSON_DEPTH})")
-    try:
-        return json.loads(raw)
-    except (ValueError, RecursionError):
-        raise ValueError(f"not valid {what} ({len(raw)} bytes)") from None
-
-
-def seal(doc: dict) -> dict:
-    """``doc`` with :data:`SEAL`: the SHA-256 of the rest of it as canonical JSON."""
-    import hashlib
-
-    body = {k: v for k, v in doc.items() if k != SEAL}
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"), default=str)
-    return {**body, SEAL: hashlib.sha256(text.encode()).hexdigest()}
-
-
-def _strings(value) -> bool:
-    return isinstance(value, list) and all(isinstance(v, str) for v in value)
-
-
-#: a manifest's keys: what each must hold (None: may also be null)
-_MANIFEST_KEYS = {"name": (str,), "digest": (str,), "created": (str,), "runs": (list,),
-                  "description": (str, type(None)), "config": (str, type(None)),
-                  "config_sha256": (str, type(None)), "overrides": (list,)}
-_RUN_KEYS = {"run_id": str, "path": str, "describe": str, "labels": list}
-
-
-def manifest_problem(doc, filename: str) -> str | None:
-    """What is wrong with a parsed sweep manifest (its schema, :func:`musclepipe.pipeline.store.write_manifest`),
-    or None.  Also its name against the file's (``<name>.<digest>.json``), its digest against its
-    run ids, and its seal (a manifest edited by hand is not trusted: it is rebuilt)."""
-    from musclepipe.pipeline.store import manifest_digest
-
-    if not isinstance(doc, dict):
-        return f"not a sweep manifest (a JSON {type(doc).__name__}, not an object)"
-    for key, types in _MANIFEST_KEYS.items():
-        if key not in doc:
-            return f"not a sweep manifest (no {key!r})"
-        if not isinstance(doc[key], types):
-            return f"not a sweep manifest ({key!r} is a {type(doc[key]).__name__})"
-    if not _strings(doc["overrides"]):
-        return "not a sweep manifest ('overrides' is not a list of strings)"
-    for i, run in enumerate(doc["runs"]):
-        if not isinstance(run, dict):
-            return f"not a sweep manifest (run {i} is a {type(run).__name__}, not an object)"
-        for key, typ in _RUN_KEYS.items():
-            if not isinstance(run.get(key), typ):
-                return f"not a sweep manifest (run {i} has no {key!r} {typ.__name__})"
-        if not _strings(run["labels"]):
-            return f"not a sweep manifest (run {i}'s labels are not strings)"
-        parts = Path(run["path"]).parts
-        if not parts or parts[0] != "runs" or ".." in parts or Path(run["path"]).is_absolute():
-            return f"not a sweep manifest (run {i}'s path {run['path'][:80]!r} is not under runs/)"
-    if f"{doc['name']}.{doc['digest']}.json" != filename:
-        return f"edited: its name and digest ({doc['name'][:80]!r}, {doc['digest'][:40]!r}) are not its file's"
-    if manifest_digest(r["run_id"] for r in doc["runs"]) != doc["digest"]:
-        return "edited: its runs are not the ones its digest was made from"
-    if SEAL in doc and seal(doc)[SEAL] != doc[SEAL]:
-        return "edited since it was written (its content does not match its recorded SHA-256)"
-    return None
-
-
-def read_manifest(path: str | os.PathLike) -> dict | None:
-    """A sweep manifest parsed and checked (:func:`manifest_problem`), or None when it is
-    unreadable or not sound (:func:`heal` moves it to the quarantine and rebuilds it)."""
-    path = Path(path)
-    try:
-        doc = load_json(path.read_bytes(), "a sweep manifest")
-    except (OSError, ValueError):
-        return None
-    return None if manifest_problem(doc, path.name) else doc
 
 
 def _json_problem(path: Path, size: int) -> str | None:
@@ -418,6 +311,5 @@ def _rebuild(data: Path, path: Path) -> bool:
         return False
 
 
-__all__ = ["check_file", "pages_problem", "whole_files", "unrecovered", "load_json", "read_manifest", "seal",
-           "manifest_problem", "MAX_JSON_DEPTH", "quarantine", "heal", "dataset_files", "read_record", "Problem", "DamagedFile",
+__all__ = ["check_file", "pages_problem", "whole_files", "unrecovered", "quarantine", "heal", "dataset_files", "read_record", "Problem", "DamagedFile",
            "QUARANTINE"]

@@ -22,7 +22,8 @@ import pyarrow as pa
 
 from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
-from musclepipe.pipeline.integrity import DamagedFile, check_file, read_manifest, seal
+from musclepipe.pipeline.integrity import DamagedFile, check_file
+from musclepipe.pipeline.jsonfiles import read_manifest, seal
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
@@ -115,7 +116,7 @@ def failed_ids(data: Path) -> dict[str, Path]:
 
 
 def read_failure(path: Path) -> dict:
-    from musclepipe.pipeline.integrity import load_json
+    from musclepipe.pipeline.jsonfiles import load_json
 
     try:
         rec = load_json(Path(path).read_bytes(), "a failure record")  # depth-bounded
