@@ -77,3 +77,21 @@ def test_a_port_in_use_is_one_line_and_exit_2(rrd, taken):
         port, flag = (web, "--port") if taken == "web" else (grpc, "--grpc-port")
         assert err.count("\n") == 1 and err.startswith(f"error: port {port} (") and flag in err, err
         assert not port_answers(grpc if taken == "web" else web)  # nothing was started
+
+
+@pytest.mark.parametrize("keep", [0.32, 0.9], ids=["a third", "nine tenths"])
+def test_a_truncated_recording_is_refused_in_one_line_before_anything_is_served(rrd, tmp_path, keep):
+    """``rerun rrd verify`` before serving: a copy cut short (100 of 311 kB was served without a word)."""
+    cut = tmp_path / "cut.rrd"
+    raw = rrd.read_bytes()
+    cut.write_bytes(raw[:int(len(raw) * keep)])
+    web, grpc = free_port(), free_port()
+    t0 = time.monotonic()
+    proc = start_view(cut, web, grpc)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and out == "", (out, err)
+    (line,) = err.splitlines()
+    assert line.startswith(f"error: '{cut}' is not a whole recording ({int(len(raw) * keep):,} bytes): "), line
+    assert "write it again" in line
+    assert time.monotonic() - t0 < 30
+    assert not port_answers(web) and not port_answers(grpc)

@@ -113,6 +113,31 @@ def _check_file(path: Path) -> None:
         raise RecordingError(f"{str(path)!r} is not a Rerun recording (.rrd)")
 
 
+#: seconds ``rerun rrd verify`` may take (a thesis sweep's 83 MB recording: well under this)
+VERIFY_TIMEOUT_S = 120.0
+
+
+def verify_recording(path: Path) -> None:
+    """Refuse (RecordingError, one line saying what is wrong) a recording that does not read
+    whole: ``rerun rrd verify`` decodes every message and checks the footer that
+    ``RecordingStream.save`` writes last, so a truncated file (a copy cut short, a full disk) is
+    found before it is served; the viewer would show what survived without a word."""
+    try:
+        done = subprocess.run([*rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True,
+                              timeout=VERIFY_TIMEOUT_S, env={**os.environ, "CI": "1"}, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise RecordingError(f"{str(path)!r}: `rerun rrd verify` did not finish within {VERIFY_TIMEOUT_S:g} s") from None
+    except OSError as exc:
+        raise RecordingError(f"cannot run `rerun rrd verify` on {str(path)!r}: {exc.strerror or exc}") from None
+    if done.returncode != 0:
+        said = [ln.strip() for ln in (done.stderr + done.stdout).splitlines() if ln.strip()]
+        why = next((ln for ln in said if ln.startswith('"')), said[0] if said else f"exit {done.returncode}")
+        why = why.split(": ", 1)[1] if why.startswith('"') and ": " in why else why
+        size = path.stat().st_size
+        raise RecordingError(f"{str(path)!r} is not a whole recording ({size:,} bytes): {why}; "
+                             "write it again (musclepipe run/sweep --rrd)")
+
+
 def _exit_status(code: int) -> int:
     """A child killed by signal N exits as a shell reports it, 128 + N."""
     return 128 - code if code < 0 else code
@@ -173,10 +198,12 @@ def view(path: str | os.PathLike, *, web: bool = False, wait: bool = True, port:
     ``wait``: block until the viewer exits and return its exit status (SIGINT/SIGTERM forwarded to
     it: :func:`serve`); otherwise return the :class:`subprocess.Popen`.  Raises
     :class:`RecordingError` (a ValueError) with one line if the file is missing, is not a
-    recording, a port is in use, or there is no display for the native viewer.
+    recording or not a whole one (:func:`verify_recording`), a port is in use, or there is no
+    display for the native viewer.
     """
     path = Path(path)
     _check_file(path)
+    verify_recording(path)  # a truncated or damaged file is said, not served
     if web:
         check_port(port, "web viewer")
         check_port(grpc_port, "gRPC")
