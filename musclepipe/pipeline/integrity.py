@@ -31,7 +31,7 @@ from pathlib import Path
 
 from musclepipe.errors import MusclepipeError
 from musclepipe.pipeline.io import _fsync_dir, _mkdirs, sidecar_path, write_bytes_atomic
-from musclepipe.pipeline.jsonfiles import load_json, manifest_problem
+from musclepipe.pipeline.jsonfiles import checked_manifest, load_json
 
 QUARANTINE = "quarantine"
 MAGIC = b"PAR1"
@@ -172,14 +172,14 @@ def whole_files(files) -> tuple[list[Path], list[Path]]:
 
 
 def _json_problem(path: Path, size: int) -> str | None:
+    if Path(path).parent.name == "sweeps":
+        return checked_manifest(path)[1]
     if size == 0:
         return "zero-byte file"
     try:
-        doc = load_json(Path(path).read_bytes())
+        load_json(Path(path).read_bytes())
     except ValueError as exc:
         return str(exc)
-    if Path(path).parent.name == "sweeps":
-        return manifest_problem(doc, Path(path).name)
     return None
 
 

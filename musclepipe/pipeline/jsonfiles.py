@@ -14,8 +14,8 @@ import json
 import os
 from pathlib import Path
 
-#: Nesting a JSON file of the dataset may have: a manifest is 3 deep (object, runs, a run's
-#: labels), a failure record 2.  Deeper is refused before it is parsed: Python's parser recurses
+#: Nesting a JSON file of the dataset may have: a manifest is 4 deep (object, runs, a run, its
+#: labels), a failure record less.  Deeper is refused before it is parsed: Python's parser recurses
 #: once per level, and 100,000 levels raised RecursionError in ``status``.
 MAX_JSON_DEPTH = 32
 
@@ -24,22 +24,24 @@ MAX_JSON_DEPTH = 32
 SEAL = "content_sha256"
 
 _STRINGS = None  # a compiled regex of JSON strings (made on first use)
+_STEP = None  # byte -> +1 for an opening bracket, -1 for a closing one, else 0
 
 
 def json_depth(raw: bytes) -> int:
     """How deep the arrays and objects of the JSON text ``raw`` nest, without parsing it (the
-    strings are taken out first: a bracket inside one does not count)."""
-    global _STRINGS
+    strings are taken out first: a bracket inside one does not count).  ~10 ms a MB."""
+    global _STRINGS, _STEP
     import re
 
     import numpy as np
 
     if _STRINGS is None:
-        _STRINGS = re.compile(rb'"(?:[^"\\]|\\.)*"')
+        _STRINGS = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"')  # unrolled: no alternation per byte
+        _STEP = np.zeros(256, dtype=np.int64)
+        _STEP[[ord("["), ord("{")]] = 1
+        _STEP[[ord("]"), ord("}")]] = -1
     bare = np.frombuffer(_STRINGS.sub(b'""', raw), dtype=np.uint8)
-    step = (np.isin(bare, (ord("["), ord("{"))).astype(np.int64)
-            - np.isin(bare, (ord("]"), ord("}"))).astype(np.int64))
-    return int(np.cumsum(step).max(initial=0))
+    return int(np.cumsum(_STEP[bare]).max(initial=0))
 
 
 def load_json(raw: bytes, what: str = "JSON"):
@@ -97,8 +99,8 @@ def manifest_problem(doc, filename: str) -> str | None:
                 return f"not a sweep manifest (run {i} has no {key!r} {typ.__name__})"
         if not _strings(run["labels"]):
             return f"not a sweep manifest (run {i}'s labels are not strings)"
-        parts = Path(run["path"]).parts
-        if not parts or parts[0] != "runs" or ".." in parts or Path(run["path"]).is_absolute():
+        parts = run["path"].split("/")
+        if parts[0] != "runs" or ".." in parts:
             return f"not a sweep manifest (run {i}'s path {run['path'][:80]!r} is not under runs/)"
     if f"{doc['name']}.{doc['digest']}.json" != filename:
         return f"edited: its name and digest ({doc['name'][:80]!r}, {doc['digest'][:40]!r}) are not its file's"
@@ -109,15 +111,42 @@ def manifest_problem(doc, filename: str) -> str | None:
     return None
 
 
-def read_manifest(path: str | os.PathLike) -> dict | None:
-    """A sweep manifest parsed and checked (:func:`manifest_problem`), or None when it is
-    unreadable or not sound (:func:`heal` moves it to the quarantine and rebuilds it)."""
+#: (path, size, mtime_ns, inode) -> (manifest or None, problem or None): a manifest is read and
+#: checked once a command (``heal``, then ``read_manifests``)
+_SEEN: dict[tuple, tuple] = {}
+
+
+def checked_manifest(path: str | os.PathLike) -> tuple[dict | None, str | None]:
+    """A sweep manifest parsed and checked (:func:`manifest_problem`): (its document, None), or
+    (None, what is wrong).  Remembered by size, mtime and inode."""
     path = Path(path)
     try:
-        doc = load_json(path.read_bytes(), "a sweep manifest")
-    except (OSError, ValueError):
-        return None
-    return None if manifest_problem(doc, path.name) else doc
+        st = path.stat()
+        key = (str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+        if key in _SEEN:
+            return _SEEN[key]
+        raw = path.read_bytes()
+    except OSError as exc:
+        return None, f"unreadable: {exc.strerror or exc}"
+    if not raw:
+        found = (None, "zero-byte file")
+    else:
+        try:
+            doc = load_json(raw, "a sweep manifest")
+            problem = manifest_problem(doc, path.name)
+            found = (None, problem) if problem else (doc, None)
+        except ValueError as exc:
+            found = (None, str(exc))
+    _SEEN[key] = found
+    return found
 
 
-__all__ = ["MAX_JSON_DEPTH", "SEAL", "json_depth", "load_json", "seal", "manifest_problem", "read_manifest"]
+def read_manifest(path: str | os.PathLike) -> dict | None:
+    """A sweep manifest parsed and checked (:func:`checked_manifest`), or None when it is
+    unreadable or not sound (:func:`musclepipe.pipeline.integrity.heal` moves it to the
+    quarantine and rebuilds it).  A copy: the caller may add keys."""
+    doc = checked_manifest(path)[0]
+    return None if doc is None else dict(doc)
+
+
+__all__ = ["MAX_JSON_DEPTH", "SEAL", "json_depth", "load_json", "seal", "manifest_problem", "checked_manifest", "read_manifest"]
