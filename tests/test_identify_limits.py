@@ -160,3 +160,35 @@ def test_identify_stops_on_a_signal_within_seconds_whichever_thread_is_busy(tmp_
     assert stderr == f"error: {word}: stopped, nothing was written\n" and stdout == ""
     assert elapsed < 5.0, elapsed
     assert not (tmp_path / "out").exists()
+
+
+def test_an_interrupted_watched_call_returns_only_after_its_kernel_thread_ended():
+    """``call_watched`` waits for the stopped worker before the exception goes on.  It waited
+    with ``Thread.join``, and an interrupted join marks a live thread stopped (bpo-45274), so the
+    wait ended at once while the kernel still ran."""
+    import numpy as np
+
+    from musclepipe.numerics import watch
+
+    stop = np.zeros(1, dtype=np.int64)
+    ended: list[float] = []
+
+    def kernel():  # stops at its "next sample hit", 0.3 s after the flag is set
+        while stop[0] == 0:
+            time.sleep(0.005)
+        time.sleep(0.3)
+        ended.append(time.perf_counter())
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        with pytest.raises(KeyboardInterrupt):
+            watch.call_watched(kernel, stop, steps=1e12)
+        returned = time.perf_counter()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert ended and ended[0] <= returned, "call_watched returned while its kernel thread still ran"

@@ -73,31 +73,34 @@ def _call_watched(fn: Callable[[], None], stop: np.ndarray, steps: float) -> Non
         fn()  # signals are delivered to the main thread only: elsewhere a thread would not help
         return
     failure: list[BaseException] = []
+    done = threading.Event()  # not Thread.join: an interrupted join marks a live thread stopped (bpo-45274)
 
     def work() -> None:
         try:
             fn()
         except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread below
             failure.append(exc)
+        finally:
+            done.set()
 
     worker = threading.Thread(target=work, name="musclepipe-kernel", daemon=True)
     worker.start()
     try:
-        while worker.is_alive():
-            worker.join(POLL_S)
+        while not done.wait(POLL_S):
+            pass
     except BaseException:
         stop[0] = 1  # the kernel returns at its next sample hit
-        _join_quietly(worker)
+        _wait_quietly(done)
         raise
     if failure:
         raise failure[0]
 
 
-def _join_quietly(worker: threading.Thread) -> None:
-    """Wait for a stopped worker, ignoring further signals (a second Ctrl-C must not leave the
-    kernel writing into memory the caller is about to drop)."""
-    while worker.is_alive():
+def _wait_quietly(done: threading.Event) -> None:
+    """Wait for a stopped worker to say it is done, ignoring further signals (a second Ctrl-C
+    must not leave the kernel writing into memory the caller is about to drop)."""
+    while not done.is_set():
         try:
-            worker.join(POLL_S)
+            done.wait(POLL_S)
         except BaseException:  # noqa: BLE001, S112 - the first signal is already on its way
             continue
