@@ -37,9 +37,12 @@ def _describe_edited(doc: dict) -> bytes:  # valid schema, right digest: only th
     return json.dumps({**doc, "runs": runs}, indent=1).encode()
 
 
-def _a_run_removed(doc: dict) -> bytes:  # the seal dropped too: the digest of its run ids tells
-    body = {k: v for k, v in doc.items() if k != "content_sha256"}
-    return json.dumps({**body, "runs": doc["runs"][1:]}).encode()
+def _a_run_removed(doc: dict) -> bytes:  # the runs no longer those its seal was made from
+    return json.dumps({**doc, "runs": doc["runs"][1:]}).encode()
+
+
+def _renamed(doc: dict) -> bytes:  # its name no longer its file's
+    return json.dumps({**doc, "name": "other"}).encode()
 
 
 def _no_name(doc: dict) -> bytes:
@@ -48,7 +51,8 @@ def _no_name(doc: dict) -> bytes:
 
 CASES = {"deep": (_deep, "nested 100000 deep"), "number": (_runs_hold_a_number, "run 0 is a int"),
          "describe": (_describe_edited, "edited since it was written"),
-         "removed": (_a_run_removed, "its runs are not the ones its digest was made from"),
+         "removed": (_a_run_removed, "edited since it was written"),
+         "renamed": (_renamed, "are not its file's"),
          "no-name": (_no_name, "no 'name'")}
 
 

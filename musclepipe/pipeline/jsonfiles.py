@@ -3,8 +3,8 @@
 Each is parsed only when it nests at most :data:`MAX_JSON_DEPTH` deep (Python's parser recurses
 once per level: a manifest nested 100,000 deep was a RecursionError traceback in ``status``), and
 a manifest is checked against its schema (:func:`musclepipe.pipeline.store.write_manifest`), its
-file name, the digest of its run ids and the SHA-256 of its own content that it records
-(:func:`seal`), so that one edited by hand is found.  :mod:`.integrity` moves a file that fails
+file name and the SHA-256 of its own content that it records (:func:`seal`), so that one edited
+by hand is found.  :mod:`.integrity` moves a file that fails
 to ``DIR/quarantine`` and rebuilds the manifest from the summaries.
 """
 
@@ -70,7 +70,7 @@ def _strings(value) -> bool:
 
 
 #: a manifest's keys: what each must hold (None: may also be null)
-_MANIFEST_KEYS = {"name": (str,), "digest": (str,), "created": (str,), "runs": (list,),
+_MANIFEST_KEYS = {"name": (str,), "digest": (str,), "created": (str,),
                   "description": (str, type(None)), "config": (str, type(None)),
                   "config_sha256": (str, type(None)), "overrides": (list,)}
 _RUN_KEYS = {"run_id": str, "path": str, "describe": str, "labels": list}
@@ -78,10 +78,10 @@ _RUN_KEYS = {"run_id": str, "path": str, "describe": str, "labels": list}
 
 def manifest_problem(doc, filename: str) -> str | None:
     """What is wrong with a parsed sweep manifest (its schema, :func:`musclepipe.pipeline.store.write_manifest`),
-    or None.  Also its name against the file's (``<name>.<digest>.json``), its digest against its
-    run ids, and its seal (a manifest edited by hand is not trusted: it is rebuilt)."""
-    from musclepipe.pipeline.store import manifest_digest
-
+    or None.  Its runs are inline (``runs``: a list of run objects) or in a file beside it
+    (``record``: that file's plain name).  Also its name and digest against the file's
+    (``<name>.<digest>.json``), and its seal where it has one (a manifest edited by hand is not
+    trusted: it is rebuilt; one written without a seal is checked without it)."""
     if not isinstance(doc, dict):
         return f"not a sweep manifest (a JSON {type(doc).__name__}, not an object)"
     for key, types in _MANIFEST_KEYS.items():
@@ -91,7 +91,13 @@ def manifest_problem(doc, filename: str) -> str | None:
             return f"not a sweep manifest ({key!r} is a {type(doc[key]).__name__})"
     if not _strings(doc["overrides"]):
         return "not a sweep manifest ('overrides' is not a list of strings)"
-    for i, run in enumerate(doc["runs"]):
+    if "runs" not in doc:
+        record = doc.get("record")
+        if not (isinstance(record, str) and record and "/" not in record and record not in (".", "..")):
+            return "not a sweep manifest (neither a list of runs nor a record file's name)"
+    elif not isinstance(doc["runs"], list):
+        return f"not a sweep manifest ('runs' is a {type(doc['runs']).__name__})"
+    for i, run in enumerate(doc.get("runs") or ()):
         if not isinstance(run, dict):
             return f"not a sweep manifest (run {i} is a {type(run).__name__}, not an object)"
         for key, typ in _RUN_KEYS.items():
@@ -104,8 +110,6 @@ def manifest_problem(doc, filename: str) -> str | None:
             return f"not a sweep manifest (run {i}'s path {run['path'][:80]!r} is not under runs/)"
     if f"{doc['name']}.{doc['digest']}.json" != filename:
         return f"edited: its name and digest ({doc['name'][:80]!r}, {doc['digest'][:40]!r}) are not its file's"
-    if manifest_digest(r["run_id"] for r in doc["runs"]) != doc["digest"]:
-        return "edited: its runs are not the ones its digest was made from"
     if SEAL in doc and seal(doc)[SEAL] != doc[SEAL]:
         return "edited since it was written (its content does not match its recorded SHA-256)"
     return None
