@@ -35,6 +35,18 @@ def identify(
 ) -> None:
     """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
     measured total length and tendon force, by output-error least squares over all trials."""
+    from musclepipe.cli.run_output import call_in_thread, interruptible
+
+    with interruptible() as stopped:  # a signal stops the fit, whichever thread is busy (docs/limits.md)
+        call_in_thread(lambda: _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um,
+                                         force_noise, seed, noise_length_mm, noise_force_n, starts))
+    if stopped.code:
+        typer.echo(f"error: {stopped.name}: stopped, nothing was written", err=True)
+        raise typer.Exit(stopped.code)
+
+
+def _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um, force_noise, seed,
+              noise_length_mm, noise_force_n, starts) -> None:
     from musclepipe.errors import MusclepipeError
 
     try:
@@ -47,6 +59,9 @@ def identify(
         from musclepipe.studies.identify.trials import read_rig
         from musclepipe.studies.identify.sweepdata import trials_from_config, trials_from_sweep
 
+        from musclepipe.cli.oserrors import check_names
+
+        check_names(out, "--out")  # written after the fit: a name it cannot take is refused first
         if (trials is None) == (data is None):
             raise InputError("give either TRIALS or --data DIR (not both)")
         if (noise_length_mm is None) != (noise_force_n is None):
@@ -71,12 +86,22 @@ def identify(
             tr = (trials_from_sweep(data, frequency or 100, **sampling) if config is None else
                   trials_from_config(data, config, frequency or 100, **sampling))
         noise = None if noise_length_mm is None else (noise_length_mm, noise_force_n)
+        from musclepipe.studies.identify.limits import check as check_limits
+
+        check_limits(tr, pr, starts)  # trial length, memory, work: refused before any simulation
         res = identify_forms(tr, pr, form, noise=noise, starts=starts, seed=seed, covariance=covariance,
                              prior_widen=prior_widen, velocities=report_at)
         paths = write_outputs(res, out, detected=found)
     except MusclepipeError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
+    except OSError as exc:  # a full or read-only disk, a name too long: one line
+        from musclepipe.cli.oserrors import unexpected_os_error_line
+        from musclepipe.cli.sweep_commands import os_error_line
+
+        bad_input = unexpected_os_error_line(exc)
+        typer.echo(bad_input or f"error: {os_error_line(exc, 'identify')}", err=True)
+        raise typer.Exit(1 if bad_input is None else 2)
     for line in summary_lines(res):
         if not line.startswith("  "):  # the per-trial autocorrelations: summary.txt only
             typer.echo(line, err=line.startswith("warning"))

@@ -200,9 +200,11 @@ def tables(
     )
 
     from musclepipe.cli.progress import busy
+    from musclepipe.cli.whole_data import heal_or_refuse
 
     src = source(data, configs)
     try:
+        heal_or_refuse(data, "tables")  # never a partial dataset
         with busy("tables: reading the runs"):
             ledger = claims_frame(src) if claims else None
             text = claims_markdown(ledger) if claims else tables_markdown(src)
@@ -276,6 +278,10 @@ def figures(out: Path = typer.Option(Path("reports/figures"), "--out", "-o", hel
             paths = render_all(out, src, progress=bar.advance)  # the PNGs and captions.csv for the report
     except MusclepipeError as exc:
         _fail(str(exc))
+    except OSError as exc:  # a full or read-only disk: each file is written whole or not at all
+        from musclepipe.cli.sweep_commands import os_error_line
+
+        _fail(os_error_line(exc, "figures"), 1)
     typer.echo(f"wrote {len(paths)} figures to {out}")
 
 

@@ -113,6 +113,7 @@ class RecordWriter:
         None) unless the runs' digest is this one (a manifest rebuilt under its old name)."""
         from musclepipe.pipeline.integrity import check_file
         from musclepipe.pipeline.io import write_json_atomic
+        from musclepipe.pipeline.jsonfiles import seal
 
         ids = np.concatenate(self.ids) if self.ids else np.zeros(0, dtype=np.uint64)
         self.ids = []  # the blocks' ids: no longer held while the sweep runs
@@ -144,7 +145,7 @@ class RecordWriter:
             _place(self._tmp, runs_file)
             self._tmp = None
             doc["record"] = runs_file.name
-        write_json_atomic(path, doc)
+        write_json_atomic(path, seal(doc))  # sealed: a manifest edited by hand is found and rebuilt
         return path
 
 

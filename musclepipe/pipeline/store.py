@@ -14,7 +14,6 @@ damaged one is not (:func:`musclepipe.pipeline.integrity.heal` moves it to ``DIR
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import pyarrow as pa
 from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
 from musclepipe.pipeline.integrity import DamagedFile, check_file
+from musclepipe.pipeline.jsonfiles import read_manifest, seal
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"
@@ -116,10 +116,13 @@ def failed_ids(data: Path) -> dict[str, Path]:
 
 
 def read_failure(path: Path) -> dict:
+    from musclepipe.pipeline.jsonfiles import load_json
+
     try:
-        return json.loads(Path(path).read_text())
+        rec = load_json(Path(path).read_bytes(), "a failure record")  # depth-bounded
     except (OSError, ValueError):
-        return {"error": "unreadable failure record"}
+        rec = None
+    return rec if isinstance(rec, dict) else {"error": "unreadable failure record"}
 
 
 def _temp_files(data: Path):
@@ -256,12 +259,9 @@ def read_manifests(data: Path) -> list[dict]:
         for f in sorted(root.glob("*.json")):
             if f.name.startswith("."):
                 continue
-            try:
-                m = json.loads(f.read_text())
-            except (OSError, ValueError):
-                continue
-            if not (isinstance(m, dict) and (isinstance(m.get("runs"), list) or isinstance(m.get("record"), str))):
-                continue  # not a manifest (heal moves it to the quarantine and rebuilds it)
+            m = read_manifest(f)  # depth-bounded, checked against its schema and seal
+            if m is None:
+                continue  # not a sound manifest (heal moves it to the quarantine and rebuilds it)
             m["_file"] = f.name
             out.append(m)
     return sorted(out, key=lambda m: (m.get("name", ""), m.get("created", "")))

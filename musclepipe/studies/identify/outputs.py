@@ -141,7 +141,7 @@ def plot(res: Identification, path: Path) -> None:
            title=f"fv estimate, {res.frequency} Hz (residual/noise {res.ratio_to_noise:.3g})")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)  # whole or not at all
     plt.close(fig)
 
 
