@@ -50,11 +50,11 @@ def compare(
     _check_data(data)
     if out.is_dir():
         _fail(f"--out {str(out)!r} is a directory (give the CSV file to write)")
-    if not (data / POINTS).exists():  # one line naming both steps, for a dataset never swept too
-        _fail(f"compare: no points in {str(data)!r}: run `musclepipe sweep thesis --data {data}` (if not done) and "
-              f"`musclepipe analyze --data {data}` first")
     try:
-        heal_or_refuse(data, "compare")  # a damaged points file goes to DIR/quarantine: "run analyze first"
+        heal_or_refuse(data, "compare")  # a partial dataset is refused; a damaged points file goes to DIR/quarantine
+        if not (data / POINTS).exists():  # one line naming both steps, for a dataset never swept too
+            _fail(f"compare: no points in {str(data)!r}: run `musclepipe sweep thesis --data {data}` (if not done) and "
+                  f"`musclepipe analyze --data {data}` first")
         with busy("compare: reading the points"):
             rows = _compare(data)
         _check_complete(rows, data)

@@ -35,18 +35,18 @@ def identify(
 ) -> None:
     """Identify fv/fv(0) (95 % intervals), the force scale and the free parameters of Model 9 from
     measured total length and tendon force, by output-error least squares over all trials."""
+    options = dict(locals())  # every option above, by name, for the fit's thread
     from musclepipe.cli.run_output import call_in_thread, interruptible
 
     with interruptible() as stopped:  # a signal stops the fit, whichever thread is busy (docs/limits.md)
-        call_in_thread(lambda: _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um,
-                                         force_noise, seed, noise_length_mm, noise_force_n, starts))
+        call_in_thread(lambda: _identify(**options))
     if stopped.code:
         typer.echo(f"error: {stopped.name}: stopped, nothing was written", err=True)
         raise typer.Exit(stopped.code)
 
 
-def _identify(trials, out, prior, data, config, frequency, rate_hz, length_noise_um, force_noise, seed,
-              noise_length_mm, noise_force_n, starts) -> None:
+def _identify(trials, out, map_, prior, data, config, frequency, rate_hz, length_noise_um, force_noise, seed,
+              noise_length_mm, noise_force_n, starts, fv_form, velocities, covariance, prior_widen, strict) -> None:
     from musclepipe.errors import MusclepipeError
 
     try:

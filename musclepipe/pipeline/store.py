@@ -23,7 +23,7 @@ import pyarrow as pa
 from musclepipe.errors import InputError, MusclepipeError
 from musclepipe.pipeline.expand import Run, canonical_json
 from musclepipe.pipeline.integrity import DamagedFile, check_file
-from musclepipe.pipeline.jsonfiles import read_manifest, seal
+from musclepipe.pipeline.jsonfiles import read_manifest
 from musclepipe.pipeline.io import HOST, read_metadata, read_table, write_json_atomic
 
 RUNS, FAILED, SWEEPS = "runs", "failed", "sweeps"

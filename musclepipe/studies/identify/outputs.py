@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.model.relations import THESIS_RELATIONS
+from musclepipe.pipeline.io import save_figure
 from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.fit import Z95, Identification
 
