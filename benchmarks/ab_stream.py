@@ -1,5 +1,5 @@
 """A/B of the kernel's speed between two source trees (not a test), for the resumable
-kernel of issue 12 item 2: ``python benchmarks/ab_stream.py BASE_DIR NEW_DIR [ROUNDS [BASE_CACHE NEW_CACHE]]``.
+kernel (``musclepipe.numerics.sliced``): ``python benchmarks/ab_stream.py BASE_DIR NEW_DIR [ROUNDS [BASE_CACHE NEW_CACHE]]``.
 
 Each round runs, in a fresh process per tree (alternated, so both meet the machine's load
 alike), the best of several calls of: one Model-4 run (100 Hz, 5 N, 2 s, ``simulate``), and the

@@ -2,7 +2,7 @@
 
 Wall time of fresh processes, best of N (interpreter start included), as a user runs them:
 
-* ``python -c "import musclepipe"`` (target <= 0.3 s, issue 10 item 7);
+* ``python -c "import musclepipe"`` (target <= 0.3 s);
 * ``musclepipe --help`` (target <= 0.3 s);
 * ``musclepipe run -m 4 -f 100 -T 2 -o FILE`` with numba's cache warm (target <= 0.6 s);
 

@@ -269,7 +269,7 @@ def main() -> None:
     print(f"| expand configs/model4-100k.toml ({n_big:,} runs) | {expand_100k:.2f} s |")
     if big_wall:
         print(f"| `musclepipe sweep configs/model4-100k.toml --jobs 2`, wall | {rng(big_wall)} |")
-        # issue 11 asked for <= 60 s when simulate_batch did the 10,000 runs in 4.3 s on one core:
+        # the target, <= 60 s when simulate_batch did the 10,000 runs in 4.3 s on one core, is
         # a ratio of 60 / 43 = 1.40 to simulate_batch, which carries over to a slower or faster machine
         print(f"| same / (simulate_batch 2 columns of the last repeat x 10); the issue's 60 s at its 4.3 s per 10,000 is 1.40x | "
               f"{big_wall[0] / sb_big:.2f}x {'<=' if big_wall[0] / sb_big <= 60 / 43 else '>'} 1.40x |")

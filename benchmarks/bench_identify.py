@@ -1,6 +1,6 @@
 """Benchmark of `identify` (not a test): ``python benchmarks/bench_identify.py [--repeats N] [--starts S]``.
 
-Issue 13 item 4: seven trials of 1.2 s at 1 kHz (the thesis protocol at 100 Hz on a hidden
+Seven trials of 1.2 s at 1 kHz (the thesis protocol at 100 Hz on a hidden
 muscle, 1 um and 1 % Fmax noise) identified in <= 60 s on 2 cores.  Measured after the kernels
 are compiled (a warm-up fit on another seed first), wall time of :func:`identify` alone, and
 for reference the CPU time of the process over the same call (the load of a shared machine

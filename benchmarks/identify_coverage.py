@@ -1,4 +1,4 @@
-"""The 20-seed study of issue 13 item 3 (not a test): ``python benchmarks/identify_coverage.py [--seeds 20]``.
+"""The 20-seed coverage study of ``musclepipe identify`` (not a test): ``python benchmarks/identify_coverage.py [--seeds 20]``.
 
 Each seed draws a hidden muscle (:func:`musclepipe.studies.identify.synthetic.hidden_muscle`: fv
 >= 5 % off the thesis table, k_SE, b, k_PE, muscle mass x U(0.8, 1.2), load mass x U(0.95,
@@ -12,7 +12,7 @@ RK4 step count (``--refine``, :data:`~musclepipe.studies.identify.synthetic.TRUT
 Prints Markdown; ``--csv PATH`` keeps the per-node rows.
 
 ``--protocol designed`` records instead the protocol of ``--config`` (default
-configs/identify-protocol.toml, written by ``musclepipe identify-design``; issue 13 item 5) on
+configs/identify-protocol.toml, written by ``musclepipe identify-design``) on
 each hidden muscle: its clamps and record lengths, its loads as the same fractions of the
 isometric force measured in each hold, the force noise 1 % of the isometric force at the
 thesis's clamp (the same transducer as the thesis protocol's).  It also reports the filtered

@@ -1,4 +1,4 @@
-"""Issue 13 item 5 (not a test): ``python benchmarks/identify_design.py [--config PATH]``.
+"""The quick-release protocol search of docs/identify.md (not a test): ``python benchmarks/identify_design.py [--config PATH]``.
 
 Evaluates three quick-release protocols at 100 Hz by what the identify fit's Fisher information
 predicts at the thesis's nominal muscle (1 um and 1 % of the thesis clamp's Fmax, 1 kHz;

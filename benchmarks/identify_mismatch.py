@@ -1,4 +1,4 @@
-"""Systematic model error of the identify fit, measured at zero noise (issue 13, coverage):
+"""Systematic model error of the identify fit, measured at zero noise (docs/identify.md):
 ``python benchmarks/identify_mismatch.py [--seeds 4]``.
 
 For hidden muscles (:func:`~musclepipe.studies.identify.synthetic.hidden_muscle`, thesis protocol

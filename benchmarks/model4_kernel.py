@@ -5,7 +5,7 @@ tetanus with the thesis's product phase, no spindle, no reflex), with everything
 kernel decides at run time fixed here.  What ``simulate`` loses to its generality (every model,
 batches in vector lanes, DataFrames) is its speed against this one.
 
-Physics as :mod:`musclepipe.numerics.kernel` (SPEC §1-§4): Body1 and Body2 (half the muscle mass
+Physics as :mod:`musclepipe.numerics.kernel` (docs/spec.md §1-§4): Body1 and Body2 (half the muscle mass
 each) joined by the CE, the PE spring and damper; tendons to Ground1 and to Body3, which the
 load ef pulls; the CE velocity sampled every filter_period into a ``filter_taps`` moving
 average, fv held between sample hits; a stimulus at each zero crossing of sin(2 pi f t)

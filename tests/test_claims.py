@@ -1,4 +1,4 @@
-"""SPEC §9's quantitative statements, each a named check (musclepipe.analysis.claims) with a tolerance,
+"""docs/spec.md §9's quantitative statements, each a named check (musclepipe.analysis.claims) with a tolerance,
 and the ledger's verdicts and exit code, which are those of ``musclepipe compare``.
 
 Each claim reads its runs from the session's swept dataset (tests/conftest.py). Every claim must

@@ -1,4 +1,4 @@
-"""Issue 14, items 3-5: CLI conventions (version, completion, typed options, one meaning per short
+"""CLI conventions (docs/cli.md) (version, completion, typed options, one meaning per short
 flag, one-line usage errors, tables), units a person can type, and exports (.csv, .mat, export)."""
 
 from __future__ import annotations

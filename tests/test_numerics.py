@@ -1,4 +1,4 @@
-"""Numerical verification of the kernel (issue: simulation core §6).
+"""Numerical verification of the kernel (docs/verification.md).
 
 Energy balance from work terms integrated inside the kernel, fourth-order convergence under
 refinement of the internal step, 1e-5 agreement of the default step with the refined limit,

@@ -1,6 +1,6 @@
 """Saturation and ending points (§5.1, musclepipe.numerics.quantities): the thesis tables' numbers
 unchanged, NaN with a one-line reason where a run shows no steady ripple, and a one-line
-InputError for a missing column (issues 12 and 14)."""
+InputError for a missing column."""
 
 import math
 
@@ -41,8 +41,8 @@ def test_points_are_the_mask_formula_bit_for_bit(run, model, frequency, load, ev
 
 
 def test_one_sample_run_is_nan_with_a_reason(run):
-    """Issue 12: ``output.every=100000``, ``duration=0.2`` keeps the sample at t = 0 only; it gave
-    a saturation point of 6.5e-15 N and an ending point of 40 mm."""
+    """``output.every=100000``, ``duration=0.2`` keeps the sample at t = 0 only: NaN, not a
+    saturation point of ~0 N and an ending point of 40 mm read off one sample."""
     df = run(4, 100, 5.0, 0.2).iloc[::100000]
     assert len(df) == 1
     assert math.isnan(mp.saturation_point(df)) and math.isnan(mp.ending_point(df))
@@ -77,7 +77,7 @@ def test_coarse_sampling_is_nan_and_fine_enough_is_close(run):
 
 
 def test_missing_column_is_a_one_line_input_error(run):
-    """Issue 14: ``ending_point`` on a frame without ``ce_length_mm`` raised a bare KeyError."""
+    """``ending_point`` on a frame without ``ce_length_mm``: an InputError naming it, not a KeyError."""
     df = run(1, 100)[["time_s", "se_force_N"]]
     with pytest.raises(mp.InputError) as err:
         mp.ending_point(df)

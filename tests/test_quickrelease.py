@@ -1,4 +1,4 @@
-"""Quick-release analysis (Model 9, §2.3, §4.3.9, §5.9; SPEC §8): :mod:`musclepipe.analysis.quickrelease`.
+"""Quick-release analysis (Model 9, §2.3, §4.3.9, §5.9; docs/spec.md §8): :mod:`musclepipe.analysis.quickrelease`.
 
 What must hold:
 

@@ -1,4 +1,4 @@
-"""The simulator's quick-release round trip (Model 9, §2.3, §4.3.9, §5.9; SPEC §8): a test of our code.
+"""The simulator's quick-release round trip (Model 9, §2.3, §4.3.9, §5.9; docs/spec.md §8): a test of our code.
 
 ``musclepipe.analysis.quickrelease.reconstruct`` inverts the documented model exactly: it is handed
 every true parameter of the run, the fl table, the twitch law, the stimulus times and the 500-tap

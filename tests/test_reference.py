@@ -4,18 +4,18 @@ Two computations that share only data (parameters, fv/fl tables, catalogue): the
 fixed-step RK4 in numba (:func:`musclepipe.simulate`) and a plain-Python right-hand side
 integrated by scipy's error-controlled DOP853 (rtol 1e-10), restarted at every sample hit,
 stimulus and release instant (:func:`musclepipe.numerics.reference.simulate_reference`).  They must agree
-on every model of SPEC §5:
+on every model of docs/spec.md §5:
 
-* saturation and ending points (SPEC §9, §5.1 of the thesis) within 1e-5 relative, at steady
+* saturation and ending points (docs/spec.md §9, §5.1 of the thesis) within 1e-5 relative, at steady
   state (isometric Models 1 and 5 after 0.6 s; Model 9 at the end of a 0.6 s hold);
 * whole trajectories (total length, CE length, SE force, Ia rate, spindle SE length) within
   1e-3 of each signal's range, and the stimulus counts exactly (the hybrid semantics of
-  SPEC §2, §4 and §7: sample hits, the 500-tap filter, product / integrated reflex phase,
+  docs/spec.md §2, §4 and §7: sample hits, the 500-tap filter, product / integrated reflex phase,
   stimuli off the 1e-4 s grid at 60 Hz);
-* the stiff variant pe_damping = 500 N s/m (SPEC §9, Figs 5.7-5.10; its slow mode has a time
+* the stiff variant pe_damping = 500 N s/m (docs/spec.md §9, Figs 5.7-5.10; its slow mode has a time
   constant of ~0.5 s, so there the points are compared on the transient), a single twitch, and
-  the algebraic spindle chain (spindle_pe_damping = 0, SPEC §6);
-* the massless spindle reduction (SPEC §6) against the full chain with three 0.002 g nodes
+  the algebraic spindle chain (spindle_pe_damping = 0, docs/spec.md §6);
+* the massless spindle reduction (docs/spec.md §6) against the full chain with three 0.002 g nodes
   solved by Radau: saturation point within 1e-4 relative.
 
 Measured with the thesis parameters (kernel at its default step, `python
@@ -86,7 +86,7 @@ def _range_deviation(kernel, ref, column: str) -> float:
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_points_match_reference(case):
-    """Saturation and ending points (SPEC §9) within 1e-5 relative of the reference.
+    """Saturation and ending points (docs/spec.md §9) within 1e-5 relative of the reference.
 
     For a free muscle with no load (Models 7, 8 at 0 N) the steady SE force is ~0 by
     construction (0.019 N), so its saturation point is compared relative to the SE force's
@@ -109,7 +109,7 @@ def test_points_match_reference(case):
 def test_trajectories_match_reference(case):
     """Whole trajectories within 1e-3 of each signal's range; stimulus counts identical.
 
-    The stimulus count is an integer record of the hybrid semantics (SPEC §2, §7): every
+    The stimulus count is an integer record of the hybrid semantics (docs/spec.md §2, §7): every
     stimulus at t = 0, on the grid, off the grid (60 Hz) or caused by the reflex must be in
     both runs at the same sample."""
     kernel, ref = _pair(case)
@@ -134,7 +134,7 @@ def test_trajectories_match_reference(case):
 
 def test_reflex_cases_exercise_reflex_and_stop():
     """The reflex runs really fire Ia (40 Hz, 10 N) and the Model 8 stop really engages (100 Hz,
-    0 N, SPEC §7): otherwise the reflex/stop comparisons above would test nothing."""
+    0 N, docs/spec.md §7): otherwise the reflex/stop comparisons above would test nothing."""
     _, ref7 = _pair("m7-40Hz-10N")
     assert ref7.ia_rate_hz.max() > 10.0
     _, ref8 = _pair("m8-100Hz-0N")
@@ -147,7 +147,7 @@ def test_reflex_cases_exercise_reflex_and_stop():
 
 
 def test_comparison_detects_a_wrong_gain():
-    """The point comparison has power: 9.81e-3 N/g instead of 0.01 (SPEC §2) fails it."""
+    """The point comparison has power: 9.81e-3 N/g instead of 0.01 (docs/spec.md §2) fails it."""
     kernel, _ = _pair("m1-100Hz")
     wrong = simulate_reference(1, 100, 0.0, 0.6, {"newtons_per_gram": 9.81e-3})
     rel = abs(mp.saturation_point(wrong) - mp.saturation_point(kernel)) / mp.saturation_point(kernel)
@@ -155,7 +155,7 @@ def test_comparison_detects_a_wrong_gain():
 
 
 def test_massless_spindle_matches_massive_chain():
-    """SPEC §6: the massless-node reduction gives the saturation point of the full chain.
+    """docs/spec.md §6: the massless-node reduction gives the saturation point of the full chain.
 
     Full model: three 0.002 g nodes at Body1 + 15, 23, 25 mm, at rest (the pole and SE springs
     start stretched beyond their slack lengths), integrated by Radau.  The node states get

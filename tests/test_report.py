@@ -246,13 +246,13 @@ def test_every_figure_has_a_numbered_caption_in_its_models_section(report):
 
 def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     """The computed sentence matches the runs: the frequencies whose CE length passes below 0 mm,
-    the lowest length, and the PE balance L = Lo_pe - mean F_ce / k_pe that explains it (SPEC §1:
+    the lowest length, and the PE balance L = Lo_pe - mean F_ce / k_pe that explains it (docs/spec.md §1:
     PE 196 N/m, natural length 40 mm; Model 2 has no force-length relation)."""
     _, md, _ = report
     text = re.search(r"^\*\*Figure 3\.\*\* (.+)$", md, flags=re.M).group(1)
     runs = {f: source.frame(2, f, 0.0, duration=5.0) for f in (20, 40, 60, 80, 100)}
     below = [f for f, df in runs.items() if df.ce_length_mm.min() < 0]
-    assert below == [60, 80, 100]  # SPEC §10: below 0 mm at 60, 80 and 100 Hz
+    assert below == [60, 80, 100]  # docs/spec.md §10: below 0 mm at 60, 80 and 100 Hz
     lowest = min(runs, key=lambda f: runs[f].ce_length_mm.min())
     assert f"below 0 mm at 100 Hz, 80 Hz and 60 Hz (lowest {runs[lowest].ce_length_mm.min():.1f} mm at {lowest} Hz)" in text
     last = runs[100][runs[100].time_s >= 4.0]

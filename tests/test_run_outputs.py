@@ -1,7 +1,6 @@
-"""Issue 12, items 2, 4: `musclepipe run` refuses what it cannot do in one line, before any work,
-and writes its outputs all or none.  Each test failed on 93c483c (an _ArrayMemoryError
-traceback with exit 1; folders created silently; the Parquet file left behind when the
-recording failed; a UnicodeEncodeError traceback)."""
+"""`musclepipe run` refuses what it cannot do in one line, before any work,
+and writes its outputs all or none: no traceback (_ArrayMemoryError, UnicodeEncodeError), no
+folder created silently, no Parquet file left behind when the recording fails."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Global sensitivity analysis (issue 15): known indices, physics the simulator must obey,
+"""Global sensitivity analysis (docs/sensitivity.md): known indices, physics the simulator must obey,
 intervals that shrink like 1/sqrt(N), divergent runs reported, bad input in one line."""
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ def _toml(path, raw):
 
 
 def test_model1_saturation_point_scales_exactly_with_the_gain(m1_study):
-    """Model 1 is linear in the CE force from a state at rest (SPEC §2, §5.1), so the saturation
+    """Model 1 is linear in the CE force from a state at rest (docs/spec.md §2, §5.1), so the saturation
     point is newtons_per_gram times a function of the rest.  Saltelli's design pairs each base
     point A_j with AB_j, which differs from it in one parameter only: along the gain's pairs the
     saturation point must scale as the gain does."""
@@ -120,7 +120,7 @@ def test_model1_saturation_point_scales_exactly_with_the_gain(m1_study):
 
 
 def test_model1_ending_point_follows_from_the_saturation_point(m1_study):
-    """Isometric geometry (SPEC §9): end = 40 - 2 sat / k_SE mm (k_SE in N/mm).  So the indices
+    """Isometric geometry (docs/spec.md §9): end = 40 - 2 sat / k_SE mm (k_SE in N/mm).  So the indices
     of the ending point are those of 40 - 2 sat / k_SE, computed from the saturation points and
     the sampled tendon stiffness through the same analysis; and load_mass, which the fixed end of
     Model 1 never moves, has no effect on either."""

@@ -1,9 +1,8 @@
-"""Issue 12, item 2: a run longer than memory streams to disk.  The kernel resumes a run from
+"""A run longer than memory streams to disk.  The kernel resumes a run from
 the state the slice before left, so a run cut into slices gives the samples of the run in one
 call, bit for bit, wherever the cuts fall; the file written slice by slice equals the in-memory
 path's; the points come off the stream; ``musclepipe run`` streams past the budget with bounded
-memory and stops on a signal leaving nothing.  On 24f9075 (main before this change) there was no
-``SlicedRun``/``simulate_to`` and ``run`` past the budget exited 2 with nothing written."""
+memory and stops on a signal leaving nothing."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The per-run summary row (musclepipe.numerics.summary, issue 11 item 1): each quantity against a
+"""The per-run summary row (musclepipe.numerics.summary): each quantity against a
 fact that does not come from the summary itself -- the thesis, the model's geometry and time
 constants, the stimulus train, the energy balance, the quick-release analysis's own functions."""
 
@@ -13,7 +13,7 @@ import musclepipe as mp
 from musclepipe.analysis import quickrelease as qr
 from musclepipe.numerics import summary as S
 
-THESIS_K_SE, THESIS_K_PE = 1500.0, 196.0  # N/m (SPEC §1)
+THESIS_K_SE, THESIS_K_PE = 1500.0, 196.0  # N/m (docs/spec.md §1)
 ANALYSIS_COLUMNS = ["time_s", "se_force_N", "ce_length_mm"]  # what `analyze` reads today
 
 
@@ -48,7 +48,7 @@ def test_points_are_the_thesis_functions(run, args):
 
 def test_isometric_lengths_follow_the_geometry(run):
     """Model 1: Ground2 stays at 50 mm, and the two tendons' stretches (F/k) and the CE fill the
-    40 mm between their rest lengths (SPEC §1)."""
+    40 mm between their rest lengths (docs/spec.md §1)."""
     df = run(1, 100)
     row = S.summarize(df)
     assert row["final_total_length_mm"] == 50.0
@@ -62,7 +62,7 @@ def test_peak_se_force(run):
     for args in [(1, 100), (1, 20), (4, 100, 5.0), (9, 100, 2.0)]:
         row = _summary(run, *args)
         assert row["peak_se_force_N"] >= row["saturation_point_N"]
-    # a single twitch peaks far below the tetanus it sums into (issue 12: 3.3 N against 13.6 N)
+    # a single twitch peaks far below the tetanus it sums into (Model 1, 100 Hz)
     assert _summary(run, 1, 100, twitch=True)["peak_se_force_N"] < 0.3 * _summary(run, 1, 100)["saturation_point_N"]
 
 
@@ -101,7 +101,7 @@ def test_peak_shortening_velocity_is_the_thesis_vmax(run):
 @pytest.mark.parametrize("frequency", mp.FREQUENCIES_HZ)
 @pytest.mark.parametrize("duration", [1.0, 0.55, 0.333])
 def test_stimulus_count_is_the_tetanus_train(run, frequency, duration):
-    """One stimulus at t = 0, then one per period (SPEC §2): 1 + floor(f T)."""
+    """One stimulus at t = 0, then one per period (docs/spec.md §2): 1 + floor(f T)."""
     assert _summary(run, 1, frequency, 0.0, duration)["stimulus_count"] == 1 + math.floor(frequency * duration + 1e-9)
 
 
@@ -132,7 +132,7 @@ def test_energy_residual_grows_with_a_corrupted_column(run):
 
 
 def test_ia_only_for_the_reflex_models(run):
-    """§5.7-5.8 (SPEC §9): Model 7 at ef = 5 N has no Ia feedback at 100 Hz and some at 20 Hz;
+    """§5.7-5.8 (docs/spec.md §9): Model 7 at ef = 5 N has no Ia feedback at 100 Hz and some at 20 Hz;
     Model 8 at 100 Hz, 0 N has none; without gains there is none; no reflex, no Ia (NaN)."""
     quiet, active = _summary(run, 7, 100, 5.0), _summary(run, 7, 20, 5.0)
     assert quiet["ia_mean_hz"] == 0.0 and quiet["ia_max_hz"] == 0.0

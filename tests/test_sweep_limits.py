@@ -1,4 +1,4 @@
-"""Resource limits of a sweep, checked before any work (issue 12): the run count (counted from
+"""Resource limits of a sweep, checked before any work: the run count (counted from
 the axes, before a run is made; ``--max-runs`` raises it) and the nesting of configs and
 overrides (no RecursionError, one line, exit 2).
 

@@ -1,4 +1,4 @@
-"""Signals in a sweep (issue 12): two or more SIGINT/SIGTERM a few hundredths of a second apart,
+"""Signals in a sweep: two or more SIGINT/SIGTERM a few hundredths of a second apart,
 at any moment, end the sweep within a few seconds with exit 130, no traceback, completed runs
 kept, no temporary file left, and a summary that counts what is on disk.
 

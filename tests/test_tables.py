@@ -1,4 +1,4 @@
-"""Tables 5.1-5.5 of the thesis (SPEC §9), within the tolerances of musclepipe/model/data/thesis_tables.csv.
+"""Tables 5.1-5.5 of the thesis (docs/spec.md §9), within the tolerances of musclepipe/model/data/thesis_tables.csv.
 
 Tables 5.1, 5.2, 5.5: 0.3 %; 5.3, 5.4: 1.5 % (or half a unit of the last printed digit where
 that is larger).  The 80 Hz cell of Table 5.4 is asserted to contradict the isometric identity.
@@ -53,7 +53,7 @@ def test_isometric_identity(run, model, frequency):
 
 
 def test_gain_finding_9_81e_3_is_uniformly_low(run):
-    """SPEC §2: with 9.81e-3 N/g every Table 5.1 cell comes out ~1.9 % low; with 0.01 within 0.3 %."""
+    """docs/spec.md §2: with 9.81e-3 N/g every Table 5.1 cell comes out ~1.9 % low; with 0.01 within 0.3 %."""
     for r in REF[REF.table == 5.1].itertuples():
         low = mp.saturation_point(run(1, int(r.frequency_hz), overrides=(("newtons_per_gram", 9.81e-3),)))
         assert -0.021 < low / r.value - 1.0 < -0.017

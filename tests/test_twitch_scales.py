@@ -82,7 +82,7 @@ def test_a_factor_is_its_constants_set_by_hand():
 
 
 def test_amplitude_factor_scales_the_force_of_model_1_exactly():
-    """Model 1 is linear in the CE force from rest (SPEC §2): a factor k on both amplitudes is
+    """Model 1 is linear in the CE force from rest (docs/spec.md §2): a factor k on both amplitudes is
     k on the force, to rounding."""
     base = mp.simulate(1, 100, 0.0, 0.3).se_force_N.to_numpy()
     big = mp.simulate(1, 100, 0.0, 0.3, overrides={"twitch_amplitude_scale": 1.2}).se_force_N.to_numpy()

@@ -1,7 +1,7 @@
-"""Issue 12, item 1: the public API takes only what it documents, and says so in one line.
+"""The public API takes only what it documents, and says so in one line.
 
-Each case named in the issue is a test (each failed on 93c483c: a truthy string ran a twitch,
-OverflowError, ValueError, TypeError, ``end='free'`` refused); then hypothesis sweeps the API
+Each case below is a test (a truthy string for ``twitch`` is refused; OverflowError, ValueError
+and TypeError become InputErrors; ``end='free'`` is accepted in any case); then hypothesis sweeps the API
 with wrong types, NaN/inf, huge and negative values and wrong enums, and only an InputError, a
 SimulationDiverged or a correct result may come out.
 """

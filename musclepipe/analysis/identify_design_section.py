@@ -1,5 +1,5 @@
-"""The report's section on the quick-release protocol designed for ``musclepipe identify`` (issue
-13 item 5): reads what ``musclepipe identify-design --out OUT/identify-design`` wrote
+"""The report's section on the quick-release protocol designed for ``musclepipe identify``
+(docs/identify.md): reads what ``musclepipe identify-design --out OUT/identify-design`` wrote
 (widths.csv, summary.txt, design.png) and returns its section, or None where it did not run.
 Reads files only (the analysis layer never runs the simulator); docs/identify.md has the method.
 """

@@ -1,4 +1,4 @@
-"""``musclepipe.plot(frame)``: the usual panels of one run or several, for a notebook (issue 14).
+"""``musclepipe.plot(frame)``: the usual panels of one run or several, for a notebook.
 
 Panels, stacked on one time axis, as the thesis's scopes show them (§5.1):
 

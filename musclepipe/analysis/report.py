@@ -19,8 +19,8 @@ from musclepipe.analysis.captions import CAPTIONS_CSV
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
 from musclepipe.analysis.stages import provenance_line
-from musclepipe.analysis.sensitivity_section import sensitivity_study  # issue 15
-from musclepipe.analysis.identify_design_section import identify_design_study  # issue 13 item 5
+from musclepipe.analysis.sensitivity_section import sensitivity_study  # docs/sensitivity.md
+from musclepipe.analysis.identify_design_section import identify_design_study  # docs/identify.md
 from musclepipe.analysis.tables import KNOWN_DEVIATION, claims_frame, comparison_rows
 from musclepipe.errors import InputError
 from musclepipe.numerics.quantities import ending_point, saturation_point

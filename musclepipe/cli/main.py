@@ -297,7 +297,7 @@ _register_compare(app)  # `analyze`, `compare` (musclepipe.cli.compare_commands)
 from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
 
 _register_view(app)
-from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (issue 15)
+from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (docs/sensitivity.md)
 _register_sensitivity(app)
 from musclepipe.cli.identify_command import register as _register_identify  # noqa: E402 (docs/identify.md)
 _register_identify(app)

@@ -149,7 +149,7 @@ def strict_warnings() -> None:
     warnings.simplefilter("error", ImplausibleValue)
 
 
-#: a usage error -> the line that helps (the short flags changed in issue 14)
+#: a usage error -> the line that helps (-d once meant run's duration)
 _HINTS = {"No such option: -d": " (-d is --data in every command; run's duration is --duration / -T)"}
 
 

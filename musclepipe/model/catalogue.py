@@ -1,4 +1,4 @@
-"""The nine thesis models as one declarative catalogue (§4.3.2, SPEC §5).
+"""The nine thesis models as one declarative catalogue (§4.3.2, docs/spec.md §5).
 
 A model is a set of parts (contractile element with optional fv/fl, spindle, reflex, hard stop)
 plus the boundary condition of the muscle's right end.  Each model differs from the one it

@@ -52,7 +52,7 @@ PLAUSIBLE_BY_UNIT: Mapping[str, tuple[float, float]] = MappingProxyType({
 
 _P = Parameter
 
-#: The thesis's parameter set (§4.3.1, §4.3.2, SPEC §1-§7).
+#: The thesis's parameter set (§4.3.1, §4.3.2, docs/spec.md §1-§7).
 THESIS: tuple[Parameter, ...] = (
     # --- muscle mechanics (§4.3.1, Hill model type B) ---
     _P("muscle_mass", 0.020, "kg", "§4.3.1 [33]", "total muscle mass, split equally between Body1 and Body2", positive=True),
@@ -64,7 +64,7 @@ THESIS: tuple[Parameter, ...] = (
     _P("pe_rest_length", 0.040, "m", "§4.3.1 [34]", "natural length of the PE spring (30 mm in Figs 5.5-5.6)", nonnegative=True),
     _P("ce_initial_length", 0.040, "m", "§4.3.1", "CE length at t = 0 (distance Body1-Body2)", positive=True),
     _P("ce_optimal_length", 0.040, "m", "§4.3.2.3 [41]", "Lo: optimal CE length, normaliser of the force-length relation", positive=True),
-    # --- contractile element drive (§4.3.1 eq. 4.1, SPEC §2) ---
+    # --- contractile element drive (§4.3.1 eq. 4.1, docs/spec.md §2) ---
     _P("newtons_per_gram", 0.01, "N/g", "docs/spec.md §2 (finding)", "gain from twitch grams to newtons (9.81e-3 makes Table 5.1 1.9 % low)"),
     _P("twitch_a1", 48144.0, "g", "eq. 4.1 [13]", "amplitude of the first twitch exponential"),
     _P("twitch_tau1", 0.0326, "s", "eq. 4.1 [13]", "time constant of the first twitch exponential", positive=True),
@@ -81,7 +81,7 @@ THESIS: tuple[Parameter, ...] = (
        plausible_range=(1e-6, 1e-2)),
     # --- quick release (§4.3.9) ---
     _P("release_time", 1.0, "s", "§4.3.9", "Model 9: Body3 is held until this time, then released", nonnegative=True),
-    # --- muscle spindle (§4.3.2.5, SPEC §6) ---
+    # --- muscle spindle (§4.3.2.5, docs/spec.md §6) ---
     _P("spindle_tissue_stiffness", 20000.0, "N/m", "§4.3.2.5", "each connective-tissue spring (Bs, Bs3)", positive=True),
     _P("spindle_tissue_rest_length", 0.015, "m", "§4.3.2.5", "natural length of each connective-tissue spring", nonnegative=True),
     _P("spindle_pe_stiffness", 10.0, "N/m", "§4.3.2.5 [13]", "pole region spring (Bs1)", nonnegative=True),
@@ -101,7 +101,7 @@ THESIS: tuple[Parameter, ...] = (
 
 def tetanic_mean_force(values: Mapping[str, float], frequency: float) -> float:
     """Mean CE force (N) over one period of the thesis's tetanus at ``frequency`` (Hz) with fv = fl
-    = 1: the twitch h(tau) restarts at every stimulus (§4.3.1 eq. 4.1, SPEC §2), so the mean is
+    = 1: the twitch h(tau) restarts at every stimulus (§4.3.1 eq. 4.1, docs/spec.md §2), so the mean is
     gain f integral_0^(1/f) h = gain f [a1 tau1 (1 - exp(-1/(f tau1))) - a2 tau2 (1 - exp(-1/(f tau2)))]."""
     f = frequency
     a1, t1, a2, t2 = (values[k] for k in ("twitch_a1", "twitch_tau1", "twitch_a2", "twitch_tau2"))

@@ -2,7 +2,7 @@
 
 The thesis's protocol for each model is the default: its end condition from the catalogue and a
 tetanic stimulus train.  §4.3.2.1 (stimulus train), §4.3.9 (quick release), Figs 5.7-5.10
-(single twitch), §4.3.2.7 / SPEC §7 (how the reflex changes the stimulus frequency).
+(single twitch), §4.3.2.7 / docs/spec.md §7 (how the reflex changes the stimulus frequency).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ class Stimulation(enum.IntEnum):
 
 
 class ReflexPhase(enum.IntEnum):
-    """How f + Ia drives the stimulus sine in Models 7-8 (SPEC §7)."""
+    """How f + Ia drives the stimulus sine in Models 7-8 (docs/spec.md §7)."""
 
     PRODUCT = 0  # thesis: sin(2*pi*(f + Ia)*t); a changing frequency times t (spurious stimuli)
     INTEGRATED = 1  # sin(2*pi*integral (f + Ia) dt): a true instantaneous frequency

@@ -1,4 +1,4 @@
-"""Parameter values a person can type: ``30mm``, ``0.03 m``, ``3cm``, ``1.5 kN/m`` (issue 14, item 4).
+"""Parameter values a person can type: ``30mm``, ``0.03 m``, ``3cm``, ``1.5 kN/m``.
 
 A parameter's value is a bare number in its own unit (``musclepipe params``: SI inside the code),
 or a number with a unit, converted to the parameter's unit by pint.  The conversion happens once,
@@ -10,9 +10,8 @@ Why pint rather than a table of our own: the parameters carry eight kinds of uni
 N/m, N*s/m, N/g, Hz/mm) and a person types many spellings of each (``mm``, ``um``, ``µm``,
 ``N/mm``, ``kN/m``, ``N s/m``, ``ms``); pint parses all of them, knows their dimensions (so ``30 N``
 for a length is refused by name) and is well kept.  Its cost, importing it and building the registry
-take about as long as importing pandas (measured in docs/cli.md), is paid only by a value that
-has a unit: a bare number never imports it, so ``musclepipe --help`` and every unit-less run
-start as before.
+is paid only by a value that has a unit: a bare number never imports it, so
+``musclepipe --help`` and every unit-less run never pay for it.
 
 A bare number outside its parameter's plausible range (:attr:`Parameter.plausible
 <musclepipe.model.parameters.Parameter.plausible>`: a length over 1 m, a stiffness below 1 N/m)

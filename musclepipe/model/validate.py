@@ -1,4 +1,4 @@
-"""Strict checks of user input, shared by the Python API and the CLI (issue 12, item 1).
+"""Strict checks of user input, shared by the Python API and the CLI.
 
 Every check returns the value in the form the simulator uses, or raises one
 :class:`~musclepipe.errors.InputError` whose one line names the argument and says what it must be.

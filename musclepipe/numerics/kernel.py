@@ -3,7 +3,7 @@ spindle chain, fl, energy, initial state.  The loop that drives them over the sa
 batch of runs is :func:`musclepipe.numerics.lanes.run_lanes`; the parts (fl, fv, spindle, reflex,
 end condition) are :mod:`musclepipe.numerics.parts`, every index :mod:`musclepipe.numerics.layout`.
 
-What it integrates (SPEC §1-§7): Body1 and Body2 (half the muscle mass each) joined by the CE in
+What it integrates (docs/spec.md §1-§7): Body1 and Body2 (half the muscle mass each) joined by the CE in
 parallel with the PE spring and damper (and, in Models 5-8, the spindle chain); tendons to
 Ground1 and to Ground2 or Body3; Body3 pulled by the constant load ``ef``.
 
@@ -24,7 +24,7 @@ Why not an implicit scheme: the system is small and only mildly stiff, and the h
 change every 1e-4 s anyway, so a fixed explicit step chosen from the parameters' fastest time
 scale (:func:`musclepipe.numerics.solve.auto_substeps`, |h lambda| <= 1) is stable, keeps fourth order
 (measured in the tests) and is several times faster than a Newton iteration per step.  The
-spindle's 0.002 g nodes are treated as massless (force balance along the chain, SPEC §6): the
+spindle's 0.002 g nodes are treated as massless (force balance along the chain, docs/spec.md §6): the
 pole length is then a first-order state (algebraic when its damping is 0) and the hard stop of
 Model 8 a kink in the chain's force law, both integrated with the same RK4 step.
 
@@ -60,7 +60,7 @@ Held = namedtuple("Held", ("fvh", "free", "ef", "exc"))
 
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _rhs(s, hv, u, c, parts, fl_src):
-    """Accelerations and power terms (SPEC §1): CE, PE, damper (and spindle) between Body1 and
+    """Accelerations and power terms (docs/spec.md §1): CE, PE, damper (and spindle) between Body1 and
     Body2; tendons Ground1-Body1 and Body2-Body3 (or Ground2).  hv: the twitch h(tau) (the CE's
     drive, or with the activation part a * ce_max_force, the state a following the excitation
     u.exc: :func:`musclepipe.numerics.parts.activation_rate`); fl_src:

@@ -1,6 +1,6 @@
 """The lanes' scalar paths (:mod:`musclepipe.numerics.lanes`): loading a run into a lane, one
 lane's steps with the full fl lookup, the redo of an interval whose CE length left the held fl
-piece, and an interval with a stimulus or the release inside it (SPEC §2, §4, §8)."""
+piece, and an interval with a stimulus or the release inside it (docs/spec.md §2, §4, §8)."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 the CPU's vector units carry several runs at once.  Every run, in a batch or alone
 (:func:`musclepipe.simulate` is a batch of one), goes through :func:`run_lanes`.
 
-Semantics (SPEC §4, :mod:`musclepipe.numerics.kernel`): at each sample hit the CE velocity (and the
+Semantics (docs/spec.md §4, :mod:`musclepipe.numerics.kernel`): at each sample hit the CE velocity (and the
 spindle SE velocity) enters its moving-average filter, fv and the Ia rate are evaluated and
 held, a stimulus on the hit resets the twitch, the sample is recorded; then the mechanics is
 integrated over the interval with RK4, split exactly at a stimulus or the release inside it.
@@ -60,8 +60,8 @@ __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", 
 #: A flush writes one segment of every lane's row of every kept column, and each segment costs
 #: a fixed overhead beside its bytes, so the segments grow with the number of rows (KB_PER_COLUMN
 #: samples per kept column, at least 32), while the block stays within KB_BYTES (in the L2
-#: cache).  A/B runs of the 96-load Model-4 batch against 32 samples per flush
-#: (benchmarks/ab_revisions.py): 8 columns 1.18-1.30x faster, all 19 1.39-1.47x, 2 unchanged.
+#: cache).  Fewer, longer segments make the many-column batches faster and leave the 2-column one
+#: as it is (``python benchmarks/ab_revisions.py``; docs/performance.md).
 KB_PER_COLUMN = 32
 
 #: status of every run of a call that was asked to stop (Output.stop) before it finished

@@ -1,4 +1,4 @@
-"""The compiled kernel's layout, declared once (SPEC §1-§7).
+"""The compiled kernel's layout, declared once (docs/spec.md §1-§7).
 
 Every index the kernel uses is derived here from a declaration: the per-run parameter slots
 (:data:`PAR`), the integrated state (:data:`STATE`), the derived per-run constants (:data:`DER`),
@@ -179,7 +179,7 @@ class Output(NamedTuple):
 class Span(NamedTuple):
     """The sample hits a kernel call computes, ``k_begin <= k < k_end`` of the runs'
     ``runs.n_samples``, and where the runs' state is kept between calls, so that a caller can
-    compute one run in slices and resume it (:mod:`musclepipe.numerics.sliced`, issue 12):
+    compute one run in slices and resume it (:mod:`musclepipe.numerics.sliced`):
 
     * W: the lanes' working array (:func:`musclepipe.numerics.working.working_length` entries),
       owned by the caller; a call with ``k_begin == 0`` sets it up, a later one (a single block

@@ -1,4 +1,4 @@
-"""Resource limits, stated and checked before any work starts (issue 12, item 2).
+"""Resource limits, stated and checked before any work starts.
 
 * Memory: a call's results are ``runs x kept columns x samples x 8`` bytes (plus the sample times
   and the kernel's working memory, which grows with ``filter_taps``).  They must fit in the

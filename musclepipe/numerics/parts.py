@@ -1,4 +1,4 @@
-"""The model's parts as small compiled functions (SPEC §2-§7): fl (full and on a held piece), fv
+"""The model's parts as small compiled functions (docs/spec.md §2-§7): fl (full and on a held piece), fv
 (on a held node pair, and the pick of a pair), the massless spindle chain with the hard stop,
 the Ia rate of the reflex and the end condition.
 
@@ -113,10 +113,10 @@ def fv_pick(v, W, j, geo):
     return fv_held(v, W, j)[0]
 
 
-# --- the spindle chain with the hard stop (SPEC §6, §4.3.2.8) ----------------------------------
+# --- the spindle chain with the hard stop (docs/spec.md §6, §4.3.2.8) ----------------------------------
 @njit(cache=True, error_model="numpy", forceinline=True)
 def spindle(L, Ldot, lp, c, has_stop):
-    """Massless spindle chain between Body1 and Body2 (SPEC §6).
+    """Massless spindle chain between Body1 and Body2 (docs/spec.md §6).
 
     Tissue springs, pole (spring + damper) and SE carry one tension T; with the hard stop
     (Model 8) the SE never gets shorter than ``lstop``.  Returns (T, d lp/dt of the state, pole
@@ -147,7 +147,7 @@ def spindle(L, Ldot, lp, c, has_stop):
     return T, 0.0, lpa, lpv, ls, kp * lpv / kss
 
 
-# --- the stretch reflex (§4.3.2.7 eq. 4.3, SPEC §7) --------------------------------------------
+# --- the stretch reflex (§4.3.2.7 eq. 4.3, docs/spec.md §7) --------------------------------------------
 @njit(cache=True, error_model="numpy", forceinline=True)
 def ia_rate(ls, vsf, W, j):
     """Ia rate (Hz) of lane j from the spindle SE length ls (m) and its filtered velocity vsf
@@ -162,7 +162,7 @@ def ia_rate(ls, vsf, W, j):
     return 0.0
 
 
-# --- the end condition (SPEC §1, §8) -------------------------------------------------------------
+# --- the end condition (docs/spec.md §1, §8) -------------------------------------------------------------
 @njit(cache=True, error_model="numpy", forceinline=True)
 def end_state(end_mode, rel, t, trel, dt):
     """(released, free) of the right end at sample time t: Body3 is free in END_FREE, and in

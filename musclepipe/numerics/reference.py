@@ -6,12 +6,12 @@ computation that shares none of its code.  Only the data are shared: parameter v
 catalogue and the reflex-phase option.  Nothing here imports :mod:`musclepipe.numerics.kernel` or
 :mod:`musclepipe.numerics.solve`.
 
-Physics (SPEC §1-§7, Zeren 2007 ch. 4):
+Physics (docs/spec.md §1-§7, Zeren 2007 ch. 4):
 
 * §1: Ground1 (x = 0) - left tendon - Body1 (muscle_mass/2) - [CE | PE spring | damper] - Body2
   (muscle_mass/2) - right tendon - Body3 (load_mass, pulled in +x by ``load``) or Ground2.
   Body3 is fixed (End.FIXED), free (End.FREE) or held until ``release_time`` and then free
-  (End.HELD_THEN_FREE, SPEC §8).  Tendons and PE are linear springs that push and pull.
+  (End.HELD_THEN_FREE, docs/spec.md §8).  Tendons and PE are linear springs that push and pull.
 * §2: F_ce = newtons_per_gram * h(tau) * fv * fl, h(tau) = a1 exp(-tau/tau1) - a2 exp(-tau/tau2),
   tau = time since the last stimulus; F_ce pulls Body1 and Body2 together.
 * §3: fv (held, from the filtered CE velocity in cm/s, linear extrapolation) and fl (L / Lo, zero
@@ -24,7 +24,7 @@ Physics (SPEC §1-§7, Zeren 2007 ch. 4):
   tension and the pole length is a first-order state (Model 8: the SE never gets shorter than
   ``spindle_se_stop_length``; the stop then carries the compression).  ``"massive"``: the full
   model with three point masses at Body1 + 15, 23, 25 mm, at rest (pole and SE springs start
-  stretched beyond their slack lengths), integrated with Radau (the check SPEC §6 asks for);
+  stretched beyond their slack lengths), integrated with Radau (the check docs/spec.md §6 asks for);
   its ``spindle_force_N`` is the first tissue spring's tension (the pull on Body1).
 * §7: Ia = gv v^e + gl d + mean if d > 0 and v > 0; gl d if d > 0 and v < 0; else 0 (d in mm, v
   in mm/s, filtered); stimulus frequency F = f + Ia held over the interval.  Stimuli: t = 0 and
@@ -68,11 +68,11 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
                        relations: Relations | str | None = None, excitation: object = None) -> pd.DataFrame:
     """Simulate one thesis model with the reference solver; same columns/units as ``simulate``.
 
-    Arguments as :func:`musclepipe.simulate` (SPEC §5 models 1-9, f in 20..100 Hz, load ef in N,
+    Arguments as :func:`musclepipe.simulate` (docs/spec.md §5 models 1-9, f in 20..100 Hz, load ef in N,
     duration in s, parameter overrides, single twitch, end condition, reflex phase form), plus
     the integrator's ``rtol``/``atol`` (SI state units; atol may be one value per state:
     x1 v1 x2 v2 x3 v3, then lp (massless spindle) or xa va xb vb xc vc (massive)), ``spindle_nodes`` ("massless" as the
-    kernel, or "massive": the full chain with three ``node_mass`` bodies, SPEC §6, no hard
+    kernel, or "massive": the full chain with three ``node_mass`` bodies, docs/spec.md §6, no hard
     stop), ``method`` (scipy name; default DOP853, Radau for the massive spindle) and
     ``relations`` and ``excitation`` (as :func:`musclepipe.simulate`: the fv/fl tables, default
     the thesis's; the excitation sampled at each hit and held, an activation state last in y).

@@ -1,5 +1,5 @@
 """The reference solver's pieces (:mod:`musclepipe.numerics.reference`): the stimulus clock and
-the right-hand side of one run in plain Python (SPEC §1-§7; no kernel code)."""
+the right-hand side of one run in plain Python (docs/spec.md §1-§7; no kernel code)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def _sine_negative(p: float) -> bool:
 
 
 class Clock:
-    """The stimulus train (SPEC §2, §7), one sample interval at a time."""
+    """The stimulus train (docs/spec.md §2, §7), one sample interval at a time."""
 
     def __init__(self, integrated: bool, single: bool):
         self.integrated = integrated
@@ -125,7 +125,7 @@ class RunModel:
         p = self.p
         return p["twitch_a1"] * math.exp(-tau / p["twitch_tau1"]) - p["twitch_a2"] * math.exp(-tau / p["twitch_tau2"])
 
-    # --- massless spindle chain (SPEC §6) ---------------------------------------------------
+    # --- massless spindle chain (docs/spec.md §6) ---------------------------------------------------
     def chain(self, L: float, Ld: float, lp: float) -> tuple[float, float, float, float, float]:
         """(tension, d lp/dt, pole length, SE length, SE velocity) of the massless chain.
 
@@ -226,7 +226,7 @@ class RunModel:
         return y[10] - y[8], y[11] - y[9], t1
 
     def reflex(self, ls: float, vs: float) -> float:
-        """Ia rate (Hz) from the spindle SE length (m) and filtered SE velocity (m/s), SPEC §7."""
+        """Ia rate (Hz) from the spindle SE length (m) and filtered SE velocity (m/s), docs/spec.md §7."""
         p = self.p
         d = (ls - p["reflex_reference_length"]) * 1e3
         v = vs * 1e3

@@ -1,4 +1,4 @@
-"""One run computed in slices of samples, for a run longer than memory (issue 12, item 2).
+"""One run computed in slices of samples, for a run longer than memory.
 
 :class:`SlicedRun` takes :func:`musclepipe.simulate`'s arguments and hands out the run's
 samples a slice at a time (:meth:`SlicedRun.slices`): the kernel is resumed from the state the

@@ -248,7 +248,7 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
              options: SimOptions | None = None) -> pd.DataFrame:
     """Simulate one thesis model and return its samples.
 
-    model: 1-9 (SPEC §5) or a :class:`~musclepipe.model.catalogue.Model` (``docs/extending.md``); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
+    model: 1-9 (docs/spec.md §5) or a :class:`~musclepipe.model.catalogue.Model` (``docs/extending.md``); frequency: 20, 40, 60, 80 or 100 Hz; load: the external force ef on
     Body3 in N (no effect on the isometric Models 1 and 5); duration: s, default the thesis's
     for the model; overrides: parameter name -> value (``musclepipe params``); twitch: a single
     stimulus at t = 0 (Figs 5.7-5.10); end: replace the model's end condition; reflex_phase:
@@ -283,7 +283,7 @@ def simulate(model: int, frequency: float, load: float = 0.0, duration: float | 
     return _frame(setup, spec, p, out[0], int(nsub[0]), columns)
 
 
-#: What :func:`simulate`'s refusal past the memory budget suggests (issue 12: a long run streams).
+#: What :func:`simulate`'s refusal past the memory budget suggests (a long run streams to a file).
 STREAM_HINT = ("pass fewer columns or a shorter duration, or write it to a file in slices: "
                "musclepipe.simulate_to(path, ...), as musclepipe run does by itself (docs/limits.md)")
 

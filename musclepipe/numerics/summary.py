@@ -5,12 +5,12 @@ back from a sweep) into a dict of plain values whose keys and types are declared
 :data:`COLUMNS`, with their units; :func:`to_table` makes a typed :class:`pyarrow.Table` of many
 rows, ready for one Parquet file per chunk or sweep.  The pipeline fills ``run_id``.
 
-Definitions (SPEC sections in brackets; "a column is absent" gives NaN, or None for integers):
+Definitions (docs/spec.md sections in brackets; "a column is absent" gives NaN, or None for integers):
 
 * config: ``model``, ``frequency_hz``, ``load_N``, ``duration_s``, ``protocol``
   (:attr:`Protocol.name`), ``substeps``, and one column per parameter whose value differs from
   the thesis's, named as the parameter, in its SI unit (:data:`musclepipe.model.parameters.THESIS`).
-* ``saturation_point_N``, ``ending_point_mm`` (§5.1, SPEC §9): exactly
+* ``saturation_point_N``, ``ending_point_mm`` (§5.1, docs/spec.md §9): exactly
   :func:`~musclepipe.numerics.quantities.saturation_point` and ``ending_point``;
   ``points_reason``: why they are NaN (None when measured).
 * ``peak_se_force_N``: the largest SE force of the run; ``buildup_time_s``: the first time at
@@ -21,7 +21,7 @@ Definitions (SPEC sections in brackets; "a column is absent" gives NaN, or None 
   0.052 s: 90 % at tau ln 10 = 0.12 s at every frequency (within 6 %, tested), and the 98 % that
   ``claims`` reads at tau ln 50 = 0.20 s, the "about 0.2 s at every frequency" of §5.1.
 * ``final_total_length_mm``, ``final_ce_length_mm``: the last sample's lengths.
-* ``peak_ce_shortening_velocity_cm_s``: the largest CE velocity (positive = shortening, SPEC §1).
+* ``peak_ce_shortening_velocity_cm_s``: the largest CE velocity (positive = shortening, docs/spec.md §1).
 * ``stimulus_count``: stimuli delivered up to the last sample (1 + floor(f T) for a tetanus).
 * ``energy_residual``: |W_ce + W_load - dE - D| / (|W_ce| + |W_load| + D) at the last sample,
   i.e. the energy error relative to the energy the run moved (dimensionless).  The kernel
@@ -29,9 +29,9 @@ Definitions (SPEC sections in brackets; "a column is absent" gives NaN, or None 
   error, ~1e-6 with thesis parameters.  The error accumulates, so the last sample stands for
   the run (``tests/test_summary.py`` checks that no sample's residual is much larger) at none of
   the cost of reading four whole columns.
-* ``ia_mean_hz``, ``ia_max_hz`` (§4.3.2.7, SPEC §7): time mean and maximum of the Ia rate, for
+* ``ia_mean_hz``, ``ia_max_hz`` (§4.3.2.7, docs/spec.md §7): time mean and maximum of the Ia rate, for
   the models with a reflex (7, 8); NaN for the others.
-* Quick release (§4.3.9, §5.9, SPEC §8; runs whose end is ``held_then_free``, NaN otherwise),
+* Quick release (§4.3.9, §5.9, docs/spec.md §8; runs whose end is ``held_then_free``, NaN otherwise),
   the quantities :mod:`musclepipe.analysis.quickrelease` reads: ``release_force_ratio`` = ef /
   Fmax (the thesis's F/Fmax axis, Fmax = the hold's saturation point); ``release_velocity_cm_s``
   = the thesis's derivative method (``quickrelease.derivative_velocity``: the largest shortening

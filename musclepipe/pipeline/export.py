@@ -1,4 +1,4 @@
-"""One run's samples as a file for another tool: Parquet, CSV, or a MATLAB .mat (issue 14, item 5).
+"""One run's samples as a file for another tool: Parquet, CSV, or a MATLAB .mat.
 
 The thesis's models are Simulink models, and its readers work in MATLAB: ``musclepipe run --out
 x.mat`` and ``musclepipe export --data DIR --run RUN_ID --out x.mat`` give them a run to load with

@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM during a sweep: noted, never raised inside library code (issue 12).
+"""Ctrl-C and SIGTERM during a sweep: noted, never raised inside library code.
 
 Python's default SIGINT handler raises ``KeyboardInterrupt`` wherever the main thread happens
 to be: in a ``concurrent.futures`` pool's bookkeeping, in a queue's lock, in the shutdown that

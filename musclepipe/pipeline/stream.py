@@ -1,4 +1,4 @@
-"""A run written to a file as it is computed, for runs longer than memory (issue 12, item 2).
+"""A run written to a file as it is computed, for runs longer than memory.
 
 :func:`simulate_to` takes :func:`musclepipe.simulate`'s arguments and a path (``.parquet`` or
 ``.csv``) and writes the run slice by slice (:class:`musclepipe.numerics.sliced.SlicedRun`):

@@ -1,4 +1,4 @@
-"""``musclepipe.sweep(config, data, ...)``: a sweep from Python in one call (issue 14, item 6).
+"""``musclepipe.sweep(config, data, ...)``: a sweep from Python in one call.
 
 The same as ``musclepipe sweep CONFIG [OVERRIDE...] --data DIR``: load the config (a TOML path,
 or the ``[sweep]`` table as a dict), apply Hydra-style overrides, expand it into runs and run what

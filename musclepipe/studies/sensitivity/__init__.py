@@ -1,4 +1,4 @@
-"""Global sensitivity analysis of the thesis's quantities (issue 15; docs/sensitivity.md).
+"""Global sensitivity analysis of the thesis's quantities (docs/sensitivity.md).
 
     cfg = load_study("configs/sensitivity-thesis.toml")
     result = run_study(cfg, "reports/sensitivity", data="data")       # the simulator, as a sweep

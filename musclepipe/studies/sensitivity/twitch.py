@@ -1,7 +1,7 @@
 """Where a study's box leaves the twitch of eq. 4.1: the per-period mean twitch, checked before
 anything runs.
 
-The CE force is the gain times h(t - t_last) (SPEC §2), the twitch
+The CE force is the gain times h(t - t_last) (docs/spec.md §2), the twitch
 h(tau) = a1 e^(-tau/tau1) - a2 e^(-tau/tau2) restarted at every stimulus.  Over one stimulus
 period T = 1/f its mean is
 
