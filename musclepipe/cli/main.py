@@ -312,7 +312,7 @@ def main() -> None:
         code = run_app(app)  # a usage error is one line too
     finally:
         # Exempt every object alive now from the collections at interpreter exit: with numba and
-        # pandas loaded they take ~0.16 s (benchmarks/bench_cli.py).  atexit handlers still run;
+        # pandas loaded they take a noticeable part of a run (docs/performance.md).  atexit handlers still run;
         # the operating system frees the memory.
         gc.freeze()
     sys.exit(code)

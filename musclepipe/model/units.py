@@ -43,7 +43,7 @@ class ImplausibleValue(UserWarning, InputError):
 
 @functools.cache
 def _registry():
-    import pint  # lazily: ~0.4 s with the registry, paid only by a value that has a unit
+    import pint  # lazily: its import and registry are paid only by a value that has a unit
 
     return pint.UnitRegistry(autoconvert_offset_to_baseunit=False)
 

@@ -173,12 +173,11 @@ def prologue(P, n_sub_all, n_fine_all, parts):
 
 #: Every function compiles with error_model="numpy": a float division by zero gives inf/nan
 #: (caught by the divergence check) instead of a Python exception, which removes a branch from
-#: every division (1.9x on the step loop of an experimental run-interleaved kernel; within noise
-#: for Model 4 here).  Parameters are validated before the kernel runs.
+#: every division.  Parameters are validated before the kernel runs.
 #: Compile-time flags: numba specialises on argument types, and the length of a tuple is part of
 #: its type, so ``()`` / ``(1,)`` make a part absent / present in the machine code itself.  The
 #: parts evaluated in every RK4 stage (fl, spindle) are such flags, so a model's kernel has no
-#: branches for parts it lacks (measured 1.4-1.7x faster than run-time booleans in the stages);
+#: branches for parts it lacks (faster than run-time booleans in the stages);
 #: fv (evaluated once per sample) and the hard stop (one select in the spindle) are run-time
 #: booleans, which leaves four kernels to compile for the nine models.
 ON = (1,)

@@ -20,10 +20,9 @@ from musclepipe.errors import InputError
 
 #: RK4 steps per sample interval, at most.  At 1e6 the step is filter_period / 1e6 (1e-10 s with
 #: thesis values), a million times shorter than the stable step auto_substeps picks for the
-#: thesis (one step, |h lambda| = 0.98): more steps only add round-off.  And one sample interval
-#: of one run then takes ~0.1-0.3 s (4x that in the fine window after a stimulus; ~100-300 ns
-#: per step, measured with ``simulate(1, 100, duration=0.001, substeps=100000)``), which bounds
-#: how long a stop request waits for the kernel's next sample hit (:mod:`musclepipe.numerics.watch`).
+#: thesis (one step, |h lambda| = 0.98): more steps only add round-off.  And the time of one
+#: sample interval of one run at this limit (time it with ``simulate(1, 100, duration=0.001,
+#: substeps=100000)``) bounds how long a stop request waits for the kernel's next sample hit (:mod:`musclepipe.numerics.watch`).
 MAX_SUBSTEPS = 1_000_000
 
 #: Share of the available memory a call may plan to use when MUSCLEPIPE_MEMORY_BUDGET is unset.
@@ -113,7 +112,7 @@ def check_memory(what: str, n_columns: int, n_samples: float, taps: float, *,
     need = needed_bytes(n_columns, n_samples, taps)
     n_columns += 1  # the sample times
     if need <= UNCHECKED_BYTES and BUDGET_ENV not in os.environ:
-        return  # a thesis run (1.6 MB): not worth reading /proc/meminfo (~30 us) for each
+        return  # a thesis run (1.6 MB): not worth reading /proc/meminfo for each
     budget = memory_budget()
     if need > budget:
         also = f", {human(work)} of them the kernel's filter rings (filter_taps={taps:g})" if work > need / 2 else ""

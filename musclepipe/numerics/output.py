@@ -20,7 +20,7 @@ def gather(W, nl, col, B, row, parts):
     steps) to row ``row`` of the output block B.  Only the kept columns are computed, each in
     its own loop over the lanes (nl = 1 as a constant for a run alone: the loop disappears).
     No calls and no loops but those over the lanes: either kept numba's reference counts of W
-    and B in every column's code (~10x dearer columns, measured).  So fl, whose lookup loops
+    and B in every column's code, which made the columns several times dearer.  So fl, whose lookup loops
     over its pieces, comes from the row ``flv`` that the sample loop fills."""
     src = ROW_OF[col]
     if (SPINDLE_ONLY[col] and not len(parts.spindle) > 0) or (ACTIVATION_ONLY[col] and not len(parts.activation) > 0):

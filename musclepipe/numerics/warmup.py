@@ -1,7 +1,7 @@
 """Compile every kernel variant into numba's on-disk cache up front (``musclepipe compile``).
 
 numba compiles the kernel once per set of model parts (the parts are compile-time flags, see
-:mod:`musclepipe.numerics.kernel`), 2-7 s each, on first use, and caches the machine code next to the
+:mod:`musclepipe.numerics.kernel`; times in docs/performance.md), on first use, and caches the machine code next to the
 module.  A pipeline that starts several processes at once (``make reproduce`` runs two) would
 otherwise compile the same variants in each of them.
 """

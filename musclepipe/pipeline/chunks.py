@@ -272,7 +272,7 @@ def _write_trace(data: Path, chunk: Chunk, r: Run, frame, prov: dict, share: flo
     if not chunk.force and path.exists():  # a summary-less run of an earlier version or sweep
         return 0
     meta = dict(frame.attrs.get("musclepipe", {}))
-    frame.attrs = {}  # pandas deep-copies attrs on every column access (3 ms a run)
+    frame.attrs = {}  # pandas deep-copies attrs on every column access
     p = dict(prov, finished=now_iso(), wall_s=round(share + time.perf_counter() - t0, 6),
              simulate_s=round(share, 6))
     meta.update(run_id=r.run_id, run=r.config, output=r.output.canonical(), sweep=_sweep_info(chunk, r),

@@ -214,7 +214,7 @@ def config_from_dict(raw: dict, overrides=(), *, path: str | None = None, source
 MAX_NESTING = 32
 _TOO_DEEP = f"tables or arrays are nested too deeply (at most {MAX_NESTING} levels; dotted keys count)"
 #: Dotted parts of a key that are refused from the text, before tomllib sees it: its time is
-#: quadratic in a dotted key's length (a 10,000-part key: 9 s on a loaded machine), so the
+#: quadratic in a dotted key's length (a 10,000-part key takes seconds), so the
 #: shorter ones (MAX_NESTING to this) are parsed and refused by check_nesting.  The scan does not
 #: tell strings from keys: text of 256 dotted words anywhere is refused too (a limit, documented).
 MAX_DOTTED_PARTS = 256

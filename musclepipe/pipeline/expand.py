@@ -105,7 +105,7 @@ def _template(model: int, duration: float | None, twitch: bool, end: str | None,
               relations: tuple | None, version: str, excitation: Excitation | None = None):
     """Everything of a run but its frequency and load, computed once per parameter set: a
     100,000-run grid resolves its parameters and serialises its config a handful of times,
-    not 100,000 (13.6 s -> ~1 s: ``python benchmarks/bench_datapath.py``)."""
+    not 100,000 (``python benchmarks/bench_datapath.py``)."""
     m = get_model(model)
     params = resolve(dict(overrides), excitation is not None)
     dur = float(m.duration_s if duration is None else duration) + 0.0
@@ -156,7 +156,7 @@ def make_run(model: int, frequency: int, load: float, duration: float | None, tw
 def grid_rows(grid, output: Output, relations: tuple | None = None):
     """What a sweep's record and survey need of each run of one grid, in :func:`expand_grid`'s
     order, without making the runs: (run_id, model, frequency, describe).  The id is
-    :func:`make_run`'s, from the same template (~3 us a run instead of ~10)."""
+    :func:`make_run`'s, from the same template, at a fraction of the cost of making the runs."""
     names = [name for name, _ in grid.params]
     order = sorted(range(len(names)), key=names.__getitem__)
     for (model, freq, load, dur, twitch, end, phase, nsub, *pv) in itertools.product(
@@ -258,7 +258,7 @@ def _blocks(config: SweepConfig, block: int, rows: bool = False):
                     buf.append((*r, shared.get(r[0], own)[1]))
                 else:
                     grids, labels = shared.get(r.run_id, own)
-                    # set on runs made here and seen by no one else yet (dataclasses.replace: 40 us a run)
+                    # set on runs made here and seen by no one else yet (dataclasses.replace would copy each run)
                     object.__setattr__(r, "grids", grids)
                     object.__setattr__(r, "labels", labels)
                     buf.append(r)

@@ -17,7 +17,7 @@ Why hydra-core rather than TOML inline values: the README has always promised Hy
 (``models=1,4``, ``range(20,101,20)``, bare strings like ``end=held-then-free``, ``~duration``,
 ``+output.every=10``), and its users and scripts (``benchmarks/bench_sweep.py``) keep working
 unchanged; TOML would need quotes around every string and has no ``range``.  The cost is a
-pure-Python dependency (hydra-core, omegaconf, antlr4 runtime, PyYAML; ~2 MB) and a 0.18 s import,
+pure-Python dependency (hydra-core, omegaconf, antlr4 runtime, PyYAML; ~2 MB) and its import,
 paid only by a sweep that has overrides: it is imported inside :func:`parse_overrides`.
 """
 

@@ -88,7 +88,7 @@ def run_table(df, run: Run) -> pa.Table:
 
 def complete_ids(data: Path, check: bool = True) -> dict[str, Path]:
     """run_id -> file for every complete run (temporary files are not runs; with ``check``, a
-    truncated, zero-byte or garbage file is not either: ~40 us a file, the cheap check of
+    truncated, zero-byte or garbage file is not either: the cheap check of
     :func:`~musclepipe.pipeline.integrity.check_file`)."""
     out: dict[str, Path] = {}
     root = runs_dir(data)

@@ -58,7 +58,7 @@ def summary_row(frame, run_id: str) -> dict:
     """The summary row of one run's frame (full resolution, float64), with its run id:
     ``summarize(frame)``, with each column read from the frame once (``summarize`` asks the
     frame for a column each time it needs it, and pandas's lookups by name cost more than the
-    arithmetic: 643 against 220 + 73 us a run, measured under load)."""
+    arithmetic)."""
     import pandas as pd
 
     from musclepipe.numerics.summary import summarize_columns

@@ -23,15 +23,14 @@ Several runs: one entity per signal, ``/runs/<run>/<scope>/<column>``
 (``/runs/m4_f100_ef5/forces/se_force_N``), styled statically in its run's colour (its position
 among its model's runs) and named by the run, so that a model's overlays need no blueprint
 overrides (with them, the web viewer of rerun 0.41 ingested nothing of the thesis recording for
-minutes; docs/outputs.md).  Model 9 runs add ``/runs/<run>/release``, one point at the release.
+minutes; docs/performance.md).  Model 9 runs add ``/runs/<run>/release``, one point at the release.
 
 A signal is recorded only where the run has it: spindle signals and the Ia rate for models with a
 spindle, fv/fl factors for models with those relations, never an all-NaN column (and only columns
 the frame has: a sweep's ``output.columns`` may have dropped some).  Series names and colours are
 logged once per entity (static).  Values are stored as float64 (rerun's ``Scalar`` type), so a
 float64 frame comes back bit for bit and a float32 one (``precision = "float32"`` sweeps) widened
-exactly.  A 2-s Model 4 run is 2.9 MB, written in ~20 ms; the thesis sweep's 184 runs at every
-10th sample, 83 MB.
+exactly.  Sizes and write times: docs/performance.md.
 
 The blueprint: one run -> a 2-column grid of time-series views (Forces, Lengths, CE velocity,
 spindle SE velocity, Ia, fv/fl), one per scope the run has, on the ``sim_time`` timeline.

@@ -27,7 +27,7 @@ from musclepipe.errors import InputError
 #: confidence level of every interval (SALib's default)
 CONF_LEVEL = 0.95
 #: bootstrap resamples of every interval: SALib's default; 1,000 costs ten times the analysis
-#: (11 s for one output at N = 4096, D = 3) for intervals whose width differs by a few per cent
+#: for intervals whose width differs by a few per cent
 RESAMPLES = 100
 
 
