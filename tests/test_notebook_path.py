@@ -1,4 +1,4 @@
-"""Issue 14, item 6: the Python path a notebook takes -- the package docstring's example (run as a
+"""The Python path a notebook takes -- the package docstring's example (run as a
 doctest), ``help(musclepipe)`` that reads as a guide, ``mp.sweep``, ``mp.plot``, one-line errors
 for a missing column, and examples/parameter_study.ipynb executed with nbclient."""
 

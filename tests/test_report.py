@@ -246,7 +246,7 @@ def test_every_figure_has_a_numbered_caption_in_its_models_section(report):
 
 def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     """The computed sentence matches the runs: the frequencies whose CE length passes below 0 mm,
-    the lowest length, and the PE balance L = Lo_pe - mean F_ce / k_pe that explains it (SPEC §1:
+    the lowest length, and the PE balance L = Lo_pe - mean F_ce / k_pe that explains it (docs/spec.md §1:
     PE 196 N/m, natural length 40 mm; Model 2 has no force-length relation)."""
     _, md, _ = report
     text = re.search(r"^\*\*Figure 3\.\*\* (.+)$", md, flags=re.M).group(1)

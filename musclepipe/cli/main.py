@@ -303,7 +303,7 @@ _register_compare(app)  # `analyze`, `compare` (musclepipe.cli.compare_commands)
 from musclepipe.cli.view_command import register as _register_view  # noqa: E402 (`musclepipe view`)
 
 _register_view(app)
-from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (issue 15)
+from musclepipe.cli.sensitivity_command import register as _register_sensitivity  # noqa: E402 (docs/sensitivity.md)
 _register_sensitivity(app)
 from musclepipe.cli.identify_command import register as _register_identify  # noqa: E402 (docs/identify.md)
 _register_identify(app)
@@ -318,7 +318,7 @@ def main() -> None:
         code = run_app(app)  # a usage error is one line too
     finally:
         # Exempt every object alive now from the collections at interpreter exit: with numba and
-        # pandas loaded they take ~0.16 s (benchmarks/bench_cli.py).  atexit handlers still run;
+        # pandas loaded they take a noticeable part of a run (docs/performance.md).  atexit handlers still run;
         # the operating system frees the memory.
         gc.freeze()
     sys.exit(code)
