@@ -11,7 +11,7 @@ and the residual-to-noise ratios.  The data are integrated 4 x finer than the si
 RK4 step count (``--refine``, :data:`~musclepipe.studies.identify.synthetic.TRUTH_SUBSTEPS`).
 Prints Markdown; ``--csv PATH`` keeps the per-node rows.
 
-``--cases`` runs data that depart from the model class (issue 20), each on ``--protocols``:
+``--cases`` runs data that depart from the model class, each on ``--protocols``:
 ``white`` (the above), ``ar0.5`` / ``ar0.8`` (AR(1) noise at 1 kHz, the same marginal sd),
 ``hill`` (a continuous Hill fv, :func:`~musclepipe.studies.identify.synthetic.hill_muscle`),
 ``sag`` (fv 0.2 % of fv(0) lower halfway between the thesis's nodes), ``off`` (k_SE x 1.4,

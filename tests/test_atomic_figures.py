@@ -1,4 +1,4 @@
-"""Every file a command writes is whole or absent, figures included (issue 22, item 9).
+"""Every file a command writes is whole or absent, figures included.
 
 Before: ``figures --out`` on a read-only or full disk was an OSError traceback, and on a full
 disk it left a 0-byte ``fig_5_1.png``.  A figure now goes through

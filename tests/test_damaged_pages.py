@@ -1,4 +1,4 @@
-"""A summary file is complete only if it reads whole (issue 22, item 4).
+"""A summary file is complete only if it reads whole.
 
 One byte flipped in a value page of a summary file (not in its ``run_id`` column) once left the
 file's runs counted as complete: ``sweep`` said "0 computed" and ``analyze`` silently used the

@@ -1,4 +1,4 @@
-"""Files and paths a command cannot take, each one line on stderr and exit 2 (issue 22, items 7-8).
+"""Files and paths a command cannot take, each one line on stderr and exit 2.
 
 Before: a relations or ``--prior`` file that is not UTF-8 was a UnicodeDecodeError traceback in
 ``run``, ``sweep`` and ``identify``, and a path component over 255 bytes an ENAMETOOLONG

@@ -1,4 +1,4 @@
-"""`musclepipe identify` (issue 13): fv and the muscle's parameters from noisy quick-release trials,
+"""`musclepipe identify`: fv and the muscle's parameters from noisy quick-release trials,
 tested on hidden muscles the estimator is not given (it gets plain arrays: time, length, force
 and each trial's protocol).  The 20-seed coverage study is `python benchmarks/identify_coverage.py`
 (docs/identify.md); here two seeds with 3-sigma intervals, and a structure mismatch."""

@@ -1,4 +1,4 @@
-"""``identify`` bounded and stoppable (issue 22, item 2).
+"""``identify`` bounded and stoppable.
 
 Before: two 1000-s trials reached 8.8 GB in 55 s and were still running 20-30 s after SIGINT,
 and a prior with ``se_stiffness`` 1e12 did the same: the fit runs its starts in threads, the

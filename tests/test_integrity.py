@@ -1,5 +1,5 @@
 """A dataset that heals itself: fsync, checksums, damaged files found, quarantined, recomputed;
-a full or read-only disk in analyze and compare (issue 11, item 5)."""
+a full or read-only disk in analyze and compare."""
 
 from __future__ import annotations
 

@@ -1,8 +1,6 @@
-"""Issue 12, items 2-3: limits stated and checked before any work, signals honoured in a kernel call.
-
-Every test here failed on 93c483c: ``duration=1e6`` raised numpy's _ArrayMemoryError after
-trying to allocate, 10^5 two-second runs started computing, ``substeps=1e30`` raised
-OverflowError, and a kernel call with 10^6 substeps ignored SIGINT until it returned.
+"""Limits stated and checked before any work, signals honoured in a kernel call: ``duration=1e6``
+is refused before it allocates, 10^5 two-second runs before they compute, ``substeps=1e30`` in one
+line, and a kernel call with 10^6 substeps stops on SIGINT.
 """
 
 from __future__ import annotations

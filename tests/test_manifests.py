@@ -1,4 +1,4 @@
-"""Hostile sweep manifests (issue 22, items 5 and 11): parsed with a depth bound, checked against
+"""Hostile sweep manifests: parsed with a depth bound, checked against
 their schema and their own recorded SHA-256; a bad one is quarantined and rebuilt from the
 summaries, as a zero-byte one is; ``verify`` on a read-only directory says what it did.
 

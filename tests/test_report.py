@@ -252,7 +252,7 @@ def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     text = re.search(r"^\*\*Figure 3\.\*\* (.+)$", md, flags=re.M).group(1)
     runs = {f: source.frame(2, f, 0.0, duration=5.0) for f in (20, 40, 60, 80, 100)}
     below = [f for f, df in runs.items() if df.ce_length_mm.min() < 0]
-    assert below == [60, 80, 100]  # SPEC §10: below 0 mm at 60, 80 and 100 Hz
+    assert below == [60, 80, 100]  # docs/spec.md §10: below 0 mm at 60, 80 and 100 Hz
     lowest = min(runs, key=lambda f: runs[f].ce_length_mm.min())
     assert f"below 0 mm at 100 Hz, 80 Hz and 60 Hz (lowest {runs[lowest].ce_length_mm.min():.1f} mm at {lowest} Hz)" in text
     last = runs[100][runs[100].time_s >= 4.0]

@@ -1,5 +1,5 @@
 """Derived outputs that are never stale, manifests rebuilt, bad scheduler addresses and data
-paths refused in one line, failure records named right (issue 12, items 4-5)."""
+paths refused in one line, failure records named right."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ import musclepipe as mp
 from musclepipe.analysis import quickrelease as qr
 from musclepipe.numerics import summary as S
 
-THESIS_K_SE, THESIS_K_PE = 1500.0, 196.0  # N/m (SPEC §1)
+THESIS_K_SE, THESIS_K_PE = 1500.0, 196.0  # N/m (docs/spec.md §1)
 ANALYSIS_COLUMNS = ["time_s", "se_force_N", "ce_length_mm"]  # what `analyze` reads today
 
 

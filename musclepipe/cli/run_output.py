@@ -1,6 +1,6 @@
 """``musclepipe run``'s outputs, written all or none, and its handling of Ctrl-C / SIGTERM.
 
-Every output path is checked before the simulation starts (issue 12): its folder must exist
+Every output path is checked before the simulation starts: its folder must exist
 (``run`` does not create folders: a typo in ``--out`` should not plant a tree of directories
 somewhere; ``sweep`` owns its data directory and makes that), be a folder one can write to, and
 the path must be UTF-8 (Parquet and rerun take text paths; a byte that is not UTF-8 cannot reach

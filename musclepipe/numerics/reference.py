@@ -83,7 +83,7 @@ def simulate_reference(model: int, frequency: float, load: float = 0.0, duration
     rel = as_relations(relations)
     f = int(frequency)
     if f != frequency or f not in rel.frequencies:
-        raise ValueError(f"frequency {frequency!r} Hz has no table (SPEC §3)")
+        raise ValueError(f"frequency {frequency!r} Hz has no table (docs/spec.md §3)")
     if spindle_nodes not in ("massless", "massive"):
         raise ValueError(f"spindle_nodes {spindle_nodes!r} is not 'massless' or 'massive'")
     if spindle_nodes == "massive" and m.hard_stop:

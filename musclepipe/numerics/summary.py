@@ -76,7 +76,7 @@ _C = Column
 #: The run's config, in row order; the changed parameters follow (:func:`parameter_column`).
 CONFIG_COLUMNS: tuple[Column, ...] = (
     _C("run_id", "string", "", "content address of the run (filled by the pipeline)"),
-    _C("model", "int8", "", "thesis model 1-9 (SPEC §5)"),
+    _C("model", "int8", "", "thesis model 1-9 (docs/spec.md §5)"),
     _C("frequency_hz", "int16", "Hz", "base stimulation frequency"),
     _C("load_N", "float64", "N", "external force ef on Body3"),
     _C("duration_s", "float64", "s", "simulated time"),

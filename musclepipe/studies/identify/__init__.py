@@ -1,4 +1,4 @@
-"""fv identified from quick-release trials, the muscle's parameters unknown (issue 13).
+"""fv identified from quick-release trials, the muscle's parameters unknown.
 
 ``identify(trials)`` fits Model 9 (§4.3.9) to measured total length and tendon force by weighted
 output-error least squares (:mod:`.fit`), with intervals that hold under correlated residuals and

@@ -1,5 +1,5 @@
 """How well a quick-release protocol pins fv, before anyone runs it: the Fisher information of the
-output-error fit (:mod:`musclepipe.studies.identify.fit`) at a nominal muscle (issue 13 item 5).
+output-error fit (:mod:`musclepipe.studies.identify.fit`) at a nominal muscle.
 
 For a protocol (:mod:`.protocol`: clamp settings, loads, release time, record lengths) the nominal
 muscle's trials are simulated noise-free, the whitened Jacobian J of the fit is taken at the truth

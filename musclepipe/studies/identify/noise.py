@@ -3,7 +3,7 @@
 Length: during the hold the clamp fixes the total length (§4.3.9), so its spread before the
 release (pre-stimulus rest included) is the sensor's noise.  Force: pre-stimulus rest when the
 data have at least :data:`MIN_REST` samples of it; else the steady tetanus of the late hold,
-which is periodic at the stimulus frequency (SPEC §2) on a slow drift: a cubic trend plus the
+which is periodic at the stimulus frequency (docs/spec.md §2) on a slow drift: a cubic trend plus the
 harmonics of f below the Nyquist frequency, each with a linearly varying amplitude, is fitted by
 linear least squares and the residual's spread, corrected for the fitted degrees of freedom, is
 the noise.  Pooled over trials (one sensor each).  The drift terms are there because a hold need

@@ -1,4 +1,4 @@
-"""The design search of issue 13 item 5: the quick-release protocol (clamp settings, loads, release
+"""The design search: the quick-release protocol (clamp settings, loads, release
 time, record lengths) that the identify fit's Fisher information at the nominal muscle says pins
 fv/fv(0) best over a target velocity range, within what an experimenter can run.
 

@@ -1,6 +1,6 @@
 """Synthetic experiments on a hidden muscle, to test the estimator on truth it is not given.
 
-:func:`hidden_muscle` draws a muscle (issue 13 item 3): fv/fv(0) at every node but 0 moved by 5-15 %
+:func:`hidden_muscle` draws a muscle: fv/fv(0) at every node but 0 moved by 5-15 %
 (random sign) from the thesis table and fv(0) by up to 10 %; k_SE, b, k_PE and the muscle mass
 scaled by U(0.8, 1.2), the load mass by U(0.95, 1.05).  :func:`thesis_trials` runs the thesis's
 protocol on it (§4.3.9: held at 50 mm, released at 1 s, loads 0.05..0.95 of the isometric force

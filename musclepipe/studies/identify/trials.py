@@ -1,6 +1,6 @@
 """Quick-release trials as an experimenter records them: time, total length and tendon force.
 
-A trial is one Model 9 run (§4.3.9, SPEC §8) as measured: the muscle held at a length, stimulated
+A trial is one Model 9 run (§4.3.9, docs/spec.md §8) as measured: the muscle held at a length, stimulated
 from t = 0 at ``frequency_hz``, released at ``release_time_s`` against the constant load
 ``load_N``; the samples are the total length (Body3's position, mm) and the force of the tendon
 transducer at the muscle's end (the right SE's tension, N) at any rate >= 1 kHz, on any time
