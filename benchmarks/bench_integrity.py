@@ -68,7 +68,7 @@ def main() -> None:
     ap.add_argument("--root", type=Path, default=None)
     a = ap.parse_args()
     from musclepipe.pipeline import complete_ids
-    from musclepipe.pipeline.integrity import heal
+    from musclepipe.pipeline.repair import heal
 
     root = Path(tempfile.mkdtemp(prefix="bench-integrity-", dir=a.root))
     subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "compile", "-j", "1"], capture_output=True)

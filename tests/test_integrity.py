@@ -272,8 +272,10 @@ def test_analyze_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_noth
 
 
 @pytest.mark.parametrize("readonly", [False, True])
-def test_compare_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_nothing(data, tmp_path, monkeypatch, readonly):
-    _, d = data
+def test_compare_on_a_full_or_read_only_disk_says_so_in_one_line_and_leaves_nothing(swept, tmp_path, monkeypatch, readonly):
+    """On a dataset with every thesis cell (compare refuses one without them before it writes)."""
+    d = tmp_path / "data"
+    shutil.copytree(swept, d)
     assert invoke("analyze", "--data", d).exit_code == 0
     out = tmp_path / "reports"
     with full_disk(out, monkeypatch, readonly):

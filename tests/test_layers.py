@@ -129,3 +129,81 @@ def test_no_module_is_over_400_lines(path):
     n = len(path.read_text().splitlines())
     doc = ast.get_docstring(ast.parse(path.read_text())) or ""
     assert n <= 400 or "longer than 400 lines because" in doc, f"{module_name(path)}: {n} lines"
+
+
+# ----------------------------------------------------------------------------- no cycle inside a layer
+
+
+def module_graph(paths, root: Path = PACKAGE.parent) -> dict[str, set[str]]:
+    """module -> the modules of ``paths`` it imports, at module level or inside a function.
+    ``from pkg import name`` counts as an import of ``pkg.name`` where that is a module (Python
+    runs ``pkg/__init__`` first, but that is the package's doing, not a dependency of the
+    importer on its siblings)."""
+    def name_of(path: Path) -> str:
+        parts = path.relative_to(root).with_suffix("").parts
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+    names = {name_of(p) for p in paths}
+    graph: dict[str, set[str]] = {}
+    for p in paths:
+        me, is_pkg = name_of(p), p.name == "__init__.py"
+        package = me if is_pkg else me.rpartition(".")[0]
+        out: set[str] = set()
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.Import):
+                out.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module
+                for a in node.names:
+                    out.add(f"{target}.{a.name}" if f"{target}.{a.name}" in names else target)
+        graph[me] = {t for t in out if t in names} - {me}
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """A cycle of ``graph`` as a path that ends where it starts, or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+@pytest.mark.parametrize("layer", LAYERS[1:])
+def test_no_import_cycle_inside_a_layer(layer):
+    """Within each layer the modules import one way too, function-level imports included (a
+    function-level import that closes a cycle only hides it from Python's start-up)."""
+    graph = module_graph(sorted((PACKAGE / layer).rglob("*.py")))
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_the_cycle_finder_sees_a_planted_function_level_cycle(tmp_path):
+    pkg = tmp_path / "musclepipe" / "pipeline"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from musclepipe.pipeline.b import x\n")
+    (pkg / "b.py").write_text("def f():\n    from musclepipe.pipeline import a\n")
+    (pkg / "c.py").write_text("from musclepipe.pipeline import b\n")
+    graph = module_graph(sorted(pkg.glob("*.py")), root=tmp_path)
+    assert graph["musclepipe.pipeline.c"] == {"musclepipe.pipeline.b"}  # the submodule, not the package
+    assert find_cycle(graph) == ["musclepipe.pipeline.a", "musclepipe.pipeline.b", "musclepipe.pipeline.a"]
+    (pkg / "b.py").write_text("def f():\n    pass\n")
+    assert find_cycle(module_graph(sorted(pkg.glob("*.py")), root=tmp_path)) is None

@@ -31,7 +31,7 @@ def _fail(message: str, code: int = 2):
 
 def heal(data, full: bool = False) -> list:
     """Move the damaged files of DIR to DIR/quarantine; one line each on stderr."""
-    from musclepipe.pipeline.integrity import heal as _heal
+    from musclepipe.pipeline.repair import heal as _heal
 
     data = Path(data)
     if not data.is_dir():

@@ -1,7 +1,7 @@
 """The readers of a dataset (``analyze``, ``tables``, ``compare``) refuse a partial one.
 
 A summary file with a damaged page is moved to ``DIR/quarantine`` by the quick check every
-command runs (:func:`musclepipe.pipeline.integrity.heal`); its runs then count as missing and the
+command runs (:func:`musclepipe.pipeline.repair.heal`); its runs then count as missing and the
 next ``sweep`` recomputes them.  Until it has, a reader would use fewer runs than the sweeps
 hold without a word (points from 21 of 24 runs), so these commands stop with one line naming
 the file and what to do (exit 1): a sweep of its config, or removing the quarantined file to go
@@ -20,7 +20,7 @@ def heal_or_refuse(data, command: str) -> None:
     """Heal DIR (one line per damaged file, on stderr); exit 1 with one line when its summaries
     are partial (a damaged summary file whose runs are not recomputed yet).  A summary file found
     damaged now is said in that line, not in one of its own."""
-    from musclepipe.pipeline.integrity import heal, unrecovered
+    from musclepipe.pipeline.repair import heal, unrecovered
 
     data = Path(data)
     if not data.is_dir():

@@ -96,7 +96,7 @@ def stream_chunks(blocks, n: int, data_dir: str, force: bool, context: dict, wor
     chunk's worth per group is held.  The chunks are the same as cutting each group of the
     whole list in order.  ``summarised``: sorted uint64 ids of runs that have a summary row
     already (a chunk then computes them for their traces only)."""
-    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.runids import ids_u64, isin_sorted
 
     size = chunk_sizer(n, workers, chunk_size)
 

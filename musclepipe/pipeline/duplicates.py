@@ -101,7 +101,7 @@ def repeated_since(data: str | os.PathLike, before: set[str], summarised) -> int
     still ran, may have written runs the sweep also wrote."""
     import numpy as np
 
-    from musclepipe.pipeline.plan import arrow_u64, isin_sorted
+    from musclepipe.pipeline.runids import arrow_u64, isin_sorted
     from musclepipe.pipeline.summaries import summary_files
 
     parts = []

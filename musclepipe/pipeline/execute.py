@@ -199,7 +199,7 @@ def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str 
     ``runs``: a list (``expand(config)``, ``point_runs``), or None for the config's own runs,
     made a block at a time and never held whole (:mod:`.plan`; refused above ``max_runs``).
 
-    ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.integrity.heal`,
+    ``heal``: first move damaged files to the quarantine (:func:`musclepipe.pipeline.repair.heal`,
     the cheap check), so that this sweep recomputes their runs; they are listed in
     ``Summary.quarantined``.  The CLI heals (and reports) before it calls this.
 
@@ -224,7 +224,7 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
     if heal and data.is_dir():
-        from musclepipe.pipeline.integrity import heal as _heal
+        from musclepipe.pipeline.repair import heal as _heal
 
         summary.quarantined = [str(p.path) for p in _heal(data)]
     # one sweep at a time writes here (.locks): taken before reading what is complete, so a

@@ -2,7 +2,7 @@
 
 Each is parsed only when it nests at most :data:`MAX_JSON_DEPTH` deep (Python's parser recurses
 once per level: a manifest nested 100,000 deep was a RecursionError traceback in ``status``), and
-a manifest is checked against its schema (:func:`musclepipe.pipeline.store.write_manifest`), its
+a manifest is checked against its schema (:func:`musclepipe.pipeline.record.RecordWriter`), its
 file name and the SHA-256 of its own content that it records (:func:`seal`), so that one edited
 by hand is found.  :mod:`.integrity` moves a file that fails
 to ``DIR/quarantine`` and rebuilds the manifest from the summaries.
@@ -77,7 +77,7 @@ _RUN_KEYS = {"run_id": str, "path": str, "describe": str, "labels": list}
 
 
 def manifest_problem(doc, filename: str) -> str | None:
-    """What is wrong with a parsed sweep manifest (its schema, :func:`musclepipe.pipeline.store.write_manifest`),
+    """What is wrong with a parsed sweep manifest (its schema, :func:`musclepipe.pipeline.record.RecordWriter`),
     or None.  Its runs are inline (``runs``: a list of run objects) or in a file beside it
     (``record``: that file's plain name).  Also its name and digest against the file's
     (``<name>.<digest>.json``), and its seal where it has one (a manifest edited by hand is not
@@ -147,7 +147,7 @@ def checked_manifest(path: str | os.PathLike) -> tuple[dict | None, str | None]:
 
 def read_manifest(path: str | os.PathLike) -> dict | None:
     """A sweep manifest parsed and checked (:func:`checked_manifest`), or None when it is
-    unreadable or not sound (:func:`musclepipe.pipeline.integrity.heal` moves it to the
+    unreadable or not sound (:func:`musclepipe.pipeline.repair.heal` moves it to the
     quarantine and rebuilds it).  A copy: the caller may add keys."""
     doc = checked_manifest(path)[0]
     return None if doc is None else dict(doc)

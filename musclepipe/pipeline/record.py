@@ -65,7 +65,7 @@ class RecordWriter:
     def add(self, rows, ids: np.ndarray | None = None) -> None:
         """A block of runs, as (run_id, model, frequency, describe, labels) tuples
         (:meth:`musclepipe.pipeline.plan.Plan.row_blocks`); ``ids``: theirs as uint64, if known."""
-        from musclepipe.pipeline.plan import ids_u64
+        from musclepipe.pipeline.runids import ids_u64
 
         self.ids.append(ids_u64([r[0] for r in rows]) if ids is None else ids)
         self.n += len(rows)
@@ -169,7 +169,7 @@ def _place(tmp: Path, path: Path) -> None:
 def manifest_ids(data: Path, manifest: dict) -> np.ndarray:
     """The run ids (uint64, in the sweep's order) of a manifest read by
     :func:`musclepipe.pipeline.store.read_manifests`."""
-    from musclepipe.pipeline.plan import arrow_u64, ids_u64
+    from musclepipe.pipeline.runids import arrow_u64, ids_u64
 
     if "record" not in manifest:
         return ids_u64([r["run_id"] for r in manifest.get("runs", [])])

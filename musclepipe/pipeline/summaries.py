@@ -200,7 +200,7 @@ def drop_rewritten_u64(data: Path, run_ids):
     """:func:`drop_rewritten` for ids as a sorted uint64 array; the ids kept, sorted."""
     import numpy as np
 
-    from musclepipe.pipeline.plan import ids_u64, isin_sorted
+    from musclepipe.pipeline.runids import ids_u64, isin_sorted
 
     kept = []
     for name, ids in summary_index(data).items():
@@ -211,15 +211,6 @@ def drop_rewritten_u64(data: Path, run_ids):
         else:
             kept.append(u[inside])
     return np.unique(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.uint64)
-
-
-def complete_runs(data: Path, runs, summarised: set[str] | None = None) -> set[str]:
-    """The ids of ``runs`` that are complete: summarised, and traced where the run keeps traces."""
-    from musclepipe.pipeline.store import complete_ids
-
-    summarised = summarised_ids(data) if summarised is None else summarised
-    traced = complete_ids(data) if any(r.output.traces for r in runs) else {}
-    return {r.run_id for r in runs if r.run_id in summarised and (not r.output.traces or r.run_id in traced)}
 
 
 def traced_by_sweep(data: Path) -> set[str]:

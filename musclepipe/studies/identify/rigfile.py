@@ -29,7 +29,10 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.errors import InputError
-from musclepipe.studies.identify.trials import COLUMNS
+
+#: The columns of a TRIALS file (one row per sample; the per-trial ones constant within a trial),
+#: which a rig's file is mapped onto (:mod:`.trials` reads them)
+COLUMNS = ("trial", "frequency_hz", "load_N", "release_time_s", "time_s", "total_length_mm", "force_N")
 
 UNITS = {"trial": None, "frequency_hz": "Hz", "load_N": "N", "release_time_s": "s", "time_s": "s",
          "total_length_mm": "mm", "force_N": "N"}

@@ -18,9 +18,7 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.errors import InputError
-
-#: The columns of a TRIALS file (one row per sample; the per-trial ones constant within a trial).
-COLUMNS = ("trial", "frequency_hz", "load_N", "release_time_s", "time_s", "total_length_mm", "force_N")
+from musclepipe.studies.identify.rigfile import COLUMNS, rig_frame
 PER_TRIAL = ("frequency_hz", "load_N", "release_time_s")
 MIN_RATE_HZ = 1000.0  # the issue's floor: the post-release oscillation (44 ms) needs it
 
@@ -132,8 +130,6 @@ def read_trials(path: str | Path, mapping: dict[str, str] | None = None, frequen
 def read_rig(path: str | Path, mapping: dict[str, str] | None = None, frequency: int | None = None
              ) -> tuple[list[Trial], dict[str, float]]:
     """:func:`read_trials`, and {trial: detected release time (s)} for a file without one."""
-    from musclepipe.studies.identify.rigfile import rig_frame
-
     df, found = rig_frame(path, mapping, frequency)
     return from_frame(df, str(path)), found
 
