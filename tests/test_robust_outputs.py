@@ -44,8 +44,8 @@ def test_compare_reads_points_that_match_the_dataset(data, tmp_path):
     _, d = data
     analyzed(d)
     r = invoke("compare", "--data", d, "--out", tmp_path / "cmp.csv")
-    assert_exit(r, 1)  # a small sweep: the thesis's cells are missing, but the points are read
-    assert STALE not in r.output and (tmp_path / "cmp.csv").exists()
+    assert_exit(r, 2)  # a small sweep: the points are read, then its missing thesis cells refused
+    assert STALE not in r.output and "have no thesis run" in r.stderr and not (tmp_path / "cmp.csv").exists()
 
 
 def test_runs_removed_after_analyze_make_the_points_stale(data, tmp_path):
@@ -56,7 +56,7 @@ def test_runs_removed_after_analyze_make_the_points_stale(data, tmp_path):
     r = invoke("analyze", "--data", d)  # nothing complete: exit 2, and the old points are gone
     assert_exit(r, 2)
     assert "no complete runs" in r.stderr and not (d / "processed" / "points.parquet").exists()
-    assert_stale(d, tmp_path, "not found", "musclepipe analyze")
+    assert_stale(d, tmp_path, "no points in", "musclepipe analyze")
 
 
 def test_a_damaged_summary_file_after_analyze_makes_the_points_stale(data, tmp_path):
@@ -77,7 +77,9 @@ def test_an_analyze_that_failed_leaves_the_earlier_points_stale(data, tmp_path, 
         assert_exit(invoke("analyze", "--data", d), 1)
     assert_stale(d, tmp_path, STALE, "made from 4 complete runs", "now has 6")
     analyzed(d)
-    assert_exit(invoke("compare", "--data", d, "--out", tmp_path / "cmp.csv"), 1)  # fresh again
+    r = invoke("compare", "--data", d, "--out", tmp_path / "cmp.csv")  # fresh again: read, then its missing cells refused
+    assert_exit(r, 2)
+    assert STALE not in r.output and "have no thesis run" in r.stderr
 
 
 def test_points_without_a_record_of_their_runs_are_stale(data, tmp_path):
