@@ -119,7 +119,14 @@ def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
     r = subprocess.run([*CLI, "sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"),
                         "--rrd", str(sw)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert sw.stat().st_size > 10_000 and "wrote" in r.stdout
+    assert f"wrote {sw} (8 runs)" in r.stdout, r.stdout
+    from musclepipe.pipeline.store import complete_ids, load_run
+
+    recorded = read_back(sw)
+    traces = {v[:, 0].tobytes() for k, v in recorded.items() if k.endswith("/lengths/total_length_mm")}
+    runs = [load_run(tmp_path / "d", i) for i in complete_ids(tmp_path / "d")]
+    assert len(runs) == 8 and len({k.split("/")[2] for k in recorded}) == 8
+    assert traces == {run.total_length_mm.to_numpy()[::10].tobytes() for run in runs}  # every 10th sample, bit for bit
 
 
 def test_view_refuses_a_missing_file_in_one_line(tmp_path):

@@ -156,8 +156,14 @@ def test_relations_files_may_still_bring_other_frequencies(tmp_path):
     rel = tmp_path / "r.toml"
     rel.write_text('[fv.50]\nvelocity_cm_s = [-50, 0, 50]\nfactor = [1.4, 1.0, 0.0]\n'
                    '[fl.50]\nratio = [0.5, 1.0, 1.5]\nfactor = [0.5, 1.0, 0.5]\n')
-    r = _cli("run", "-m", "4", "-f", "50", "-T", "0.1", "--relations", rel, "-o", tmp_path / "x.parquet")
+    out = tmp_path / "x.parquet"
+    r = _cli("run", "-m", "4", "-f", "50", "-T", "0.1", "--relations", rel, "-o", out)
     assert r.returncode == 0, r.stderr
+    assert f"wrote {out}" in r.stdout, r.stdout
+    got = pd.read_parquet(out)
+    want = mp.simulate(4, 50, duration=0.1, relations=str(rel))
+    assert list(got.columns) == list(want.columns)
+    assert np.array_equal(got.se_force_N.to_numpy(), want.se_force_N.to_numpy())  # the file's tables, bit for bit
 
 
 @pytest.mark.parametrize("command", [["params"], ["models"]])

@@ -81,8 +81,15 @@ def test_overrides_change_what_is_drawn(source):
 
 def test_render_writes_a_png(tmp_path, source):
     path = render(next(f for f in FIGURES if f.number == "5.1"), tmp_path, source)
-    data = path.read_bytes()
-    assert path.name == "fig_5_1.png" and data[:8] == PNG and len(data) > 20_000
+    from matplotlib.image import imread
+
+    assert path.name == "fig_5_1.png" and path.read_bytes()[:8] == PNG
+    pixels = imread(path)[..., :3]
+    assert pixels.shape == (462, 825, 3)  # 7.5 x 4.2 inches at 110 dpi
+    colours = np.unique((pixels * 255).round().astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 50 and pixels.std() > 0.05  # not blank: lines, text, antialiasing
+    line = np.array([0x1F, 0x77, 0xB4]) / 255  # the first trace's colour (matplotlib's C0)
+    assert (np.abs(pixels - line).max(axis=-1) < 0.02).sum() > 500, "the trace is not drawn"
 
 
 @pytest.fixture(scope="module")

@@ -115,8 +115,8 @@ def test_git_state_is_none_outside_a_checkout(tmp_path):
 def test_git_state_names_the_commit_inside_this_checkout():
     from musclepipe.pipeline.provenance import git_state
 
-    commit = git_state()["commit"]
-    assert commit is not None and len(commit) == 40 and int(commit, 16) >= 0
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert git_state()["commit"] == head.stdout.strip()
 
 
 def test_no_module_but_the_cli_has_a_main():

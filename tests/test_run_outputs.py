@@ -10,12 +10,14 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
 import musclepipe.analysis.recording as recording
 from musclepipe.cli.main import app
+from musclepipe.numerics.solve import simulate
 
 CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 RUN = ["run", "-m", "1", "-f", "100", "-T", "0.02"]
@@ -97,5 +99,11 @@ def test_run_still_writes_both_outputs(tmp_path):
     out, rrd = tmp_path / "x.parquet", tmp_path / "x.rrd"
     r = _run(*RUN, "-o", str(out), "--rrd", str(rrd))
     assert r.returncode == 0, r.stderr
-    assert pq.read_table(out).num_rows == 201 and rrd.stat().st_size > 0
+    frame = pq.read_table(out).to_pandas()
+    want = simulate(1, 100, duration=0.02)
+    assert len(frame) == 201 and np.array_equal(frame.se_force_N.to_numpy(), want.se_force_N.to_numpy())
+    recorded = recording.read_back(rrd)
+    (forces,) = [v for k, v in recorded.items() if k.endswith("/forces")]
+    expected = want[["se_force_N", "se_left_force_N", "ce_force_N"]].to_numpy()
+    assert np.array_equal(forces, expected)  # the recording holds the run's samples, bit for bit
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.parquet", "x.rrd"]

@@ -102,12 +102,13 @@ def test_two_or_three_signals_in_quick_succession_never_hang_the_pool(tmp_path, 
 
 def test_mixed_signal_burst_in_process(tmp_path):
     """--jobs 1 (the sweep runs in this process): SIGINT, SIGTERM, SIGINT, SIGINT."""
-    rng = random.Random()
+    seed = random.randrange(10**6)
+    rng = random.Random(seed)
     cfg, data, p = _start(tmp_path, jobs=1)
     _wait_for_runs(data, p, 6)
     gaps = [rng.uniform(0.01, 0.15) for _ in range(3)]
     out, err, elapsed = _signal_and_finish(p, [signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGINT], gaps)
-    _check_after(cfg, data, p, out, err, elapsed, gaps)
+    _check_after(cfg, data, p, out, err, elapsed, (seed, gaps))
 
 
 def test_signals_at_random_moments_from_start_up_on(tmp_path):
