@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
+.PHONY: setup test test-fast wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,10 @@ setup: $(BIN)/musclepipe
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# The inner loop: every test but those marked slow (compiles, sweeps, signalled processes).
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
 
 # A wheel as a user installs it: built from a copy of the package (no build/ in the checkout),
 # installed into a fresh venv, run from an empty folder with no configs/ (the shipped configs by

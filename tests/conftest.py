@@ -14,6 +14,28 @@ from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESI
 # would test nothing.  A handler here is reset to the default in every child at exec.
 signal.signal(signal.SIGINT, signal.default_int_handler)
 
+#: The slow tests of files whose own marks are still to come (a prefix of each test's node id):
+#: what ``@pytest.mark.slow`` says in the other files.
+SLOW_ELSEWHERE = (
+    "tests/test_identify.py::test_hidden_",
+    "tests/test_identify.py::test_outputs_and_cli",
+    "tests/test_identify.py::test_structure_mismatch_warns",
+    "tests/test_identify.py::test_data_path_thesis_runs_cli",
+    "tests/test_identify_design.py::test_designed_protocol_on_a_hidden_muscle",
+    "tests/test_identify_design.py::test_hill_form_recovers_a_hidden_hill_curve",
+    "tests/test_identify_design.py::test_cli_small_search_writes_everything",
+    "tests/test_identify_design.py::test_sweep_the_designed_config_and_identify_it",
+    "tests/test_limits.py::test_a_long_kernel_call_honours_sigint_within_a_second",
+    "tests/test_limits.py::test_run_stops_on_",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid.startswith(SLOW_ELSEWHERE):
+            item.add_marker(pytest.mark.slow)
+
+
 #: Every config the analysis stages read (`make reproduce` sweeps them all into one data directory).
 ANALYSIS_CONFIGS = (THESIS_CONFIG, QUICK_RELEASE_CONFIG, FIGURES_CONFIG)
 

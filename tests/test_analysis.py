@@ -26,6 +26,7 @@ def data(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow
 def test_compare_judges_every_cell_and_pins_the_known_deviation(data, tmp_path):
     out = tmp_path / "comparison.csv"
     r = _cli("compare", "--data", str(data), "--out", str(out))
@@ -43,6 +44,7 @@ def test_compare_judges_every_cell_and_pins_the_known_deviation(data, tmp_path):
     assert "known_deviation: Table 5.5, 60 Hz" in r.stderr and "23 pass, 0 fail/missing" in r.stdout
 
 
+@pytest.mark.slow
 def test_dataset_path_agrees_with_fresh_runs(data):
     from musclepipe.analysis.points import compare
 

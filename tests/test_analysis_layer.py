@@ -78,6 +78,7 @@ def test_checker_accepts_what_the_analysis_may_use():
     assert solver_uses(ok, "musclepipe.analysis.claims") == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", [
     dict(model=1, frequency=100, twitch=True, overrides={"pe_damping": 500.0}),
     dict(model=2, frequency=60, duration=5.0),

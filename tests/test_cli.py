@@ -134,6 +134,7 @@ def test_view_refuses_a_missing_file_in_one_line(tmp_path):
     assert r.returncode == 2 and r.stderr.strip().startswith("error: no recording")
 
 
+@pytest.mark.slow
 def test_compile_warms_every_kernel_variant():
     """One kernel per (fl, spindle): fv, the hard stop, the reflex and the end are run-time switches."""
     from musclepipe.numerics.warmup import variants

@@ -29,6 +29,8 @@ from musclepipe.pipeline.chunks import plan_chunks
 from musclepipe.pipeline.io import read_metadata
 from musclepipe.pipeline.store import stale_temp_files
 
+pytestmark = pytest.mark.slow  # processes signalled or killed mid-sweep
+
 CONFIG = """
 [sweep]
 name = "cluster"

@@ -97,6 +97,7 @@ def quick_release(source):
     return draw_quick_release(source)
 
 
+@pytest.mark.slow
 def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release):
     """Figs 5.56-5.60: the implemented fv of each frequency on its own V0 (where its table reaches
     zero, as the methods are scored), one line per upper/middle method with a point per load at
@@ -118,6 +119,7 @@ def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release)
             assert np.nanmax(v) == 1.0, (number, method)
 
 
+@pytest.mark.slow
 def test_quick_release_derivative_figures(quick_release):
     """Fig 5.61: d(total length)/dt of every 100 Hz load from 0.99 to 1.2 s, against an
     independent run; Fig 5.62: the derivative method's points, one line per frequency."""
@@ -138,6 +140,7 @@ def test_quick_release_derivative_figures(quick_release):
         assert np.allclose(fnorm, LOAD_FRACTIONS, rtol=0, atol=1e-5) and v.max() == 1.0
 
 
+@pytest.mark.slow
 def test_quick_release_figures_are_written(tmp_path, source):
     paths = render_quick_release(tmp_path, source)
     assert [p.name for p in paths] == [f"fig_{n.replace('.', '_')}.png" for n in QUICK_RELEASE_FIGURES]
@@ -323,6 +326,7 @@ def test_the_ia_captions_peak_over_the_last_half_second(source):
         assert y.max() > y[x >= x[-1] - 0.5].max() and f"{y.max():.1f} /s at t = " in text.split("onset")[1]
 
 
+@pytest.mark.slow
 def test_fig_5_61_caption_counts_the_lines_it_draws(quick_release, source):
     from musclepipe.analysis.captions import quick_release_captions
 

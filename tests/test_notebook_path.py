@@ -82,6 +82,7 @@ def _text_outputs(nb) -> list[str]:
             for c in nb.cells if c.cell_type == "code"]
 
 
+@pytest.mark.slow
 def test_the_parameter_study_notebook_runs_and_shows_its_results():
     """Executed with nbclient (in .[test]): no error, the plots, and the tables it ships with are
     the ones it computes (its outputs are stored, so a reader sees them without running it)."""

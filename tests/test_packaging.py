@@ -37,6 +37,7 @@ def wheel(tmp_path_factory):
     return _build_wheel(tmp_path_factory.mktemp("wheel"))
 
 
+@pytest.mark.slow
 def test_wheel_holds_every_module_the_thesis_tables_and_the_command(wheel):
     with zipfile.ZipFile(wheel) as whl:
         names = set(whl.namelist())
@@ -47,6 +48,7 @@ def test_wheel_holds_every_module_the_thesis_tables_and_the_command(wheel):
     assert "musclepipe = musclepipe.cli.main:main" in entry_points
 
 
+@pytest.mark.slow
 def test_wheel_ships_every_config_the_license_and_the_readme(wheel):
     with zipfile.ZipFile(wheel) as whl:
         names = set(whl.namelist())

@@ -36,6 +36,7 @@ def table(source) -> pd.DataFrame:
     return qr.quick_release_table(source)
 
 
+@pytest.mark.slow
 def test_thesis_methods_computed_and_far_off(table, table_row):
     assert set(table.method) == set(qr.THESIS_METHODS) and len(qr.THESIS_METHODS) == 11
     assert len(table) == 11 * len(FREQS)
@@ -63,6 +64,7 @@ def test_table_vmax():
     assert qr.table_vmax(50, never) == 10.0  # stops at the last node, never on the extrapolation
 
 
+@pytest.mark.slow
 def test_thesis_methods_scored_on_their_own_table(table, source, table_row):
     """F/Fmax against fv_f(V0(f) v/Vmax)/fv_f(0), recomputed here with np.interp on the printed
     table; no point is read past the table; the 44 cm/s scaling reads the 20 Hz table past 22
@@ -122,6 +124,7 @@ def test_upper_and_middle_points(source):
     assert 0.040 < period < 0.048  # §5.9: 0.044 s at 100 Hz
 
 
+@pytest.mark.slow
 def test_fmax_is_computed_and_matches_table_5_5(table, source, table_row):
     for f, ref in TABLE_55.items():
         got = qr.fmax(source, f)
@@ -129,6 +132,7 @@ def test_fmax_is_computed_and_matches_table_5_5(table, source, table_row):
         assert table_row(table, "upper-poly3", f).fmax_N == pytest.approx(got)
 
 
+@pytest.mark.slow
 def test_wide_protocol_holds_the_ce_at_lo(source):
     """The config's hold length is Brent's root (to 1 um, rounded to 1 nm) of ending point = Lo on
     hold-only runs, found again here with the simulator; the wide runs hold the CE at Lo."""
@@ -155,6 +159,7 @@ def test_diagnosis_numbers(source):
     assert (d["tendon_share_of_first_swing"] > 0.6).all()
 
 
+@pytest.mark.slow
 def test_write_report(tmp_path, table, source, table_row):
     """The CSVs hold the table and the diagnosis (to the 10 digits written); the notes quote the
     thesis methods' errors and say what each method is given."""

@@ -124,6 +124,7 @@ def test_roundtrip_breaks_when_told_a_wrong_parameter_or_given_noise(source):
         assert s.loc[(protocol, "length noise 1 nm")] > TARGET
 
 
+@pytest.mark.slow
 def test_roundtrip_csv(tmp_path, trip, source):
     """write_report puts the round trip in its own CSV, apart from the thesis methods' table."""
     paths = qr.write_report(tmp_path, source)

@@ -84,6 +84,7 @@ def _range_deviation(kernel, ref, column: str) -> float:
     return float(np.max(np.abs(a - b))) / span
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_points_match_reference(case):
     """Saturation and ending points (SPEC §9) within 1e-5 relative of the reference.
@@ -105,6 +106,7 @@ def test_points_match_reference(case):
     assert abs(end_k - end_r) <= POINT_RTOL * abs(end_r), (end_k, end_r)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_trajectories_match_reference(case):
     """Whole trajectories within 1e-3 of each signal's range; stimulus counts identical.
@@ -154,6 +156,7 @@ def test_comparison_detects_a_wrong_gain():
     assert rel > 100 * POINT_RTOL
 
 
+@pytest.mark.slow
 def test_massless_spindle_matches_massive_chain():
     """SPEC §6: the massless-node reduction gives the saturation point of the full chain.
 

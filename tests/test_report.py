@@ -167,6 +167,7 @@ def test_report_html_sections_tables_and_numbers(report):
     assert any(t.startswith("commit:") for t in p.texts("li"))
 
 
+@pytest.mark.slow
 def test_report_from_the_pipeline_csvs_says_what_the_dataset_says(tmp_path, source):
     """`make reproduce` hands the report the CSVs of compare, tables --claims and quickrelease."""
     import pandas as pd
@@ -263,6 +264,7 @@ def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     assert "no force-length relation" in text
 
 
+@pytest.mark.slow
 def test_the_figures_command_writes_the_captions_the_report_reads(tmp_path, swept):
     """`musclepipe figures` (as `make reproduce` runs it) leaves captions.csv beside the PNGs, one
     row per catalogue figure, so the report numbers and captions each figure in its model section."""

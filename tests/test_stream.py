@@ -194,6 +194,7 @@ def _cli(*args, budget=None):
     return r, r.stderr[:m.start()] if m else r.stderr, int(m.group(1)) * 1024 if m else None
 
 
+@pytest.mark.slow
 def test_run_past_the_budget_streams_with_bounded_memory_and_the_same_samples(tmp_path):
     """100 s of Model 1 held whole are 1,000,001 samples x 20 columns (160 MB; the in-memory
     path peaks ~200 MB above a short run): streamed, the peak stays within 40 MB of a 0.5-s run's."""
@@ -217,6 +218,7 @@ def test_run_past_the_budget_streams_with_bounded_memory_and_the_same_samples(tm
                        f"ending point {end:.4f} mm\n"
 
 
+@pytest.mark.slow
 def test_mat_and_rrd_past_the_budget_are_refused_in_one_line(tmp_path):
     for extra in (("-o", tmp_path / "x.mat"), ("-o", tmp_path / "x.parquet", "--rrd", tmp_path / "x.rrd")):
         r, err, _ = _cli("run", "-m", 1, "-f", 100, "-T", 50, *extra, budget="50M")
@@ -225,6 +227,7 @@ def test_mat_and_rrd_past_the_budget_are_refused_in_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
 def test_a_streamed_run_stops_on_a_signal_and_leaves_nothing(tmp_path, sig, code, word):
     child = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "

@@ -22,6 +22,8 @@ from musclepipe.pipeline import complete_ids, expand, load_config, load_run
 from musclepipe.pipeline.store import stale_temp_files
 from musclepipe.pipeline.summaries import summary_files
 
+pytestmark = pytest.mark.slow  # processes signalled or killed mid-sweep
+
 CONFIG = """
 [sweep]
 name = "killme"

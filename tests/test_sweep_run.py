@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
+import pytest
 from typer.testing import CliRunner
 
 import musclepipe as mp
@@ -259,6 +260,7 @@ def test_chunks_group_runs_that_share_a_kernel_call():
     assert len(chunks) == 4
 
 
+@pytest.mark.slow
 def test_same_results_bit_for_bit_whatever_the_executor_and_chunking(tmp_path):
     from distributed import LocalCluster
 
@@ -277,6 +279,7 @@ def test_same_results_bit_for_bit_whatever_the_executor_and_chunking(tmp_path):
     assert data_bits(tmp_path / "dask") == ref
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_and_scheduler_from_the_command_line(tmp_path):
     """--dask-local starts a process LocalCluster on 127.0.0.1; --scheduler joins an existing one."""
     from distributed import LocalCluster

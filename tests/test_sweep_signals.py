@@ -27,6 +27,8 @@ from musclepipe.pipeline.execute import GRACE_S
 from musclepipe.pipeline.store import stale_temp_files
 
 #: the first signal to the exit, at most (the design: GRACE_S, then the workers are killed)
+pytestmark = pytest.mark.slow  # processes signalled or killed mid-sweep
+
 BOUND_S = GRACE_S + 8.0
 SUMMARY = re.compile(r"(\d+) runs: (\d+) computed, (\d+) already complete, (\d+) failed, (\d+) missing")
 
