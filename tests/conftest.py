@@ -1,9 +1,13 @@
+import contextlib
 import functools
+import os
 import signal
 import subprocess
 import sys
+import warnings
 
 import pytest
+from typer.testing import CliRunner
 
 import musclepipe as mp
 from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource
@@ -34,6 +38,27 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.nodeid.startswith(SLOW_ELSEWHERE):
             item.add_marker(pytest.mark.slow)
+
+
+def cli_in_process(*args, cwd=None, env=None, input=None) -> subprocess.CompletedProcess:
+    """``musclepipe ARGS`` run in this process as the console script runs it (``main``: run_app's
+    one-line usage errors and its exit codes), its stdout and stderr apart; the shape of
+    ``subprocess.run(..., capture_output=True, text=True)``.  For what needs no process of its
+    own: signals, kill -9, start-up time and a terminal still take ``subprocess``."""
+    from musclepipe.cli.main import app
+    from musclepipe.cli.options import run_app
+
+    argv, showwarning = sys.argv, warnings.showwarning
+    with CliRunner().isolation(input=input, env=env) as (out, err, _), contextlib.chdir(cwd or os.getcwd()):
+        sys.argv = ["musclepipe", *map(os.fsdecode, args)]
+        try:
+            code = run_app(lambda **kw: app(prog_name="musclepipe", **kw))  # as the console script names itself
+        except SystemExit as exc:  # a command's own sys.exit
+            code = exc.code if isinstance(exc.code, int) else 1
+        finally:
+            sys.argv, warnings.showwarning = argv, showwarning
+            sys.stdout.flush(), sys.stderr.flush()
+        return subprocess.CompletedProcess(list(args), code, out.getvalue().decode(), err.getvalue().decode())
 
 
 #: Every config the analysis stages read (`make reproduce` sweeps them all into one data directory).

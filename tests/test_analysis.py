@@ -1,19 +1,14 @@
 """`musclepipe analyze` and `compare`: from a real sweep dataset to the judged Tables 5.1-5.5."""
 
-import subprocess
-import sys
-
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.analysis.tables import _Q, compare_rows, comparison_rows
 from musclepipe.numerics.solve import simulate
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _cli(*args):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600)
+    return cli_in_process(*args)
 
 
 @pytest.fixture(scope="module")

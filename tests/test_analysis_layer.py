@@ -7,10 +7,9 @@ the bits of ``simulate``, one-line errors that name the config to sweep."""
 from __future__ import annotations
 
 import ast
-import subprocess
-import sys
 
 import pytest
+from conftest import cli_in_process
 from test_layers import PACKAGE, imported_modules, module_name, root_exports
 
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource
@@ -111,14 +110,13 @@ def test_a_run_not_swept_names_the_config_to_sweep(tmp_path):
 
 
 @pytest.mark.parametrize("command", [
-    ["-m", "musclepipe.cli.main", "figures", "--out", "OUT"],
-    ["-m", "musclepipe.cli.main", "tables", "--claims"],
-    ["-m", "musclepipe.cli.main", "report", "--out", "OUT"],
-    ["-m", "musclepipe.cli.main", "quick-release", "--out", "OUT"],
+    ["figures", "--out", "OUT"],
+    ["tables", "--claims"],
+    ["report", "--out", "OUT"],
+    ["quick-release", "--out", "OUT"],
 ])
 def test_every_stage_on_an_empty_data_dir_says_what_to_sweep(tmp_path, command):
     args = [str(tmp_path / "out") if a == "OUT" else a for a in command]
-    r = subprocess.run([sys.executable, *args, "--data", str(tmp_path / "empty")], capture_output=True, text=True,
-                       timeout=300)
+    r = cli_in_process(*args, "--data", str(tmp_path / "empty"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "run `musclepipe sweep " in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()

@@ -6,15 +6,13 @@ import sys
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.pipeline.io import read_metadata
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _run(*args):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+    return cli_in_process(*args)
 
 
 def test_run_writes_parquet_with_metadata(tmp_path):
@@ -116,8 +114,7 @@ def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
     assert lengths.shape[0] == len(df)
     assert (lengths[:, 0] == df.total_length_mm.to_numpy()).all()  # float64, bit for bit
     sw = tmp_path / "sweep.rrd"
-    r = subprocess.run([*CLI, "sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"),
-                        "--rrd", str(sw)], capture_output=True, text=True, timeout=300)
+    r = _run("sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"), "--rrd", str(sw))
     assert r.returncode == 0, r.stderr
     assert f"wrote {sw} (8 runs)" in r.stdout, r.stdout
     from musclepipe.pipeline.store import complete_ids, load_run

@@ -3,8 +3,6 @@ flag, one-line usage errors, tables), units a person can type, and exports (.csv
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from importlib.metadata import version
 
@@ -12,17 +10,16 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.io
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.model.parameters import BY_NAME, implausible, resolve
 from musclepipe.model.units import ImplausibleValue
 from musclepipe.pipeline import ConfigError, config_from_dict, expand, run_sweep
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
-
-def _cli(*args, timeout=300):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+def _cli(*args):
+    return cli_in_process(*args)
 
 
 def _one_error_line(r, needle: str) -> str:
@@ -147,7 +144,7 @@ def test_the_thesis_frequencies_written_for_fast_start_up_are_the_relations():
     (["export", "--run", "x", "--out", "x.mat"], "Missing option '--data'"),
 ])
 def test_usage_errors_are_one_line_exit_2(tmp_path, args, needle):
-    r = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    r = cli_in_process(*args, cwd=tmp_path)
     _one_error_line(r, needle)
     assert list(tmp_path.iterdir()) == []
 

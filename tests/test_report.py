@@ -186,11 +186,9 @@ def test_report_from_the_pipeline_csvs_says_what_the_dataset_says(tmp_path, sour
 
 
 def test_report_with_a_missing_csv_is_a_one_line_error(tmp_path):
-    import subprocess
-    import sys
+    from conftest import cli_in_process
 
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "report", "--out", str(tmp_path),
-                        "--comparison", str(tmp_path / "nope.csv")], capture_output=True, text=True)
+    r = cli_in_process("report", "--out", str(tmp_path), "--comparison", str(tmp_path / "nope.csv"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe compare" in r.stderr
     assert not (tmp_path / "REPORT.md").exists()
 

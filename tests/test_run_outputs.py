@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import cli_in_process
 from typer.testing import CliRunner
 
 import musclepipe.analysis.recording as recording
@@ -24,8 +25,7 @@ RUN = ["run", "-m", "1", "-f", "100", "-T", "0.02"]
 
 
 def _run(*args, env=None):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300,
-                          env=None if env is None else {**os.environ, **env})
+    return cli_in_process(*args, env=env)
 
 
 def one_error_line(r) -> str:
