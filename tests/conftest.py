@@ -21,6 +21,8 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 #: The slow tests of files whose own marks are still to come (a prefix of each test's node id):
 #: what ``@pytest.mark.slow`` says in the other files.
 SLOW_ELSEWHERE = (
+    "tests/test_activation.py::test_step_from_rest_reaches_one_minus_one_over_e_at_tau_act",
+    "tests/test_activation.py::test_energy_balance_with_excitation",
     "tests/test_identify.py::test_hidden_",
     "tests/test_identify.py::test_outputs_and_cli",
     "tests/test_identify.py::test_structure_mismatch_warns",

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from musclepipe.pipeline import expand, load_config
 from musclepipe.pipeline.chunks import chunk_sizer, plan_chunks, stream_chunks
@@ -102,6 +103,7 @@ def test_ids_as_integers_round_trip_and_the_digest_is_the_manifests():
     assert isin_sorted(np.sort(u[:10]), u).tolist() == [True] * 10 + [False] * (len(u) - 10)
 
 
+@pytest.mark.slow
 def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after_kill_9(tmp_path):
     n = INLINE_RUNS + 1000  # 11,000 runs of 10 ms: past the inline JSON list
     cfg = tmp_path / "big.toml"
@@ -144,6 +146,7 @@ def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after
         assert pq.ParquetFile(data / "sweeps" / doc["record"]).metadata.num_rows == n
 
 
+@pytest.mark.slow
 def test_a_dry_run_of_a_million_runs_lists_its_head_and_counts_in_bounded_memory(tmp_path):
     cfg = tmp_path / "million.toml"
     cfg.write_text(_grid("million", 200_000, 2.0))  # 5 x 200,000 loads
