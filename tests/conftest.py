@@ -59,7 +59,8 @@ def cli_in_process(*args, cwd=None, env=None, input=None) -> subprocess.Complete
             code = exc.code if isinstance(exc.code, int) else 1
         finally:
             sys.argv, warnings.showwarning = argv, showwarning
-            sys.stdout.flush(), sys.stderr.flush()
+            sys.stdout.flush()
+            sys.stderr.flush()
         return subprocess.CompletedProcess(list(args), code, out.getvalue().decode(), err.getvalue().decode())
 
 

@@ -3,6 +3,7 @@ which heavy libraries `import musclepipe`, `--help` and light commands load (non
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -14,6 +15,16 @@ from musclepipe.pipeline.io import read_metadata
 def _run(*args):
     return cli_in_process(*args)
 
+
+@pytest.mark.parametrize("args", [["nosuch"], ["run", "-m", "0", "-f", "100", "-o", "x.parquet"], ["run", "-f", "100"],
+                                  ["models"], ["params", "--format", "csv"]])
+def test_the_in_process_cli_is_the_console_script(tmp_path, args):
+    """What the tests' cli_in_process gives is what the installed `musclepipe` prints and exits with."""
+    exe = Path(sys.executable).with_name("musclepipe")
+    real = subprocess.run([exe, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    got = cli_in_process(*args, cwd=tmp_path)
+    assert (got.returncode, got.stdout, got.stderr) == (real.returncode, real.stdout, real.stderr)
+    assert list(tmp_path.iterdir()) == []
 
 def test_run_writes_parquet_with_metadata(tmp_path):
     out = tmp_path / "m4.parquet"
