@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.dataset as ds
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.pipeline import expand, load_config
 from musclepipe.pipeline.duplicates import find_duplicates
@@ -93,7 +94,7 @@ def test_two_identical_sweeps_at_once_leave_files_and_sidecars_that_agree(tmp_pa
     for code, out, err in results:
         assert code == 0, err
     assert sorted("15 computed" in out for _, out, _ in results) == [False, True], results
-    v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
+    v = cli_in_process("verify", "--data", data)
     assert v.returncode == 0, (v.stdout, v.stderr)
     n_files = 15 + len(summary_files(data)) + 1  # trace files, summary files, the manifest
     assert f"{n_files} sound, 0 damaged" in v.stdout
@@ -105,7 +106,7 @@ def test_verify_reports_repeated_rows_and_repair_leaves_one_per_run(tmp_path):
     three runs in two files."""
     cfg = _config(tmp_path, "dups", 2.0)  # 10 runs
     data = tmp_path / "data"
-    r = subprocess.run(cli("sweep", cfg, "--data", data, "--jobs", "1"), capture_output=True, text=True, timeout=120)
+    r = cli_in_process("sweep", cfg, "--data", data, "--jobs", "1")
     assert r.returncode == 0, r.stderr
     table = read_summaries(data)
     whole = table.to_pylist()
@@ -114,18 +115,18 @@ def test_verify_reports_repeated_rows_and_repair_leaves_one_per_run(tmp_path):
     write_summaries(data, whole[:4], {"sweep": {"name": "another"}})
     write_summaries(data, whole[2:7], {"sweep": {"name": "a third"}})
     assert set(row_counts(data).values()) == {19}
-    v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
+    v = cli_in_process("verify", "--data", data)
     assert v.returncode == 1
     assert "9 duplicate summary rows (7 runs with more than one row, in " in v.stderr
     assert "verify --repair" in v.stderr
-    v = subprocess.run(cli("verify", "--data", data, "--repair"), capture_output=True, text=True, timeout=120)
+    v = cli_in_process("verify", "--data", data, "--repair")
     assert v.returncode == 0, v.stderr
     assert "removed 9 duplicate summary rows" in v.stdout
     assert set(row_counts(data).values()) == {10}
     after = pd.read_parquet(data / "summary").sort_values("run_id").reset_index(drop=True)
     before = table.to_pandas().sort_values("run_id").reset_index(drop=True)
     pd.testing.assert_frame_equal(after, before, check_exact=True)  # the rows kept are the rows
-    v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
+    v = cli_in_process("verify", "--data", data)
     assert v.returncode == 0 and "duplicate" not in v.stdout + v.stderr, (v.stdout, v.stderr)
 
 
@@ -142,8 +143,7 @@ def test_rows_repeated_by_files_written_since_a_sweep_began_are_counted():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         data = tmp / "data"
-        r = subprocess.run(cli("sweep", _config(tmp, "since", 2.0), "--data", data, "--jobs", "1"),
-                           capture_output=True, text=True, timeout=120)
+        r = cli_in_process("sweep", _config(tmp, "since", 2.0), "--data", data, "--jobs", "1")
         assert r.returncode == 0, r.stderr
         rows = read_summaries(data).to_pylist()
         before = {f.name for f in summary_files(data)}
