@@ -1,9 +1,13 @@
+import contextlib
 import functools
+import os
 import signal
 import subprocess
 import sys
+import warnings
 
 import pytest
+from typer.testing import CliRunner
 
 import musclepipe as mp
 from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESIS_CONFIG, RunSource
@@ -13,6 +17,52 @@ from musclepipe.analysis.runs import FIGURES_CONFIG, QUICK_RELEASE_CONFIG, THESI
 # and the processes the tests start inherit the ignored signal: the tests of what Ctrl-C does
 # would test nothing.  A handler here is reset to the default in every child at exec.
 signal.signal(signal.SIGINT, signal.default_int_handler)
+
+#: The slow tests of files whose own marks are still to come (a prefix of each test's node id):
+#: what ``@pytest.mark.slow`` says in the other files.
+SLOW_ELSEWHERE = (
+    "tests/test_activation.py::test_step_from_rest_reaches_one_minus_one_over_e_at_tau_act",
+    "tests/test_activation.py::test_energy_balance_with_excitation",
+    "tests/test_identify.py::test_hidden_",
+    "tests/test_identify.py::test_outputs_and_cli",
+    "tests/test_identify.py::test_structure_mismatch_warns",
+    "tests/test_identify.py::test_data_path_thesis_runs_cli",
+    "tests/test_identify_design.py::test_designed_protocol_on_a_hidden_muscle",
+    "tests/test_identify_design.py::test_hill_form_recovers_a_hidden_hill_curve",
+    "tests/test_identify_design.py::test_cli_small_search_writes_everything",
+    "tests/test_identify_design.py::test_sweep_the_designed_config_and_identify_it",
+    "tests/test_limits.py::test_a_long_kernel_call_honours_sigint_within_a_second",
+    "tests/test_limits.py::test_run_stops_on_",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid.startswith(SLOW_ELSEWHERE):
+            item.add_marker(pytest.mark.slow)
+
+
+def cli_in_process(*args, cwd=None, env=None, input=None) -> subprocess.CompletedProcess:
+    """``musclepipe ARGS`` run in this process as the console script runs it (``main``: run_app's
+    one-line usage errors and its exit codes), its stdout and stderr apart; the shape of
+    ``subprocess.run(..., capture_output=True, text=True)``.  For what needs no process of its
+    own: signals, kill -9, start-up time and a terminal still take ``subprocess``."""
+    from musclepipe.cli.main import app
+    from musclepipe.cli.options import run_app
+
+    argv, showwarning = sys.argv, warnings.showwarning
+    with CliRunner().isolation(input=input, env=env) as (out, err, _), contextlib.chdir(cwd or os.getcwd()):
+        sys.argv = ["musclepipe", *map(os.fsdecode, args)]
+        try:
+            code = run_app(lambda **kw: app(prog_name="musclepipe", **kw))  # as the console script names itself
+        except SystemExit as exc:  # a command's own sys.exit
+            code = exc.code if isinstance(exc.code, int) else 1
+        finally:
+            sys.argv, warnings.showwarning = argv, showwarning
+            sys.stdout.flush()
+            sys.stderr.flush()
+        return subprocess.CompletedProcess(list(args), code, out.getvalue().decode(), err.getvalue().decode())
+
 
 #: Every config the analysis stages read (`make reproduce` sweeps them all into one data directory).
 ANALYSIS_CONFIGS = (THESIS_CONFIG, QUICK_RELEASE_CONFIG, FIGURES_CONFIG)

@@ -1,19 +1,14 @@
 """`musclepipe analyze` and `compare`: from a real sweep dataset to the judged Tables 5.1-5.5."""
 
-import subprocess
-import sys
-
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.analysis.tables import _Q, compare_rows, comparison_rows
 from musclepipe.numerics.solve import simulate
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _cli(*args):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600)
+    return cli_in_process(*args)
 
 
 @pytest.fixture(scope="module")
@@ -26,6 +21,7 @@ def data(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow
 def test_compare_judges_every_cell_and_pins_the_known_deviation(data, tmp_path):
     out = tmp_path / "comparison.csv"
     r = _cli("compare", "--data", str(data), "--out", str(out))
@@ -43,6 +39,7 @@ def test_compare_judges_every_cell_and_pins_the_known_deviation(data, tmp_path):
     assert "known_deviation: Table 5.5, 60 Hz" in r.stderr and "23 pass, 0 fail/missing" in r.stdout
 
 
+@pytest.mark.slow
 def test_dataset_path_agrees_with_fresh_runs(data):
     from musclepipe.analysis.points import compare
 

@@ -3,19 +3,28 @@ which heavy libraries `import musclepipe`, `--help` and light commands load (non
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.pipeline.io import read_metadata
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _run(*args):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+    return cli_in_process(*args)
 
+
+@pytest.mark.parametrize("args", [["nosuch"], ["run", "-m", "0", "-f", "100", "-o", "x.parquet"], ["run", "-f", "100"],
+                                  ["models"], ["params", "--format", "csv"]])
+def test_the_in_process_cli_is_the_console_script(tmp_path, args):
+    """What the tests' cli_in_process gives is what the installed `musclepipe` prints and exits with."""
+    exe = Path(sys.executable).with_name("musclepipe")
+    real = subprocess.run([exe, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    got = cli_in_process(*args, cwd=tmp_path)
+    assert (got.returncode, got.stdout, got.stderr) == (real.returncode, real.stdout, real.stderr)
+    assert list(tmp_path.iterdir()) == []
 
 def test_run_writes_parquet_with_metadata(tmp_path):
     out = tmp_path / "m4.parquet"
@@ -116,10 +125,16 @@ def test_run_and_sweep_write_rerun_recordings_that_read_back(tmp_path):
     assert lengths.shape[0] == len(df)
     assert (lengths[:, 0] == df.total_length_mm.to_numpy()).all()  # float64, bit for bit
     sw = tmp_path / "sweep.rrd"
-    r = subprocess.run([*CLI, "sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"),
-                        "--rrd", str(sw)], capture_output=True, text=True, timeout=300)
+    r = _run("sweep", "configs/thesis.toml", "models=1", "frequencies=100", "--data", str(tmp_path / "d"), "--rrd", str(sw))
     assert r.returncode == 0, r.stderr
-    assert sw.stat().st_size > 10_000 and "wrote" in r.stdout
+    assert f"wrote {sw} (8 runs)" in r.stdout, r.stdout
+    from musclepipe.pipeline.store import complete_ids, load_run
+
+    recorded = read_back(sw)
+    traces = {v[:, 0].tobytes() for k, v in recorded.items() if k.endswith("/lengths/total_length_mm")}
+    runs = [load_run(tmp_path / "d", i) for i in complete_ids(tmp_path / "d")]
+    assert len(runs) == 8 and len({k.split("/")[2] for k in recorded}) == 8
+    assert traces == {run.total_length_mm.to_numpy()[::10].tobytes() for run in runs}  # every 10th sample, bit for bit
 
 
 def test_view_refuses_a_missing_file_in_one_line(tmp_path):
@@ -127,6 +142,7 @@ def test_view_refuses_a_missing_file_in_one_line(tmp_path):
     assert r.returncode == 2 and r.stderr.strip().startswith("error: no recording")
 
 
+@pytest.mark.slow
 def test_compile_warms_every_kernel_variant():
     """One kernel per (fl, spindle): fv, the hard stop, the reflex and the end are run-time switches."""
     from musclepipe.numerics.warmup import variants

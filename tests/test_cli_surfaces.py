@@ -3,8 +3,6 @@ flag, one-line usage errors, tables), units a person can type, and exports (.csv
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from importlib.metadata import version
 
@@ -12,17 +10,16 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.io
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.model.parameters import BY_NAME, implausible, resolve
 from musclepipe.model.units import ImplausibleValue
 from musclepipe.pipeline import ConfigError, config_from_dict, expand, run_sweep
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
 
-
-def _cli(*args, timeout=300):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+def _cli(*args):
+    return cli_in_process(*args)
 
 
 def _one_error_line(r, needle: str) -> str:
@@ -147,7 +144,7 @@ def test_the_thesis_frequencies_written_for_fast_start_up_are_the_relations():
     (["export", "--run", "x", "--out", "x.mat"], "Missing option '--data'"),
 ])
 def test_usage_errors_are_one_line_exit_2(tmp_path, args, needle):
-    r = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    r = cli_in_process(*args, cwd=tmp_path)
     _one_error_line(r, needle)
     assert list(tmp_path.iterdir()) == []
 
@@ -156,8 +153,14 @@ def test_relations_files_may_still_bring_other_frequencies(tmp_path):
     rel = tmp_path / "r.toml"
     rel.write_text('[fv.50]\nvelocity_cm_s = [-50, 0, 50]\nfactor = [1.4, 1.0, 0.0]\n'
                    '[fl.50]\nratio = [0.5, 1.0, 1.5]\nfactor = [0.5, 1.0, 0.5]\n')
-    r = _cli("run", "-m", "4", "-f", "50", "-T", "0.1", "--relations", rel, "-o", tmp_path / "x.parquet")
+    out = tmp_path / "x.parquet"
+    r = _cli("run", "-m", "4", "-f", "50", "-T", "0.1", "--relations", rel, "-o", out)
     assert r.returncode == 0, r.stderr
+    assert f"wrote {out}" in r.stdout, r.stdout
+    got = pd.read_parquet(out)
+    want = mp.simulate(4, 50, duration=0.1, relations=str(rel))
+    assert list(got.columns) == list(want.columns)
+    assert np.array_equal(got.se_force_N.to_numpy(), want.se_force_N.to_numpy())  # the file's tables, bit for bit
 
 
 @pytest.mark.parametrize("command", [["params"], ["models"]])

@@ -81,8 +81,15 @@ def test_overrides_change_what_is_drawn(source):
 
 def test_render_writes_a_png(tmp_path, source):
     path = render(next(f for f in FIGURES if f.number == "5.1"), tmp_path, source)
-    data = path.read_bytes()
-    assert path.name == "fig_5_1.png" and data[:8] == PNG and len(data) > 20_000
+    from matplotlib.image import imread
+
+    assert path.name == "fig_5_1.png" and path.read_bytes()[:8] == PNG
+    pixels = imread(path)[..., :3]
+    assert pixels.shape == (462, 825, 3)  # 7.5 x 4.2 inches at 110 dpi
+    colours = np.unique((pixels * 255).round().astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 50 and pixels.std() > 0.05  # not blank: lines, text, antialiasing
+    line = np.array([0x1F, 0x77, 0xB4]) / 255  # the first trace's colour (matplotlib's C0)
+    assert (np.abs(pixels - line).max(axis=-1) < 0.02).sum() > 500, "the trace is not drawn"
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +97,7 @@ def quick_release(source):
     return draw_quick_release(source)
 
 
+@pytest.mark.slow
 def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release):
     """Figs 5.56-5.60: the implemented fv of each frequency on its own V0 (where its table reaches
     zero, as the methods are scored), one line per upper/middle method with a point per load at
@@ -111,6 +119,7 @@ def test_quick_release_fits_hold_the_loads_and_the_implemented_fv(quick_release)
             assert np.nanmax(v) == 1.0, (number, method)
 
 
+@pytest.mark.slow
 def test_quick_release_derivative_figures(quick_release):
     """Fig 5.61: d(total length)/dt of every 100 Hz load from 0.99 to 1.2 s, against an
     independent run; Fig 5.62: the derivative method's points, one line per frequency."""
@@ -131,6 +140,7 @@ def test_quick_release_derivative_figures(quick_release):
         assert np.allclose(fnorm, LOAD_FRACTIONS, rtol=0, atol=1e-5) and v.max() == 1.0
 
 
+@pytest.mark.slow
 def test_quick_release_figures_are_written(tmp_path, source):
     paths = render_quick_release(tmp_path, source)
     assert [p.name for p in paths] == [f"fig_{n.replace('.', '_')}.png" for n in QUICK_RELEASE_FIGURES]
@@ -316,6 +326,7 @@ def test_the_ia_captions_peak_over_the_last_half_second(source):
         assert y.max() > y[x >= x[-1] - 0.5].max() and f"{y.max():.1f} /s at t = " in text.split("onset")[1]
 
 
+@pytest.mark.slow
 def test_fig_5_61_caption_counts_the_lines_it_draws(quick_release, source):
     from musclepipe.analysis.captions import quick_release_captions
 

@@ -37,6 +37,7 @@ def wheel(tmp_path_factory):
     return _build_wheel(tmp_path_factory.mktemp("wheel"))
 
 
+@pytest.mark.slow
 def test_wheel_holds_every_module_the_thesis_tables_and_the_command(wheel):
     with zipfile.ZipFile(wheel) as whl:
         names = set(whl.namelist())
@@ -47,6 +48,7 @@ def test_wheel_holds_every_module_the_thesis_tables_and_the_command(wheel):
     assert "musclepipe = musclepipe.cli.main:main" in entry_points
 
 
+@pytest.mark.slow
 def test_wheel_ships_every_config_the_license_and_the_readme(wheel):
     with zipfile.ZipFile(wheel) as whl:
         names = set(whl.namelist())
@@ -115,8 +117,8 @@ def test_git_state_is_none_outside_a_checkout(tmp_path):
 def test_git_state_names_the_commit_inside_this_checkout():
     from musclepipe.pipeline.provenance import git_state
 
-    commit = git_state()["commit"]
-    assert commit is not None and len(commit) == 40 and int(commit, 16) >= 0
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert git_state()["commit"] == head.stdout.strip()
 
 
 def test_no_module_but_the_cli_has_a_main():

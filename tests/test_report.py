@@ -167,6 +167,7 @@ def test_report_html_sections_tables_and_numbers(report):
     assert any(t.startswith("commit:") for t in p.texts("li"))
 
 
+@pytest.mark.slow
 def test_report_from_the_pipeline_csvs_says_what_the_dataset_says(tmp_path, source):
     """`make reproduce` hands the report the CSVs of compare, tables --claims and quickrelease."""
     import pandas as pd
@@ -185,11 +186,9 @@ def test_report_from_the_pipeline_csvs_says_what_the_dataset_says(tmp_path, sour
 
 
 def test_report_with_a_missing_csv_is_a_one_line_error(tmp_path):
-    import subprocess
-    import sys
+    from conftest import cli_in_process
 
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "report", "--out", str(tmp_path),
-                        "--comparison", str(tmp_path / "nope.csv")], capture_output=True, text=True)
+    r = cli_in_process("report", "--out", str(tmp_path), "--comparison", str(tmp_path / "nope.csv"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "musclepipe compare" in r.stderr
     assert not (tmp_path / "REPORT.md").exists()
 
@@ -263,6 +262,7 @@ def test_fig_5_19_caption_says_how_low_the_ce_goes_and_why(report, source):
     assert "no force-length relation" in text
 
 
+@pytest.mark.slow
 def test_the_figures_command_writes_the_captions_the_report_reads(tmp_path, swept):
     """`musclepipe figures` (as `make reproduce` runs it) leaves captions.csv beside the PNGs, one
     row per catalogue figure, so the report numbers and captions each figure in its model section."""
