@@ -170,12 +170,13 @@ def test_single_byte_flips_inside_data_pages_are_all_caught_by_the_page_checksum
         flipped.write_bytes(bytes(b))
         try:
             pq.read_table(flipped, page_checksum_verification=True)
-        except Exception:  # noqa: BLE001 - any error is a detection
+        except OSError as exc:  # the checksum's own error, not any bug's
+            assert "CRC checksum verification failed" in str(exc), (off, exc)
             caught += 1
         try:
             pq.read_table(flipped)
             silent_without += 1
-        except Exception:  # noqa: BLE001
+        except OSError:  # a flip that breaks the decoding itself
             pass
     assert caught == len(offsets), f"{caught} of {len(offsets)} flips detected"
     assert silent_without > len(offsets) // 2  # without the checksums most flips go unseen
