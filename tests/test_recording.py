@@ -272,18 +272,22 @@ def test_view_errors_in_one_line_and_starts_the_rerun_cli(tmp_path, run, monkeyp
     path = write_recording(run(4, 100, 5.0, 0.05), tmp_path / "r.rrd")
 
     started = []
+    real_popen = recording.viewer.subprocess.Popen
 
     class FakeViewer:
-        def __init__(self, cmd):
-            started.append(cmd)
-
         def wait(self, timeout=None):
             return 0
 
         def poll(self):
             return 0
 
-    monkeypatch.setattr(recording.viewer.subprocess, "Popen", FakeViewer)
+    def fake_popen(cmd, **kwargs):
+        if list(cmd[1:3]) == ["rrd", "verify"]:  # the recording is checked for real before it is served
+            return real_popen(cmd, **kwargs)
+        started.append(cmd)
+        return FakeViewer()
+
+    monkeypatch.setattr(recording.viewer.subprocess, "Popen", fake_popen)
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
     if sys.platform.startswith("linux"):

@@ -12,7 +12,11 @@ written is seen); any further ones change nothing.
 
 Only inside :meth:`StopRequest.raising` (a chunk computed in this process, ``--jobs 1``) does
 the first signal raise ``KeyboardInterrupt``, so that a long kernel call there is cut short
-(:mod:`musclepipe.numerics.watch`); the later ones never raise.
+(:mod:`musclepipe.numerics.watch`); the later ones never raise.  Raised inside a C callback
+(numba's LLVM object cache calls Python while it loads or compiles a kernel), the exception cannot
+leave the callback: Python would print it as "Exception ignored ..." with a traceback and go on.
+So the block takes such a ``KeyboardInterrupt`` (:func:`sys.unraisablehook`) silently and raises
+it itself when it ends.
 
 A signal that was ignored when the sweep began (``nohup``, a background job's SIGINT) stays
 ignored.  The handlers can be installed only from the main thread; elsewhere no signal reaches
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 import time
 
@@ -69,11 +74,21 @@ class StopRequest:
         """Inside this block the first signal raises ``KeyboardInterrupt`` (only the first)."""
         if self.requested:
             raise KeyboardInterrupt
+        outer = sys.unraisablehook
+
+        def hook(unraisable) -> None:
+            if not (isinstance(unraisable.exc_value, KeyboardInterrupt) and self.requested):
+                outer(unraisable)  # not our stop: as Python would say it
+
         self._raising += 1
+        sys.unraisablehook = hook
         try:
             yield
         finally:
             self._raising -= 1
+            sys.unraisablehook = outer
+        if self.requested:  # the stop's KeyboardInterrupt was taken by a C callback: raised here
+            raise KeyboardInterrupt
 
     @contextlib.contextmanager
     def installed(self, ignore_after_stop: bool = False):
