@@ -163,28 +163,6 @@ def _analysis_import_graph() -> dict[str, set[str]]:
     return graph
 
 
-def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    state: dict[str, int] = {}
-    stack: list[str] = []
-
-    def visit(node):
-        state[node] = 1
-        stack.append(node)
-        for nxt in sorted(graph.get(node, ())):
-            if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
-            if nxt not in state and (found := visit(nxt)):
-                return found
-        stack.pop()
-        state[node] = 2
-        return None
-
-    for node in sorted(graph):
-        if node not in state and (found := visit(node)):
-            return found
-    return None
-
-
 def test_the_analysis_modules_import_without_a_cycle():
     """captions and figures read the same runs (analysis.runs: Trace, trace_frame) and figures
     imports captions, never the other way: no cycle, function-level imports included.  A
@@ -197,13 +175,10 @@ def test_the_analysis_modules_import_without_a_cycle():
         merged.setdefault(key, set()).update(
             "musclepipe.analysis.quickrelease" if t.startswith("musclepipe.analysis.quickrelease") else t for t in targets)
         merged[key].discard(key)
-    assert _cycle(merged) is None, " -> ".join(_cycle(merged))
+    from test_layers import find_cycle  # its own test plants a cycle
+
+    assert find_cycle(merged) is None, " -> ".join(find_cycle(merged))
     assert "musclepipe.analysis.figures" not in graph["musclepipe.analysis.captions"]
-
-
-def test_the_cycle_check_finds_a_planted_cycle():
-    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
-    assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
 # ------------------------------------------------------------------ captions from what is drawn
