@@ -128,3 +128,27 @@ def test_ctrl_c_inside_an_inline_chunk_stops_the_sweep_with_what_was_done(tmp_pa
     s = run_sweep(cfg, runs, tmp_path / "data", jobs=1, chunk_size=1)
     assert s.interrupted and s.executor == "in-process" and len(calls) == 3
     assert s.computed == 2 and s.missing == 4 and len(complete_ids(tmp_path / "data")) == 2
+
+
+def test_a_closed_scheduler_connection_is_not_logged_by_tornado():
+    """The loss of a Dask scheduler is said in one line (lost_scheduler); tornado's callback logger
+    must not add the executor futures' CommClosedError traceback, while other errors still show."""
+    import logging
+
+    from musclepipe.pipeline.executors import _ClosedComms
+
+    class CommClosedError(OSError):
+        pass
+
+    def record(exc, msg="Exception in callback"):
+        try:
+            raise RuntimeError("gather failed") from exc
+        except RuntimeError as wrapped:
+            import sys
+
+            return logging.LogRecord("tornado.application", logging.ERROR, __file__, 1, msg, (), sys.exc_info())
+
+    f = _ClosedComms()
+    assert f.filter(record(CommClosedError("in <TCP (closed)>: Stream is closed"))) is False
+    assert f.filter(record(ValueError("a real error"))) is True
+    assert f.filter(logging.LogRecord("x", logging.ERROR, __file__, 1, "CommClosedError: gone", (), None)) is False

@@ -197,8 +197,29 @@ def dask(scheduler: str | None = None, local_workers: int | None = None, cluster
     # the client's own "Failed to reconnect to scheduler ..., closing client": the sweep says
     # it in one line of its own (lost_scheduler) and ends
     logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+    # ... and the IO loop's traceback of the executor's futures cut off with it (CommClosedError
+    # through tornado's callback logger): the same loss, said in that line
+    tornado_log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _ClosedComms) for f in tornado_log.filters):
+        tornado_log.addFilter(_ClosedComms())
     return Backend(client.get_executor(pure=False), f"dask {address} ({n} workers)",
                    workers, 2 * workers, closers, {"wait": False}, lost=lambda: lost_scheduler(client, address))
+
+
+class _ClosedComms:
+    """A logging filter that drops records of a closed connection to the scheduler (an error
+    whose chain holds distributed's ``CommClosedError`` or tornado's ``StreamClosedError``)."""
+
+    NAMES = ("CommClosedError", "StreamClosedError")
+
+    def filter(self, record) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        seen = 0
+        while exc is not None and seen < 16:
+            if type(exc).__name__ in self.NAMES:
+                return False
+            exc, seen = exc.__cause__ or exc.__context__, seen + 1
+        return not any(name in record.getMessage() for name in self.NAMES)
 
 
 def lost_scheduler(client, address: str) -> str | None:
