@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -302,3 +303,23 @@ def test_dask_local_cluster_and_scheduler_from_the_command_line(tmp_path):
                           "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("error: cannot connect to the Dask scheduler")
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_sweep_options_as_one_value_give_the_same_sweep(tmp_path):
+    """run_sweep's options as keywords or as one SweepOptions value: the same runs and bits; both
+    at once is refused."""
+    from musclepipe.errors import InputError
+    from musclepipe.pipeline import SweepOptions, config_from_dict, expand, run_sweep
+    from musclepipe.pipeline.summaries import read_summaries
+
+    cfg = config_from_dict({"sweep": {"name": "opts", "models": [1], "frequencies": [100], "loads": [0.0, 1.0],
+                                      "duration": 0.1, "output": {"traces": False}}})
+    a = run_sweep(cfg, expand(cfg), tmp_path / "a", jobs=1, chunk_size=1)
+    b = run_sweep(cfg, None, tmp_path / "b", options=SweepOptions(jobs=1, chunk_size=1))
+    assert (a.computed, b.computed) == (2, 2)
+    rows = [read_summaries(tmp_path / d).to_pandas().sort_values("run_id").reset_index(drop=True) for d in ("a", "b")]
+    pd.testing.assert_frame_equal(*rows, check_exact=True)
+    assert run_sweep(cfg, None, tmp_path / "b", options=SweepOptions(force=True, jobs=1)).computed == 2
+    with pytest.raises(InputError, match="not both"):
+        run_sweep(cfg, None, tmp_path / "c", jobs=1, options=SweepOptions(jobs=1))
+    assert not (tmp_path / "c").exists()

@@ -190,10 +190,34 @@ class _Counter:
             self.progress.advance(ok, bad)
 
 
+@dataclass(frozen=True)
+class SweepOptions:
+    """How a sweep runs, not what it runs (the runs and their bits are the config's): the
+    executor (``jobs`` processes, or a Dask ``scheduler`` address, a loopback cluster of
+    ``dask_local`` workers, or a ``dask_cluster`` object), ``force`` (recompute complete runs),
+    ``chunk_size``, a ``progress`` display, ``heal`` first, and the ``max_runs`` guard.
+    :func:`run_sweep` takes them as keywords or as one value (``options=``)."""
+
+    jobs: int | None = None
+    force: bool = False
+    scheduler: str | None = None
+    dask_local: int | None = None
+    dask_cluster: object = None
+    chunk_size: int | None = None
+    progress: object = None
+    heal: bool = True
+    max_runs: int | None = None
+
+    @property
+    def on_dask(self) -> bool:
+        return self.dask_cluster is not None or self.scheduler is not None or self.dask_local is not None
+
+
 def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str | os.PathLike, *,
               jobs: int | None = None, force: bool = False, scheduler: str | None = None,
               dask_local: int | None = None, dask_cluster=None, chunk_size: int | None = None, progress=None,
-              heal: bool = True, stop: StopRequest | None = None, max_runs: int | None = None) -> Summary:
+              heal: bool = True, stop: StopRequest | None = None, max_runs: int | None = None,
+              options: SweepOptions | None = None) -> Summary:
     """Run what is missing of ``runs`` into ``data_dir``; return a :class:`Summary`.
 
     ``runs``: a list (``expand(config)``, ``point_runs``), or None for the config's own runs,
@@ -208,22 +232,28 @@ def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str 
 
     ``stop``: the :class:`~musclepipe.pipeline.interrupts.StopRequest` that SIGINT and SIGTERM
     set (the CLI's, installed for the whole command); by default one installed for this call.
-    A stop ends the sweep with ``Summary.interrupted``; it is never raised."""
+    A stop ends the sweep with ``Summary.interrupted``; it is never raised.
+
+    ``options``: all of the keywords above but ``stop`` as one :class:`SweepOptions` (then give
+    none of them)."""
+    given = SweepOptions(jobs, force, scheduler, dask_local, dask_cluster, chunk_size, progress, heal, max_runs)
+    if options is None:
+        options = given
+    elif given != SweepOptions():
+        raise InputError("give run_sweep its options either as keywords or as options=, not both")
     stop = StopRequest() if stop is None else stop
-    plan = as_plan(config, runs, max_runs)
+    plan = as_plan(config, runs, options.max_runs)
     with stop.installed():
-        return _run_sweep(config, plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-                          progress, heal, stop)
+        return _run_sweep(config, plan, data_dir, options, stop)
 
 
-def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local, dask_cluster, chunk_size,
-               progress, heal, stop: StopRequest) -> Summary:
+def _run_sweep(config, plan: Plan, data_dir, o: SweepOptions, stop: StopRequest) -> Summary:
     t_start = time.perf_counter()
     data = Path(data_dir).resolve()
     summary = Summary(config.name, plan.total)
     if data.exists() and not data.is_dir():
         raise InputError(f"--data {str(data_dir)!r} is not a directory")
-    if heal and data.is_dir():
+    if o.heal and data.is_dir():
         from musclepipe.pipeline.repair import heal as _heal
 
         summary.quarantined = [str(p.path) for p in _heal(data)]
@@ -234,13 +264,12 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
     surveyed: list = []  # the survey, once made (a signal may end _execute after it)
     try:
         if not stop.requested:
-            _execute(config, plan, data, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
-                     chunk_size, progress, summary, stop, held, surveyed)
+            _execute(config, plan, data, data_dir, o, summary, stop, held, surveyed)
     except KeyboardInterrupt:  # the first signal, in work done in this process (stop.raising)
         stop.interrupted()
     finally:
-        if progress is not None:
-            progress.stop()
+        if o.progress is not None:
+            o.progress.stop()
         for backend in held:
             backend.close()
         if stop.requested:
@@ -257,13 +286,13 @@ def _run_sweep(config, plan: Plan, data_dir, jobs, force, scheduler, dask_local,
         return summary
     summary.cached = plan.total - sv.n_todo
     if sv.n_todo or summary.interrupted or summary.lost:
-        _count_on_disk(summary, data, plan, sv, force)
+        _count_on_disk(summary, data, plan, sv, o.force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
 
 
-def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, dask_local, dask_cluster,
-             chunk_size, progress, summary: Summary, stop: StopRequest, held: list, surveyed: list) -> Survey:
+def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary: Summary, stop: StopRequest,
+             held: list, surveyed: list) -> Survey:
     """Survey the runs (writing the manifest's record meanwhile), start the executor (appended
     to ``held``), write the manifest and run the chunks."""
     from musclepipe.pipeline.record import RecordWriter
@@ -273,15 +302,15 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
     record = RecordWriter(data, config, now_iso())
     try:
         try:
-            sv = survey(plan, data, force, record, stop)
+            sv = survey(plan, data, o.force, record, stop)
             surveyed.append(sv)
         except OSError as exc:
             raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
         if stop.requested:
             return sv
         backend = None
-        if sv.n_todo and (dask_cluster is not None or scheduler is not None or dask_local is not None):
-            backend = executors.dask(scheduler, dask_local, dask_cluster)  # before the manifest is written
+        if sv.n_todo and o.on_dask:
+            backend = executors.dask(o.scheduler, o.dask_local, o.dask_cluster)  # before the manifest is written
             held.append(backend)
         try:
             (data / ("runs" if plan.traces else "summary")).mkdir(parents=True, exist_ok=True)
@@ -293,13 +322,13 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
         record.discard()
     if not sv.n_todo or stop.requested:
         return sv
-    workers = backend.workers if backend is not None else min(max(1, jobs or _cpu_count()), sv.n_todo)
+    workers = backend.workers if backend is not None else min(max(1, o.jobs or _cpu_count()), sv.n_todo)
     if backend is None:
-        if progress is not None:
-            progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
+        if o.progress is not None:
+            o.progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
             warm_up(sv.models)  # forked workers inherit the loaded kernels
-        size = chunk_sizer(sv.n_todo, workers, chunk_size)
+        size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
         n_chunks = _count_chunks(plan, sv, size)
         workers = min(workers, n_chunks)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
@@ -311,12 +340,12 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
         "provenance": provenance(backend.name),
     }
     # rows already written are not written again (a traced sweep over summarised runs)
-    summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if force else sv.summarised
-    chunks = stream_chunks(todo_blocks(plan, sv), sv.n_todo, str(data), force, context, workers, chunk_size,
-                           summarised if plan.traces or force else None)
-    count = _Counter(summary, progress)
-    if progress is not None:
-        progress.start(plan.total, plan.total - sv.n_todo)
+    summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if o.force else sv.summarised
+    chunks = stream_chunks(todo_blocks(plan, sv), sv.n_todo, str(data), o.force, context, workers, o.chunk_size,
+                           summarised if plan.traces or o.force else None)
+    count = _Counter(summary, o.progress)
+    if o.progress is not None:
+        o.progress.start(plan.total, plan.total - sv.n_todo)
     in_flight: dict = {}  # future -> chunk
     before = {f.name for f in summary_files(data)} if backend.lost is not None else None
     try:
@@ -327,8 +356,8 @@ def _execute(config, plan: Plan, data: Path, data_dir, jobs, force, scheduler, d
         summary.lost = str(exc)
         return sv
     if stop.requested:
-        if progress is not None:
-            progress.note("interrupted: finishing running chunks")
+        if o.progress is not None:
+            o.progress.note("interrupted: finishing running chunks")
         _wind_down(backend, in_flight, count, stop)
     elif before is not None:
         _remove_repeats(data, before, sv, summary)
@@ -387,4 +416,4 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-__all__ = ["run_sweep", "run_chunk", "plan_chunks", "Chunk", "Summary", "warm_up"]
+__all__ = ["run_sweep", "SweepOptions", "run_chunk", "plan_chunks", "Chunk", "Summary", "warm_up"]
