@@ -33,7 +33,7 @@ _WHERE = {
     "ConfigError": "errors", "OverrideError": "errors",
     "Grid": "config", "Output": "config", "SweepConfig": "config", "config_from_dict": "config",
     "load_config": "config",
-    "Summary": "execute", "SweepOptions": "execute", "run_sweep": "execute",
+    "Summary": "execute", "SweepOptions": "sweep_options", "run_sweep": "execute",
     "Run": "expand", "expand": "expand", "make_run": "expand", "run_id_of": "expand", "Plan": "plan",
     "parse_override": "overrides",
     "read_metadata": "io", "write_parquet": "io",

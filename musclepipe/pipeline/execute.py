@@ -44,6 +44,7 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up, 
 from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
+from musclepipe.pipeline.sweep_options import SweepOptions
 from musclepipe.pipeline.provenance import provenance
 from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep's parts, for callers
     Plan,
@@ -188,29 +189,6 @@ class _Counter:
                 bad += 1
         if self.progress is not None:
             self.progress.advance(ok, bad)
-
-
-@dataclass(frozen=True)
-class SweepOptions:
-    """How a sweep runs, not what it runs (the runs and their bits are the config's): the
-    executor (``jobs`` processes, or a Dask ``scheduler`` address, a loopback cluster of
-    ``dask_local`` workers, or a ``dask_cluster`` object), ``force`` (recompute complete runs),
-    ``chunk_size``, a ``progress`` display, ``heal`` first, and the ``max_runs`` guard.
-    :func:`run_sweep` takes them as keywords or as one value (``options=``)."""
-
-    jobs: int | None = None
-    force: bool = False
-    scheduler: str | None = None
-    dask_local: int | None = None
-    dask_cluster: object = None
-    chunk_size: int | None = None
-    progress: object = None
-    heal: bool = True
-    max_runs: int | None = None
-
-    @property
-    def on_dask(self) -> bool:
-        return self.dask_cluster is not None or self.scheduler is not None or self.dask_local is not None
 
 
 def run_sweep(config: SweepConfig, runs: list[Run] | Plan | None, data_dir: str | os.PathLike, *,
