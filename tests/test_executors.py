@@ -152,3 +152,32 @@ def test_a_closed_scheduler_connection_is_not_logged_by_tornado():
     assert f.filter(record(CommClosedError("in <TCP (closed)>: Stream is closed"))) is False
     assert f.filter(record(ValueError("a real error"))) is True
     assert f.filter(logging.LogRecord("x", logging.ERROR, __file__, 1, "CommClosedError: gone", (), None)) is False
+
+
+def test_closed_connections_are_quiet_on_distributeds_own_handler():
+    """distributed.batched logs "Batched Comm Closed" with the CommClosedError through the handler
+    distributed configures on its "distributed" logger: that handler drops it too."""
+    import logging
+    import sys
+
+    import distributed  # noqa: F401 - configures its logging
+
+    from musclepipe.pipeline.executors import _quiet_closed_comms
+    from distributed.comm.core import CommClosedError
+
+    log = logging.getLogger("distributed")
+    own = logging.StreamHandler()  # as distributed's logging config adds (not under every test runner)
+    log.addHandler(own)
+    try:
+        _quiet_closed_comms()
+        handlers = list(log.handlers)
+    finally:
+        log.removeHandler(own)
+    assert own in handlers
+    try:
+        raise CommClosedError()
+    except CommClosedError:
+        rec = logging.LogRecord("distributed.batched", logging.INFO, __file__, 1, "Batched Comm Closed", (), sys.exc_info())
+    assert all(h.filter(rec) is False for h in handlers)
+    ok = logging.LogRecord("distributed.batched", logging.INFO, __file__, 1, "something else", (), None)
+    assert all(h.filter(ok) for h in handlers)

@@ -197,11 +197,9 @@ def dask(scheduler: str | None = None, local_workers: int | None = None, cluster
     # the client's own "Failed to reconnect to scheduler ..., closing client": the sweep says
     # it in one line of its own (lost_scheduler) and ends
     logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
-    # ... and the IO loop's traceback of the executor's futures cut off with it (CommClosedError
-    # through tornado's callback logger): the same loss, said in that line
-    tornado_log = logging.getLogger("tornado.application")
-    if not any(isinstance(f, _ClosedComms) for f in tornado_log.filters):
-        tornado_log.addFilter(_ClosedComms())
+    # ... and the tracebacks of connections cut off with it (CommClosedError from the IO loop's
+    # callbacks, the batched comm, ...): the same loss, said in that line
+    _quiet_closed_comms()
     return Backend(client.get_executor(pure=False), f"dask {address} ({n} workers)",
                    workers, 2 * workers, closers, {"wait": False}, lost=lambda: lost_scheduler(client, address))
 
@@ -220,6 +218,19 @@ class _ClosedComms:
                 return False
             exc, seen = exc.__cause__ or exc.__context__, seen + 1
         return not any(name in record.getMessage() for name in self.NAMES)
+
+
+def _quiet_closed_comms() -> None:
+    """:class:`_ClosedComms` on the loggers distributed and tornado write through, and on the
+    handlers distributed configures (a handler's filter sees the records its children pass up;
+    a logger's only its own)."""
+    import logging
+
+    for name in ("distributed", "tornado", "tornado.application", "tornado.general"):
+        log = logging.getLogger(name)
+        for target in (log, *log.handlers):
+            if not any(isinstance(f, _ClosedComms) for f in target.filters):
+                target.addFilter(_ClosedComms())
 
 
 def lost_scheduler(client, address: str) -> str | None:
