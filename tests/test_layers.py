@@ -42,6 +42,14 @@ def layer_of(module: str) -> int | None:
     return LAYERS.index(parts[1]) if parts[1] in LAYERS else None
 
 
+def from_target(node: ast.ImportFrom, package: str) -> str:
+    """The module a ``from ... import`` names, a relative one resolved against ``package``."""
+    if not node.level:
+        return node.module
+    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def imported_modules(source: str, module: str, is_package: bool, exports: dict[str, str]):
     """(line, imported module) for every import in ``source``, relative ones resolved."""
     package = module if is_package else module.rpartition(".")[0]
@@ -50,11 +58,7 @@ def imported_modules(source: str, module: str, is_package: bool, exports: dict[s
             for alias in node.names:
                 yield node.lineno, alias.name
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module
+            target = from_target(node, package)
             for alias in node.names:
                 if target == "musclepipe" and alias.name in exports:
                     yield node.lineno, exports[alias.name]
@@ -153,11 +157,7 @@ def module_graph(paths, root: Path = PACKAGE.parent) -> dict[str, set[str]]:
             if isinstance(node, ast.Import):
                 out.update(a.name for a in node.names)
             elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                    target = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    target = node.module
+                target = from_target(node, package)
                 for a in node.names:
                     out.add(f"{target}.{a.name}" if f"{target}.{a.name}" in names else target)
         graph[me] = {t for t in out if t in names} - {me}

@@ -4,14 +4,13 @@ summary.txt, summary.json, fit.png; each written to a temporary name and moved i
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from musclepipe.model.relations import THESIS_RELATIONS
-from musclepipe.pipeline.io import save_figure
+from musclepipe.pipeline.io import save_figure, write_atomic
 from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.fit import Z95, Identification
 
@@ -146,16 +145,6 @@ def plot(res: Identification, path: Path) -> None:
     plt.close(fig)
 
 
-def _atomic(path: Path, write) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
-
-
 def write_outputs(res: Identification, out: str | Path, detected: dict[str, float] | None = None) -> list[Path]:
     """Every file into ``out``; ``detected``: the release times found in the traces (trials.csv)."""
     out = Path(out)
@@ -166,6 +155,8 @@ def write_outputs(res: Identification, out: str | Path, detected: dict[str, floa
                "trials.csv": lambda p: trials_table(res, detected).to_csv(p, index=False),
                "forms.csv": lambda p: forms_table(res).to_csv(p, index=False),
                "summary.txt": lambda p: p.write_text("\n".join(summary_lines(res)) + "\n"),
-               "summary.json": lambda p: p.write_text(json.dumps(summary_json(res), indent=1) + "\n"),
-               "fit.png": lambda p: plot(res, p)}
-    return [_atomic(out / name, w) for name, w in writers.items()]
+               "summary.json": lambda p: p.write_text(json.dumps(summary_json(res), indent=1) + "\n")}
+    for name, write in writers.items():
+        write_atomic(out / name, write)  # each file whole or not at all
+    plot(res, out / "fit.png")  # save_figure: atomic too
+    return [out / name for name in (*writers, "fit.png")]
