@@ -88,6 +88,22 @@ def test_buildup_is_the_sliding_mid_ripple_of_one_period(run, frequency):
     assert S.summarize(df)["buildup_time_s"] == df.time_s.iloc[k]
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 100, 500])
+def test_trailing_extremes_are_scipys_full_window_filters(n):
+    """The same numbers as scipy.ndimage's filters on every full trailing window, on lengths
+    that are and are not multiples of the window, with ties and a ramp."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    rng = np.random.default_rng(n)
+    for x in (rng.normal(size=1024 + n), np.round(rng.normal(size=3 * n + 1), 1), np.arange(n + 5.0)[::-1]):
+        hi, lo = S.trailing_extremes(x, n)
+        o = (n - 1) // 2
+        assert np.array_equal(hi, maximum_filter1d(x, n, origin=o)[n - 1:])
+        assert np.array_equal(lo, minimum_filter1d(x, n, origin=o)[n - 1:])
+    with pytest.raises(ValueError):
+        S.trailing_extremes(np.zeros(3), 4)
+
+
 def test_buildup_is_nan_for_a_twitch_and_an_unreached_level(run):
     assert math.isnan(_summary(run, 1, 100, twitch=True)["buildup_time_s"])
     assert math.isnan(_summary(run, 2, 100, 0.0)["buildup_time_s"])  # free and unloaded: saturation <= 0

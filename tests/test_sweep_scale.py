@@ -105,9 +105,10 @@ def test_ids_as_integers_round_trip_and_the_digest_is_the_manifests():
 
 @pytest.mark.slow
 def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after_kill_9(tmp_path):
-    n = INLINE_RUNS + 1000  # 11,000 runs of 10 ms: past the inline JSON list
+    n = 11_000  # runs of 10 ms: past the inline JSON list, in more than one planning block
+    assert n > INLINE_RUNS
     cfg = tmp_path / "big.toml"
-    cfg.write_text(_grid("big", 2200, 0.01))
+    cfg.write_text(_grid("big", n // 5, 0.01))
     data = tmp_path / "data"
     p = subprocess.Popen(cli("sweep", cfg, "--data", data, "--jobs", "2", "--chunk-size", "50"),
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)

@@ -54,7 +54,6 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
@@ -195,16 +194,39 @@ def _buildup(t: np.ndarray, force: np.ndarray | None, sat: float, meta: Mapping)
     n = max(1, int(round(1.0 / float(f) / step)))  # samples per period
     threshold = BUILDUP_FRACTION * sat
     a, size = n - 1, BUILDUP_SEGMENT  # a: the first window end of the segment
-    o = (n - 1) // 2  # trailing windows: out[i] = extreme of seg[i - n + 1 .. i]
     while a < len(force):
         seg = force[a - n + 1:a + size]
-        mid = 0.5 * (maximum_filter1d(seg, n, origin=o) + minimum_filter1d(seg, n, origin=o))[n - 1:]
+        hi, lo = trailing_extremes(seg, n)
+        mid = 0.5 * (hi + lo)
         reached = mid >= threshold
         k = int(np.argmax(reached))
         if reached[k]:
             return float(t[a + k])
         a, size = a + size, 2 * size
     return _NAN
+
+
+def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(max, min) of every full trailing window of ``n`` samples: element j is the extreme of
+    x[j .. j + n - 1] (the window ending at sample j + n - 1), len(x) - n + 1 of each.
+
+    The van Herk/Gil-Werman method, in numpy: over blocks of n samples, the running extreme from
+    each block's start (g) and to its end (h); a window of n samples starting inside a block
+    ends inside the next, so its extreme is that of h at its start and g at its end.  O(len(x))
+    whatever n, and exact (an extreme is one of the samples): the same numbers as
+    ``scipy.ndimage.maximum_filter1d`` and ``minimum_filter1d`` on the full windows, without
+    importing scipy.ndimage in every sweep worker."""
+    x = np.asarray(x, dtype=np.float64)
+    m = len(x)
+    if not 1 <= n <= m:
+        raise ValueError(f"window of {n} samples over {m}")
+    blocks = np.concatenate([x, np.full((-m) % n, x[-1])]).reshape(-1, n)
+    out = []
+    for op in (np.maximum, np.minimum):
+        g = op.accumulate(blocks, axis=1).ravel()
+        h = op.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].ravel()
+        out.append(op(h[:m - n + 1], g[n - 1:m]))
+    return out[0], out[1]
 
 
 def _energy_residual(cols: Mapping[str, np.ndarray]) -> float:

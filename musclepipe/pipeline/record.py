@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 #: most runs kept in the manifest's own JSON list
-INLINE_RUNS = 10_000
+INLINE_RUNS = 1_000
 RUNS_SUFFIX = ".runs.parquet"
 SWEEPS = "sweeps"
 
