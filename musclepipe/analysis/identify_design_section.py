@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from musclepipe.analysis.markdown import table_lines
+
 COMMAND = "musclepipe identify-design --out reports/identify-design"
 IDENTIFIED_HALF_WIDTH = 0.03  # musclepipe.studies.identify.fit.MAX_HALFWIDTH (a study's constant, not imported)
 
@@ -33,12 +35,13 @@ def identify_design_study(out: Path):
              f"{IDENTIFIED_HALF_WIDTH:g} fv(0)) are {pinned['thesis']} cm/s with the thesis protocol and "
              f"{pinned['designed']} cm/s with the designed one; the largest half-width over the target nodes "
              f"({', '.join(f'{v:g}' for v in t.velocity_cm_s)} cm/s) is {t.designed_half_width.max():.2g} against "
-             f"{t.thesis_half_width.max():.2g}.", "",
-             "| node (cm/s) | thesis protocol | designed |", "|---|---|---|"]
-    for r in w.itertuples():
-        cells = [f"{getattr(r, f'{n}_half_width'):.2g}{'' if getattr(r, f'{n}_explored') else ' (outside)'}"
-                 for n in ("thesis", "designed")]
-        lines.append(f"| {r.velocity_cm_s:g} | {cells[0]} | {cells[1]} |")
+             f"{t.thesis_half_width.max():.2g}.", ""]
+
+    def width(r, n: str) -> str:
+        return f"{getattr(r, f'{n}_half_width'):.2g}{'' if getattr(r, f'{n}_explored') else ' (outside)'}"
+
+    lines += table_lines(["node (cm/s)", "thesis protocol", "designed"],
+                         [(f"{r.velocity_cm_s:g}", width(r, "thesis"), width(r, "designed")) for r in w.itertuples()])
     summary = folder / "summary.txt"
     if summary.is_file():
         lines += ["", "The search's summary:", "", "```", summary.read_text().strip(), "```"]

@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from musclepipe.analysis.captions import CAPTIONS_CSV
+from musclepipe.analysis.markdown import table_lines
 from musclepipe.analysis.report_parts import STUDY_SECTIONS, contents, figure_sections, html, study_sections
 from musclepipe.analysis.runs import QUICK_RELEASE_CONFIG, THESIS_CONFIG, as_source
 from musclepipe.analysis.stages import provenance_line
@@ -79,11 +80,7 @@ def paragraphs(text: str) -> list[str]:
 
 
 def _md_table(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for row in df.itertuples(index=False):
-        lines.append("| " + " | ".join(str(v) for v in row) + " |")
-    return "\n".join(lines)
+    return "\n".join(table_lines(list(df.columns), df.itertuples(index=False)))
 
 
 def _read_csv(path: Path, what: str, made_by: str) -> pd.DataFrame:

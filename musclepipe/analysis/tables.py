@@ -4,6 +4,7 @@ from the sweep dataset (:class:`~musclepipe.analysis.runs.RunSource` over ``conf
 from __future__ import annotations
 
 from musclepipe.analysis.claims import CLAIMS, CLAIMS_CONFIGS, KNOWN_DEVIATIONS as KNOWN_CLAIM_DEVIATIONS
+from musclepipe.analysis.markdown import markdown_table, table_lines
 from musclepipe.analysis.runs import THESIS_CONFIG, as_source
 from musclepipe.model.thesis import KNOWN_DEVIATIONS, reference_tables
 from musclepipe.numerics.quantities import ending_point, saturation_point
@@ -59,13 +60,11 @@ def comparison_rows(source=None) -> list[dict]:
 
 def tables_markdown(source=None) -> str:
     """Tables 5.1-5.5 beside the thesis's (:func:`comparison_rows`) as a Markdown table."""
-    lines = ["| table | model | f (Hz) | quantity | thesis | reproduced | deviation | tolerance | verdict |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in comparison_rows(source):
-        lines.append(f"| {r['table']} | {r['model']} | {r['frequency_hz']} | {r['quantity'].replace('_', ' ')} ({r['unit']}) "
-                     f"| {r['thesis']:g} | {r['reproduced']:.4f} | {r['deviation_pct']:+.3f} % "
-                     f"| ±{r['tolerance_pct']:.3f} % | {r['verdict']} |")
-    return "\n".join(lines) + "\n"
+    return markdown_table(
+        ["table", "model", "f (Hz)", "quantity", "thesis", "reproduced", "deviation", "tolerance", "verdict"],
+        [(r["table"], r["model"], r["frequency_hz"], f"{r['quantity'].replace('_', ' ')} ({r['unit']})", f"{r['thesis']:g}",
+          f"{r['reproduced']:.4f}", f"{r['deviation_pct']:+.3f} %", f"±{r['tolerance_pct']:.3f} %", r["verdict"])
+         for r in comparison_rows(source)])
 
 
 def claim_verdict(claim, src) -> dict:
@@ -97,10 +96,8 @@ def claims_markdown(ledger=None) -> str:
     """The ledger (:func:`claims_frame`, computed from ``data`` when not given) as Markdown, with
     the explanation of each claim we do not reproduce."""
     ledger = claims_frame() if ledger is None else ledger
-    lines = ["| claim | source | expected | measured | tolerance | verdict |", "|---|---|---|---|---|---|"]
-    notes = []
-    for c in ledger.itertuples():
-        lines.append(f"| {c.name} | {c.source} | {c.expected} | {c.measured} | {c.tolerance} | {c.verdict} |")
-        if c.verdict != "pass":
-            notes.append(f"- `{c.name}` {c.verdict}: {c.explanation or 'not explained'}.")
+    lines = table_lines(["claim", "source", "expected", "measured", "tolerance", "verdict"],
+                        [(c.name, c.source, c.expected, c.measured, c.tolerance, c.verdict) for c in ledger.itertuples()])
+    notes = [f"- `{c.name}` {c.verdict}: {c.explanation or 'not explained'}." for c in ledger.itertuples()
+             if c.verdict != "pass"]
     return "\n".join(lines + [""] + notes) + "\n"

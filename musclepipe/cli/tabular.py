@@ -10,11 +10,12 @@ script, ``grep`` (Makefile ``wheel-check``) or a Markdown report takes, without 
 from __future__ import annotations
 
 import enum
-import re
 import sys
 from typing import Sequence
 
 import typer
+
+from musclepipe.analysis.markdown import markdown_rows, markdown_table  # noqa: F401 (markdown_rows: for scripts and tests)
 
 
 class Format(str, enum.Enum):
@@ -38,30 +39,6 @@ def _console(width: int | None = None):
     from rich.console import Console
 
     return Console(width=width) if not sys.stdout.isatty() and width else Console()
-
-
-def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """Pipe-table Markdown; a ``|`` inside a cell is escaped."""
-    def cell(v: object) -> str:
-        return str(v).replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
-    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
-def markdown_rows(text: str) -> list[list[str]]:
-    """The body rows of the pipe tables in ``text`` (what :func:`markdown_table` writes), as
-    lists of cells, headers left out: for scripts and tests that read a command's piped output."""
-    def is_row(ln: str) -> bool:
-        return ln.startswith("|") and ln.endswith("|")
-
-    def is_rule(ln: str) -> bool:
-        return is_row(ln) and set(ln) <= set("|-: ")
-
-    lines = [ln.strip() for ln in text.splitlines()] + [""]
-    return [[c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", ln[1:-1])]
-            for ln, nxt in zip(lines, lines[1:]) if is_row(ln) and not is_rule(ln) and not is_rule(nxt)]
 
 
 def emit_table(title: str, columns: Sequence[str], rows: Sequence[Sequence[object]], fmt: Format,

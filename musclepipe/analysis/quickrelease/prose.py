@@ -8,6 +8,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from musclepipe.analysis.markdown import table_lines
 from musclepipe.analysis.quickrelease.diagnosis import damper_cap, diagnosis
 from musclepipe.analysis.quickrelease.inversion import ROUNDTRIP_METHODS, PERTURBATIONS, roundtrip_table, sensitivity
 from musclepipe.analysis.quickrelease.runs import (
@@ -27,14 +28,12 @@ def _pct(x: float, nd: int = 1) -> str:
 
 def _method_table(table: pd.DataFrame, methods: Sequence[str], cell: Callable[[pd.Series], str]) -> list[str]:
     freqs = [f for f in THESIS_FREQUENCIES_HZ if f in set(table.frequency_hz)]
-    lines = ["| method | " + " | ".join(f"{f} Hz" for f in freqs) + " |", "|---|" + "---|" * len(freqs)]
-    for m in methods:
-        cells = []
-        for f in freqs:
-            r = table[(table.method == m) & (table.frequency_hz == f)]
-            cells.append(cell(r.iloc[0]) if len(r) else "")
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return lines + [""]
+
+    def value(m: str, f: int) -> str:
+        r = table[(table.method == m) & (table.frequency_hz == f)]
+        return cell(r.iloc[0]) if len(r) else ""
+
+    return table_lines(["method", *(f"{f} Hz" for f in freqs)], [(m, *(value(m, f) for f in freqs)) for m in methods]) + [""]
 
 
 
@@ -91,21 +90,20 @@ def notes_markdown(table: pd.DataFrame | None = None, diag: pd.DataFrame | None 
     A("Velocity range the methods report (cm/s, positive = shortening):\n")
     out += _method_table(table, methods, lambda r: f"{r.v_min_cm_s:.2f} .. {r.v_max_cm_s:.2f}")
     A("## Why the thesis's methods fail (thesis protocol, smallest load 0.05 Fmax; `diagnosis()`)\n")
-    A("| f (Hz) | Fmax (N) | CE at release (mm, L/Lo) | fl/peak | PE at release (N, of tendon force) "
-      "| CE shortening in 50 ms (mm) -> fl/peak | 1st middle point (ms) | v / vf there (cm/s) "
-      "| fv applied / fv(v), norm. | damper, PE share of CE force: there; mean 0-50 ms | tendon share of 1st swing "
-      "| derivative method (cm/s) | period (ms) |")
-    A("|" + "---|" * 13)
-    for d in diag.itertuples():
-        A(f"| {d.frequency_hz} | {d.fmax_N:.3f} | {d.ce_length_release_mm:.2f}, {d.ce_ratio_release:.3f} "
-          f"| {d.fl_release_rel_peak:.3f} | {d.pe_force_release_N:+.3f}, {_pct(d.pe_share_of_tendon_force)} "
-          f"| {d.ce_shortening_50ms_mm:.2f} -> {d.fl_rel_peak_50ms:.3f} | {d.t_first_middle_ms:.1f} "
-          f"| {d.v_first_middle_cm_s:.2f} / {d.vf_first_middle_cm_s:.2f} | {d.fv_applied_first_middle:.3f} / "
-          f"{d.fv_at_unfiltered_v:.3f} | {_pct(d.damper_share_of_ce_force_first_middle, 0)}, "
-          f"{_pct(d.pe_share_of_ce_force_first_middle, 0)}; {_pct(d.damper_share_of_ce_force_50ms, 0)}, "
-          f"{_pct(d.pe_share_of_ce_force_50ms, 0)} | {_pct(d.tendon_share_of_first_swing, 0)} "
-          f"| {d.derivative_velocity_cm_s:.1f} | {d.oscillation_period_ms:.1f} |")
-    A("")
+    out += table_lines(
+        ["f (Hz)", "Fmax (N)", "CE at release (mm, L/Lo)", "fl/peak", "PE at release (N, of tendon force)",
+         "CE shortening in 50 ms (mm) -> fl/peak", "1st middle point (ms)", "v / vf there (cm/s)",
+         "fv applied / fv(v), norm.", "damper, PE share of CE force: there; mean 0-50 ms", "tendon share of 1st swing",
+         "derivative method (cm/s)", "period (ms)"],
+        [(d.frequency_hz, f"{d.fmax_N:.3f}", f"{d.ce_length_release_mm:.2f}, {d.ce_ratio_release:.3f}",
+          f"{d.fl_release_rel_peak:.3f}", f"{d.pe_force_release_N:+.3f}, {_pct(d.pe_share_of_tendon_force)}",
+          f"{d.ce_shortening_50ms_mm:.2f} -> {d.fl_rel_peak_50ms:.3f}", f"{d.t_first_middle_ms:.1f}",
+          f"{d.v_first_middle_cm_s:.2f} / {d.vf_first_middle_cm_s:.2f}",
+          f"{d.fv_applied_first_middle:.3f} / {d.fv_at_unfiltered_v:.3f}",
+          f"{_pct(d.damper_share_of_ce_force_first_middle, 0)}, {_pct(d.pe_share_of_ce_force_first_middle, 0)}; "
+          f"{_pct(d.damper_share_of_ce_force_50ms, 0)}, {_pct(d.pe_share_of_ce_force_50ms, 0)}",
+          _pct(d.tendon_share_of_first_swing, 0), f"{d.derivative_velocity_cm_s:.1f}", f"{d.oscillation_period_ms:.1f}")
+         for d in diag.itertuples()]) + [""]
     o_t = diag.set_index("frequency_hz")
     caps = ", ".join(f"{f} Hz {damper_cap(src, f):.2f} ({o_t.loc[f].explored_vf_max_cm_s:.2f})" for f in THESIS_FREQUENCIES_HZ)
     A("Damper cap (`damper_cap(f)`: the root of b v = Fmax fv(v)/fv(0), an estimate -- PE and the fall of fl "
@@ -118,23 +116,19 @@ def notes_markdown(table: pd.DataFrame | None = None, diag: pd.DataFrame | None 
       "It is the named test `tests/test_quickrelease_roundtrip.py`. It differentiates the total length four times "
       "(the CE force enters Body3's position through two mass-spring stages). rms fv error over every used sample "
       "(`rms, binned`: the mean estimate in 20 equal velocity bins of >= 20 samples, rms over bins):\n")
-    A("| round trip | f (Hz) | used samples | v range (cm/s) | rms, samples | rms, binned |")
-    A("|---|---|---|---|---|---|")
-    for r in roundtrip[roundtrip.method.isin(ROUNDTRIP_METHODS)].itertuples():
-        A(f"| {r.method} | {r.frequency_hz} | {r.n_points} | {r.v_min_cm_s:.2f} .. {r.v_max_cm_s:.2f} "
-          f"| {_pct(r.fv_rms_error, 3)} | {_pct(r.fv_rms_error_binned, 3)} |")
-    A("")
+    out += table_lines(["round trip", "f (Hz)", "used samples", "v range (cm/s)", "rms, samples", "rms, binned"],
+                       [(r.method, r.frequency_hz, r.n_points, f"{r.v_min_cm_s:.2f} .. {r.v_max_cm_s:.2f}",
+                         _pct(r.fv_rms_error, 3), _pct(r.fv_rms_error_binned, 3))
+                        for r in roundtrip[roundtrip.method.isin(ROUNDTRIP_METHODS)].itertuples()]) + [""]
     A("With one piece of the model dropped (`ABLATIONS`; same samples): `no-filter` reads fv at the instantaneous "
       "CE velocity, `no-damper` / `no-pe` leave the damper's / PE's force in the CE force, `no-fl` assumes fl at its "
       "peak (CE at Lo) -- what each effect of the diagnosis is worth:\n")
     abl = [m for m in roundtrip.method.unique() if m.startswith("ablation-")]
     out += _method_table(roundtrip, abl, lambda r: _pct(r.fv_rms_error))
     A("Told a wrong parameter, or with white noise on the length (`sensitivity()`, same samples):\n")
-    A("| protocol | f (Hz) | " + " | ".join(PERTURBATIONS) + " |")
-    A("|---|---|" + "---|" * len(PERTURBATIONS))
-    for (pr, f), g in sens.groupby(["protocol", "frequency_hz"], sort=False):
-        A(f"| {pr} | {f} | " + " | ".join(_pct(g.set_index('perturbation').loc[k, 'fv_rms_error']) for k in PERTURBATIONS) + " |")
-    A("")
+    out += table_lines(["protocol", "f (Hz)", *PERTURBATIONS],
+                       [(pr, f, *(_pct(g.set_index("perturbation").loc[k, "fv_rms_error"]) for k in PERTURBATIONS))
+                        for (pr, f), g in sens.groupby(["protocol", "frequency_hz"], sort=False)]) + [""]
     A("So the simulated signals contain the implemented fv, and the round trip shows what has to be undone to get it "
       "back (filter, damper, PE, fl, tendon and load dynamics); it is not a laboratory procedure. The experimenter's "
       "method is `musclepipe identify`: given measured length and force only, the parameters unknown within a prior "
