@@ -1,7 +1,8 @@
 """Files: the one Parquet writer and the one reader of its metadata, and atomic writes.
 
-Every file is written to a temporary name beginning with ``.`` in its target folder, fsynced,
-renamed (``os.replace``), and its folder fsynced, so a reader never sees a partial file, a failed
+Every file is written (:func:`write_atomic`; several at once: :func:`write_outputs`) to a
+temporary name beginning with ``.`` in its target folder, fsynced, renamed (``os.replace``), and
+its folder fsynced, so a reader never sees a partial file, a failed
 write leaves nothing behind, and a power cut after the rename keeps the whole file (without the
 fsyncs the rename may reach the disk before the data: a renamed file of zeros or a short one).
 Temporary names carry the writer's host and pid, so a later sweep can remove those of dead
@@ -24,6 +25,7 @@ import os
 import socket
 import uuid
 from pathlib import Path
+from typing import Callable, Mapping
 
 METADATA_KEY = b"musclepipe"
 
@@ -91,31 +93,51 @@ def write_atomic(path: Path, write) -> None:
     """``write(tmp_path)``, fsync, rename onto ``path``, fsync its folder; the temporary file
     never survives an error, which is raised as :class:`WriteFailed`."""
     path = Path(path)
-    op = "create folder"
-    tmp = temp_name(path)
+    write_outputs(path.parent, {path.name: write})
+
+
+def write_outputs(out_dir: str | os.PathLike, writers: Mapping[str, Callable[[Path], object]]) -> list[Path]:
+    """Every file of ``writers`` (file name -> ``write(tmp_path)``) into ``out_dir``, made if
+    missing; return their paths.  Each is written to a temporary name and fsynced, and only when
+    all are written are they renamed into place and the folder fsynced: a writer that fails
+    leaves every file already in ``out_dir`` as it was, and no temporary file.  An ``OSError``
+    is raised as :class:`WriteFailed` naming the file; a writer's other errors pass unchanged."""
+    out = Path(out_dir)
+    paths = [out / name for name in writers]
+    temps: dict[Path, Path] = {}
+    folders = list(dict.fromkeys([out, *(p.parent for p in paths)]))  # a name may hold a subfolder
+    path, op = (paths[0] if paths else out), "create folder"
     try:
-        _mkdirs(path.parent)
-        op = "write"
-        write(tmp)
-        op = "fsync"
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        for folder in folders:
+            _mkdirs(folder)
+        for path, write in zip(paths, writers.values()):
+            op = "write"
+            temps[path] = tmp = temp_name(path)
+            write(tmp)
+            op = "fsync"
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         op = "rename"
-        os.replace(tmp, path)
+        for path in paths:
+            os.replace(temps[path], path)
+            del temps[path]
         op = "fsync folder"
-        _fsync_dir(path.parent)
+        for folder in folders:
+            _fsync_dir(folder)
     except WriteFailed:
         raise
     except OSError as exc:
         raise WriteFailed(path, op, exc) from exc
     finally:
-        try:
-            tmp.unlink()
-        except OSError:  # not there (renamed, never made; on a read-only disk, EROFS), or not
-            pass  # removable now: a later sweep removes a dead writer's temporary file
+        for tmp in temps.values():
+            try:
+                tmp.unlink()
+            except OSError:  # not there (never made; on a read-only disk, EROFS), or not
+                pass  # removable now: a later sweep removes a dead writer's temporary file
+    return paths
 
 
 def write_bytes_atomic(path: Path, data) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from musclepipe.pipeline.io import write_outputs as write_files
 from musclepipe.studies.identify.design import PRIOR_HALF_WIDTH
 from musclepipe.studies.identify.fit import MAX_HALFWIDTH
 from musclepipe.studies.identify.protocol import to_config
@@ -89,12 +90,15 @@ def plot(table: pd.DataFrame, target: tuple[float, float], frequency: int, path:
 
 
 def write_outputs(d: Design, out: str | Path) -> list[Path]:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / n for n in ("protocol.toml", "widths.csv", "search.csv", "summary.txt", "design.png")]
-    paths[0].write_text(to_config(d.chosen.protocol, d.fiso_by_hold, header(d)))
-    widths_table(d).to_csv(paths[1], index=False)
-    pd.DataFrame(d.by_release, columns=["release_time_s", "criterion"]).to_csv(paths[2], index=False)
-    paths[3].write_text("\n".join(summary_lines(d)) + "\n")
-    plot(widths_table(d), d.budget.target_cm_s, d.chosen.protocol.frequency, paths[4])
-    return paths
+    widths = widths_table(d)
+
+    def png(tmp: Path) -> None:  # a file object: savefig would read the format off the temporary name's .tmp
+        with open(tmp, "wb") as f:
+            plot(widths, d.budget.target_cm_s, d.chosen.protocol.frequency, f)
+
+    return write_files(out, {  # all renamed into place only once every one is written
+        "protocol.toml": lambda p: p.write_text(to_config(d.chosen.protocol, d.fiso_by_hold, header(d))),
+        "widths.csv": lambda p: widths.to_csv(p, index=False),
+        "search.csv": lambda p: pd.DataFrame(d.by_release, columns=["release_time_s", "criterion"]).to_csv(p, index=False),
+        "summary.txt": lambda p: p.write_text("\n".join(summary_lines(d)) + "\n"),
+        "design.png": png})

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from musclepipe.model.relations import THESIS_RELATIONS
-from musclepipe.pipeline.io import save_figure, write_atomic
+from musclepipe.pipeline.io import save_figure, write_outputs as write_files
 from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.fit import Z95, Identification
 
@@ -148,7 +148,6 @@ def plot(res: Identification, path: Path) -> None:
 def write_outputs(res: Identification, out: str | Path, detected: dict[str, float] | None = None) -> list[Path]:
     """Every file into ``out``; ``detected``: the release times found in the traces (trials.csv)."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     writers = {"fv.csv": lambda p: fv_table(res).to_csv(p, index=False),
                "parameters.csv": lambda p: parameter_table(res).to_csv(p, index=False),
                "correlation.csv": lambda p: correlation_table(res).to_csv(p),
@@ -156,7 +155,6 @@ def write_outputs(res: Identification, out: str | Path, detected: dict[str, floa
                "forms.csv": lambda p: forms_table(res).to_csv(p, index=False),
                "summary.txt": lambda p: p.write_text("\n".join(summary_lines(res)) + "\n"),
                "summary.json": lambda p: p.write_text(json.dumps(summary_json(res), indent=1) + "\n")}
-    for name, write in writers.items():
-        write_atomic(out / name, write)  # each file whole or not at all
-    plot(res, out / "fit.png")  # save_figure: atomic too
-    return [out / name for name in (*writers, "fit.png")]
+    paths = write_files(out, writers)  # all renamed into place only once every one is written
+    plot(res, out / "fit.png")  # save_figure: atomic too (it names the format by the suffix, not a .tmp)
+    return [*paths, out / "fit.png"]
