@@ -67,13 +67,13 @@ def case_trials(case, protocol, seed, refine=TRUTH_SUBSTEPS, noise=True):
     return muscle, trials
 
 
-def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows):
+def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows, covariance="hac"):
     """One case on one protocol: the row of the cases table."""
     ok = ids = cov = 0
     err2, ratios, pcov, t0 = [], [], [], time.perf_counter()
     for seed in range(first, first + seeds):
         muscle, trials = case_trials(case, protocol, seed)
-        res = identify_forms(trials, None, fv_form, starts=starts, seed=seed)
+        res = identify_forms(trials, None, fv_form, starts=starts, seed=seed, covariance=covariance)
         ok += res.fits
         truth = muscle.ratio_at(res.nodes)
         for v, r, sd, idf, t in zip(res.nodes, res.ratios, res.ratio_sd, res.identified, truth):
@@ -82,7 +82,7 @@ def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows):
                 cov += abs(r - t) <= Z95 * sd
                 err2.append((r - t) ** 2)
                 csv_rows.append({"case": case, "protocol": name, "seed": seed, "form": res.form,
-                                 "velocity_cm_s": v, "error": r - t, "sd": sd, "covered": abs(r - t) <= Z95 * sd})
+                                 "covariance": covariance, "velocity_cm_s": v, "error": r - t, "sd": sd, "covered": abs(r - t) <= Z95 * sd})
         nf = len(res.names) - len(res.prior.free) - 1
         d_hac, d_iid = np.diag(res.cov)[nf:], np.diag(res.cov_iid)[nf:]
         ratios.append(float(np.median(np.sqrt(d_hac / d_iid))))
@@ -153,7 +153,8 @@ def cases_main(args) -> None:
     rows, csv_rows = [], []
     for case in cases:
         for name, protocol in protocols:
-            rows.append(run_case(case, protocol, name, args.seeds, args.first, args.starts, args.fv_form, csv_rows))
+            rows.append(run_case(case, protocol, name, args.seeds, args.first, args.starts, args.fv_form, csv_rows,
+                                 args.covariance))
             if args.csv:
                 pd.DataFrame(csv_rows).to_csv(args.csv, index=False)
     print(f"\n| case | protocol | seeds | fit_ok | identified nodes (v != 0) | coverage | rms error (fv(0)) | "
@@ -218,6 +219,7 @@ def main() -> None:
     ap.add_argument("--from-csv", default=None, help="only print the per-node summary of a --csv file written before")
     ap.add_argument("--cases", default=None, help=f"comma-separated, of {', '.join(CASES)} (module doc)")
     ap.add_argument("--protocols", default="thesis,designed", help="with --cases: thesis, designed or both")
+    ap.add_argument("--covariance", default="hac", help="with --cases: hac, prewhitened or iid (identify's --covariance)")
     ap.add_argument("--fv-form", default=None, help="with --cases: table, hill, spline or auto (default table)")
     ap.add_argument("--discretisation", action="store_true", help="with --cases: the data's RK4 error only")
     ap.add_argument("--figure", default=None, help="write the error/sd figure of the --figure-from CSVs (--csv of --cases runs)")

@@ -40,7 +40,7 @@ NOISE_FLOOR = 1e-9
 #: Stop when an iteration lowers the cost by less than FTOL of it: with ~N/2 = 8000 that is
 #: 0.08, far below a change the data could tell (a cost change of 0.5 is one sd of chi^2/2 ... 1).
 FTOL = 1e-5  # noise-free (simulated) data: whitening stays finite; the fit check then warns
-COVARIANCES = ("hac", "iid")
+COVARIANCES = ("hac", "prewhitened", "iid")
 ON_BOUND = 0.005  # a parameter within 0.5 % of a bound (relative to the bound) is on it
 
 
@@ -245,7 +245,7 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     ``noise``: (length mm, force N) standard deviations; default estimated from the data
     (:mod:`musclepipe.studies.identify.noise`).  A node is ``identified`` when the fit check
     passes, it lies within the filtered CE velocities the fitted runs explore and its 95 %
-    half-width is <= ``max_halfwidth``.  ``covariance``: "hac" or "iid" (:mod:`.residuals`).
+    half-width is <= ``max_halfwidth``.  ``covariance``: "hac", "prewhitened" or "iid" (:mod:`.residuals`).
     A free parameter that ends within 0.5 % of a bound is refitted once with that bound widened
     ``prior_widen`` times (:func:`~musclepipe.studies.identify.prior.widened`; 1: never).
     ``velocities``: where fv/fv(0) is reported (cm/s; default the prior's nodes, i.e. the thesis
@@ -295,7 +295,10 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         acf += [(t.name, "length", a_l), (t.name, "force", a_f)]
         lags.append(rs.bandwidth(il.size, max(a_l[0], a_f[0])))
     cov_iid = _covariance(np.vstack([Jd, P]), np.ones(x.size, bool), max(1.0, ssr / max(1, N - p)))
-    cov = rs.sandwich(Jd, r, P, rows, lags) if covariance == "hac" else cov_iid
+    if covariance == "prewhitened":
+        cov, lags = rs.prewhitened_sandwich(Jd, r, P, rows)
+    else:
+        cov = rs.sandwich(Jd, r, P, rows, lags) if covariance == "hac" else cov_iid
     checks = fit_checks(trials, fw, r, given)
     nf = fw.n_fv
     nodes = np.asarray(prior.nodes(fw.frequency) if velocities is None else velocities, float)

@@ -15,6 +15,13 @@ from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify.fit import Z95, Identification
 
 
+
+def _covariance_note(res) -> str:
+    lags = ", ".join(map(str, res.lags))
+    return {"hac": f"  (sandwich, Newey-West meat per trial; lags {lags})",
+            "prewhitened": f"  (sandwich, AR(1)-prewhitened Newey-West meat per trial and sensor; lags {lags})"
+            }.get(res.covariance, "  (s^2 (J^T J)^-1)")
+
 def fv_table(res: Identification) -> pd.DataFrame:
     half = Z95 * res.ratio_sd
     return pd.DataFrame({"velocity_cm_s": res.nodes, "fv_ratio": res.ratios, "ci_low": res.ratios - half,
@@ -67,9 +74,7 @@ def summary_lines(res: Identification) -> list[str]:
              f"explored_filtered_velocity_cm_s = {res.vf_range[0]:.4g} .. {res.vf_range[1]:.4g}",
              f"identified_nodes_cm_s = {', '.join(f'{v:g}' for v in res.nodes[res.identified])}",
              f"start_costs = {', '.join(f'{c:.6g}' for c in res.starts)}",
-             f"covariance = {res.covariance}" + ("  (sandwich, Newey-West meat per trial; lags "
-                                                 f"{', '.join(map(str, res.lags))})" if res.covariance == "hac" else
-                                                 "  (s^2 (J^T J)^-1)"),
+             f"covariance = {res.covariance}" + _covariance_note(res),
              f"fit_ok = {str(res.fits).lower()}  (each z <= {rs.Z_MISFIT:.3g})"]
     for c in res.checks:
         lines.append(f"fit_check {c.channel}: noise lag-1 autocorrelation {c.noise_rho:.3f}; variance {c.mean_square:.4f} "

@@ -108,6 +108,64 @@ def sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray, trial_rows: list[tuple
     return cov
 
 
+def _hac_meat(K: np.ndarray, u: np.ndarray, L: int) -> np.ndarray:
+    """sum_{|l| <= L} (1 - |l| / (L + 1)) gamma_l sum_t K_t K_{t-l}^T, gamma_l the autocovariances of u."""
+    n = u.size
+    M = float(u @ u) / n * (K.T @ K)
+    for l in range(1, min(L, n - 1) + 1):
+        G = K[l:].T @ K[:-l]
+        M += (1 - l / (L + 1)) * float(u[l:] @ u[:-l]) / n * (G + G.T)
+    return M
+
+
+def ar1_prewhiten(r: np.ndarray, J: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u, K) = (D r, D^-T J) for the Prais-Winsten AR(1) filter D (rows u_0 = sqrt(1 - rho^2) r_0,
+    u_t = r_t - rho r_{t-1}): then J^T Cov(r) J = K^T Cov(u) K for any Cov, and Cov(u) is
+    sigma_u^2 I when r is AR(1) with coefficient rho."""
+    from scipy.signal import lfilter
+
+    d0 = np.sqrt(1.0 - rho * rho)
+    u = np.array(r, dtype=float)
+    u[1:] -= rho * r[:-1]
+    u[0] *= d0
+    K = lfilter([1.0], [1.0, -rho], J[::-1], axis=0)[::-1].copy()  # K_t = J_t + rho K_{t+1}
+    K[0] /= d0
+    return u, K
+
+
+def prewhitened_sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray,
+                         trial_rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, list[int]]:
+    """The sandwich with an AR(1)-prewhitened Newey-West meat (Andrews and Monahan 1992), per
+    trial and sensor: rho the series' lag-1 residual autocorrelation (|rho| <= RHO_MAX),
+    u = D r its innovations (D the Prais-Winsten AR(1) filter: u_0 = sqrt(1 - rho^2) r_0,
+    u_t = r_t - rho r_{t-1}), K = D^-T J (K_t = J_t + rho K_{t+1}, K_0 divided by
+    sqrt(1 - rho^2)), and the meat K^T Cov(u) K by :func:`bandwidth`'s Bartlett window on u.
+    Under AR(1) noise J^T Cov(r) J = K^T Cov(u) K exactly and u is white, so the window is short
+    and its taper and truncation cost nothing; correlation that is not AR(1) is left in u, where
+    the window still sees it.  Returns (covariance, the window's lags per trial)."""
+    A = J.T @ J + P.T @ P
+    active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
+    Ai = _pinv_active(A, active)
+    Ai0 = np.nan_to_num(Ai)
+    M = P.T @ P
+    lags = []
+    for rows in trial_rows:
+        L_trial = 0
+        for idx in rows:
+            Jc, rc = J[idx], r[idx]
+            rho = float(np.clip(autocorrelation(rc, (1,))[0], -RHO_MAX, RHO_MAX))
+            u, K = ar1_prewhiten(rc, Jc, rho)
+            # the window of the residuals themselves: correlation the AR(1) does not take (a
+            # boxcar's, ending at its length) is left in u at those lags
+            L = bandwidth(rc.size, max(0.0, rho, float(autocorrelation(u, (1,))[0])))
+            L_trial = max(L_trial, L)
+            M += _hac_meat(K, u, L)
+        lags.append(L_trial)
+    cov = Ai0 @ M @ Ai0
+    cov[~np.isfinite(Ai)] = np.nan
+    return cov, lags
+
+
 def ar1_mean_var(B: int, rho: float) -> float:
     """Variance of the mean of B consecutive samples of a unit-variance AR(1)."""
     k = np.arange(1, B)
