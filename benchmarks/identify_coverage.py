@@ -157,14 +157,27 @@ def cases_main(args) -> None:
                                  args.covariance))
             if args.csv:
                 pd.DataFrame(csv_rows).to_csv(args.csv, index=False)
-    print(f"\n| case | protocol | seeds | fit_ok | identified nodes (v != 0) | coverage | rms error (fv(0)) | "
+    print(f"\n| case | protocol | seeds | fit_ok | identified nodes (v != 0) | coverage (95 % CI) | rms error (fv(0)) | "
           f"HAC/iid sd, parameters | parameter coverage | seconds |\n|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        covered = int(round(r["coverage"] * r["identified"])) if r["identified"] else 0
+        lo, hi = clopper_pearson(covered, r["identified"])
         print(f"| {r['case']} | {r['protocol']} | {r['seeds']} | {r['fit_ok']}/{r['seeds']} | {r['identified']} | "
-              f"{r['coverage']:.1%} | {r['rms']:.2e} | {r['hac_iid']:.2f} | {r['param_coverage']:.1%} | "
-              f"{r['seconds']:.0f} |")
+              f"{covered}/{r['identified']} ({lo:.0%}-{hi:.0%}) | {r['rms']:.2e} | {r['hac_iid']:.2f} | "
+              f"{r['param_coverage']:.1%} | {r['seconds']:.0f} |")
 
 
+
+
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of a coverage seen k times in n: what 20 seeds can
+    say about it."""
+    from scipy.stats import beta
+
+    if n == 0:
+        return float("nan"), float("nan")
+    a = (1 - level) / 2
+    return (float(beta.ppf(a, k, n - k + 1)) if k else 0.0, float(beta.ppf(1 - a, k + 1, n - k)) if k < n else 1.0)
 
 
 def designed_protocol(path):
