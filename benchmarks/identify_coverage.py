@@ -67,7 +67,7 @@ def case_trials(case, protocol, seed, refine=TRUTH_SUBSTEPS, noise=True):
     return muscle, trials
 
 
-def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows, covariance="hac"):
+def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows, covariance="prewhitened"):
     """One case on one protocol: the row of the cases table."""
     ok = ids = cov = 0
     err2, ratios, pcov, t0 = [], [], [], time.perf_counter()
@@ -232,7 +232,7 @@ def main() -> None:
     ap.add_argument("--from-csv", default=None, help="only print the per-node summary of a --csv file written before")
     ap.add_argument("--cases", default=None, help=f"comma-separated, of {', '.join(CASES)} (module doc)")
     ap.add_argument("--protocols", default="thesis,designed", help="with --cases: thesis, designed or both")
-    ap.add_argument("--covariance", default="hac", help="with --cases: hac, prewhitened or iid (identify's --covariance)")
+    ap.add_argument("--covariance", default="prewhitened", help="with --cases: prewhitened, hac or iid (identify's --covariance)")
     ap.add_argument("--fv-form", default=None, help="with --cases: table, hill, spline or auto (default table)")
     ap.add_argument("--discretisation", action="store_true", help="with --cases: the data's RK4 error only")
     ap.add_argument("--figure", default=None, help="write the error/sd figure of the --figure-from CSVs (--csv of --cases runs)")

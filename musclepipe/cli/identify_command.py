@@ -29,7 +29,7 @@ def identify(
     starts: int = typer.Option(2, "--starts", help="multi-start: the prior's nominal point and STARTS-1 random points"),
     fv_form: Optional[str] = typer.Option(None, "--fv-form", help="table, hill, spline or auto (default: the prior's, else table)"),
     velocities: Optional[str] = typer.Option(None, "--velocities", help="comma-separated velocities (cm/s) for fv.csv (default: the thesis table's nodes)"),
-    covariance: str = typer.Option("hac", "--covariance", help="hac (sandwich, Newey-West per trial), prewhitened (the same after an AR(1) filter per trial and sensor) or iid (s^2 (J^T J)^-1)"),
+    covariance: str = typer.Option("prewhitened", "--covariance", help="prewhitened (sandwich, Newey-West per trial and sensor after an AR(1) filter), hac (Newey-West alone) or iid (s^2 (J^T J)^-1)"),
     prior_widen: float = typer.Option(4.0, "--prior-widen", help="a parameter ending on a prior bound is refitted with that bound this many times as far out (1: never)"),
     strict: bool = typer.Option(False, "--strict", help="exit 3 when the fit check fails (the files are written)"),
 ) -> None:

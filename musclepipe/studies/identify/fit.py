@@ -6,7 +6,8 @@ The cost is sum over trials and samples of ((sim - data) / sigma)^2 for the tota
 the tendon force (:mod:`musclepipe.studies.identify.forward`), minimised by
 :func:`scipy.optimize.least_squares` (trust-region reflective, inside the prior's bounds) from
 the prior's nominal point and from ``starts - 1`` points drawn uniformly in the bounds.  The
-covariance (:mod:`.residuals`) is a sandwich with a Newey-West meat per trial (``"hac"``) or
+covariance (:mod:`.residuals`) is a sandwich with a Newey-West meat per trial and sensor after
+an AR(1) prewhitening (``"prewhitened"``, the default), without it (``"hac"``), or
 s^2 (J^T J)^-1 (``"iid"``), on the unknowns the data reach, J the whitened Jacobian at the
 optimum.  The fit check (:mod:`.residuals`) compares the residuals with the noise measured on
 samples the fit does not need; when it fails no node is claimed identified.
@@ -68,7 +69,7 @@ class Identification:
     starts: list[float]  # cost of every start
     seconds: float
     evaluations: int
-    covariance: str = "hac"
+    covariance: str = "prewhitened"
     #: per trial and channel ("length", "force"): residual autocorrelation at residuals.LAGS
     acf: list[tuple[str, str, np.ndarray]] = ()
     lags: list[int] = ()  # Newey-West bandwidth per trial
@@ -239,7 +240,7 @@ def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
 
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
              starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH,
-             covariance: str = "hac", prior_widen: float = 4.0, velocities=None) -> Identification:
+             covariance: str = "prewhitened", prior_widen: float = 4.0, velocities=None) -> Identification:
     """fv/fv(0), the force scale and the free parameters from quick-release trials (module doc).
 
     ``noise``: (length mm, force N) standard deviations; default estimated from the data
