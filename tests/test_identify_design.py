@@ -260,7 +260,8 @@ def test_hill_form_recovers_a_hidden_hill_curve(designed_fits):
 
 @pytest.mark.parametrize("text, words", [
     ('[fv]\nform = "hyperbola"\n', "fv form 'hyperbola' is not one of nodes, table, hill, spline"),
-    ('[fv]\nform = "hill"\nshape = 2\n', "[fv] takes form and velocity_cm_s"),
+    ('[fv]\nform = "hill"\nshape = 2\n', "[fv] takes form, velocity_cm_s and knots_cm_s"),
+    ('[fv]\nform = "spline"\nknots_cm_s = [0, 2, 4]\n', "knots_cm_s must increase strictly, include 0 and a knot on each"),
     ('[fv]\nform = "hill"\nvelocity_cm_s = [-5, 5, 10]\n', "must increase strictly and include 0"),
 ])
 def test_hill_prior_errors_one_line(tmp_path, text, words):

@@ -14,6 +14,7 @@ samples the fit does not need; when it fails no node is claimed identified.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +25,7 @@ from scipy import optimize, stats
 
 from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify import residuals as rs
+from musclepipe.studies.identify import splinecv
 from musclepipe.studies.identify.forward import Forward, Simulated
 from musclepipe.studies.identify.fvform import HillForm, NodeForm
 from musclepipe.studies.identify.prior import Prior, default_prior, widened
@@ -80,6 +82,9 @@ class Identification:
     #: every form tried (``--fv-form auto``) or the one fitted: name, unknowns, SSR, BIC, fit_ok, chosen
     forms: list[dict] = ()
     cov_iid: np.ndarray | None = None  # s^2 (J^T J)^-1 beside the HAC one, for comparison
+    reached: int | None = None  # unknowns the explored velocities reach (the BIC's k)
+    #: the spline form's candidates (:mod:`.splinecv`): knots, unknowns, SSR, score, chosen
+    spline_cv: list[dict] = ()
 
     @property
     def fits(self) -> bool:
@@ -88,7 +93,7 @@ class Identification:
     def score(self) -> dict:
         """The form's score (:mod:`.forms`): BIC = SSR + k ln N on the whitened residuals."""
         r = self.sim.residuals
-        k = int(np.sum(np.isfinite(np.diag(self.cov))))
+        k = int(np.sum(np.isfinite(np.diag(self.cov)))) if self.reached is None else self.reached
         ssr = float(r @ r)
         return {"form": self.form, "unknowns": k, "samples": int(r.size), "ssr": ssr,
                 "bic": ssr + k * float(np.log(r.size)), "residual_to_noise": self.ratio_to_noise,
@@ -210,6 +215,56 @@ def _fit(trials, prior, sig, starts, seed, max_nfev, x_start=None):
     return fw, best.x.copy(), [c for _, c, _ in done]
 
 
+def _at_bound(fw: Forward, x: np.ndarray) -> np.ndarray:
+    tol = 1e-6 * np.maximum(1.0, np.maximum(np.abs(fw.lower), np.abs(fw.upper)))
+    return (x - fw.lower <= tol) | (fw.upper - x <= tol)
+
+
+def _fit_spline(trials, prior, sig, starts, seed, max_nfev):
+    """The spline form with its knots chosen by leave-one-trial-out cross-validation
+    (:mod:`.splinecv`): a staged, multi-start fit of the coarsest candidate over the velocities
+    the prior's muscle explores; then every candidate over the velocities that fit explores, each
+    from the one before's curve, over the whole record; the lowest score kept, its fit solved once
+    more from where it ended.  Returns what :func:`_fit` does, the prior with the chosen knots,
+    and every candidate's record."""
+    nodes = prior.nodes(trials[0].frequency_hz)
+    pilot = Forward(trials, dataclasses.replace(prior, knots_cm_s=tuple(nodes)), sig)
+    lo, hi = splinecv.shared_range(pilot.evaluate(pilot.x0).vf_ranges)
+    first = dataclasses.replace(prior, knots_cm_s=splinecv.candidate_knots(lo, hi, nodes)[0])
+    fw, x, costs = _fit(trials, first, sig, starts, seed, max_nfev)
+    fw.set_window(None)
+    sim = fw.evaluate(x)
+    lo, hi = splinecv.shared_range(sim.vf_ranges)
+    calls = fw.calls + pilot.calls
+    fits = []
+    for knots in splinecv.candidate_knots(lo, hi, nodes):
+        pr = dataclasses.replace(prior, knots_cm_s=knots)
+        fk = Forward(trials, pr, sig)  # the whole record
+        x0 = np.concatenate([fk.form.steps(fw.form.at(x[:fw.n_fv], fk.form.knots)), x[fw.n_fv:]])
+        res = _solve(fk, np.clip(x0, fk.lower, fk.upper), max_nfev)
+        calls += fk.calls
+        nd = res.fun.size - fk.n_fv  # the data's rows, then the prior's
+        s = splinecv.loto(res.jac[:nd], res.fun[:nd], res.jac[nd:], res.fun[nd:], _rows(fk), _at_bound(fk, res.x))
+        fits.append((pr, fk, res, s))
+        fw, x = fk, res.x.copy()
+    counted = splinecv.scored(sim.vf_ranges)
+    best, diffs = splinecv.choose([f[3] for f in fits], counted)
+    records = []
+    for i, ((pr, fk, res, s), (d, se)) in enumerate(zip(fits, diffs)):
+        nd = res.fun.size - fk.n_fv
+        records.append({"knots": splinecv.inside_count(pr.knots_cm_s, lo, hi), "knots_cm_s": list(pr.knots_cm_s),
+                        "unknowns": int(fk.active(res.x, fk.evaluate(res.x).vf_range).sum()),
+                        "ssr": float(res.fun[:nd] @ res.fun[:nd]), "loto_cv": float(np.sum(s[counted])),
+                        "trials_scored": int(counted.sum()),
+                        "cv_minus_chosen": d, "cv_minus_chosen_se": se, "chosen": i == best})
+    pr, fk, res, _ = fits[best]
+    # a trust region that shrank on the way can stop short of the optimum (ftol): once more
+    again = _solve(fk, res.x, max_nfev)
+    x = (again if again.cost < res.cost else res).x.copy()
+    fk.calls += calls
+    return fk, x, costs, pr, records
+
+
 def _form_parameters(fw: Forward, x: np.ndarray, cov: np.ndarray) -> dict[str, tuple[float, float, float]]:
     """A continuous form's own parameters, (estimate, sd, nan: no thesis value): the hill form's
     four unknowns and a/F0, b (sd by the delta method); none for the table and the spline."""
@@ -259,7 +314,11 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     given = noise is not None
     sig = tuple(float(s) for s in (noise if given else noise_mod.estimate(trials)))
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
-    fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
+    spline_cv = []
+    if prior.form == "spline" and prior.knots_cm_s is None:
+        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev)
+    else:
+        fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
     calls = fw.calls
     notes = []
     hit = {k: v for k, v in _on_bound(fw, x).items() if any(v) and k != "force_scale"}
@@ -287,6 +346,8 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     P = fw.prior_jacobian()
     r = sim.residuals
     N, p = r.size, int(active.sum())
+    for c in spline_cv:  # the chosen candidate's unknowns as finally fitted (the BIC's k)
+        c["unknowns"] = p if c["chosen"] else c["unknowns"]
     ssr = float(r @ r)
     rows = _rows(fw)
     acf, lags = [], []
@@ -326,4 +387,4 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
                           sim.vf_range,
                           sig, given, float(np.sqrt(ssr / N)), (by[0], by[1]), sim, trials, prior, params, costs,
                           time.perf_counter() - t0, fw.calls, covariance, acf, lags, checks, bounds, on_bound,
-                          notes, "table" if prior.form == "nodes" else prior.form, (), cov_iid)
+                          notes, "table" if prior.form == "nodes" else prior.form, (), cov_iid, p, spline_cv)

@@ -54,7 +54,7 @@ class Forward:
         self.fl = THESIS_RELATIONS.fl[f]
         start = THESIS_RELATIONS.fv.get(f, THESIS_RELATIONS.fv[100])
         self.fv0 = float(THESIS_RELATIONS.fv_factor(f, 0.0)) if f in THESIS_RELATIONS.fv else 1.0
-        self.form = make_form(prior.form, prior.nodes(f), start)
+        self.form = make_form(prior.form, prior.nodes(f), start, prior.knots_cm_s)
         self.n_fv = len(self.form.x0)
         self.free = prior.free
         self.names = (*self.form.names, "force_scale", *(p.name for p in self.free))

@@ -7,9 +7,10 @@ with four unknowns, fv/fv(0) = (1 - v/vmax) / (1 + v/(k vmax)) for shortening (H
 v > 0; k = a/F0, b = k vmax) and fecc - (fecc - 1) / (1 - v/ve) for lengthening (a saturating
 eccentric branch, FitzHugh 1977 / Katz 1939: 1 at v = 0, the plateau fecc far out), given to the
 simulator as a dense table (:func:`dense_grid`: 0.05 cm/s near 0, where it bends most, to 1 cm/s
-beyond 22 cm/s).  ``spline``: a monotone decreasing cubic (PCHIP, Fritsch-Carlson) through knots
-at the thesis's nodes and their midpoints within 22 cm/s, parametrised by the non-negative steps
-between knots (so decreasing by construction), also given as a dense table.  fv(0) itself is not
+beyond 22 cm/s).  ``spline``: a monotone decreasing cubic (PCHIP, Fritsch-Carlson) through knots, one on
+each side of v = 0 (the curve may bend there), parametrised by the non-negative steps between
+knots (so decreasing by construction), also given as a dense table; its knots are chosen by
+cross-validation (:mod:`.splinecv`) unless given.  fv(0) itself is not
 identifiable apart from the gain and the fl scale (gain x fl scale is an exact degeneracy); one
 force scale carries it.  Every form evaluates fv/fv(0) at any velocities (:meth:`at`) for
 fv.csv.
@@ -146,29 +147,48 @@ class HillForm(_Form):
 
 
 def spline_knots(nodes) -> np.ndarray:
-    """The nodes and, within 22 cm/s, their midpoints."""
+    """The nodes and, within 22 cm/s, their midpoints (a fixed knot set; :mod:`.splinecv` chooses
+    one by cross-validation instead when none is given)."""
     x = np.asarray(nodes, float)
     mid = 0.5 * (x[1:] + x[:-1])
     return np.sort(np.concatenate([x, mid[np.abs(mid) <= 22.0]]))
 
 
 class SplineForm(_Form):
-    """A monotone decreasing PCHIP through knots (module doc); the unknowns are the steps
-    between consecutive knots, outward from v = 0 on each side (all >= 0)."""
+    """A monotone decreasing PCHIP through knots (module doc; ``knots`` default
+    :func:`spline_knots` of the nodes, 0 always among them); the unknowns are the steps between
+    consecutive knots, outward from v = 0 on each side (all >= 0)."""
 
-    def __init__(self, nodes, start_table):
-        self.knots = spline_knots(nodes)
+    def __init__(self, nodes, start_table, knots=None):
+        k = spline_knots(nodes) if knots is None else np.unique(np.concatenate([np.asarray(knots, float), [0.0]]))
+        self.knots = k
         self.zero = int(np.flatnonzero(self.knots == 0.0)[0])
         self.nodes = dense_grid()
         x, y = start_table
-        r = interp_extrap(x, y, self.knots) / float(interp_extrap(x, y, 0.0))
-        r = np.minimum.accumulate(r)  # a start table that is not monotone: made so
-        steps = np.concatenate([(r[:self.zero] - r[1:self.zero + 1])[::-1], r[self.zero:-1] - r[self.zero + 1:]])
-        self.x0 = np.clip(steps, *STEP_BOUNDS)
+        self.x0 = self.steps(interp_extrap(x, y, self.knots) / float(interp_extrap(x, y, 0.0)))
         self.lower = np.full(self.x0.size, STEP_BOUNDS[0])
         self.upper = np.full(self.x0.size, STEP_BOUNDS[1])
         self.names = tuple(f"step@{v:g}" for v in np.concatenate([self.knots[:self.zero][::-1],
                                                                    self.knots[self.zero + 1:]]))
+
+    def steps(self, r: np.ndarray) -> np.ndarray:
+        """The unknowns whose knot values are ``r`` (fv/fv(0) at the knots; one that is not
+        monotone is made so)."""
+        r = np.minimum.accumulate(np.asarray(r, float) / r[self.zero])
+        z = self.zero
+        steps = np.concatenate([(r[:z] - r[1:z + 1])[::-1], r[z:-1] - r[z + 1:]])
+        return np.clip(steps, *STEP_BOUNDS)
+
+    def support(self, vmin: float, vmax: float) -> np.ndarray:
+        """Which steps the filtered velocities in [vmin, vmax] depend on.  PCHIP's curve between
+        knots m and m + 1 reads the values at knots m - 1 ... m + 2 of its own side of 0; a step
+        outward of knot q moves every value beyond q: so the step ending at knot z + 1 + i
+        (shortening side) reaches the data when they pass knot max(z, z + i - 1), the one ending
+        at z - 1 - i (lengthening) when they pass knot min(z, z - i + 1)."""
+        k, z = self.knots, self.zero
+        neg = [vmin < k[min(z - i + 1, z)] for i in range(z)]
+        pos = [vmax > k[max(z + i - 1, z)] for i in range(k.size - 1 - z)]
+        return np.array(neg + pos, bool)
 
     def knot_values(self, u: np.ndarray) -> np.ndarray:
         z = self.zero
@@ -177,18 +197,27 @@ class SplineForm(_Form):
         return np.concatenate([neg[::-1], [1.0], pos])
 
     def at(self, u: np.ndarray, v) -> np.ndarray:
+        """fv/fv(0) at v: a PCHIP on each side of 0, so the curve may bend at 0 (a muscle's slope
+        there differs between lengthening and shortening: Katz 1939), linear beyond the end knots."""
         from scipy.interpolate import PchipInterpolator
 
-        k, y = self.knots, self.knot_values(u)
-        f = PchipInterpolator(k, y, extrapolate=False)
+        k, y, z = self.knots, self.knot_values(u), self.zero
         v = np.asarray(v, float)
-        d = f.derivative()
-        out = f(np.clip(v, k[0], k[-1]))
-        return np.where(v < k[0], y[0] + (v - k[0]) * d(k[0]), np.where(v > k[-1], y[-1] + (v - k[-1]) * d(k[-1]), out))
+        out = np.empty(v.shape)
+        for side, kk, yy in ((v < 0, k[:z + 1], y[:z + 1]), (v >= 0, k[z:], y[z:])):
+            f = PchipInterpolator(kk, yy, extrapolate=False)
+            d = f.derivative()
+            w = v[side]
+            out[side] = np.where(w < kk[0], yy[0] + (w - kk[0]) * d(kk[0]),
+                                 np.where(w > kk[-1], yy[-1] + (w - kk[-1]) * d(kk[-1]), f(np.clip(w, kk[0], kk[-1]))))
+        return out
 
     def ratios(self, u: np.ndarray) -> np.ndarray:
         return self.at(u, self.nodes)
 
 
-def make_form(form: str, nodes, start_table):
-    return {"hill": HillForm, "spline": SplineForm}.get(form, NodeForm)(nodes, start_table)
+def make_form(form: str, nodes, start_table, knots=None):
+    """The form's object; ``knots``: the spline's (None: :func:`spline_knots`)."""
+    if form == "spline":
+        return SplineForm(nodes, start_table, knots)
+    return {"hill": HillForm}.get(form, NodeForm)(nodes, start_table)

@@ -54,12 +54,27 @@ def forms_table(res: Identification) -> pd.DataFrame:
     return pd.DataFrame(list(res.forms) or [res.score()], columns=cols)
 
 
+def spline_lines(res: Identification) -> list[str]:
+    """The spline form's knots and every candidate's cross-validation score (:mod:`.splinecv`)."""
+    if not res.spline_cv:
+        return []
+    chosen = next(c for c in res.spline_cv if c["chosen"])
+    lines = [f"spline_knots_cm_s = {', '.join(f'{v:g}' for v in chosen['knots_cm_s'])}  (chosen by leave-one-trial-out "
+             "prediction error, the lowest)"]
+    for c in res.spline_cv:
+        lines.append(f"spline_cv: {c['knots']} knots in the explored range, {c['unknowns']} unknowns reached: SSR "
+                     f"{c['ssr']:.6g}, leave-one-trial-out {c['loto_cv']:.6g} ({c['cv_minus_chosen']:+.4g} +- "
+                     f"{c['cv_minus_chosen_se']:.3g} against the chosen)" + ("  chosen" if c["chosen"] else ""))
+    return lines
+
+
 def summary_lines(res: Identification) -> list[str]:
     src = "given" if res.noise_given else "estimated from the hold"
     lines = [f"frequency_hz = {res.frequency}",
              f"trials = {len(res.trials)}",
              f"fv_form = {res.form}" + (f"  (auto, by BIC among {', '.join(f['form'] for f in res.forms)})"
                                         if len(res.forms) > 1 else ""),
+             *spline_lines(res),
              f"noise_length_mm = {res.noise[0]:.6g}  ({src})",
              f"noise_force_N = {res.noise[1]:.6g}  ({src})",
              f"residual_to_noise = {res.ratio_to_noise:.4f}  (length {res.ratio_by_signal[0]:.4f}, "
@@ -88,6 +103,7 @@ def summary_json(res: Identification) -> dict:
     """The machine-readable summary: fit_ok, the fit check, the autocorrelations, the bounds."""
     return {"frequency_hz": res.frequency, "trials": len(res.trials), "fit_ok": bool(res.fits), "fv_form": res.form,
             "forms": list(res.forms) or [res.score()],
+            **({"spline_cv": list(res.spline_cv)} if res.spline_cv else {}),
             "covariance": res.covariance, "newey_west_lags": [int(v) for v in res.lags],
             "noise_length_mm": res.noise[0], "noise_force_N": res.noise[1], "noise_given": res.noise_given,
             "residual_to_noise": res.ratio_to_noise,

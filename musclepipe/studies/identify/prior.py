@@ -16,10 +16,12 @@ nodes (§4.3.2.2).  PRIORS.toml::
     [fv]
     form = "table"               # or "hill" (a Hill curve, an eccentric branch), "spline"; "nodes" = "table"
     velocity_cm_s = [-11, -5.5, 0, 5.5, 11, 22]   # the nodes (default: the thesis table's)
+    knots_cm_s = [-5.5, 0, 2, 4, 8, 16.5]         # the spline's knots (default: cross-validated)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -52,6 +54,8 @@ class Prior:
     fixed: Mapping[str, float] = field(default_factory=dict)
     form: str = "nodes"
     nodes_cm_s: tuple[float, ...] | None = None  # None: the thesis table's nodes at the frequency
+    #: the spline form's knots (cm/s); None: chosen by cross-validation (:mod:`.splinecv`)
+    knots_cm_s: tuple[float, ...] | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "fixed", MappingProxyType(dict(self.fixed)))
@@ -130,8 +134,8 @@ def load_prior(path: str | Path) -> Prior:
     else:
         free_t = tuple(_free(n, values[n], where=where) for n in DEFAULT_FREE if n not in fixed)
     fv = dict(data.get("fv", {}))
-    if set(fv) - {"form", "velocity_cm_s"}:
-        raise InputError(f"{where}: [fv] takes form and velocity_cm_s")
+    if set(fv) - {"form", "velocity_cm_s", "knots_cm_s"}:
+        raise InputError(f"{where}: [fv] takes form, velocity_cm_s and knots_cm_s")
     form = fv.get("form", "nodes")
     if form not in FORMS:
         raise InputError(f"{where}: fv form {form!r} is not one of {', '.join(FORMS)}")
@@ -142,7 +146,14 @@ def load_prior(path: str | Path) -> Prior:
         nodes = tuple(_number(where, "fv velocity_cm_s", v) for v in nodes)
         if any(b <= a for a, b in zip(nodes, nodes[1:])) or 0.0 not in nodes:
             raise InputError(f"{where}: fv velocity_cm_s must increase strictly and include 0")
-    return Prior(free_t, fixed, form, nodes)
+    knots = fv.get("knots_cm_s")
+    if knots is not None:
+        if not isinstance(knots, list) or len(knots) < 3:
+            raise InputError(f"{where}: fv knots_cm_s must be a list of at least 3 numbers")
+        knots = tuple(_number(where, "fv knots_cm_s", v) for v in knots)
+        if any(b <= a for a, b in zip(knots, knots[1:])) or 0.0 not in knots or min(knots) >= 0 or max(knots) <= 0:
+            raise InputError(f"{where}: fv knots_cm_s must increase strictly, include 0 and a knot on each side of it")
+    return Prior(free_t, fixed, form, nodes, knots)
 
 
 def widened(prior: Prior, sides: Mapping[str, str], factor: float) -> tuple[Prior, list[str]]:
@@ -166,4 +177,4 @@ def widened(prior: Prior, sides: Mapping[str, str], factor: float) -> tuple[Prio
                 new = max(new, 0.0)
         free.append(Free(f.name, f.nominal, new if side == "low" else f.low, new if side == "high" else f.high))
         notes.append(f"{f.name} ended on its {side} bound {old:.6g}: bound widened {factor:g} x to {new:.6g}")
-    return Prior(tuple(free), prior.fixed, prior.form, prior.nodes_cm_s), notes
+    return dataclasses.replace(prior, free=tuple(free)), notes
