@@ -220,12 +220,12 @@ def _at_bound(fw: Forward, x: np.ndarray) -> np.ndarray:
     return (x - fw.lower <= tol) | (fw.upper - x <= tol)
 
 
-def _fit_spline(trials, prior, sig, starts, seed, max_nfev):
+def _fit_spline(trials, prior, sig, starts, seed, max_nfev, given):
     """The spline form with its knots chosen by leave-one-trial-out cross-validation
     (:mod:`.splinecv`): a staged, multi-start fit of the coarsest candidate over the velocities
     the prior's muscle explores; then every candidate over the velocities that fit explores, each
-    from the one before's curve, over the whole record; the lowest score kept, its fit solved once
-    more from where it ended.  Returns what :func:`_fit` does, the prior with the chosen knots,
+    from the one before's curve, over the whole record; the lowest score among those that pass
+    the fit check kept (among all when none does), its fit solved once more from where it ended.  Returns what :func:`_fit` does, the prior with the chosen knots,
     and every candidate's record."""
     nodes = prior.nodes(trials[0].frequency_hz)
     pilot = Forward(trials, dataclasses.replace(prior, knots_cm_s=tuple(nodes)), sig)
@@ -245,19 +245,20 @@ def _fit_spline(trials, prior, sig, starts, seed, max_nfev):
         calls += fk.calls
         nd = res.fun.size - fk.n_fv  # the data's rows, then the prior's
         s = splinecv.loto(res.jac[:nd], res.fun[:nd], res.jac[nd:], res.fun[nd:], _rows(fk), _at_bound(fk, res.x))
-        fits.append((pr, fk, res, s))
+        ok = all(c.ok for c in fit_checks(trials, fk, res.fun[:nd], given))
+        fits.append((pr, fk, res, s, ok))
         fw, x = fk, res.x.copy()
     counted = splinecv.scored(sim.vf_ranges)
-    best, diffs = splinecv.choose([f[3] for f in fits], counted)
+    best, diffs = splinecv.choose([f[3] for f in fits], counted, [f[4] for f in fits])
     records = []
-    for i, ((pr, fk, res, s), (d, se)) in enumerate(zip(fits, diffs)):
+    for i, ((pr, fk, res, s, ok), (d, se)) in enumerate(zip(fits, diffs)):
         nd = res.fun.size - fk.n_fv
         records.append({"knots": splinecv.inside_count(pr.knots_cm_s, lo, hi), "knots_cm_s": list(pr.knots_cm_s),
                         "unknowns": int(fk.active(res.x, fk.evaluate(res.x).vf_range).sum()),
                         "ssr": float(res.fun[:nd] @ res.fun[:nd]), "loto_cv": float(np.sum(s[counted])),
                         "trials_scored": int(counted.sum()),
-                        "cv_minus_chosen": d, "cv_minus_chosen_se": se, "chosen": i == best})
-    pr, fk, res, _ = fits[best]
+                        "cv_minus_chosen": d, "cv_minus_chosen_se": se, "fit_ok": ok, "chosen": i == best})
+    pr, fk, res = fits[best][:3]
     # a trust region that shrank on the way can stop short of the optimum (ftol): once more
     again = _solve(fk, res.x, max_nfev)
     x = (again if again.cost < res.cost else res).x.copy()
@@ -316,7 +317,7 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
     spline_cv = []
     if prior.form == "spline" and prior.knots_cm_s is None:
-        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev)
+        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev, given)
     else:
         fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
     calls = fw.calls

@@ -59,12 +59,13 @@ def spline_lines(res: Identification) -> list[str]:
     if not res.spline_cv:
         return []
     chosen = next(c for c in res.spline_cv if c["chosen"])
-    lines = [f"spline_knots_cm_s = {', '.join(f'{v:g}' for v in chosen['knots_cm_s'])}  (chosen by leave-one-trial-out "
-             "prediction error, the lowest)"]
+    lines = [f"spline_knots_cm_s = {', '.join(f'{v:g}' for v in chosen['knots_cm_s'])}  (the lowest leave-one-trial-out "
+             "prediction error among the candidates that pass the fit check)"]
     for c in res.spline_cv:
         lines.append(f"spline_cv: {c['knots']} knots in the explored range, {c['unknowns']} unknowns reached: SSR "
                      f"{c['ssr']:.6g}, leave-one-trial-out {c['loto_cv']:.6g} ({c['cv_minus_chosen']:+.4g} +- "
-                     f"{c['cv_minus_chosen_se']:.3g} against the chosen)" + ("  chosen" if c["chosen"] else ""))
+                     f"{c['cv_minus_chosen_se']:.3g} against the chosen), fit check "
+                     f"{'passed' if c['fit_ok'] else 'failed'}" + ("  chosen" if c["chosen"] else ""))
     return lines
 
 

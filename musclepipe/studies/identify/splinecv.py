@@ -24,8 +24,12 @@ prior's rows P, g the whole gradient, ~0 at convergence), and e_-k = r_k + J_k (
 is (I - H_kk)^-1 r_k with H = J A^-1 J^T.  Unknowns on a bound (a flat step at 0) are held there.
 ``tests/test_identify_spline.py`` checks it against a real refit.
 
-**Choice.**  The candidate with the lowest score, not the smallest within one standard error of
-it: a spline too coarse for the muscle's fv biases the nodes by more than their intervals say
+**Choice.**  The candidate with the lowest score among those that pass the fit check
+(:mod:`.residuals`; among all when none does), as ``auto`` chooses among forms, and not the
+smallest within one standard error of it: with trials that each explore their own band of
+velocities (the thesis protocol's loads) a trial left out takes with it most of what pins the
+knots in its band, so the score is noisy and leans to few knots, and the fit check, which
+sees every sample, says when they are too few.  A spline too coarse for the muscle's fv biases the nodes by more than their intervals say
 (the intervals are the fitted form's), one too fine only widens the intervals, so the cheaper
 error is toward more knots.  Every candidate's knots, unknowns, SSR, score and its difference
 from the chosen one with that difference's standard error over trials go to summary.txt and
@@ -89,7 +93,7 @@ def scored(ranges, min_spacing: float = MIN_SPACING) -> np.ndarray:
 def inside_count(knots, vmin: float, vmax: float) -> int:
     """Knots within the explored velocities, v = 0 aside."""
     k = np.asarray(knots, float)
-    return int(np.sum((k >= vmin - 1e-9) & (k <= vmax + 1e-9) & (k != 0.0)))
+    return int(np.sum((k >= vmin - 1e-5) & (k <= vmax + 1e-5) & (k != 0.0)))
 
 
 def loto(J: np.ndarray, r: np.ndarray, P: np.ndarray, rp: np.ndarray, trial_rows, hold: np.ndarray) -> np.ndarray:
@@ -111,13 +115,15 @@ def loto(J: np.ndarray, r: np.ndarray, P: np.ndarray, rp: np.ndarray, trial_rows
     return np.array(out)
 
 
-def choose(scores: list[np.ndarray], counted: np.ndarray | None = None) -> tuple[int, list[tuple[float, float]]]:
-    """The candidate with the lowest score summed over the ``counted`` trials (default all); and
-    for every candidate (its score minus the chosen one's, that difference's standard error over
-    the counted trials)."""
+def choose(scores: list[np.ndarray], counted: np.ndarray | None = None,
+           fit_ok=None) -> tuple[int, list[tuple[float, float]]]:
+    """The candidate with the lowest score summed over the ``counted`` trials (default all) among
+    those whose ``fit_ok`` (default all; all when none is); and for every candidate (its score
+    minus the chosen one's, that difference's standard error over the counted trials)."""
     counted = np.ones(len(scores[0]), bool) if counted is None else np.asarray(counted, bool)
     totals = [float(np.sum(np.asarray(s)[counted])) for s in scores]
-    best = int(np.argmin(totals))
+    pool = [i for i, ok in enumerate(fit_ok if fit_ok is not None else [True] * len(scores)) if ok]
+    best = min(pool or range(len(scores)), key=lambda i: totals[i])
     diffs = []
     for s in scores:
         d = (np.asarray(s) - np.asarray(scores[best]))[counted]
