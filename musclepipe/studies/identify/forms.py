@@ -2,8 +2,9 @@
 
 ``auto`` fits every form and keeps the one with the lowest BIC among those that pass the fit
 check (all of them when none does): BIC = SSR + k ln N on the whitened residuals (with the noise
-levels known, -2 log L is the SSR up to a constant), k the unknowns the data reach, N the fitted
-samples.  BIC rather than leave-one-trial-out prediction error because it needs one fit per form
+levels known, -2 log L is the SSR up to a constant), k the unknowns the explored velocities
+reach (for the spline, those of the knots its cross-validation chose, :mod:`.splinecv`), N the
+fitted samples.  BIC rather than leave-one-trial-out prediction error because it needs one fit per form
 where leave-one-trial-out needs one per form and trial (7 x the time on the thesis protocol);
 its penalty, ln N ~ 10 a parameter, is far below what a form that cannot take the muscle's fv
 costs in SSR (hundreds at 1 um, 1 % noise), so the choice is made by the misfit, not the count.
