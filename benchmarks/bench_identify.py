@@ -39,10 +39,10 @@ def main() -> None:
         c0, t0 = time.process_time(), time.perf_counter()
         res = identify(trials, starts=args.starts, seed=seed)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        i = int(np.flatnonzero(res.nodes == 5.5)[0])
-        err = res.ratios[i] - muscle.ratios[i]
+        i = int(np.flatnonzero(res.fv.nodes == 5.5)[0])
+        err = res.fv.ratios[i] - muscle.ratios[i]
         print(f"| {seed} | {len(trials)} x {trials[0].time_s.size} | {args.starts} | {wall:.1f} | {cpu:.1f} | "
-              f"{res.evaluations} | {res.ratio_to_noise:.4f} | {err:+.2e} |")
+              f"{res.fitted.evaluations} | {res.check.ratio_to_noise:.4f} | {err:+.2e} |")
     print(f"\n{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end")
 
 

@@ -75,24 +75,25 @@ def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows):
         muscle, trials = case_trials(case, protocol, seed)
         res = identify_forms(trials, None, fv_form, starts=starts, seed=seed)
         ok += res.fits
-        truth = muscle.ratio_at(res.nodes)
-        for v, r, sd, idf, t in zip(res.nodes, res.ratios, res.ratio_sd, res.identified, truth):
+        truth = muscle.ratio_at(res.fv.nodes)
+        for v, r, sd, idf, t in zip(res.fv.nodes, res.fv.ratios, res.fv.sd, res.fv.identified, truth):
             if idf and v != 0:
                 ids += 1
                 cov += abs(r - t) <= Z95 * sd
                 err2.append((r - t) ** 2)
-                csv_rows.append({"case": case, "protocol": name, "seed": seed, "form": res.form,
+                csv_rows.append({"case": case, "protocol": name, "seed": seed, "form": res.fv.form,
                                  "velocity_cm_s": v, "error": r - t, "sd": sd, "covered": abs(r - t) <= Z95 * sd})
-        nf = len(res.names) - len(res.prior.free) - 1
-        d_hac, d_iid = np.diag(res.cov)[nf:], np.diag(res.cov_iid)[nf:]
+        nf = len(res.fitted.names) - len(res.outcome.prior.free) - 1
+        d_hac, d_iid = np.diag(res.uncertainty.cov)[nf:], np.diag(res.uncertainty.cov_iid)[nf:]
         ratios.append(float(np.median(np.sqrt(d_hac / d_iid))))
-        for f in res.prior.free:
-            est, sd, _ = res.parameters[f.name]
+        for f in res.outcome.prior.free:
+            est, sd, _ = res.outcome.parameters[f.name]
             pcov.append(abs(est - muscle.parameters[f.name]) <= Z95 * sd)
-        print(f"  {case} {name} seed {seed}: form {res.form}, fit_ok {res.fits}, identified "
-              f"{', '.join(f'{v:g}' for v in res.nodes[res.identified & (res.nodes != 0)])}, "
-              f"HAC/iid sd (parameters, median) {ratios[-1]:.2f}, on bound {[k for k, v in res.on_bound.items() if v]}, "
-              f"{res.seconds:.0f} s", flush=True)
+        print(f"  {case} {name} seed {seed}: form {res.fv.form}, fit_ok {res.fits}, identified "
+              f"{', '.join(f'{v:g}' for v in res.fv.nodes[res.fv.identified & (res.fv.nodes != 0)])}, "
+              f"HAC/iid sd (parameters, median) {ratios[-1]:.2f}, "
+              f"on bound {[k for k, v in res.outcome.on_bound.items() if v]}, "
+              f"{res.fitted.seconds:.0f} s", flush=True)
     return {"case": case, "protocol": name, "seeds": seeds, "fit_ok": ok, "identified": ids,
             "coverage": cov / ids if ids else float("nan"), "rms": float(np.sqrt(np.mean(err2))) if err2 else float("nan"),
             "hac_iid": float(np.median(ratios)), "param_coverage": float(np.mean(pcov)),
@@ -237,23 +238,23 @@ def main() -> None:
         trials = (thesis_trials(muscle, rng, refine=args.refine) if design is None else
                   protocol_trials(muscle, design, rng, refine=args.refine))
         res = identify(trials, starts=args.starts, seed=seed)
-        spans.append(identified_span(res.nodes, res.identified))
-        explored.append(res.vf_range)
-        rnr.append(res.ratio_to_noise)
+        spans.append(identified_span(res.fv.nodes, res.fv.identified))
+        explored.append(res.fv.explored)
+        rnr.append(res.check.ratio_to_noise)
         if design is None:  # the thesis protocol never reaches 22 cm/s: such a claim is a false one
-            far += int(np.sum(res.identified & (np.abs(res.nodes) >= 22)))
-        for v, r, sd, ok, t in zip(res.nodes, res.ratios, res.ratio_sd, res.identified, muscle.ratios):
+            far += int(np.sum(res.fv.identified & (np.abs(res.fv.nodes) >= 22)))
+        for v, r, sd, ok, t in zip(res.fv.nodes, res.fv.ratios, res.fv.sd, res.fv.identified, muscle.ratios):
             if ok and v != 0:
                 rows.append({"seed": seed, "velocity_cm_s": v, "error": r - t, "sd": sd,
                              "covered": abs(r - t) <= Z95 * sd})
         for name, truth in muscle.parameters.items():
-            est, sd, _ = res.parameters[name]
+            est, sd, _ = res.outcome.parameters[name]
             prow.append(abs(est - truth) <= Z95 * sd)
-        far += 0 if design is None else int(np.sum(res.identified & (res.nodes < res.vf_range[0])
-                                                    | res.identified & (res.nodes > res.vf_range[1])))
-        print(f"seed {seed}: residual/noise {res.ratio_to_noise:.4f}, explored {res.vf_range[0]:.3g} .. "
-              f"{res.vf_range[1]:.3g} cm/s, fv identified {spans[-1][0]:g} .. {spans[-1][1]:g} cm/s, "
-              f"{res.seconds:.0f} s", flush=True)
+        far += 0 if design is None else int(np.sum(res.fv.identified & (res.fv.nodes < res.fv.explored[0])
+                                                    | res.fv.identified & (res.fv.nodes > res.fv.explored[1])))
+        print(f"seed {seed}: residual/noise {res.check.ratio_to_noise:.4f}, explored {res.fv.explored[0]:.3g} .. "
+              f"{res.fv.explored[1]:.3g} cm/s, fv identified {spans[-1][0]:g} .. {spans[-1][1]:g} cm/s, "
+              f"{res.fitted.seconds:.0f} s", flush=True)
         if args.csv:  # after every seed: a long study cut short keeps what it measured
             pd.DataFrame(rows).to_csv(args.csv, index=False)
     df = pd.DataFrame(rows)

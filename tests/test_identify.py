@@ -108,12 +108,12 @@ def test_hidden_fv_within_2_percent_and_covered(hidden_cases):
         thesis = np.array(THESIS_RELATIONS.fv[100][1])  # fv(0) = 1 at 100 Hz
         moved = np.abs(truth - thesis) >= 0.05 * np.where(thesis == 0, 1.0, thesis) - 1e-12
         assert np.all(moved[np.array(muscle.nodes) != 0])  # the hidden fv is >= 5 % off the table
-        ok = res.identified & (res.nodes != 0)
+        ok = res.fv.identified & (res.fv.nodes != 0)
         assert ok.sum() >= 1  # the thesis protocol pins at least fv(5.5 cm/s)
-        errors += list(res.ratios[ok] - truth[ok])
-        sigmas += list(res.ratio_sd[ok])
+        errors += list(res.fv.ratios[ok] - truth[ok])
+        sigmas += list(res.fv.sd[ok])
         assert res.fits, res.warning()
-        assert not np.any(res.identified & (np.abs(res.nodes) >= 22))
+        assert not np.any(res.fv.identified & (np.abs(res.fv.nodes) >= 22))
     errors, sigmas = np.array(errors), np.array(sigmas)
     assert np.sqrt(np.mean(errors ** 2)) <= 0.02  # of fv(0)
     assert np.all(np.abs(errors) <= 3 * sigmas)  # 3-sigma here; 95 % over 20 seeds: the benchmark
@@ -122,9 +122,9 @@ def test_hidden_fv_within_2_percent_and_covered(hidden_cases):
 def test_hidden_parameters_covered(hidden_cases):
     for muscle, _, res in hidden_cases:
         for name, truth in muscle.parameters.items():
-            est, sd, _ = res.parameters[name]
+            est, sd, _ = res.outcome.parameters[name]
             assert abs(est - truth) <= 4 * sd, (name, est, truth, sd)
-        est, sd, _ = res.parameters["force_scale"]
+        est, sd, _ = res.outcome.parameters["force_scale"]
         assert abs(est - muscle.fv0) <= 4 * sd  # the thesis's fv(0) at 100 Hz is 1
 
 
@@ -133,7 +133,7 @@ def test_outputs_and_cli(hidden_cases, tmp_path):
     paths = write_outputs(res, tmp_path / "o")
     fv = pd.read_csv(tmp_path / "o" / "fv.csv")
     assert list(fv.columns) == ["velocity_cm_s", "fv_ratio", "ci_low", "ci_high", "identified"]
-    assert np.allclose(fv.ci_high - fv.fv_ratio, Z95 * res.ratio_sd)
+    assert np.allclose(fv.ci_high - fv.fv_ratio, Z95 * res.fv.sd)
     par = pd.read_csv(tmp_path / "o" / "parameters.csv")
     assert list(par.columns) == ["name", "estimate", "ci_low", "ci_high", "nominal", "on_bound"]
     assert {"force_scale", "se_stiffness", "load_mass"} <= set(par.name)

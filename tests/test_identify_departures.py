@@ -40,9 +40,9 @@ def fits():
 
 
 def _within(res, muscle, k=3.0):
-    ok = res.identified & (res.nodes != 0)
-    truth = muscle.ratio_at(res.nodes)
-    return ok, np.abs(res.ratios - truth) <= k * res.ratio_sd
+    ok = res.fv.identified & (res.fv.nodes != 0)
+    truth = muscle.ratio_at(res.fv.nodes)
+    return ok, np.abs(res.fv.ratios - truth) <= k * res.fv.sd
 
 
 def test_ar1_noise_intervals_widen_and_cover(fits):
@@ -53,12 +53,13 @@ def test_ar1_noise_intervals_widen_and_cover(fits):
     assert res.fits, res.warning()
     ok, within = _within(res, muscle)
     assert ok.sum() >= 1 and np.all(within[ok])
-    j = int(np.flatnonzero(res.nodes == 5.5)[0])
-    G = np.zeros(len(res.names))
+    j = int(np.flatnonzero(res.fv.nodes == 5.5)[0])
+    G = np.zeros(len(res.fitted.names))
     G[j - 1] = 1.0  # fv@5.5's unknown: the table's unknowns skip v = 0
-    assert res.names[j - 1] == "fv@5.5"
-    assert np.sqrt(G @ np.nan_to_num(res.cov) @ G) >= 2 * np.sqrt(G @ np.nan_to_num(res.cov_iid) @ G)
-    assert max(a[0] for _, _, a in res.acf) > 0.6  # the residuals' own lag-1 autocorrelation, measured
+    assert res.fitted.names[j - 1] == "fv@5.5"
+    u = res.uncertainty
+    assert np.sqrt(G @ np.nan_to_num(u.cov) @ G) >= 2 * np.sqrt(G @ np.nan_to_num(u.cov_iid) @ G)
+    assert max(a[0] for _, _, a in res.check.acf) > 0.6  # the residuals' own lag-1 autocorrelation, measured
 
 
 def test_parameters_off_the_prior_refitted_wider(fits):
@@ -68,12 +69,12 @@ def test_parameters_off_the_prior_refitted_wider(fits):
     force scale (-2.5 sd) and k_PE (-2.8 sd), converged (a further full-record solve moves
     nothing) and passing the fit check; not explained (docs/identify.md, when the intervals fail)."""
     muscle, _, res = fits["off"]
-    said = " ".join(res.widened)
+    said = " ".join(res.outcome.widened)
     assert "se_stiffness ended on its high bound" in said and "pe_damping ended on its low bound" in said
     for name in ("se_stiffness", "pe_damping"):
-        est, sd, _ = res.parameters[name]
+        est, sd, _ = res.outcome.parameters[name]
         assert abs(est - muscle.parameters[name]) <= 3 * sd, (name, est, muscle.parameters[name], sd)
-        assert not res.on_bound[name]
+        assert not res.outcome.on_bound[name]
     ok, within = _within(res, muscle, 4.0)
     assert res.fits and ok.sum() >= 1 and np.all(within[ok])
 
@@ -85,9 +86,9 @@ def test_hill_fv_with_the_hill_form(fits):
     muscle, _, res = fits["hill"]
     assert res.fits, res.warning()
     ok, within = _within(res, muscle)
-    assert 5.5 in set(res.nodes[ok]) and np.all(within[ok])
-    assert (11.0 in set(res.nodes[ok])) == (res.vf_range[1] >= 11.0)
-    assert {"vmax_cm_s", "hill_a_over_F0", "hill_b_cm_s", "ecc_plateau"} <= set(res.parameters)
+    assert 5.5 in set(res.fv.nodes[ok]) and np.all(within[ok])
+    assert (11.0 in set(res.fv.nodes[ok])) == (res.fv.explored[1] >= 11.0)
+    assert {"vmax_cm_s", "hill_a_over_F0", "hill_b_cm_s", "ecc_plateau"} <= set(res.outcome.parameters)
 
 
 def test_sag_is_a_misfit_strict_exit_3_from_a_rig_file(fits, tmp_path):

@@ -234,14 +234,14 @@ def test_designed_protocol_on_a_hidden_muscle(designed_fits):
     muscle, res = designed_fits[0]
     assert res.fits, res.warning()
     truth = np.array(muscle.ratios)
-    ok = res.identified & (res.nodes != 0)
-    assert set(res.nodes[ok]) >= {-11.0, -5.5, 5.5, 11.0, 16.5}
-    assert not np.any(ok & ((res.nodes < res.vf_range[0]) | (res.nodes > res.vf_range[1])))
-    err = res.ratios[ok] - truth[ok]
+    ok = res.fv.identified & (res.fv.nodes != 0)
+    assert set(res.fv.nodes[ok]) >= {-11.0, -5.5, 5.5, 11.0, 16.5}
+    assert not np.any(ok & ((res.fv.nodes < res.fv.explored[0]) | (res.fv.nodes > res.fv.explored[1])))
+    err = res.fv.ratios[ok] - truth[ok]
     assert np.sqrt(np.mean(err ** 2)) <= 0.02
-    assert np.all(np.abs(err) <= 3 * res.ratio_sd[ok]), (res.nodes[ok], err / res.ratio_sd[ok])
+    assert np.all(np.abs(err) <= 3 * res.fv.sd[ok]), (res.fv.nodes[ok], err / res.fv.sd[ok])
     for name, value in muscle.parameters.items():
-        est, sd, _ = res.parameters[name]
+        est, sd, _ = res.outcome.parameters[name]
         assert abs(est - value) <= 4 * sd, (name, est, value, sd)
 
 
@@ -251,11 +251,11 @@ def test_hill_form_recovers_a_hidden_hill_curve(designed_fits):
     pinned to 1 % (95 %), the fit check passing."""
     _, res = designed_fits[1]
     assert res.fits, res.warning()
-    assert res.names[:4] == ("vmax_cm_s", "hill_k", "ecc_plateau", "ecc_velocity_cm_s")
-    sd = np.sqrt(np.diag(res.cov))[:4]
-    assert np.all(np.abs(res.x[:4] - HILL_TRUTH) <= 3 * sd), (res.x[:4], sd)
+    assert res.fitted.names[:4] == ("vmax_cm_s", "hill_k", "ecc_plateau", "ecc_velocity_cm_s")
+    sd = np.sqrt(np.diag(res.uncertainty.cov))[:4]
+    assert np.all(np.abs(res.fitted.x[:4] - HILL_TRUTH) <= 3 * sd), (res.fitted.x[:4], sd)
     assert np.all(1.96 * sd <= 0.01 * HILL_TRUTH), sd
-    assert np.all(res.identified[np.abs(res.nodes) <= 16.5])
+    assert np.all(res.fv.identified[np.abs(res.fv.nodes) <= 16.5])
 
 
 @pytest.mark.parametrize("text, words", [

@@ -9,7 +9,8 @@ by the fit's Fisher information (:mod:`.design`, :mod:`.protocol`; ``musclepipe 
 method is given and how well it does.
 """
 
-from musclepipe.studies.identify.fit import Identification, identify
+from musclepipe.studies.identify.fit import identify
+from musclepipe.studies.identify.identification import Identification
 from musclepipe.studies.identify.prior import Prior, default_prior, load_prior
 from musclepipe.studies.identify.trials import Trial, read_trials
 

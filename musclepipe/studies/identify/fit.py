@@ -9,7 +9,10 @@ the prior's nominal point and from ``starts - 1`` points drawn uniformly in the 
 covariance (:mod:`.residuals`) is a sandwich with a Newey-West meat per trial (``"hac"``) or
 s^2 (J^T J)^-1 (``"iid"``), on the unknowns the data reach, J the whitened Jacobian at the
 optimum.  The fit check (:mod:`.residuals`) compares the residuals with the noise measured on
-samples the fit does not need; when it fails no node is claimed identified.
+samples the fit does not need; when it fails no node is claimed identified.  The spline form's
+knots, unless the prior gives them, are chosen by leave-one-trial-out cross-validation
+(:func:`_fit_spline`, :mod:`.splinecv`).  What is found is an
+:class:`~musclepipe.studies.identify.identification.Identification`.
 """
 
 from __future__ import annotations
@@ -18,8 +21,6 @@ import dataclasses
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import optimize, stats
 
@@ -27,6 +28,8 @@ from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify import residuals as rs
 from musclepipe.studies.identify import splinecv
 from musclepipe.studies.identify.forward import Forward, Simulated
+from musclepipe.studies.identify.identification import (Covariance, FitRecord, FvEstimate, Identification, NoiseCheck,
+                                                        PriorOutcome)
 from musclepipe.studies.identify.fvform import HillForm, NodeForm
 from musclepipe.studies.identify.prior import Prior, default_prior, widened
 from musclepipe.studies.identify.trials import Trial, check_trials
@@ -44,69 +47,6 @@ NOISE_FLOOR = 1e-9
 FTOL = 1e-5  # noise-free (simulated) data: whitening stays finite; the fit check then warns
 COVARIANCES = ("hac", "iid")
 ON_BOUND = 0.005  # a parameter within 0.5 % of a bound (relative to the bound) is on it
-
-
-@dataclass
-class Identification:
-    """What :func:`identify` found."""
-
-    frequency: int
-    names: tuple[str, ...]
-    x: np.ndarray
-    cov: np.ndarray  # NaN rows/columns for unknowns the data do not reach
-    nodes: np.ndarray  # fv velocity nodes (cm/s)
-    ratios: np.ndarray  # fv/fv(0) at the nodes
-    ratio_sd: np.ndarray
-    identified: np.ndarray
-    vf_range: tuple[float, float]  # filtered CE velocity the fitted runs explore (cm/s)
-    noise: tuple[float, float]
-    noise_given: bool
-    ratio_to_noise: float
-    ratio_by_signal: tuple[float, float]
-    sim: Simulated
-    trials: list[Trial]
-    prior: Prior
-    parameters: dict[str, tuple[float, float, float]]  # name -> (estimate, sd, nominal) physical
-    starts: list[float]  # cost of every start
-    seconds: float
-    evaluations: int
-    covariance: str = "hac"
-    #: per trial and channel ("length", "force"): residual autocorrelation at residuals.LAGS
-    acf: list[tuple[str, str, np.ndarray]] = ()
-    lags: list[int] = ()  # Newey-West bandwidth per trial
-    checks: tuple[rs.ChannelCheck, ...] = ()
-    bounds: dict[str, tuple[float, float]] = None  # name -> (low, high) physical, as finally fitted
-    on_bound: dict[str, bool] = None
-    widened: list[str] = ()  # what the prior widening did, one line each
-    form: str = "table"
-    #: every form tried (``--fv-form auto``) or the one fitted: name, unknowns, SSR, BIC, fit_ok, chosen
-    forms: list[dict] = ()
-    cov_iid: np.ndarray | None = None  # s^2 (J^T J)^-1 beside the HAC one, for comparison
-    reached: int | None = None  # unknowns the explored velocities reach (the BIC's k)
-    #: the spline form's candidates (:mod:`.splinecv`): knots, unknowns, SSR, score, chosen
-    spline_cv: list[dict] = ()
-
-    @property
-    def fits(self) -> bool:
-        return all(c.ok for c in self.checks)
-
-    def score(self) -> dict:
-        """The form's score (:mod:`.forms`): BIC = SSR + k ln N on the whitened residuals."""
-        r = self.sim.residuals
-        k = int(np.sum(np.isfinite(np.diag(self.cov)))) if self.reached is None else self.reached
-        ssr = float(r @ r)
-        return {"form": self.form, "unknowns": k, "samples": int(r.size), "ssr": ssr,
-                "bic": ssr + k * float(np.log(r.size)), "residual_to_noise": self.ratio_to_noise,
-                "fit_ok": bool(self.fits), "chosen": True}
-
-    def warning(self) -> str | None:
-        if self.fits:
-            return None
-        worst = max(self.checks, key=lambda c: max(c.z_variance, c.z_low_frequency))
-        return (f"warning: the model does not fit these data ({worst.channel}: variance z {worst.z_variance:.3g}, "
-                f"low-frequency z {worst.z_low_frequency:.3g} > {rs.Z_MISFIT:.3g}; residual/noise "
-                f"{self.ratio_to_noise:.3g}): its structure, fv form or fixed parameters differ from the muscle's, "
-                "so no fv node is claimed identified")
 
 
 def _solve(fw: Forward, x0: np.ndarray, max_nfev: int):
@@ -384,8 +324,14 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         rr = np.concatenate([r[rw[part]] for rw in rows])
         by.append(float(np.sqrt(rr @ rr / rr.size)))
     fw.calls = calls
-    return Identification(fw.frequency, fw.names, x, cov, nodes, fw.form.at(x[:nf], nodes), ratio_sd, identified,
-                          sim.vf_range,
-                          sig, given, float(np.sqrt(ssr / N)), (by[0], by[1]), sim, trials, prior, params, costs,
-                          time.perf_counter() - t0, fw.calls, covariance, acf, lags, checks, bounds, on_bound,
-                          notes, "table" if prior.form == "nodes" else prior.form, (), cov_iid, p, spline_cv)
+    fv = FvEstimate(nodes=nodes, ratios=fw.form.at(x[:nf], nodes), sd=ratio_sd, identified=identified,
+                    explored=sim.vf_range, form="table" if prior.form == "nodes" else prior.form,
+                    spline_cv=tuple(spline_cv))
+    check = NoiseCheck(levels=sig, given=given, ratio_to_noise=float(np.sqrt(ssr / N)), by_signal=(by[0], by[1]),
+                       acf=tuple(acf), lags=tuple(lags), checks=checks)
+    fitted = FitRecord(names=fw.names, x=x, sim=sim, starts=tuple(costs), seconds=time.perf_counter() - t0,
+                       evaluations=fw.calls, reached=p)
+    outcome = PriorOutcome(prior=prior, parameters=params, bounds=bounds, on_bound=on_bound, widened=tuple(notes))
+    return Identification(frequency=fw.frequency, trials=tuple(trials), fv=fv, check=check,
+                          uncertainty=Covariance(cov=cov, cov_iid=cov_iid, kind=covariance), fitted=fitted,
+                          outcome=outcome)

@@ -18,7 +18,8 @@ import dataclasses
 import numpy as np
 
 from musclepipe.errors import InputError
-from musclepipe.studies.identify.fit import Identification, identify
+from musclepipe.studies.identify.fit import identify
+from musclepipe.studies.identify.identification import Identification
 from musclepipe.studies.identify.fvform import FORMS
 from musclepipe.studies.identify.prior import Prior, default_prior
 
@@ -52,5 +53,4 @@ def identify_forms(trials, prior: Prior | None = None, form: str | None = None, 
     for i, s in enumerate(scores):
         s["chosen"] = i == best
     res = fits[best]
-    res.forms = scores
-    return res
+    return dataclasses.replace(res, fv=dataclasses.replace(res.fv, forms=tuple(scores)))
