@@ -10,22 +10,27 @@ covariance (:mod:`.residuals`) is a sandwich with a Newey-West meat per trial an
 an AR(1) prewhitening (``"prewhitened"``, the default), without it (``"hac"``), or
 s^2 (J^T J)^-1 (``"iid"``), on the unknowns the data reach, J the whitened Jacobian at the
 optimum.  The fit check (:mod:`.residuals`) compares the residuals with the noise measured on
-samples the fit does not need; when it fails no node is claimed identified.
+samples the fit does not need; when it fails no node is claimed identified.  The spline form's
+knots, unless the prior gives them, are chosen by leave-one-trial-out cross-validation
+(:func:`_fit_spline`, :mod:`.splinecv`).  What is found is an
+:class:`~musclepipe.studies.identify.identification.Identification`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import optimize, stats
 
 from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify import residuals as rs
+from musclepipe.studies.identify import splinecv
 from musclepipe.studies.identify.forward import Forward, Simulated
+from musclepipe.studies.identify.identification import (Covariance, FitRecord, FvEstimate, Identification, NoiseCheck,
+                                                        PriorOutcome)
 from musclepipe.studies.identify.fvform import HillForm, NodeForm
 from musclepipe.studies.identify.prior import Prior, default_prior, widened
 from musclepipe.studies.identify.trials import Trial, check_trials
@@ -43,66 +48,6 @@ NOISE_FLOOR = 1e-9
 FTOL = 1e-5  # noise-free (simulated) data: whitening stays finite; the fit check then warns
 COVARIANCES = ("hac", "prewhitened", "iid")
 ON_BOUND = 0.005  # a parameter within 0.5 % of a bound (relative to the bound) is on it
-
-
-@dataclass
-class Identification:
-    """What :func:`identify` found."""
-
-    frequency: int
-    names: tuple[str, ...]
-    x: np.ndarray
-    cov: np.ndarray  # NaN rows/columns for unknowns the data do not reach
-    nodes: np.ndarray  # fv velocity nodes (cm/s)
-    ratios: np.ndarray  # fv/fv(0) at the nodes
-    ratio_sd: np.ndarray
-    identified: np.ndarray
-    vf_range: tuple[float, float]  # filtered CE velocity the fitted runs explore (cm/s)
-    noise: tuple[float, float]
-    noise_given: bool
-    ratio_to_noise: float
-    ratio_by_signal: tuple[float, float]
-    sim: Simulated
-    trials: list[Trial]
-    prior: Prior
-    parameters: dict[str, tuple[float, float, float]]  # name -> (estimate, sd, nominal) physical
-    starts: list[float]  # cost of every start
-    seconds: float
-    evaluations: int
-    covariance: str = "prewhitened"
-    #: per trial and channel ("length", "force"): residual autocorrelation at residuals.LAGS
-    acf: list[tuple[str, str, np.ndarray]] = ()
-    lags: list[int] = ()  # Newey-West bandwidth per trial
-    checks: tuple[rs.ChannelCheck, ...] = ()
-    bounds: dict[str, tuple[float, float]] = None  # name -> (low, high) physical, as finally fitted
-    on_bound: dict[str, bool] = None
-    widened: list[str] = ()  # what the prior widening did, one line each
-    form: str = "table"
-    #: every form tried (``--fv-form auto``) or the one fitted: name, unknowns, SSR, BIC, fit_ok, chosen
-    forms: list[dict] = ()
-    cov_iid: np.ndarray | None = None  # s^2 (J^T J)^-1 beside the HAC one, for comparison
-
-    @property
-    def fits(self) -> bool:
-        return all(c.ok for c in self.checks)
-
-    def score(self) -> dict:
-        """The form's score (:mod:`.forms`): BIC = SSR + k ln N on the whitened residuals."""
-        r = self.sim.residuals
-        k = int(np.sum(np.isfinite(np.diag(self.cov))))
-        ssr = float(r @ r)
-        return {"form": self.form, "unknowns": k, "samples": int(r.size), "ssr": ssr,
-                "bic": ssr + k * float(np.log(r.size)), "residual_to_noise": self.ratio_to_noise,
-                "fit_ok": bool(self.fits), "chosen": True}
-
-    def warning(self) -> str | None:
-        if self.fits:
-            return None
-        worst = max(self.checks, key=lambda c: max(c.z_variance, c.z_low_frequency))
-        return (f"warning: the model does not fit these data ({worst.channel}: variance z {worst.z_variance:.3g}, "
-                f"low-frequency z {worst.z_low_frequency:.3g} > {rs.Z_MISFIT:.3g}; residual/noise "
-                f"{self.ratio_to_noise:.3g}): its structure, fv form or fixed parameters differ from the muscle's, "
-                "so no fv node is claimed identified")
 
 
 def _solve(fw: Forward, x0: np.ndarray, max_nfev: int):
@@ -211,6 +156,57 @@ def _fit(trials, prior, sig, starts, seed, max_nfev, x_start=None):
     return fw, best.x.copy(), [c for _, c, _ in done]
 
 
+def _at_bound(fw: Forward, x: np.ndarray) -> np.ndarray:
+    tol = 1e-6 * np.maximum(1.0, np.maximum(np.abs(fw.lower), np.abs(fw.upper)))
+    return (x - fw.lower <= tol) | (fw.upper - x <= tol)
+
+
+def _fit_spline(trials, prior, sig, starts, seed, max_nfev, given):
+    """The spline form with its knots chosen by leave-one-trial-out cross-validation
+    (:mod:`.splinecv`): a staged, multi-start fit of the coarsest candidate over the velocities
+    the prior's muscle explores; then every candidate over the velocities that fit explores, each
+    from the one before's curve, over the whole record; the lowest score among those that pass
+    the fit check kept (among all when none does), its fit solved once more from where it ended.  Returns what :func:`_fit` does, the prior with the chosen knots,
+    and every candidate's record."""
+    nodes = prior.nodes(trials[0].frequency_hz)
+    pilot = Forward(trials, dataclasses.replace(prior, knots_cm_s=tuple(nodes)), sig)
+    lo, hi = splinecv.shared_range(pilot.evaluate(pilot.x0).vf_ranges)
+    first = dataclasses.replace(prior, knots_cm_s=splinecv.candidate_knots(lo, hi, nodes)[0])
+    fw, x, costs = _fit(trials, first, sig, starts, seed, max_nfev)
+    fw.set_window(None)
+    sim = fw.evaluate(x)
+    lo, hi = splinecv.shared_range(sim.vf_ranges)
+    calls = fw.calls + pilot.calls
+    fits = []
+    for knots in splinecv.candidate_knots(lo, hi, nodes):
+        pr = dataclasses.replace(prior, knots_cm_s=knots)
+        fk = Forward(trials, pr, sig)  # the whole record
+        x0 = np.concatenate([fk.form.steps(fw.form.at(x[:fw.n_fv], fk.form.knots)), x[fw.n_fv:]])
+        res = _solve(fk, np.clip(x0, fk.lower, fk.upper), max_nfev)
+        calls += fk.calls
+        nd = res.fun.size - fk.n_fv  # the data's rows, then the prior's
+        s = splinecv.loto(res.jac[:nd], res.fun[:nd], res.jac[nd:], res.fun[nd:], _rows(fk), _at_bound(fk, res.x))
+        ok = all(c.ok for c in fit_checks(trials, fk, res.fun[:nd], given))
+        fits.append((pr, fk, res, s, ok))
+        fw, x = fk, res.x.copy()
+    counted = splinecv.scored(sim.vf_ranges)
+    best, diffs = splinecv.choose([f[3] for f in fits], counted, [f[4] for f in fits])
+    records = []
+    for i, ((pr, fk, res, s, ok), (d, se)) in enumerate(zip(fits, diffs)):
+        nd = res.fun.size - fk.n_fv
+        records.append({"knots": splinecv.inside_count(pr.knots_cm_s, lo, hi), "knots_cm_s": list(pr.knots_cm_s),
+                        "unknowns": int(fk.active(res.x, fk.evaluate(res.x).vf_range).sum()),
+                        "ssr": float(res.fun[:nd] @ res.fun[:nd]), "loto_cv": float(np.sum(s[counted])),
+                        "trials_scored": int(counted.sum()),
+                        "cv_minus_chosen": d, "cv_minus_chosen_se": se, "fit_ok": ok, "chosen": i == best})
+    pr, fk, res = fits[best][:3]
+    # a trust region that shrank on the way can stop short of the optimum (ftol): once more
+    again = _solve(fk, res.x, max_nfev)
+    x = (again if again.cost < res.cost else res).x.copy()
+    fk.calls += calls
+    return fk, x, costs, pr, records
+
+
 def _form_parameters(fw: Forward, x: np.ndarray, cov: np.ndarray) -> dict[str, tuple[float, float, float]]:
     """A continuous form's own parameters, (estimate, sd, nan: no thesis value): the hill form's
     four unknowns and a/F0, b (sd by the delta method); none for the table and the spline."""
@@ -260,7 +256,11 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     given = noise is not None
     sig = tuple(float(s) for s in (noise if given else noise_mod.estimate(trials)))
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
-    fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
+    spline_cv = []
+    if prior.form == "spline" and prior.knots_cm_s is None:
+        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev, given)
+    else:
+        fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
     calls = fw.calls
     notes = []
     hit = {k: v for k, v in _on_bound(fw, x).items() if any(v) and k != "force_scale"}
@@ -288,6 +288,8 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     P = fw.prior_jacobian()
     r = sim.residuals
     N, p = r.size, int(active.sum())
+    for c in spline_cv:  # the chosen candidate's unknowns as finally fitted (the BIC's k)
+        c["unknowns"] = p if c["chosen"] else c["unknowns"]
     ssr = float(r @ r)
     rows = _rows(fw)
     acf, lags = [], []
@@ -326,8 +328,14 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         rr = np.concatenate([r[rw[part]] for rw in rows])
         by.append(float(np.sqrt(rr @ rr / rr.size)))
     fw.calls = calls
-    return Identification(fw.frequency, fw.names, x, cov, nodes, fw.form.at(x[:nf], nodes), ratio_sd, identified,
-                          sim.vf_range,
-                          sig, given, float(np.sqrt(ssr / N)), (by[0], by[1]), sim, trials, prior, params, costs,
-                          time.perf_counter() - t0, fw.calls, covariance, acf, lags, checks, bounds, on_bound,
-                          notes, "table" if prior.form == "nodes" else prior.form, (), cov_iid)
+    fv = FvEstimate(nodes=nodes, ratios=fw.form.at(x[:nf], nodes), sd=ratio_sd, identified=identified,
+                    explored=sim.vf_range, form="table" if prior.form == "nodes" else prior.form,
+                    spline_cv=tuple(spline_cv))
+    check = NoiseCheck(levels=sig, given=given, ratio_to_noise=float(np.sqrt(ssr / N)), by_signal=(by[0], by[1]),
+                       acf=tuple(acf), lags=tuple(lags), checks=checks)
+    fitted = FitRecord(names=fw.names, x=x, sim=sim, starts=tuple(costs), seconds=time.perf_counter() - t0,
+                       evaluations=fw.calls, reached=p)
+    outcome = PriorOutcome(prior=prior, parameters=params, bounds=bounds, on_bound=on_bound, widened=tuple(notes))
+    return Identification(frequency=fw.frequency, trials=tuple(trials), fv=fv, check=check,
+                          uncertainty=Covariance(cov=cov, cov_iid=cov_iid, kind=covariance), fitted=fitted,
+                          outcome=outcome)
