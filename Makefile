@@ -16,8 +16,10 @@ $(BIN)/musclepipe: pyproject.toml
 
 setup: $(BIN)/musclepipe
 
+# Every tier (what CI runs) on two pytest-xdist workers; the tests that share an expensive fixture or
+# serve ports run together on one (xdist_group marks, tests/conftest.py).  --durations=15: pyproject.toml.
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # The inner loop: every test but those marked slow (compiles, sweeps, signalled processes).
 test-fast: setup

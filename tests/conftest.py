@@ -27,6 +27,7 @@ SLOW_ELSEWHERE = (
     "tests/test_identify.py::test_outputs_and_cli",
     "tests/test_identify.py::test_structure_mismatch_warns",
     "tests/test_identify.py::test_data_path_thesis_runs_cli",
+    "tests/test_identify_departures.py::",  # its module fixture fits four hidden muscles, two at a time
     "tests/test_identify_design.py::test_designed_protocol_on_a_hidden_muscle",
     "tests/test_identify_design.py::test_hill_form_recovers_a_hidden_hill_curve",
     "tests/test_identify_design.py::test_cli_small_search_writes_everything",
@@ -36,10 +37,40 @@ SLOW_ELSEWHERE = (
 )
 
 
+#: ``make test`` runs the suite on two pytest-xdist workers with ``--dist loadgroup``: the tests of
+#: one ``xdist_group`` run on one worker, in order.  The session's sweep (``swept``) is one group, so
+#: it is made once; so is each of these files, whose module-scoped fixtures (a sweep, a fit, a wheel)
+#: would otherwise be built on both workers, and again whenever another file's test ran between two
+#: of theirs.
+MODULE_GROUPS = (
+    "tests/test_analysis.py", "tests/test_damaged_pages.py", "tests/test_figures.py", "tests/test_frames.py",
+    "tests/test_identify.py", "tests/test_identify_departures.py", "tests/test_identify_design.py",
+    "tests/test_identify_rig.py", "tests/test_integrity.py", "tests/test_packaging.py", "tests/test_quickrelease.py",
+    "tests/test_quickrelease_roundtrip.py", "tests/test_recording.py", "tests/test_report.py",
+    "tests/test_sensitivity.py",
+)
+#: Tests that serve or join ports on 127.0.0.1 (a Dask cluster, the rerun viewer): one group, so
+#: that no two of them run at once and a port one frees is never another one's by chance.
+NETWORK_GROUP = ("tests/test_cluster.py", "tests/test_view_command.py",
+                 "tests/test_sweep_run.py::test_dask_local_cluster_and_scheduler_from_the_command_line",
+                 "tests/test_sweep_run.py::test_same_results_bit_for_bit_whatever_the_executor_and_chunking")
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.nodeid.startswith(SLOW_ELSEWHERE):
             item.add_marker(pytest.mark.slow)
+        if "swept" in item.fixturenames:  # the closure: `source` and the module fixtures built on it too
+            item.add_marker(pytest.mark.xdist_group("swept"))
+        elif item.nodeid.startswith(NETWORK_GROUP):
+            item.add_marker(pytest.mark.xdist_group("network"))
+        elif item.nodeid.startswith(MODULE_GROUPS):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+    if hasattr(config, "workerinput"):
+        # On xdist workers the slow tests come first (a stable sort: each file's order holds within
+        # a tier): the scheduler hands out the groups, largest first, then single tests in this
+        # order, so no long test is left to run alone on one worker at the end.
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 def cli_in_process(*args, cwd=None, env=None, input=None) -> subprocess.CompletedProcess:

@@ -23,6 +23,8 @@ from musclepipe.pipeline.record import INLINE_RUNS, digest_u64
 from musclepipe.pipeline.store import manifest_digest
 from musclepipe.cli.tabular import markdown_rows
 
+from conftest import cli_in_process
+
 ROOT = Path(__file__).resolve().parents[1]
 
 def _grid(name: str, n_loads: int, duration: float) -> str:
@@ -133,14 +135,14 @@ def test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after
     assert t.column("run_id").to_pylist() == [r.run_id for r in expand(load_config(cfg), max_runs=n)]
     assert (data / "sweeps" / doc["record"]).stat().st_size < 40 * n  # bytes a run
     assert list((data / "sweeps").glob(".*.tmp")) == []  # the killed survey's record is gone
-    st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True, timeout=120)
+    st = cli_in_process("status", "--data", data)
     assert [row[2:6] for row in markdown_rows(st.stdout) if row[0] == "big"] == [[str(n), str(n), "0", "0"]], st.stdout
-    v = subprocess.run(cli("verify", "--data", data), capture_output=True, text=True, timeout=120)
+    v = cli_in_process("verify", "--data", data)
     assert v.returncode == 0 and "0 damaged" in v.stdout, (v.stdout, v.stderr)
     # a damaged manifest, then a damaged record: each rebuilt from the config its runs record
     for damaged in (manifest, data / "sweeps" / doc["record"]):
         damaged.write_bytes(b"")
-        st = subprocess.run(cli("status", "--data", data), capture_output=True, text=True, timeout=120)
+        st = cli_in_process("status", "--data", data)
         assert "rebuilt from the config its runs record" in st.stderr, st.stderr
         assert [row[2:6] for row in markdown_rows(st.stdout) if row[0] == "big"] == [[str(n), str(n), "0", "0"]], st
         assert pq.ParquetFile(data / "sweeps" / doc["record"]).metadata.num_rows == n
