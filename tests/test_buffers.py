@@ -73,12 +73,17 @@ def test_dropped_results_give_their_buffer_back():
 
 
 def test_the_pool_keeps_at_most_max_bytes(monkeypatch):
-    monkeypatch.setattr(buffers, "MAX_BYTES", 1 << 20)
+    gc.collect()
+    tracked, free = buffers.held_bytes()
+    # leased to results that earlier tests in this process still hold (a session cache; under
+    # pytest-xdist any test may have run before this one): the cap is 1 MB beyond them
+    cap = tracked - free + (1 << 20)
+    monkeypatch.setattr(buffers, "MAX_BYTES", cap)
     results = [_batch([float(i), 1.0]) for i in range(4)]  # each ~0.1 MB x 2 columns x 2 runs
-    assert buffers.held_bytes()[0] <= 1 << 20
+    assert buffers.held_bytes()[0] <= cap
     monkeypatch.setattr(buffers, "MAX_BYTES", 0)
     untracked = _batch([0.0])
-    assert buffers.held_bytes()[0] <= 1 << 20
+    assert buffers.held_bytes()[0] <= cap
     del results
     gc.collect()
     _batch([0.0])  # the next take drops the free ones beyond MAX_BYTES

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import gc
 import json
 import os
 import subprocess
@@ -108,6 +109,17 @@ def test_a_deep_or_odd_failure_record_is_read_as_unreadable(data):  # noqa: F811
     assert "unreadable failure record" in r.stdout
 
 
+def _open_files() -> list[str]:
+    """The paths this process holds open (Linux's /proc/self/fd)."""
+    links = []
+    for fd in Path("/proc/self/fd").iterdir():
+        try:
+            links.append(os.readlink(fd))
+        except OSError:  # closed since listed (the listing's own descriptor)
+            pass
+    return links
+
+
 @contextlib.contextmanager
 def read_only_copy(src_data: Path, at: Path, monkeypatch):
     """``src_data`` copied to ``at/data`` on a tmpfs then remounted read-only; where mounting is
@@ -132,7 +144,11 @@ def read_only_copy(src_data: Path, at: Path, monkeypatch):
         yield at / "data"
     finally:
         if mounted:
-            subprocess.run(["umount", str(at)], check=True)
+            gc.collect()  # a reader that is garbage still holds its file until collected
+            if subprocess.run(["umount", str(at)]).returncode != 0:  # "target is busy"
+                ours = [link for link in _open_files() if link.startswith(f"{at}/")]
+                subprocess.run(["umount", "--lazy", str(at)], check=True)  # never left mounted
+                assert not ours, f"this process still holds files on the read-only copy: {ours}"
 
 
 def test_verify_on_a_read_only_directory_says_left_in_place_only(data, tmp_path, monkeypatch):  # noqa: F811
