@@ -43,6 +43,7 @@ SLOW_ELSEWHERE = (
 #: would otherwise be built on both workers, and again whenever another file's test ran between two
 #: of theirs.
 MODULE_GROUPS = (
+    "tests/test_activation.py",  # its tests compile the three excitation kernels: each once
     "tests/test_analysis.py", "tests/test_damaged_pages.py", "tests/test_figures.py", "tests/test_frames.py",
     "tests/test_identify.py", "tests/test_identify_departures.py", "tests/test_identify_design.py",
     "tests/test_identify_rig.py", "tests/test_integrity.py", "tests/test_packaging.py", "tests/test_quickrelease.py",
@@ -54,6 +55,16 @@ MODULE_GROUPS = (
 NETWORK_GROUP = ("tests/test_cluster.py", "tests/test_view_command.py",
                  "tests/test_sweep_run.py::test_dask_local_cluster_and_scheduler_from_the_command_line",
                  "tests/test_sweep_run.py::test_same_results_bit_for_bit_whatever_the_executor_and_chunking")
+
+
+def pytest_sessionstart(session):
+    """Under pytest-xdist, the controller compiles every kernel variant into numba's on-disk cache
+    (two processes) before the workers start: otherwise both workers, and the session sweep's
+    processes, compile the same variants at once at the start."""
+    if getattr(session.config.option, "numprocesses", None) and not hasattr(session.config, "workerinput"):
+        from musclepipe.numerics.warmup import compile_all
+
+        compile_all(jobs=2)
 
 
 def pytest_collection_modifyitems(config, items):
