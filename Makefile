@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test test-fast wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
+.PHONY: setup test test-parallel test-fast wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,9 +16,13 @@ $(BIN)/musclepipe: pyproject.toml
 
 setup: $(BIN)/musclepipe
 
-# Every tier (what CI runs) on two pytest-xdist workers; the tests that share an expensive fixture or
-# serve ports run together on one (xdist_group marks, tests/conftest.py).  --durations=15: pyproject.toml.
+# Every tier, serially: what CI runs.  --durations=15: pyproject.toml.
 test: setup
+	$(BIN)/python -m pytest -q
+
+# Every tier on two pytest-xdist workers (tests sharing an expensive fixture or serving ports run
+# together on one: xdist_group marks, tests/conftest.py).  Not yet what CI runs: see docs/performance.md.
+test-parallel: setup
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # The inner loop: every test but those marked slow (compiles, sweeps, signalled processes).
