@@ -97,12 +97,7 @@ def sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray, trial_rows: list[tuple
     M = P.T @ P
     for rows, L in zip(trial_rows, lags):
         for idx in rows:
-            Jc, rc = J[idx], r[idx]
-            n = rc.size
-            M += float(rc @ rc) / n * (Jc.T @ Jc)
-            for l in range(1, min(L, n - 1) + 1):
-                G = Jc[l:].T @ Jc[:-l]
-                M += (1 - l / (L + 1)) * float(rc[l:] @ rc[:-l]) / n * (G + G.T)
+            M += _hac_meat(J[idx], r[idx], L)
     cov = Ai0 @ M @ Ai0
     cov[~np.isfinite(Ai)] = np.nan
     return cov
