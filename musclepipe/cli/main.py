@@ -314,6 +314,9 @@ _register_design(app)
 def main() -> None:
     """The console script.  Heavy libraries (numba, pandas, pyarrow, matplotlib, rerun, dask) are
     imported inside the commands that use them, so ``--help`` and light commands start fast."""
+    from musclepipe.cli import options
+
+    options.CONSOLE["process"] = True
     try:
         code = run_app(app)  # a usage error is one line too
     finally:

@@ -14,6 +14,7 @@ on stderr with exit 2, like every other bad input, instead of click's boxed usag
 
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 
@@ -151,6 +152,26 @@ def strict_warnings() -> None:
 
 #: a usage error -> the line that helps (-d once meant run's duration)
 _HINTS = {"No such option: -d": " (-d is --data in every command; run's duration is --duration / -T)"}
+
+
+#: True in the console script's own process (``main``), not when the app is invoked in-process
+#: (``typer.testing.CliRunner``, a notebook): only there may a command end the process at once
+CONSOLE = {"process": False}
+
+
+def exit_interrupted() -> None:
+    """Exit 130 now, without the interpreter's finalisation: a signal of the same burst that
+    arrives during it could still end the process by SIGINT (-2), although both signals are
+    ignored by then (benchmarks/signals_replay.py: 2-5 attempts in 40 before, 0 after).  The
+    sweep has closed its workers and written every file atomically already; stdout and stderr
+    are flushed here.  In-process (a test's CliRunner, a notebook) it raises ``typer.Exit(130)``."""
+    if not CONSOLE["process"]:
+        import typer
+
+        raise typer.Exit(130)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
 
 
 def run_app(app) -> int:

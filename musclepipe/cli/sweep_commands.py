@@ -14,6 +14,7 @@ from typing import List, Optional
 
 import typer
 
+from musclepipe.cli.options import exit_interrupted
 from musclepipe.cli.tabular import Format, emit_table, format_option
 
 _SWEEP_HELP = """Run a sweep config into a Parquet dataset: DIR/summary (a row per run), DIR/runs (traces; cached, resumable).
@@ -230,7 +231,7 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
         typer.echo(f"failures are recorded in {Path(data) / 'failed'}; they are retried on the next run", err=True)
     if s.interrupted:
         typer.echo(f"interrupted: {s.missing} runs missing; run the same command again to resume", err=True)
-        raise typer.Exit(130)
+        exit_interrupted()
     if s.lost:
         typer.echo(f"error: {s.lost}: {s.missing} runs not done (those written are kept); "
                    f"run the same command again, with a scheduler, to resume", err=True)
