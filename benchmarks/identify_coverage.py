@@ -172,13 +172,13 @@ def cases_main(args) -> None:
 
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """The exact (Clopper-Pearson) interval of a coverage seen k times in n: what 20 seeds can
-    say about it."""
-    from scipy.stats import beta
+    say about it (scipy's binomtest)."""
+    from scipy.stats import binomtest
 
     if n == 0:
         return float("nan"), float("nan")
-    a = (1 - level) / 2
-    return (float(beta.ppf(a, k, n - k + 1)) if k else 0.0, float(beta.ppf(1 - a, k + 1, n - k)) if k < n else 1.0)
+    ci = binomtest(k, n).proportion_ci(level, method="exact")
+    return float(ci.low), float(ci.high)
 
 
 def designed_protocol(path):

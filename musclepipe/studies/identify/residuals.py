@@ -90,14 +90,19 @@ def sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray, trial_rows: list[tuple
              lags: list[int]) -> np.ndarray:
     """HAC covariance (module doc).  ``trial_rows``: per trial the row indices of its length and
     force residuals, sample for sample; ``lags``: the bandwidth per trial."""
-    A = J.T @ J + P.T @ P
-    active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
-    Ai = _pinv_active(A, active)
-    Ai0 = np.nan_to_num(Ai)
     M = P.T @ P
     for rows, L in zip(trial_rows, lags):
         for idx in rows:
             M += _hac_meat(J[idx], r[idx], L)
+    return _sandwich(J, P, M)
+
+
+def _sandwich(J: np.ndarray, P: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """A^-1 M A^-1, A = J^T J + P^T P over the unknowns J or P reach (NaN rows/columns elsewhere)."""
+    A = J.T @ J + P.T @ P
+    active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
+    Ai = _pinv_active(A, active)
+    Ai0 = np.nan_to_num(Ai)
     cov = Ai0 @ M @ Ai0
     cov[~np.isfinite(Ai)] = np.nan
     return cov
@@ -138,10 +143,6 @@ def prewhitened_sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray,
     Under AR(1) noise J^T Cov(r) J = K^T Cov(u) K exactly and u is white, so the window is short
     and its taper and truncation cost nothing; correlation that is not AR(1) is left in u, where
     the window still sees it.  Returns (covariance, the window's lags per trial)."""
-    A = J.T @ J + P.T @ P
-    active = (np.linalg.norm(J, axis=0) > 0) | (np.linalg.norm(P, axis=0) > 0)
-    Ai = _pinv_active(A, active)
-    Ai0 = np.nan_to_num(Ai)
     M = P.T @ P
     lags = []
     for rows in trial_rows:
@@ -156,9 +157,7 @@ def prewhitened_sandwich(J: np.ndarray, r: np.ndarray, P: np.ndarray,
             L_trial = max(L_trial, L)
             M += _hac_meat(K, u, L)
         lags.append(L_trial)
-    cov = Ai0 @ M @ Ai0
-    cov[~np.isfinite(Ai)] = np.nan
-    return cov, lags
+    return _sandwich(J, P, M), lags
 
 
 def ar1_mean_var(B: int, rho: float) -> float:
