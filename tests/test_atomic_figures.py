@@ -1,9 +1,9 @@
 """Every file a command writes is whole or absent, figures included.
 
-Before: ``figures --out`` on a read-only or full disk was an OSError traceback, and on a full
-disk it left a 0-byte ``fig_5_1.png``.  A figure now goes through
-:func:`musclepipe.pipeline.io.save_figure` (a temporary name, then a rename); the disk is a real
-tiny tmpfs, filled up or mounted read-only (tests/test_integrity.py's ``full_disk``).
+``figures --out`` on a read-only or full disk is one line, exit 1, and leaves no 0-byte PNG: a
+figure goes through :func:`musclepipe.pipeline.io.save_figure` (a temporary name, then a
+rename).  The disk is a real tiny tmpfs, filled up or mounted read-only (tests/test_integrity.py's
+``full_disk``).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ def _one_error_line(r, needle: str) -> str:
     return lines[0]
 
 
-# ----------------------------------------------------------------------------- units (item 4)
+# ----------------------------------------------------------------------------- units
 
 
 @pytest.mark.parametrize("typed,si", [
@@ -114,7 +114,7 @@ def test_configs_and_overrides_take_units_and_give_the_same_run_ids():
             config_from_dict({"sweep": base}, ["pe_rest_length=30"])
 
 
-# ----------------------------------------------------------------------------- CLI conventions (item 3)
+# ----------------------------------------------------------------------------- CLI conventions
 
 
 def test_version_and_completion():
@@ -171,7 +171,7 @@ def test_tables_are_markdown_when_piped_and_rich_when_asked(command):
     assert drawn.returncode == 0 and "┃" in drawn.stdout and "|---|" not in drawn.stdout
 
 
-# ----------------------------------------------------------------------------- exports (item 5)
+# ----------------------------------------------------------------------------- exports
 
 
 def test_run_out_mat_reads_back_with_scipy_values_and_metadata(tmp_path):

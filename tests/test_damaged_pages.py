@@ -1,11 +1,10 @@
 """A summary file is complete only if it reads whole.
 
-One byte flipped in a value page of a summary file (not in its ``run_id`` column) once left the
-file's runs counted as complete: ``sweep`` said "0 computed" and ``analyze`` silently used the
-other files' runs.  Now the quick check every command runs reads every page of the summary
-files (their checksums verified): the file's runs count as missing, the next ``sweep``
-recomputes them with the same bits, and ``analyze``, ``tables`` and ``compare`` refuse the
-partial dataset in one line until it has.
+One byte flipped in a value page of a summary file (not in its ``run_id`` column) must not
+leave the file's runs counted as complete.  The quick check every command runs reads every page
+of the summary files (their checksums verified): the file's runs count as missing, the next
+``sweep`` recomputes them with the same bits, and ``analyze``, ``tables`` and ``compare`` refuse
+the partial dataset in one line until it has.
 """
 
 from __future__ import annotations

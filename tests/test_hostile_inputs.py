@@ -1,10 +1,10 @@
 """Files and paths a command cannot take, each one line on stderr and exit 2.
 
-Before: a relations or ``--prior`` file that is not UTF-8 was a UnicodeDecodeError traceback in
-``run``, ``sweep`` and ``identify``, and a path component over 255 bytes an ENAMETOOLONG
-traceback in ``sweep``, ``status``, ``verify``, ``run --out``, ``identify`` and ``sensitivity``.
-The commands run as the console script does (a process, through ``main``), so the one line
-comes from wherever the error is met.
+A relations or ``--prior`` file that is not UTF-8 (``run``, ``sweep``, ``identify``), and a path
+component over 255 bytes (``sweep``, ``status``, ``verify``, ``run --out``, ``identify``,
+``sensitivity``): no UnicodeDecodeError or ENAMETOOLONG traceback.  The commands run as the
+console script does (a process, through ``main``), so the one line comes from wherever the error
+is met.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 13 item 5: the quick-release protocol designed by the identify fit's Fisher information
+"""The quick-release protocol designed by the identify fit's Fisher information
 (`musclepipe identify-design`, musclepipe/studies/identify/{design,search,protocol}.py), its
 config, and the designed protocol checked on a hidden muscle it was not designed for.  The
 20-seed check is `python benchmarks/identify_coverage.py --protocol designed` (docs/identify.md)."""

@@ -1,11 +1,9 @@
 """``identify`` bounded and stoppable.
 
-Before: two 1000-s trials reached 8.8 GB in 55 s and were still running 20-30 s after SIGINT,
-and a prior with ``se_stiffness`` 1e12 did the same: the fit runs its starts in threads, the
-main thread waited on them without a timeout, so the signal's handler ran only when the fit
-ended.  Now the trial length, the memory of the fit's largest simulation and its RK4 work are
-refused before any simulation, in one line naming the limit and how to raise it, and SIGINT /
-SIGTERM end the command within a second or so with 130 / 143, whichever thread is busy.
+The trial length, the memory of the fit's largest simulation and its RK4 work are refused
+before any simulation, in one line naming the limit and how to raise it (two 1000-s trials, or a
+prior with ``se_stiffness`` 1e12).  SIGINT / SIGTERM end the command within a second or so with
+130 / 143, whichever of the fit's threads is busy.
 """
 
 from __future__ import annotations

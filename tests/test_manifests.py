@@ -1,10 +1,8 @@
 """Hostile sweep manifests: parsed with a depth bound, checked against
 their schema and their own recorded SHA-256; a bad one is quarantined and rebuilt from the
-summaries, as a zero-byte one is; ``verify`` on a read-only directory says what it did.
-
-Before: a manifest nested 100,000 deep was a RecursionError traceback in ``status`` and
-``sweep``, a ``runs`` list holding a number a TypeError traceback in ``status``, and a manifest
-edited by hand was trusted.
+summaries, as a zero-byte one is; ``verify`` on a read-only directory says what it did.  A
+manifest nested 100,000 deep, a ``runs`` list holding a number, and a manifest edited by hand
+are each found, with no traceback.
 """
 
 from __future__ import annotations

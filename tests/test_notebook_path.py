@@ -27,7 +27,7 @@ def test_the_package_docstring_example_runs():
 
 def test_help_reads_as_a_guide_not_as_dataclass_boilerplate():
     text = pydoc.render_doc(mp, renderer=pydoc.plaintext)
-    assert len(text.splitlines()) < 250  # 1,554 before: every dataclass's and enum's generated methods
+    assert len(text.splitlines()) < 250  # not every dataclass's and enum's generated methods
     assert ">>> df = mp.simulate(" in text and "simulate_batch(" in text and "__dataclass_fields__" not in text
     # the lazy loading is the module type's business, not a page of the API
     assert "__getattr__" not in text and "__dir__" not in text and "PEP 562" not in text

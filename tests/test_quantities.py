@@ -12,7 +12,7 @@ from musclepipe.numerics import quantities as q
 
 
 def _mask_mid_ripple(df, column, end_s):
-    """§5.1 as the thesis tables were computed before: (max + min)/2 over a boolean mask of
+    """§5.1 by a boolean time mask, the index window's independent form: (max + min)/2 over
     t in (end - 0.1, end]."""
     t = df["time_s"].to_numpy()
     end = t[-1] if end_s is None else end_s

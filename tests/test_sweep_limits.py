@@ -1,10 +1,7 @@
 """Resource limits of a sweep, checked before any work: the run count (counted from
 the axes, before a run is made; ``--max-runs`` raises it) and the nesting of configs and
-overrides (no RecursionError, one line, exit 2).
-
-Before: a 10^7-run grid's ``--dry-run`` climbed past 4.5 GB in 60 s and ended in a MemoryError
-traceback; a TOML array or table nested 100,000 deep, a 10,000-part dotted key and a 900-deep
-override raised RecursionError (134 kB of stderr)."""
+overrides (no RecursionError, one line, exit 2): a 10^7-run grid's ``--dry-run``, a TOML array
+or table nested 100,000 deep, a 10,000-part dotted key and a 900-deep override."""
 
 from __future__ import annotations
 

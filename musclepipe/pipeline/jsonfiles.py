@@ -1,7 +1,7 @@
 """The JSON files of a data directory, read defensively: sweep manifests and failure records.
 
 Each is parsed only when it nests at most :data:`MAX_JSON_DEPTH` deep (Python's parser recurses
-once per level: a manifest nested 100,000 deep was a RecursionError traceback in ``status``), and
+once per level: a manifest nested 100,000 deep would be a RecursionError traceback), and
 a manifest is checked against its schema (:func:`musclepipe.pipeline.record.RecordWriter`), its
 file name and the SHA-256 of its own content that it records (:func:`seal`), so that one edited
 by hand is found.  :mod:`.integrity` moves a file that fails

@@ -55,8 +55,8 @@ def _one_line(text: str, exc: Exception) -> OverrideError:
 
 #: Deepest nesting of brackets (``[``, ``(``, ``{``, so ``choice(choice(..))`` too) and most
 #: key parts an override may have: the deepest meaningful one, ``loads=choice(range(0,5,1))``,
-#: is 2 deep.  Checked on the text before Hydra's recursive parser sees it (900 levels made a
-#: RecursionError traceback of 134 kB).
+#: is 2 deep.  Checked on the text before Hydra's recursive parser sees it (900 levels would be
+#: a RecursionError traceback).
 MAX_NESTING = 32
 MAX_KEY_PARTS = 8
 
