@@ -120,18 +120,18 @@ def fit_checks(trials: list[Trial], fw: Forward, r: np.ndarray, given: bool) -> 
     """The fit check of :mod:`.residuals`, on the samples the noise levels were not read from."""
     rows = _rows(fw)
     rest = noise_mod.uses_rest(trials)
-    Ls = noise_mod.length_samples(trials)
-    Fs, f_dof = noise_mod.force_samples(trials)
+    length, force = noise_mod.levels(trials)
     seg_l, seg_f = [], []
     for t, keep, (il, jf) in zip(trials, fw.keep, rows):
         tk = t.time_s[keep]
         seg_l += _segments(r[il], tk >= t.release_time_s)
         seg_f += _segments(r[jf], ~noise_mod.force_window(t, rest)[keep])
     rate = float(np.median([t.rate_hz for t in trials]))
-    n_l = None if given else sum(d.size - 1 for d in Ls)
-    n_f = None if given else f_dof
-    return (rs.check_channel("length", seg_l, rs.pooled_rho(Ls), n_l, rate),
-            rs.check_channel("force", seg_f, rs.pooled_rho(Fs), n_f, rate))
+    n_l = None if given else length.dof
+    n_f = None if given else force.dof
+    # rho is read from the noise samples even where the levels are given
+    return (rs.check_channel("length", seg_l, length.rho, n_l, rate, length.dof),
+            rs.check_channel("force", seg_f, force.rho, n_f, rate, force.dof))
 
 
 def _fit(trials, prior, sig, starts, seed, max_nfev, x_start=None):

@@ -166,6 +166,34 @@ def ar1_mean_var(B: int, rho: float) -> float:
     return float((B + 2 * np.sum((B - k) * rho ** k)) / B ** 2)
 
 
+def _ratio_z(ratio: float, dof: float, rel_var: float) -> float:
+    """The normal z of the same upper tail as ``ratio`` has in F(dof, 2 / rel_var): a mean square
+    of ``dof`` (effective) degrees of freedom over an independently estimated scale whose
+    relative variance is ``rel_var`` (0: the scale is known, chi-square(dof) / dof).  The F's own
+    skew is kept: a normal approximation would fail right fits several times too often at the
+    check's level (:data:`ALPHA`)."""
+    ratio = max(ratio, 0.0)
+    p = stats.f.sf(ratio, dof, 2.0 / rel_var) if rel_var > 0 else stats.chi2.sf(ratio * dof, dof)
+    return float(stats.norm.isf(max(float(p), 1e-300)))
+
+
+def _scale_variance(B: int, rho: float, n_noise: int | None, n_rho: int | None, est: float) -> float:
+    """Relative variance of the low-frequency statistic's scale sigma^2 V(rho), V the variance of
+    a B-block's mean (:func:`ar1_mean_var`), from the estimates' errors to first order.  An AR(1)'s
+    estimated sigma^2 = tau^2 / (1 - rho^2) rises with its estimated rho, and so does V: when both
+    come from the same n samples their errors add, Var(log sigma^2 V) = (2 + (2 rho / (1 - rho^2)
+    + g)^2 (1 - rho^2)) / n with g = d log V / d rho (tau^2 and rho estimated independently, Var
+    rho = (1 - rho^2) / n); rho alone estimated from n_rho samples: g^2 (1 - rho^2) / n_rho."""
+    if n_rho is None:
+        return est
+    lo, hi = max(rho - 1e-4, 0.0), min(rho + 1e-4, 0.999)
+    g = (np.log(ar1_mean_var(B, hi)) - np.log(ar1_mean_var(B, lo))) / (hi - lo)
+    if n_noise is None:
+        return g * g * (1 - rho * rho) / max(1, n_rho)
+    a = 2 * rho / (1 - rho * rho)
+    return (2 + (a + g) ** 2 * (1 - rho * rho)) / max(1, n_noise)
+
+
 def kappa(rho: float) -> float:
     """Variance of the mean square of n unit-variance AR(1) Gaussian samples, times n / 2."""
     return (1 + rho ** 2) / (1 - rho ** 2)
@@ -191,22 +219,24 @@ class ChannelCheck:
 
 
 def check_channel(channel: str, segments: list[np.ndarray], noise_rho: float, n_noise: int | None,
-                  rate_hz: float) -> ChannelCheck:
+                  rate_hz: float, n_rho: int | None = None) -> ChannelCheck:
     """The two statistics (module doc) on the whitened test ``segments`` (each contiguous);
-    ``n_noise``: the samples the noise level was estimated from (None: it was given)."""
+    ``n_noise``: the samples the noise level was estimated from (None: it was given); ``n_rho``:
+    those ``noise_rho`` was estimated from (None: taken as exact; the same samples as the level's
+    when both are given)."""
     rho = float(np.clip(noise_rho, 0.0, RHO_MAX))
     x = np.concatenate(segments) if segments else np.zeros(0)
     n = x.size
     ms = float(x @ x / n) if n else 1.0
     est = 0.0 if n_noise is None else 2 * kappa(rho) / max(1, n_noise)
-    z_var = (ms - 1.0) / np.sqrt(2 * kappa(rho) / max(1, n) + est) if n else 0.0
+    z_var = _ratio_z(ms, n / kappa(rho), est) if n else 0.0
     B = max(int(round(BLOCK_S * rate_hz)), int(np.ceil(5 * (1 + rho) / (1 - rho))))
     means = [s[i:i + B].mean() for s in segments for i in range(0, s.size - B + 1, B)]
     nb = len(means)
     if nb:
-        X = float(np.sum(np.square(means))) / ar1_mean_var(B, rho)
-        ratio = X / nb
-        z_lf = (ratio - 1.0) / np.sqrt(2.0 / nb + est)
+        V = ar1_mean_var(B, rho)
+        ratio = float(np.sum(np.square(means))) / V / nb
+        z_lf = _ratio_z(ratio, nb, _scale_variance(B, rho, n_noise, n_rho, est))
     else:
         ratio, z_lf = 1.0, 0.0
     return ChannelCheck(channel, rho, n, ms, float(z_var), B, nb, float(ratio), float(z_lf))
