@@ -76,7 +76,7 @@ def ar1_reml(series: list[tuple[np.ndarray, np.ndarray]]) -> NoiseLevel:
         return rss, logdet
 
     rss0, _ = fitted(0.0)
-    if not rss0 > 0:  # noise-free (or constant) samples: no correlation to read
+    if not rss0 > 1e-24 * sum(float(y @ y) for y, _ in series):  # noise-free: no correlation to read
         return NoiseLevel(0.0, 0.0, dof)
 
     def criterion(rho: float) -> float:
