@@ -1,25 +1,18 @@
 """The noise levels' REML estimate and the fit check's false alarms on correlated noise alone
-(musclepipe.studies.identify.noise, .residuals), in the thesis protocol's layout: 7 trials, the
-length's 1,000 hold samples about their mean and the force's 400 late-hold samples about a cubic
-trend and the modulated harmonics of 100 Hz (the noise samples), then 200 and 800 test samples
-of the same series."""
+(musclepipe.studies.identify.noise, .residuals), in the thesis protocol's layout of
+benchmarks/identify_check_null.py (which runs the same draws at length)."""
+
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.signal import lfilter
 
 from musclepipe.studies.identify import noise
 from musclepipe.studies.identify import residuals as rs
 
-HOLD_T = 0.6 + np.arange(400) / 1000 + 3.5e-4  # the late hold at 1 kHz, 0.35 ms off the solver's grid
-TRIALS = 7
-
-
-def _ar1(rng, rho, n):
-    """Unit-variance stationary AR(1) samples."""
-    e = rng.standard_normal(n) * np.sqrt(1 - rho * rho)
-    e[0] = rng.standard_normal()
-    return lfilter([1.0], [1.0, -rho], e)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from identify_check_null import HOLD_T, TRIALS, ar1 as _ar1, draw  # noqa: E402  (the layout and the draws)
 
 
 def _spread(series, design):
@@ -65,15 +58,7 @@ def test_fit_check_false_alarms_on_correlated_noise_alone(rho):
     right fit in 13 at the check's level (z > 3.48), and more than 10 % of z were above 2.33."""
     rng = np.random.default_rng(22)
     A = noise._periodic_design(HOLD_T, 100.0)
-    z = []
-    for _ in range(200):
-        Ls = [_ar1(rng, rho, 1200) for _ in range(TRIALS)]
-        Fs = [_ar1(rng, rho, 1200) for _ in range(TRIALS)]
-        ln = noise.ar1_reml([(s[:1000], np.ones((1000, 1))) for s in Ls])
-        fn = noise.ar1_reml([(s[800:], A) for s in Fs])
-        cl = rs.check_channel("length", [s[1000:] / ln.sd for s in Ls], ln.rho, ln.dof, 1000.0, ln.dof)
-        cf = rs.check_channel("force", [s[:800] / fn.sd for s in Fs], fn.rho, fn.dof, 1000.0, fn.dof)
-        z.append((cl.z_variance, cl.z_low_frequency, cf.z_variance, cf.z_low_frequency))
+    z = [draw(rng, rho, A) for _ in range(200)]
     z = np.array(z)
     assert np.all(np.abs(z.mean(axis=0)) < 0.3)
     assert np.all(z.std(axis=0) < 1.15)
