@@ -16,6 +16,13 @@ from musclepipe.numerics.statecode import consts_of, energy_plus, energy_rows, l
 from musclepipe.numerics.working import at
 
 
+@njit(cache=True, error_model="numpy", forceinline=True)
+def held_piece(W, j):
+    """Lane j's held fl piece (:func:`musclepipe.numerics.parts.fl_segment`'s 7 numbers)."""
+    return (W[at(ROW.fl_a, j)], W[at(ROW.fl_k, j)], W[at(ROW.fl_o, j)], W[at(ROW.fl_lo, j)], W[at(ROW.fl_d, j)],
+            W[at(ROW.fl_start, j)], W[at(ROW.fl_end, j)])
+
+
 @njit(cache=True, error_model="numpy")
 def fl_pick(W, j, geo):
     """Hold the fl piece of lane j's present CE length (for the next vector steps)."""

@@ -47,10 +47,12 @@ import numpy as np
 from numba import njit
 
 from musclepipe.numerics.kernel import OFF, ON, STATUS_DIVERGED, STATUS_OK, Twitch, prologue, rk4_step
-from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, held_of, load_lane
-from musclepipe.numerics.layout import NEEDS_ENERGY, NEEDS_FL, NFIX, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs, Span
-from musclepipe.numerics.output import flush, gather
-from musclepipe.numerics.parts import _SNAP, END_HELD, end_state, excitation_at, fl_full, fv_held, fv_pick, ia_rate, spindle
+from musclepipe.numerics.lane_paths import event_interval, exact_interval, fl_pick, held_of, held_piece, load_lane
+from musclepipe.numerics.layout import (NCOL, NEEDS_ENERGY, NEEDS_FL, NFIX, NSTATE, PAR, ROW, Output, Parts, Protocol, Runs,
+                                        Span)
+from musclepipe.numerics.output import flush, gather, gather_alone
+from musclepipe.numerics.parts import (_SNAP, END_HELD, end_state, excitation_at, fl_full, fl_held, fv_held, fv_pick, ia_rate,
+                                       spindle)
 from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of, mech_rows
 from musclepipe.numerics.working import LANES, at, geometry, working_length
 
@@ -98,10 +100,8 @@ def _vector_steps(W, nl, nmax, parts, energy_t):
             hs = ha if on else 0.0
             q1 = qa if on else 1.0
             q2 = qb if on else 1.0
-            seg = (W[at(ROW.fl_a, j)], W[at(ROW.fl_k, j)], W[at(ROW.fl_o, j)], W[at(ROW.fl_lo, j)],
-                   W[at(ROW.fl_d, j)], W[at(ROW.fl_start, j)], W[at(ROW.fl_end, j)])
             d = rk4_step(mech_of(W, j), Twitch(hs, W[at(ROW.e1, j)], W[at(ROW.e2, j)], q1, q2),
-                         held_of(W, j), lane_consts(W, j), parts, seg)
+                         held_of(W, j), lane_consts(W, j), parts, held_piece(W, j))
             add_increments(W, j, d, parts, energy_t)
             W[at(ROW.e1, j)] *= q1 * q1
             W[at(ROW.e2, j)] *= q2 * q2
@@ -241,8 +241,9 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
     # the leading state rows the vector steps change (with the energy terms when they are integrated)
     saved = NSTATE if need_energy else mech_rows(parts)
     kb = max(32, min(KB_PER_COLUMN * ncols, KB_BYTES // (8 * LANES * max(1, ncols))))  # samples per flush
-    # the output block: the kept columns of kb samples (and room for the last-sample columns)
-    B = np.zeros(max(kb * max(1, ncols), nlast) * LANES)
+    # the output block: the kept columns of kb samples (and room for the last-sample columns);
+    # a run alone's every column of one sample (gather_alone)
+    B = np.zeros((max(nlast, NCOL) if R == 1 else max(kb * max(1, ncols), nlast, NCOL)) * LANES)
     flat = out.reshape(-1)  # flat unsigned indices: unit-stride stores, not scatters
     for r in range(R):
         status[r] = STATUS_OK
@@ -305,15 +306,30 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
                 nmax = max(nmax, 0 if ev else int(W[at(ROW.nsk, j)]))
                 anyev |= ev
             if need_fl:
+                # fl at the hit on the held piece (the same number as the full lookup while the
+                # CE length is on it), the full lookup in a loop of its own for the lanes off it:
+                # a call of it in every lane's loop kept W's reference count around it (two
+                # atomic operations a sample).  A lane off the piece is marked in fl_left, which
+                # the first RK4 stage, at this same CE length, would set anyway.
+                anyleft = False
                 for j in range(nl):
-                    W[at(ROW.flv, j)] = fl_full((W[at(ROW.x2, j)] - W[at(ROW.x1, j)]) * W[at(ROW.c_inv_lo, j)], W, j, geo)
+                    r = (W[at(ROW.x2, j)] - W[at(ROW.x1, j)]) * W[at(ROW.c_inv_lo, j)]
+                    flv, left = fl_held(r, held_piece(W, j))
+                    W[at(ROW.flv, j)] = flv
+                    W[at(ROW.fl_left, j)] = left
+                    anyleft |= left != 0.0
+                if anyleft:
+                    for j in range(nl):
+                        if W[at(ROW.fl_left, j)] != 0.0:
+                            W[at(ROW.flv, j)] = fl_full((W[at(ROW.x2, j)] - W[at(ROW.x1, j)]) * W[at(ROW.c_inv_lo, j)],
+                                                        W, j, geo)
             # --- the sample's kept columns (only those are computed) into the output block,
             # flushed every kb samples (the transposition to each lane's rows is then done in
             # the cache)
-            if nl == 1:  # straight to the run's rows
+            if nl == 1 and ncols > 0:  # straight to the run's rows
+                gather_alone(W, B, parts)
                 for ci in range(ncols):
-                    gather(W, 1, cols[ci], B, ci, parts)
-                    flat[np.uint64((b * ncols + ci) * n_out + (k - k_begin))] = B[at(ci, 0)] * scale[ci]
+                    flat[np.uint64((b * ncols + ci) * n_out + (k - k_begin))] = B[at(cols[ci], 0)] * scale[ci]
             elif ncols > 0:
                 kk = k - k0
                 for ci in range(ncols):

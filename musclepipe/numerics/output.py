@@ -8,8 +8,8 @@ import numpy as np
 from numba import njit
 
 from musclepipe.numerics.kernel import energy_of
-from musclepipe.numerics.layout import ACTIVATION_ONLY, COL, ROW, ROW_OF, SPINDLE_ONLY
-from musclepipe.numerics.statecode import lane_consts, mech_of
+from musclepipe.numerics.layout import ACTIVATION_ONLY, COL, NCOL, ROW, ROW_OF, SPINDLE_ONLY
+from musclepipe.numerics.statecode import compile_source, lane_consts, mech_of
 from musclepipe.numerics.working import at
 
 
@@ -71,3 +71,14 @@ def flush(B, n, flat, n_samples, b, lanes, k0, scale):
             row = np.uint64(((b + j) * ncols + ci) * n_samples + k0)
             for q in range(np.uint64(n)):
                 flat[row + q] = B[at(q * ncols + ci, j)] * sc
+
+
+#: Every kernel column of a run alone (lane 0) at this sample hit to row ``col`` of the output
+#: block B (the caller copies the kept ones to the run's rows).  Written out per column of
+#: :data:`musclepipe.numerics.layout.COLUMNS` with the column's number a constant, so that,
+#: inlined, each is the few instructions of its own formula in :func:`gather` (a loop over the
+#: kept columns tests every column's kind at every sample), and without a branch: code with
+#: branches that takes arrays keeps their reference counts around it (atomic operations).
+gather_alone = compile_source("gather_alone", "W, B, parts", [
+    f"gather(W, 1, np.int64({col}), B, np.int64({col}), parts)" for col in range(NCOL)] + ["return"],
+    {"gather": gather, "np": np})

@@ -39,10 +39,11 @@ _BY_NAME = {v.name: v for v in STATES}
 _PD = "PD"  # the matrix of a source 0 (parameters) / 1 (derived constants)
 
 
-def _compile(name: str, args: str, body: list[str]):
-    """A compiled, inlined ``def name(args): body`` (the lines indented here)."""
+def compile_source(name: str, args: str, body: list[str], names: dict | None = None):
+    """A compiled, inlined ``def name(args): body`` (the lines indented here); ``names``: what
+    the body refers to beside :class:`Consts`, :data:`Mech`, :data:`Rates` and ``at``."""
     src = f"def {name}({args}):\n" + "".join(f"    {line}\n" for line in body)
-    ns = dict(_NS)
+    ns = {**_NS, **(names or {})}
     exec(src, ns)  # noqa: S102 -- source written from the declarations above, nothing else
     fn = njit(error_model="numpy", forceinline=True)(ns[name])
     fn.source = src  # what was compiled (tests and readers)
@@ -64,43 +65,48 @@ def _when(var, expr: str, otherwise: str) -> str:
 
 
 #: Run j's constants from the parameter matrix P and the derived constants D.
-consts_of = _compile("consts_of", "P, D, j", [f"return Consts({', '.join(f'{_PD[s]}[{r}, j]' for s, r, _ in CONST_SOURCE)})"])
+consts_of = compile_source("consts_of", "P, D, j", [
+    f"return Consts({', '.join(f'{_PD[s]}[{r}, j]' for s, r, _ in CONST_SOURCE)})"])
 #: Lane j's constants from the lanes' working array W (rows C0 ...).
-lane_consts = _compile("lane_consts", "W, j", [f"return Consts({', '.join(f'W[at({C0 + i}, j)]' for i in range(NC))})"])
+lane_consts = compile_source("lane_consts", "W, j", [
+    f"return Consts({', '.join(f'W[at({C0 + i}, j)]' for i in range(NC))})"])
 
 #: Lane j's :data:`Mech` from its rows of W (the one builder of the state from the lanes).
-mech_of = _compile("mech_of", "W, j", [f"return Mech({', '.join(f'W[at({getattr(ROW, n)}, j)]' for n in MECH)})"])
+mech_of = compile_source("mech_of", "W, j", [
+    f"return Mech({', '.join(f'W[at({getattr(ROW, n)}, j)]' for n in MECH)})"])
 
 #: The energy terms of lane j (a tuple in STATE order).
-energy_rows = _compile("energy_rows", "W, j", [f"return ({''.join(f'W[at({getattr(ROW, n)}, j)], ' for n in ENERGY)})"])
+energy_rows = compile_source("energy_rows", "W, j", [
+    f"return ({''.join(f'W[at({getattr(ROW, n)}, j)], ' for n in ENERGY)})"])
 
 #: The RK4 stage state s + h k (k: :data:`Rates`); a state of an absent part stays as it is.
-stage = _compile("stage", "s, h, k, parts", [
+stage = compile_source("stage", "s, h, k, parts", [
     "return Mech(" + ", ".join(_when(_BY_NAME[n], f"s.{n} + h * k.{n}", f"s.{n}") for n in MECH) + ")"])
 
 #: The increments hs/6 (k1 + 2 k2 + 2 k3 + k4) of every state (0 for an absent part's) and, last,
 #: whether any stage left the held fl piece.
-combine = _compile("combine", "hs, k1, k2, k3, k4, parts", [
+combine = compile_source("combine", "hs, k1, k2, k3, k4, parts", [
     "w = hs / 6.0",
     "return (" + "".join(_when(v, f"w * (k1.{v.name} + 2.0 * k2.{v.name} + 2.0 * k3.{v.name} + k4.{v.name})", "0.0")
                          + ", " for v in STATES) + "max(max(k1.left, k2.left), max(k3.left, k4.left)))"])
 
 #: Lane j's rows += the increments d (:func:`combine`'s), for the states the model has; the
 #: energy terms only if ``energy_t`` is ON (:data:`musclepipe.numerics.kernel.ON`).
-add_increments = _compile("add_increments", "W, j, d, parts, energy_t", [
+add_increments = compile_source("add_increments", "W, j, d, parts, energy_t", [
     line for i, v in enumerate(STATES) for line in _guard(v, f"W[at({getattr(ROW, v.name)}, j)] += d[{i}]", True)]
     + ["return"])
 
 #: s + d for the states of :data:`Mech` (d: :func:`combine`'s increments).
-mech_plus = _compile("mech_plus", "s, d", [f"return Mech({', '.join(f's.{n} + d[{i}]' for i, n in enumerate(MECH))})"])
+mech_plus = compile_source("mech_plus", "s, d", [
+    f"return Mech({', '.join(f's.{n} + d[{i}]' for i, n in enumerate(MECH))})"])
 
 #: The energy terms e (:func:`energy_rows`) + their increments in d.
-energy_plus = _compile("energy_plus", "e, d", [
+energy_plus = compile_source("energy_plus", "e, d", [
     f"return ({''.join(f'e[{i}] + d[{len(MECH) + i}], ' for i in range(len(ENERGY)))})"])
 
 #: Lane j's rows := the state s (:data:`Mech`) and the energy terms e.
-store = _compile("store", "W, j, s, e", [f"W[at({getattr(ROW, n)}, j)] = s.{n}" for n in MECH]
-                 + [f"W[at({getattr(ROW, n)}, j)] = e[{i}]" for i, n in enumerate(ENERGY)] + ["return"])
+store = compile_source("store", "W, j, s, e", [f"W[at({getattr(ROW, n)}, j)] = s.{n}" for n in MECH]
+                       + [f"W[at({getattr(ROW, n)}, j)] = e[{i}]" for i, n in enumerate(ENERGY)] + ["return"])
 
 
 def _saved_rows() -> list[str]:
@@ -113,7 +119,7 @@ def _saved_rows() -> list[str]:
 
 #: How many leading state rows the RK4 steps change in a model with these parts, without the
 #: energy terms: up to its last present state of :data:`Mech` (a compile-time constant).
-mech_rows = _compile("mech_rows", "parts", _saved_rows())
+mech_rows = compile_source("mech_rows", "parts", _saved_rows())
 
 
 def _sum(terms: list[str]) -> str:
@@ -125,7 +131,8 @@ def _sum(terms: list[str]) -> str:
 
 
 #: The sum of lane j's states: not finite once any state is (the divergence check).
-checksum = _compile("checksum", "W, j", [f"return {_sum([f'W[at({getattr(ROW, v.name)}, j)]' for v in STATES])}"])
+checksum = compile_source("checksum", "W, j", [
+    f"return {_sum([f'W[at({getattr(ROW, v.name)}, j)]' for v in STATES])}"])
 
 
 def _initial(expr: str) -> str:
@@ -133,5 +140,5 @@ def _initial(expr: str) -> str:
 
 
 #: Run j's initial :data:`Mech` from the parameter matrix P (``StateVar.initial``).
-initial_mech = _compile("initial_mech", "P, j", [
+initial_mech = compile_source("initial_mech", "P, j", [
     f"return Mech({', '.join(_initial(_BY_NAME[n].initial) for n in MECH)})"])
