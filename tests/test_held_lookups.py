@@ -106,3 +106,35 @@ def test_uneven_fl_nodes_held_piece_and_full_lookup_agree_with_numpy():
             value, left = parts.fl_held(r0 + d, seg)
             if left == 0.0:
                 assert value == parts.fl_full(r0 + d, W, 0, geo)
+
+
+@pytest.mark.parametrize("frequency, load", [(100, 5.0), (60, 30.0)])
+def test_a_stale_held_fl_piece_changes_no_number(frequency, load):
+    """fl at a sample hit (the fl and CE force columns) comes from the held piece only while the
+    CE length is on it: a run resumed every 40 samples with a wrong piece held (that of a CE
+    length 0.15 Lo longer) gives every column of the uninterrupted run, bit for bit."""
+    from musclepipe.numerics import lanes, solve
+    from musclepipe.numerics.options import options_of
+
+    opts = options_of(None, duration=0.2)
+    setup, spec, p, n = solve.prepare_single(4, frequency, load, None, opts)
+    args, _ = solve.kernel_inputs(setup, [spec], [p], None, n, opts.columns)
+    geo = lanes.geometry(int(p["filter_taps"]), args[2])
+
+    def run(span):
+        out = np.empty((1, len(opts.columns), span.k_end - span.k_begin))
+        lanes.run_lanes(*args[:5], args[5]._replace(out=out), span)
+        return out[0]
+
+    whole = run(solve.new_span(args, 0, n))
+    span, parts_ = solve.new_span(args, 0, 0), []
+    for k0 in range(0, n, 40):
+        if k0 > 0:  # hold the piece of another CE length
+            W = span.W
+            r = (W[ROW.x2 * LANES] - W[ROW.x1 * LANES]) * W[ROW.c_inv_lo * LANES]
+            seg = parts.fl_segment(0.65 if r >= 1.0 else 1.35, W, 0, geo)
+            for row, value in zip((ROW.fl_a, ROW.fl_k, ROW.fl_o, ROW.fl_lo, ROW.fl_d, ROW.fl_start, ROW.fl_end), seg):
+                W[row * LANES] = value
+            assert not seg[5] <= r < seg[6]
+        parts_.append(run(span._replace(k_begin=k0, k_end=min(n, k0 + 40))))
+    np.testing.assert_array_equal(np.concatenate(parts_, axis=1), whole)
