@@ -347,7 +347,12 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
                         last[b + j, ci] = B[at(ci, j)] * last_scale[ci]
                 break
             # --- the vector path: every lane without an inner event, its own step count
-            if has_fl:
+            if has_fl and nl == 1:  # a run alone: its lane's entries only
+                for i in range(saved):
+                    W[at(ROW.saved_x1 + i, 0)] = W[at(ROW.x1 + i, 0)]
+                W[at(ROW.saved_e1, 0)] = W[at(ROW.e1, 0)]
+                W[at(ROW.saved_e2, 0)] = W[at(ROW.e2, 0)]
+            elif has_fl:
                 for i in range(np.uint64(saved * LANES)):
                     W[at(ROW.saved_x1, 0) + i] = W[at(ROW.x1, 0) + i]
                 for i in range(np.uint64(2 * LANES)):
