@@ -53,7 +53,7 @@ from musclepipe.numerics.layout import (NCOL, NEEDS_ENERGY, NEEDS_FL, NFIX, NSTA
 from musclepipe.numerics.output import flush, gather, gather_alone
 from musclepipe.numerics.parts import (_SNAP, END_HELD, end_state, excitation_at, fl_full, fl_held, fv_held, fv_pick, ia_rate,
                                        spindle)
-from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of, mech_rows
+from musclepipe.numerics.statecode import add_increments, checksum, lane_consts, mech_of, mech_rows, save_lane
 from musclepipe.numerics.working import LANES, at, geometry, working_length
 
 __all__ = ["LANES", "Output", "Parts", "Protocol", "Runs", "Span", "run_lanes", "working_length"]
@@ -348,10 +348,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
                 break
             # --- the vector path: every lane without an inner event, its own step count
             if has_fl and nl == 1:  # a run alone: its lane's entries only
-                for i in range(saved):
-                    W[at(ROW.saved_x1 + i, 0)] = W[at(ROW.x1 + i, 0)]
-                W[at(ROW.saved_e1, 0)] = W[at(ROW.e1, 0)]
-                W[at(ROW.saved_e2, 0)] = W[at(ROW.e2, 0)]
+                save_lane(W, 0)
             elif has_fl:
                 for i in range(np.uint64(saved * LANES)):
                     W[at(ROW.saved_x1, 0) + i] = W[at(ROW.x1, 0) + i]

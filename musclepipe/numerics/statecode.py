@@ -26,6 +26,7 @@ from musclepipe.numerics.layout import (
     NC,
     PARAMETERS,
     ROW,
+    STATE,
     STATES,
     C0,
     Consts,
@@ -107,6 +108,13 @@ energy_plus = compile_source("energy_plus", "e, d", [
 #: Lane j's rows := the state s (:data:`Mech`) and the energy terms e.
 store = compile_source("store", "W, j, s, e", [f"W[at({getattr(ROW, n)}, j)] = s.{n}" for n in MECH]
                        + [f"W[at({getattr(ROW, n)}, j)] = e[{i}]" for i, n in enumerate(ENERGY)] + ["return"])
+
+
+#: Lane j's state rows and twitch exponentials copied to its saved rows (what
+#: :func:`musclepipe.numerics.lane_paths.exact_interval` restores from), one line per row: a loop
+#: over them with a run-time count is compiled to gathers and scatters.
+save_lane = compile_source("save_lane", "W, j", [
+    f"W[at({getattr(ROW, f'saved_{n}')}, j)] = W[at({getattr(ROW, n)}, j)]" for n in (*STATE, "e1", "e2")] + ["return"])
 
 
 def _saved_rows() -> list[str]:
