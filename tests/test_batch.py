@@ -46,6 +46,15 @@ def test_lanes_do_not_depend_on_their_neighbours(model, duration, kw):
     _same_as_alone(model, specs, duration, **kw)
 
 
+@pytest.mark.parametrize("model", [4, 8])
+def test_a_last_block_of_one_run_equals_the_run_alone(model):
+    """LANES + 1 runs: the last block holds one lane, which takes a run alone's paths (its columns
+    written straight to its rows, its own state rows saved) at lane 0 of a block past the first."""
+    specs = [mp.RunSpec((20, 60, 100)[i % 3], 0.5 * i, {"pe_damping": 500.0} if i == lanes.LANES else {})
+             for i in range(lanes.LANES + 1)]
+    _same_as_alone(model, specs, 0.15)
+
+
 def test_columns_keeps_what_is_asked_bit_for_bit():
     full = mp.simulate(6, 60, 5.0, 0.2)
     part = mp.simulate_batch(6, [mp.RunSpec(60, 5.0)], 0.2, columns=["se_force_N", "ce_length_mm"])[0].frame
