@@ -308,7 +308,7 @@ def run_lanes(P, runs, tabs, parts, proto, outp, span):
             if need_fl:
                 # fl at the hit on the held piece (the same number as the full lookup while the
                 # CE length is on it), the full lookup in a loop of its own for the lanes off it:
-                # a call of it in every lane's loop kept W's reference count around it (two
+                # a call of it in every lane's loop keeps W's reference count around it (two
                 # atomic operations a sample).  A lane off the piece is marked in fl_left, which
                 # the first RK4 stage, at this same CE length, would set anyway.
                 anyleft = False
