@@ -100,6 +100,13 @@ def test_trailing_extremes_are_scipys_full_window_filters(n):
         o = (n - 1) // 2
         assert np.array_equal(hi, maximum_filter1d(x, n, origin=o)[n - 1:])
         assert np.array_equal(lo, minimum_filter1d(x, n, origin=o)[n - 1:])
+    # along the last axis of a 2-D array (many runs at once, as summarize_runs reads them): each
+    # row's windows alone
+    rows = np.stack([rng.normal(size=3 * n + 1), np.arange(3 * n + 1.0)[::-1], np.full(3 * n + 1, -1e300)])
+    hi, lo = S.trailing_extremes(rows, n)
+    for r, h, l in zip(rows, hi, lo):
+        assert np.array_equal(h, maximum_filter1d(r, n, origin=(n - 1) // 2)[n - 1:])
+        assert np.array_equal(l, minimum_filter1d(r, n, origin=(n - 1) // 2)[n - 1:])
     with pytest.raises(ValueError):
         S.trailing_extremes(np.zeros(3), 4)
 

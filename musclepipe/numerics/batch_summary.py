@@ -2,11 +2,11 @@
 
 :func:`summarize_batch` is ``[summarize(frame) for frame in simulate_batch(...)]`` at the cost
 of the kernel: the same checks, grouping and kernel calls as
-:func:`musclepipe.numerics.solve.simulate_batch`, and each row computed by
-:func:`musclepipe.numerics.summary.summarize_columns` from the arrays the kernel wrote, so the
-rows are the same bits (``tests/test_batch_summary.py`` compares them on every model).
+:func:`musclepipe.numerics.solve.simulate_batch`, and the rows of each kernel call's runs computed
+together by :func:`musclepipe.numerics.summary.summarize_runs` from the arrays the kernel wrote
+(numpy over the runs, not a Python call per run), so the rows are the same bits (``tests/test_batch_summary.py`` compares them on every model).
 
-What it asks the kernel for (the columns :func:`~musclepipe.numerics.summary.summarize_columns`
+What it asks the kernel for (the columns :func:`~musclepipe.numerics.summary.summarize_runs`
 reads, and how much of each):
 
 * every sample of the SE force (saturation point, peak, build-up), the CE length (ending point,
@@ -29,7 +29,7 @@ from musclepipe.model.relations import Relations
 from musclepipe.numerics import frames, kernel
 from musclepipe.numerics.options import SimOptions, options_of
 from musclepipe.numerics.solve import RunSpec, check_columns, diverged_message, kernel_calls, prepare_batch, run_attrs
-from musclepipe.numerics.summary import summarize_columns
+from musclepipe.numerics.summary import summarize_runs
 
 #: read at every sample (with the Ia rate for a reflex, the total length for a quick release)
 FULL = ("ce_length_mm", "ce_velocity_cm_s", "se_force_N")
@@ -67,16 +67,21 @@ def summarize_batch(model, specs: Sequence[RunSpec], duration: float | None = No
     full, last = summary_columns(setup.model.reflex, setup.protocol.end is End.HELD_THEN_FREE)
     results: list[SummaryResult | None] = [None] * len(specs)
     for part, out, status, fail, nsub, tail in kernel_calls(setup, specs, params, substeps, full, last):
-        t = frames.sample_clock(out.shape[2], params[part[0]]["filter_period"]) if part else None
+        ok = []
         for j, i in enumerate(part):
-            if status[j] != kernel.STATUS_OK:
+            if status[j] == kernel.STATUS_OK:
+                ok.append(j)
+            else:
                 results[i] = SummaryResult(specs[i], None, diverged_message(setup, specs[i], float(fail[j]),
                                                                             int(nsub[j])))
-                continue
-            cols = {"time_s": t}
-            cols.update(zip(full, out[j]))
-            # length-1 arrays: summarize_columns reads these at [-1] only
-            cols.update((c, tail[j, k:k + 1]) for k, c in enumerate(last))
-            row = summarize_columns(cols, run_attrs(setup, specs[i], params[i], int(nsub[j])))
-            results[i] = SummaryResult(specs[i], row)
+        if not ok:
+            continue
+        rows = slice(0, len(part)) if len(ok) == len(part) else ok
+        # (runs, samples) views of the kernel's output; the last-sample columns as (runs, 1)
+        cols = {c: out[rows, k] for k, c in enumerate(full)}
+        cols.update((c, tail[rows, k:k + 1]) for k, c in enumerate(last))
+        t = frames.sample_clock(out.shape[2], params[part[0]]["filter_period"])
+        metas = [run_attrs(setup, specs[part[j]], params[part[j]], int(nsub[j])) for j in ok]
+        for j, row in zip(ok, summarize_runs(t, cols, metas)):
+            results[part[j]] = SummaryResult(specs[part[j]], row)
     return results  # type: ignore[return-value]

@@ -43,7 +43,9 @@ Definitions (docs/spec.md sections in brackets; "a column is absent" gives NaN, 
 
 Cost: a few numpy reductions over the column arrays, no pandas row operations, and no Series
 (columns are read from a view of the frame without its attrs: pandas
-copies attrs into every Series it hands out).  :func:`summarize_columns` takes the arrays directly.
+copies attrs into every Series it hands out).  :func:`summarize_columns` takes the arrays directly,
+and :func:`summarize_runs` the arrays of many runs sampled at the same times (one kernel call's
+runs, :mod:`musclepipe.numerics.batch_summary`), each quantity computed across the runs at once.
 """
 
 from __future__ import annotations
@@ -54,11 +56,12 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
 
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import BY_NAME, THESIS
-from musclepipe.numerics.quantities import hold_end, mid_ripple_of, require_columns, steady_window
+from musclepipe.numerics.quantities import hold_end, require_columns, steady_window
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,8 @@ BY_COLUMN = {c.name: c for c in COLUMNS}
 assert not set(BY_COLUMN) & set(BY_NAME), "a parameter column would shadow a summary column"
 
 BUILDUP_FRACTION = 0.9
-BUILDUP_SEGMENT = 1024  # window ends in the build-up search's first segment (then doubling)
+BUILDUP_DIRECT = 8192  # samples read by the build-up search's first windows (8192 // n windows of n)
+BUILDUP_SEGMENT = 1024  # fewest window ends in its later segments (then doubling)
 RELEASE_SPAN_S = 0.05  # quickrelease.diagnosis's "first 50 ms"
 _TOL = 1e-12
 _NAN = math.nan
@@ -175,40 +179,79 @@ def summarize(frame: pd.DataFrame) -> dict:
     return summarize_columns(_FrameColumns(frame), frame.attrs.get("musclepipe", {}))
 
 
-def _last(x: np.ndarray | None) -> float:
-    return float(x[-1]) if x is not None and len(x) else _NAN
+#: the sample columns :func:`summarize_runs` reads (any of them may be absent)
+READ = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "se_force_N", "work_ce_J", "work_load_J",
+        "dissipated_J", "stored_energy_change_J", "stimulus_count", "ia_rate_hz")
+_ENERGY = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")
+_RELEASE = ("release_force_ratio", "release_velocity_cm_s", "release_ce_length_mm", "release_ce_shortening_50ms_mm")
 
 
-def _peak(x: np.ndarray | None) -> float:
-    return float(np.max(x)) if x is not None and len(x) else _NAN
+def _nans(n: int) -> np.ndarray:
+    return np.full(n, _NAN)
 
 
-def _buildup(t: np.ndarray, force: np.ndarray | None, sat: float, meta: Mapping) -> float:
-    """First sample time at which the mid-ripple SE force over the trailing stimulation period
-    (1/f, as ``claims._buildup_times`` reads it) reaches BUILDUP_FRACTION of ``sat``.  Read in
-    growing segments, so a run that builds up early costs a segment, not the whole run."""
-    f = meta.get("frequency_hz")
-    if force is None or not sat > 0.0 or not f or meta.get("stimulation") == "single_twitch" or len(t) < 2:
-        return _NAN
+def _last(x: np.ndarray | None, n: int) -> np.ndarray:
+    return x[:, -1] if x is not None and x.shape[1] else _nans(n)
+
+
+def _peak(x: np.ndarray | None, n: int) -> np.ndarray:
+    return np.max(x, axis=1) if x is not None and x.shape[1] else _nans(n)
+
+
+def _groups(keys) -> dict:
+    """key -> indices of the runs with that key, in order."""
+    out: dict = {}
+    for i, k in enumerate(keys):
+        out.setdefault(k, []).append(i)
+    return out
+
+
+def _rows(x: np.ndarray, idx: list[int]) -> np.ndarray:
+    """x[idx] without a copy when idx is every row in order."""
+    return x if len(idx) == len(x) else x[idx]
+
+
+def _buildup(t: np.ndarray, force: np.ndarray | None, sat: np.ndarray, metas: Sequence[Mapping]) -> np.ndarray:
+    """Per run, the first sample time at which the mid-ripple SE force over the trailing
+    stimulation period (1/f, as ``claims._buildup_times`` reads it) reaches BUILDUP_FRACTION of
+    its ``sat``.  Read in growing segments, so a run that builds up early costs a segment, not
+    the whole run; the runs with the same samples per period are searched together."""
+    out = _nans(len(metas))
+    if force is None or len(t) < 2:
+        return out
     step = (float(t[-1]) - float(t[0])) / (len(t) - 1)
-    n = max(1, int(round(1.0 / float(f) / step)))  # samples per period
-    threshold = BUILDUP_FRACTION * sat
-    a, size = n - 1, BUILDUP_SEGMENT  # a: the first window end of the segment
-    while a < len(force):
-        seg = force[a - n + 1:a + size]
-        hi, lo = trailing_extremes(seg, n)
-        mid = 0.5 * (hi + lo)
-        reached = mid >= threshold
-        k = int(np.argmax(reached))
-        if reached[k]:
-            return float(t[a + k])
-        a, size = a + size, 2 * size
-    return _NAN
+    by_period: dict[int, list[int]] = {}  # samples per period -> the runs searched together
+    for i, m in enumerate(metas):
+        f = m.get("frequency_hz")
+        if sat[i] > 0.0 and f and m.get("stimulation") != "single_twitch":
+            by_period.setdefault(max(1, int(round(1.0 / float(f) / step))), []).append(i)
+    for n, idx in by_period.items():
+        left = np.asarray(idx)
+        threshold = BUILDUP_FRACTION * sat[left]
+        # a: the first window end of a segment; the first segment's windows, a few periods'
+        # worth of samples in all (most runs build up within them), are read one by one, the
+        # later segments' by trailing_extremes
+        a, size = n - 1, max(1, BUILDUP_DIRECT // n)
+        while a < force.shape[1] and len(left):
+            seg = force[left, a - n + 1:a + size]
+            if a == n - 1:
+                windows = sliding_window_view(seg, n, axis=1)
+                hi, lo = np.max(windows, axis=2), np.min(windows, axis=2)
+            else:
+                hi, lo = trailing_extremes(seg, n)
+            reached = 0.5 * (hi + lo) >= threshold[:, None]
+            k = np.argmax(reached, axis=1)
+            hit = reached[np.arange(len(left)), k]
+            out[left[hit]] = t[a + k[hit]]
+            left, threshold = left[~hit], threshold[~hit]
+            a, size = a + size, max(2 * size, BUILDUP_SEGMENT)
+    return out
 
 
 def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(max, min) of every full trailing window of ``n`` samples: element j is the extreme of
-    x[j .. j + n - 1] (the window ending at sample j + n - 1), len(x) - n + 1 of each.
+    """(max, min) of every full trailing window of ``n`` samples along the last axis: element j
+    is the extreme of x[..., j .. j + n - 1] (the window ending at sample j + n - 1),
+    x.shape[-1] - n + 1 of each.
 
     The van Herk/Gil-Werman method, in numpy: over blocks of n samples, the running extreme from
     each block's start (g) and to its end (h); a window of n samples starting inside a block
@@ -217,38 +260,43 @@ def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     ``scipy.ndimage.maximum_filter1d`` and ``minimum_filter1d`` on the full windows, without
     importing scipy.ndimage in every sweep worker."""
     x = np.asarray(x, dtype=np.float64)
-    m = len(x)
+    m = x.shape[-1]
     if not 1 <= n <= m:
         raise ValueError(f"window of {n} samples over {m}")
-    blocks = np.concatenate([x, np.full((-m) % n, x[-1])]).reshape(-1, n)
+    lead = x.shape[:-1]
+    pad = np.broadcast_to(x[..., -1:], (*lead, (-m) % n))
+    blocks = np.concatenate([x, pad], axis=-1).reshape(*lead, -1, n)
     out = []
     for op in (np.maximum, np.minimum):
-        g = op.accumulate(blocks, axis=1).ravel()
-        h = op.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].ravel()
-        out.append(op(h[:m - n + 1], g[n - 1:m]))
+        g = op.accumulate(blocks, axis=-1).reshape(*lead, -1)
+        h = op.accumulate(blocks[..., ::-1], axis=-1)[..., ::-1].reshape(*lead, -1)
+        out.append(op(h[..., :m - n + 1], g[..., n - 1:m]))
     return out[0], out[1]
 
 
-def _energy_residual(cols: Mapping[str, np.ndarray]) -> float:
-    names = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")
-    if not all(n in cols for n in names) or not len(cols["work_ce_J"]):
-        return _NAN
-    w_ce, w_load, stored, dissipated = (float(cols[n][-1]) for n in names)
-    scale = abs(w_ce) + abs(w_load) + abs(dissipated)
-    return abs(w_ce + w_load - stored - dissipated) / scale if scale > 0.0 else _NAN
+def _energy_residual(cols: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+    if not all(c in cols for c in _ENERGY) or not cols["work_ce_J"].shape[1]:
+        return _nans(n)
+    w_ce, w_load, stored, dissipated = (cols[c][:, -1] for c in _ENERGY)
+    scale = np.abs(w_ce) + np.abs(w_load) + np.abs(dissipated)
+    return np.divide(np.abs(w_ce + w_load - stored - dissipated), scale, out=_nans(n), where=scale > 0.0)
 
 
-def _ia(cols: Mapping[str, np.ndarray], meta: Mapping) -> tuple[float, float]:
-    model = MODELS.get(meta.get("model"))  # type: ignore[arg-type]
-    if model is None or not model.reflex or "ia_rate_hz" not in cols:
-        return _NAN, _NAN
-    ia = cols["ia_rate_hz"]
-    return (float(np.mean(ia)), float(np.max(ia))) if len(ia) else (_NAN, _NAN)
+def _ia(cols: Mapping[str, np.ndarray], metas: Sequence[Mapping]) -> tuple[np.ndarray, np.ndarray]:
+    mean, peak = _nans(len(metas)), _nans(len(metas))
+    ia = cols.get("ia_rate_hz")
+    if ia is None or not ia.shape[1]:
+        return mean, peak
+    idx = [i for i, m in enumerate(metas) if (model := MODELS.get(m.get("model"))) is not None and model.reflex]
+    if idx:
+        x = _rows(ia, idx)
+        mean[idx], peak[idx] = np.mean(x, axis=1), np.max(x, axis=1)
+    return mean, peak
 
 
 def _release(t: np.ndarray, cols: Mapping[str, np.ndarray], meta: Mapping, sat: float) -> dict:
-    out = dict.fromkeys(("release_force_ratio", "release_velocity_cm_s", "release_ce_length_mm",
-                         "release_ce_shortening_50ms_mm"), _NAN)
+    """The quick-release quantities of one run (``cols``: its 1-D columns)."""
+    out = dict.fromkeys(_RELEASE, _NAN)
     if hold_end(meta) is None:
         return out
     p = meta.get("parameters") or {}
@@ -279,32 +327,52 @@ def summarize_columns(cols: Mapping[str, np.ndarray], meta: Mapping) -> dict:
     frame's units) and the run's metadata (the frame's ``attrs["musclepipe"]``)."""
     if "time_s" not in cols:
         raise InputError(f"summarize needs column 'time_s' (its columns: {', '.join(cols) or 'none'})")
-    t = cols["time_s"]
-    row = _config(meta)
-    window = steady_window(t, hold_end(meta))
-    reason = window if isinstance(window, str) else None
-    force = cols["se_force_N"] if "se_force_N" in cols else None
-    ce = cols["ce_length_mm"] if "ce_length_mm" in cols else None
-    sat = mid_ripple_of(force[window]) if force is not None and reason is None else _NAN
-    end = mid_ripple_of(ce[window]) if ce is not None and reason is None else _NAN
-    count = cols["stimulus_count"] if "stimulus_count" in cols else None
-    ia_mean, ia_max = _ia(cols, meta)
-    row.update(
-        saturation_point_N=sat,
-        ending_point_mm=end,
-        points_reason=reason,
-        peak_se_force_N=_peak(force),
-        buildup_time_s=_buildup(t, force, sat, meta),
-        final_total_length_mm=_last(cols["total_length_mm"] if "total_length_mm" in cols else None),
-        final_ce_length_mm=_last(ce),
-        peak_ce_shortening_velocity_cm_s=_peak(cols["ce_velocity_cm_s"] if "ce_velocity_cm_s" in cols else None),
-        stimulus_count=int(count[-1]) if count is not None and len(count) else None,
-        energy_residual=_energy_residual(cols),
-        ia_mean_hz=ia_mean,
-        ia_max_hz=ia_max,
-    )
-    row.update(_release(t, cols, meta, sat))
-    return row
+    arrays = {c: np.asarray(cols[c])[None] for c in READ if c in cols}
+    return summarize_runs(np.asarray(cols["time_s"]), arrays, [meta])[0]
+
+
+def summarize_runs(t: np.ndarray, cols: Mapping[str, np.ndarray], metas: Sequence[Mapping]) -> list[dict]:
+    """:func:`summarize_columns` of many runs sampled at the same times ``t``, computed across
+    the runs at once: ``cols`` maps a column name (of :data:`READ`) to a 2-D array, a row per
+    run in the order of ``metas`` (each row ``len(t)`` samples, or the last sample alone for a
+    column read at the last sample only: the stimulus count, the energy terms, the total length
+    without a quick release).  The same rows, bit for bit, as one call per run."""
+    n = len(metas)
+    force, ce = cols.get("se_force_N"), cols.get("ce_length_mm")
+    sat, end = _nans(n), _nans(n)
+    reasons: list[str | None] = [None] * n
+    for hold, idx in _groups(hold_end(m) for m in metas).items():
+        window = steady_window(t, hold)
+        if isinstance(window, str):
+            for i in idx:
+                reasons[i] = window
+            continue
+        for x, dest in ((force, sat), (ce, end)):
+            if x is not None:
+                w = _rows(x, idx)[:, window]
+                dest[idx] = 0.5 * (np.max(w, axis=1) + np.min(w, axis=1))  # quantities.mid_ripple_of
+    count = cols.get("stimulus_count")
+    counts = [None] * n if count is None or not count.shape[1] else [int(c) for c in count[:, -1].tolist()]
+    ia_mean, ia_max = _ia(cols, metas)
+    results = zip(sat.tolist(), end.tolist(), reasons, _peak(force, n).tolist(), _buildup(t, force, sat, metas).tolist(),
+                  _last(cols.get("total_length_mm"), n).tolist(), _last(ce, n).tolist(),
+                  _peak(cols.get("ce_velocity_cm_s"), n).tolist(), counts, _energy_residual(cols, n).tolist(),
+                  ia_mean.tolist(), ia_max.tolist())
+    rows = []
+    for i, (meta, values) in enumerate(zip(metas, results)):
+        row = _config(meta)
+        row.update(zip(_RESULT_KEYS, values))
+        if hold_end(meta) is None:
+            row.update(dict.fromkeys(_RELEASE, _NAN))
+        else:
+            row.update(_release(t, {c: x[i] for c, x in cols.items()}, meta, row["saturation_point_N"]))
+        rows.append(row)
+    return rows
+
+
+_RESULT_KEYS = ("saturation_point_N", "ending_point_mm", "points_reason", "peak_se_force_N", "buildup_time_s",
+                "final_total_length_mm", "final_ce_length_mm", "peak_ce_shortening_velocity_cm_s",
+                "stimulus_count", "energy_residual", "ia_mean_hz", "ia_max_hz")
 
 
 def schema(parameters: Sequence[str] = ()):
