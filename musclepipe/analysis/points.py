@@ -21,7 +21,6 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from musclepipe.analysis.tables import compare_rows
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import THESIS
@@ -112,6 +111,8 @@ def _thesis_run(points: pd.DataFrame, model: int, frequency: int) -> pd.Series |
 
 def compare(data: str | Path) -> pd.DataFrame:
     """Thesis | reproduced | deviation | tolerance | verdict for every table cell."""
+    from musclepipe.analysis.tables import compare_rows  # the thesis's tables: not needed by analyze
+
     points = read_points(data)
     quantity_column = {"saturation_point": "saturation_point_N", "ending_point": "ending_point_mm"}
 

@@ -263,7 +263,11 @@ def _run_sweep(config, plan: Plan, data_dir, o: SweepOptions, stop: StopRequest)
         summary.wall_s = time.perf_counter() - t_start
         return summary
     summary.cached = plan.total - sv.n_todo
-    if sv.n_todo or summary.interrupted or summary.lost:
+    # every run to do reported written or failed (a chunk says "ok" only once its file is
+    # written): the disk would say the same, and reading every summary file back costs more
+    # than the rest of a small sweep's driver
+    reported = summary.computed + len(summary.failed) == sv.n_todo and not summary.errors
+    if not reported or summary.interrupted or summary.lost:
         _count_on_disk(summary, data, plan, sv, o.force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
@@ -307,8 +311,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
             warm_up(sv.models)  # forked workers inherit the loaded kernels
         size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
-        n_chunks = _count_chunks(plan, sv, size)
-        workers = min(workers, n_chunks)
+        workers = _count_chunks(plan, sv, size, workers)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
@@ -356,10 +359,12 @@ def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> No
         _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
 
 
-def _count_chunks(plan: Plan, sv: Survey, size) -> int:
-    """How many chunks the runs to do make (to start no more local workers than chunks), from
-    the runs per group, without keeping them."""
+def _count_chunks(plan: Plan, sv: Survey, size, enough: int) -> int:
+    """How many chunks the runs to do make, up to ``enough`` (to start no more local workers
+    than chunks), from the runs per group, without keeping them: read only until ``enough``
+    (every group seen makes at least one chunk, so the count so far never falls)."""
     groups: dict[tuple, list] = {}
+    count = 0
     for block in todo_blocks(plan, sv):
         for r in block:
             g = groups.get(r.group_key())
@@ -367,9 +372,10 @@ def _count_chunks(plan: Plan, sv: Survey, size) -> int:
                 groups[r.group_key()] = [size(r), 1]
             else:
                 g[1] += 1
-        if len(groups) and sum(math.ceil(n / s) for s, n in groups.values()) > 64:
-            break  # enough to keep any local pool busy
-    return sum(math.ceil(n / s) for s, n in groups.values())
+        count = sum(math.ceil(n / s) for s, n in groups.values())
+        if count >= enough:
+            break
+    return min(count, enough)
 
 
 def _count_on_disk(summary: Summary, data: Path, plan: Plan, sv: Survey, force: bool) -> None:
