@@ -143,8 +143,6 @@ def _config(meta: Mapping) -> dict:
     return row
 
 
-
-
 class _FrameColumns(Mapping):
     """A frame's columns as numpy arrays, read when asked for."""
 
@@ -184,6 +182,7 @@ READ = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "se_force_N", "wo
         "dissipated_J", "stored_energy_change_J", "stimulus_count", "ia_rate_hz")
 _ENERGY = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")
 _RELEASE = ("release_force_ratio", "release_velocity_cm_s", "release_ce_length_mm", "release_ce_shortening_50ms_mm")
+_RESULT_KEYS = tuple(c.name for c in RESULT_COLUMNS if c.name not in _RELEASE)  # in row order, then _RELEASE
 
 
 def _nans(n: int) -> np.ndarray:
@@ -368,11 +367,6 @@ def summarize_runs(t: np.ndarray, cols: Mapping[str, np.ndarray], metas: Sequenc
             row.update(_release(t, {c: x[i] for c, x in cols.items()}, meta, row["saturation_point_N"]))
         rows.append(row)
     return rows
-
-
-_RESULT_KEYS = ("saturation_point_N", "ending_point_mm", "points_reason", "peak_se_force_N", "buildup_time_s",
-                "final_total_length_mm", "final_ce_length_mm", "peak_ce_shortening_velocity_cm_s",
-                "stimulus_count", "energy_residual", "ia_mean_hz", "ia_max_hz")
 
 
 def schema(parameters: Sequence[str] = ()):

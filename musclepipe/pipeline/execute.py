@@ -263,9 +263,7 @@ def _run_sweep(config, plan: Plan, data_dir, o: SweepOptions, stop: StopRequest)
         summary.wall_s = time.perf_counter() - t_start
         return summary
     summary.cached = plan.total - sv.n_todo
-    # every run to do reported written or failed (a chunk says "ok" only once its file is
-    # written): the disk would say the same, and reading every summary file back costs more
-    # than the rest of a small sweep's driver
+    # every run to do reported written ("ok" comes once its file is) or failed: the disk says the same
     reported = summary.computed + len(summary.failed) == sv.n_todo and not summary.errors
     if not reported or summary.interrupted or summary.lost:
         _count_on_disk(summary, data, plan, sv, o.force)
@@ -360,9 +358,8 @@ def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> No
 
 
 def _count_chunks(plan: Plan, sv: Survey, size, enough: int) -> int:
-    """How many chunks the runs to do make, up to ``enough`` (to start no more local workers
-    than chunks), from the runs per group, without keeping them: read only until ``enough``
-    (every group seen makes at least one chunk, so the count so far never falls)."""
+    """How many chunks the runs to do make, up to ``enough`` (to start no more local workers than
+    chunks), from the runs per group, without keeping them: read until ``enough`` are seen."""
     groups: dict[tuple, list] = {}
     count = 0
     for block in todo_blocks(plan, sv):
