@@ -45,7 +45,7 @@ from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.sweep_options import SweepOptions
-from musclepipe.pipeline.provenance import provenance
+from musclepipe.pipeline.provenance import provenance_in_background
 from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep's parts, for callers
     Plan,
     Survey,
@@ -279,7 +279,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
     from musclepipe.pipeline.store import check_data_dir
 
     check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
-    record = RecordWriter(data, config, now_iso())
+    record, prov = RecordWriter(data, config, now_iso()), provenance_in_background()
     try:
         try:
             sv = survey(plan, data, o.force, record, stop)
@@ -288,7 +288,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
             raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
         if stop.requested:
             return sv
-        backend = None
+        backend, prov = None, prov()  # its thread done before any worker starts
         if sv.n_todo and o.on_dask:
             backend = executors.dask(o.scheduler, o.dask_local, o.dask_cluster)  # before the manifest is written
             held.append(backend)
@@ -316,7 +316,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
     context = {
         "sweep": {"name": config.name, "config": None if config.path is None else str(Path(config.path).resolve()),
                   "config_sha256": config.source_sha256, "overrides": list(config.overrides)},
-        "provenance": provenance(backend.name),
+        "provenance": dict(prov, executor=backend.name),
     }
     # rows already written are not written again (a traced sweep over summarised runs)
     summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if o.force else sv.summarised

@@ -6,6 +6,7 @@ from __future__ import annotations
 import platform
 import subprocess
 import sys
+import threading
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
@@ -61,3 +62,19 @@ def provenance(executor: str | None = None) -> dict:
         "executor": executor,
         "submitted_from": HOST,
     }
+
+
+def provenance_in_background():
+    """:func:`provenance` made in a thread from now on (its git commands take a few tens of ms,
+    while a sweep surveys its runs); the callable returned waits for it and returns it with
+    ``executor`` still to be filled.  Call that before this process forks or starts workers:
+    no thread of ours runs then."""
+    made: dict = {}
+    thread = threading.Thread(target=lambda: made.update(provenance()), daemon=True)
+    thread.start()
+
+    def wait() -> dict:
+        thread.join()
+        return made or provenance()  # an error in the thread: made here again, where it shows
+
+    return wait
