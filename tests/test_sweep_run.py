@@ -247,6 +247,21 @@ def test_progress_bar_renders_on_a_terminal():
     assert not SweepProgress("quiet", console=Console(file=io.StringIO())).enabled
 
 
+@pytest.mark.parametrize("env,terminal", [({}, False), ({"FORCE_COLOR": "1"}, True), ({"TTY_COMPATIBLE": "1"}, True),
+                                          ({"TTY_COMPATIBLE": "0", "FORCE_COLOR": "1"}, False)])
+def test_progress_on_a_pipe_imports_no_rich_unless_rich_would_draw(env, terminal):
+    """stderr a pipe: the bar and the spinner stay off without importing rich (a sweep's or
+    analyze's start-up), unless an environment variable rich reads makes it a terminal."""
+    import os
+
+    code = ("import sys; from musclepipe.cli.progress import SweepProgress, busy; p = SweepProgress('x'); "
+            "busy('y'); print(p.enabled, 'rich' in sys.modules)")
+    clean = {k: v for k, v in os.environ.items() if k not in ("FORCE_COLOR", "TTY_COMPATIBLE")}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**clean, **env})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [str(terminal), str(terminal)]  # rich imported only where it draws
+
+
 # ----------------------------------------------------------------------------- executors
 
 

@@ -6,11 +6,29 @@ rich.progress is imported when a bar starts, not when this module is imported (f
 from __future__ import annotations
 
 import functools
+import os
+import sys
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.progress import Progress
+
+
+def _surely_not_a_terminal() -> bool:
+    """True when ``rich.console.Console(stderr=True).is_terminal`` is sure to be False: stderr is
+    not a TTY and neither TTY_COMPATIBLE nor FORCE_COLOR, which rich reads, says otherwise.  A
+    sweep's or analyze's output piped to a file then does not import rich at all (~20-60 ms)."""
+    tty_compatible = os.environ.get("TTY_COMPATIBLE", "")
+    if tty_compatible == "0":
+        return True
+    if tty_compatible == "1" or os.environ.get("FORCE_COLOR") is not None:
+        return False
+    isatty = getattr(sys.stderr, "isatty", None)
+    try:
+        return isatty is None or not isatty()
+    except ValueError:  # a closed stderr
+        return True
 
 
 @functools.cache
@@ -31,7 +49,9 @@ class SweepProgress:
     """``start(total, done)``, ``advance(ok, failed)``, ``note(text)``, ``stop()``."""
 
     def __init__(self, name: str, enabled: bool | None = None, console: Console | None = None):
-        if console is None:
+        if console is None and enabled is None and _surely_not_a_terminal():
+            enabled = False  # no console is ever asked for
+        elif console is None:
             from rich.console import Console
 
             console = Console(stderr=True)
@@ -109,6 +129,8 @@ def busy(text: str, console: Console | None = None):
     """A spinner with ``text`` on stderr while a step of unknown length runs (a terminal only)."""
     import contextlib
 
+    if console is None and _surely_not_a_terminal():
+        return contextlib.nullcontext()
     if console is None:
         from rich.console import Console
 
