@@ -52,5 +52,13 @@ def test_a_diverged_run_fails_alone_and_bad_input_is_an_input_error():
     got = summarize_batch(4, [RunSpec(100, 2.0), RunSpec(100, 2.0, {"pe_damping": 500.0})], 0.1, substeps=1)
     assert got[0].row is not None and got[0].error is None
     assert got[1].row is None and "diverged" in got[1].error
+    # a diverged run between two others in the kernel call (its runs go by frequency): their
+    # rows, computed together, are still each its own run's
+    specs = [RunSpec(100, 3.5), RunSpec(60, 2.0, {"pe_damping": 500.0}), RunSpec(20, 2.0)]
+    got = summarize_batch(4, specs, 0.1, substeps=1)
+    assert got[1].row is None and "diverged" in got[1].error
+    for spec, r in zip(specs[::2], got[::2]):
+        want = summarize(simulate(4, spec.frequency, spec.load, 0.1, substeps=1))
+        assert list(r.row) == list(want) and all(same(r.row[k], want[k]) for k in want)
     with pytest.raises(InputError, match="frequency"):
         summarize_batch(4, [RunSpec(33)], 0.1)

@@ -349,7 +349,7 @@ def summarize_runs(t: np.ndarray, cols: Mapping[str, np.ndarray], metas: Sequenc
         for x, dest in ((force, sat), (ce, end)):
             if x is not None:
                 w = _rows(x, idx)[:, window]
-                dest[idx] = 0.5 * (np.max(w, axis=1) + np.min(w, axis=1))  # quantities.mid_ripple_of
+                dest[idx] = 0.5 * (np.max(w, axis=1) + np.min(w, axis=1))  # each run's quantities.mid_ripple_of
     count = cols.get("stimulus_count")
     counts = [None] * n if count is None or not count.shape[1] else [int(c) for c in count[:, -1].tolist()]
     ia_mean, ia_max = _ia(cols, metas)
