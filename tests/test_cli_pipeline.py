@@ -156,3 +156,25 @@ def test_tables_reads_the_runs_of_the_config_given(swept, empty_folder):
     assert "| 5.1 | 1 | 100 | saturation point (N) | 13.78 | 13.78" in own.stdout and own.stderr == ""
     named = invoke("tables", "--config", "thesis", "--data", swept, "--format", "markdown")
     assert named.stdout == own.stdout and named.stderr.startswith("config thesis: the copy shipped")
+
+
+def test_sweep_and_analyze_console_processes_end_at_once_with_their_lines_and_exit_codes(tmp_path):
+    """sweep and analyze end their console process without the interpreter's finalisation
+    (options.end_at_once): their lines still reach a pipe whole with block-buffered stdout (no
+    PYTHONUNBUFFERED), and the exit code is the command's (1: some runs failed)."""
+    import os
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('[sweep]\nname = "tiny"\nmodels = 4\nfrequencies = [100]\nloads = [1.0, 2.0]\nduration = 0.1\n'
+                   'substeps = 1\n[sweep.set]\npe_damping = [49.0, 500.0]\n[sweep.output]\ntraces = false\n')
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    cli = [sys.executable, "-m", "musclepipe.cli.main"]
+    data = tmp_path / "d"
+    for args, code, line in ((["sweep", cfg, "--data", data, "--jobs", "2"], 1, "2 computed, 0 already complete, 2 failed"),
+                             (["analyze", "--data", data], 0, "analysed 2 runs"),
+                             (["sweep", cfg, "--data", data, "--jobs", "2"], 1, "0 computed, 2 already complete, 2 failed")):
+        r = subprocess.run([*cli, *map(str, args)], capture_output=True, text=True, env=env)
+        assert r.returncode == code and line in r.stdout, (args, r.returncode, r.stdout, r.stderr)
+        assert code == 0 or "diverged" in r.stderr

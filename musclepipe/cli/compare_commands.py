@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from musclepipe.cli.options import end_at_once
 from musclepipe.cli.options import fail as _fail
 from musclepipe.cli.tabular import Format, emit_table, format_option
 from musclepipe.errors import MusclepipeError
@@ -31,6 +32,7 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     except MusclepipeError as exc:
         _fail(str(exc))
     typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
+    end_at_once()  # the points file is written and closed
 
 
 def compare(

@@ -321,10 +321,10 @@ def main() -> None:
         code = run_app(app)  # a usage error is one line too
     finally:
         # Exempt every object alive now from the collections at interpreter exit: with numba and
-        # pandas loaded they take a noticeable part of a run (docs/performance.md).  atexit handlers still run;
-        # the operating system frees the memory.
+        # pandas loaded they take a noticeable part of a run (docs/performance.md).  atexit handlers still run
+        # (but after a command that ends at once, options.end_at_once); the operating system frees the memory.
         gc.freeze()
-    sys.exit(code)
+    options.console_exit(code)
 
 
 if __name__ == "__main__":

@@ -159,6 +159,28 @@ _HINTS = {"No such option: -d": " (-d is --data in every command; run's duration
 CONSOLE = {"process": False}
 
 
+def end_at_once() -> None:
+    """Once this command returns, the console process exits without the interpreter's
+    finalisation (stdout and stderr flushed first), which with numba, pandas and pyarrow
+    loaded is a noticeable part of a short command (docs/performance.md).  For a command whose files are all written and
+    closed and whose workers are joined by then, and which leaves nothing to an atexit handler
+    (a rerun recording's sink is flushed by one).  In-process nothing changes."""
+    CONSOLE["end_at_once"] = True
+
+
+def console_exit(code: int) -> None:
+    """The console script's exit with ``code``: at once after :func:`end_at_once`, else
+    ``sys.exit``."""
+    if CONSOLE.get("end_at_once"):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe: what Python's own exit would meet
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 def exit_interrupted() -> None:
     """Exit 130 now, without the interpreter's finalisation: a signal of the same burst that
     arrives during it could still end the process by SIGINT (-2), although both signals are

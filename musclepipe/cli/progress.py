@@ -18,7 +18,8 @@ if TYPE_CHECKING:
 def _surely_not_a_terminal() -> bool:
     """True when ``rich.console.Console(stderr=True).is_terminal`` is sure to be False: stderr is
     not a TTY and neither TTY_COMPATIBLE nor FORCE_COLOR, which rich reads, says otherwise.  A
-    sweep's or analyze's output piped to a file then does not import rich at all (~20-60 ms)."""
+    sweep's or analyze's output piped to a file then does not import rich at all (a part of
+    their start-up, docs/performance.md)."""
     tty_compatible = os.environ.get("TTY_COMPATIBLE", "")
     if tty_compatible == "0":
         return True

@@ -14,7 +14,7 @@ from typing import List, Optional
 
 import typer
 
-from musclepipe.cli.options import exit_interrupted
+from musclepipe.cli.options import end_at_once, exit_interrupted
 from musclepipe.cli.tabular import Format, emit_table, format_option
 
 _SWEEP_HELP = """Run a sweep config into a Parquet dataset: DIR/summary (a row per run), DIR/runs (traces; cached, resumable).
@@ -213,6 +213,8 @@ def _run(cfg, runs, data, jobs, force, scheduler, dask_local, chunk_size, rrd=No
                       chunk_size=chunk_size, progress=progress, heal=False, stop=stop)  # healed above, with its lines
     except InputError as exc:
         _fail(str(exc))
+    if rrd is None:  # workers joined, files closed: nothing is left to the interpreter's exit
+        end_at_once()
     if not s.counted:  # a signal while the runs were being surveyed (or the lock awaited)
         _fail(f"interrupted: stopped before any run started ({s.total} runs planned); "
               f"run the same command again to resume", 130)

@@ -65,8 +65,8 @@ def provenance(executor: str | None = None) -> dict:
 
 
 def provenance_in_background():
-    """:func:`provenance` made in a thread from now on (its git commands take a few tens of ms,
-    while a sweep surveys its runs); the callable returned waits for it and returns it with
+    """:func:`provenance` made in a thread from now on (its git commands run while a sweep
+    surveys its runs); the callable returned waits for it and returns it with
     ``executor`` still to be filled.  Call that before this process forks or starts workers:
     no thread of ours runs then."""
     made: dict = {}
