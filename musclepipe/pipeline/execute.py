@@ -45,7 +45,7 @@ from musclepipe.pipeline.config import SweepConfig
 from musclepipe.pipeline.expand import Run
 from musclepipe.pipeline.interrupts import StopRequest
 from musclepipe.pipeline.sweep_options import SweepOptions
-from musclepipe.pipeline.provenance import provenance
+from musclepipe.pipeline.provenance import provenance_in_background
 from musclepipe.pipeline.plan import (  # noqa: F401 - survey, Survey: the sweep's parts, for callers
     Plan,
     Survey,
@@ -263,7 +263,9 @@ def _run_sweep(config, plan: Plan, data_dir, o: SweepOptions, stop: StopRequest)
         summary.wall_s = time.perf_counter() - t_start
         return summary
     summary.cached = plan.total - sv.n_todo
-    if sv.n_todo or summary.interrupted or summary.lost:
+    # every run to do reported written ("ok" comes once its file is) or failed: the disk says the same
+    reported = summary.computed + len(summary.failed) == sv.n_todo and not summary.errors
+    if not reported or summary.interrupted or summary.lost:
         _count_on_disk(summary, data, plan, sv, o.force)
     summary.wall_s = time.perf_counter() - t_start
     return summary
@@ -277,7 +279,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
     from musclepipe.pipeline.store import check_data_dir
 
     check_data_dir(data)  # the first write of a sweep: a path Arrow cannot take stops it here
-    record = RecordWriter(data, config, now_iso())
+    record, prov = RecordWriter(data, config, now_iso()), provenance_in_background()
     try:
         try:
             sv = survey(plan, data, o.force, record, stop)
@@ -286,7 +288,7 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
             raise InputError(f"cannot write to the data directory {str(data_dir)!r}: {exc.strerror or exc}") from None
         if stop.requested:
             return sv
-        backend = None
+        backend, prov = None, prov()  # its thread done before any worker starts
         if sv.n_todo and o.on_dask:
             backend = executors.dask(o.scheduler, o.dask_local, o.dask_cluster)  # before the manifest is written
             held.append(backend)
@@ -307,15 +309,14 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
             warm_up(sv.models)  # forked workers inherit the loaded kernels
         size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
-        n_chunks = _count_chunks(plan, sv, size)
-        workers = min(workers, n_chunks)
+        workers = _count_chunks(plan, sv, size, workers)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
     context = {
         "sweep": {"name": config.name, "config": None if config.path is None else str(Path(config.path).resolve()),
                   "config_sha256": config.source_sha256, "overrides": list(config.overrides)},
-        "provenance": provenance(backend.name),
+        "provenance": dict(prov, executor=backend.name),
     }
     # rows already written are not written again (a traced sweep over summarised runs)
     summarised = drop_rewritten_u64(data, np.unique(sv.ids)) if o.force else sv.summarised
@@ -356,10 +357,11 @@ def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> No
         _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
 
 
-def _count_chunks(plan: Plan, sv: Survey, size) -> int:
-    """How many chunks the runs to do make (to start no more local workers than chunks), from
-    the runs per group, without keeping them."""
+def _count_chunks(plan: Plan, sv: Survey, size, enough: int) -> int:
+    """How many chunks the runs to do make, up to ``enough`` (to start no more local workers than
+    chunks), from the runs per group, without keeping them: read until ``enough`` are seen."""
     groups: dict[tuple, list] = {}
+    count = 0
     for block in todo_blocks(plan, sv):
         for r in block:
             g = groups.get(r.group_key())
@@ -367,9 +369,10 @@ def _count_chunks(plan: Plan, sv: Survey, size) -> int:
                 groups[r.group_key()] = [size(r), 1]
             else:
                 g[1] += 1
-        if len(groups) and sum(math.ceil(n / s) for s, n in groups.values()) > 64:
-            break  # enough to keep any local pool busy
-    return sum(math.ceil(n / s) for s, n in groups.values())
+        count = sum(math.ceil(n / s) for s, n in groups.values())
+        if count >= enough:
+            break
+    return min(count, enough)
 
 
 def _count_on_disk(summary: Summary, data: Path, plan: Plan, sv: Survey, force: bool) -> None:
