@@ -1,6 +1,13 @@
+import os
+
+# One BLAS thread per test process, set before numpy is first imported (its OpenBLAS reads this at
+# load; the CLI processes the tests start inherit it).  The suite runs two pytest-xdist workers on
+# two cores and the identify fits run their starts in threads: OpenBLAS's own threads on top of
+# these oversubscribe the cores, and its waiting threads spin (docs/performance.md, test suite).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import contextlib
 import functools
-import os
 import signal
 import subprocess
 import sys
