@@ -3,25 +3,24 @@
 Before: a relations or ``--prior`` file that is not UTF-8 was a UnicodeDecodeError traceback in
 ``run``, ``sweep`` and ``identify``, and a path component over 255 bytes an ENAMETOOLONG
 traceback in ``sweep``, ``status``, ``verify``, ``run --out``, ``identify`` and ``sensitivity``.
-The commands run as the console script does (a process, through ``main``), so the one line
+The commands run in this process as the console script runs them (``cli_in_process``, tests/conftest.py:
+``main``'s ``run_app``, which tests/test_cli.py checks against the installed command), so the one line
 comes from wherever the error is met.
 """
 
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import cli_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-c", "from musclepipe.cli.main import main; main()", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=120)
+    return cli_in_process(*args, cwd=cwd)
 
 
 def one_line(p, code: int = 2) -> str:

@@ -5,12 +5,11 @@ and each trial's protocol).  The 20-seed coverage study is `python benchmarks/id
 
 import re
 from concurrent.futures import ThreadPoolExecutor
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.model.relations import THESIS_RELATIONS, Relations
@@ -22,11 +21,9 @@ from musclepipe.studies.identify.outputs import write_outputs
 from musclepipe.studies.identify.synthetic import hidden_muscle, thesis_trials
 from musclepipe.studies.identify.trials import Trial, to_frame
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _cli(*args):
-    return subprocess.run([*CLI, "identify", *args], capture_output=True, text=True, timeout=300)
+    """`musclepipe identify ARGS` in this process, as the console script runs it."""
+    return cli_in_process("identify", *args)
 
 
 def test_run_relations_per_run_match_separate_calls():

@@ -5,13 +5,12 @@ continuous Hill fv.  One seed each (the coverage over seeds is benchmarks/identi
 --cases); 3 sd here."""
 
 import json
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.studies.identify.forms import identify_forms
 from musclepipe.studies.identify.synthetic import hidden_muscle, hill_muscle, off_prior, sagged, thesis_trials
@@ -102,9 +101,8 @@ def test_sag_is_a_misfit_strict_exit_3_from_a_rig_file(fits, tmp_path):
                         "Length [um]": df.total_length_mm * 1e3, "Tendon (mN)": df.force_N * 1e3})
     rig.to_csv(tmp_path / "rig.csv", sep=";", decimal=",", index=False)
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "identify", str(tmp_path / "rig.csv"), "--out",
-                        str(out), "--map", "force_N=Tendon", "--frequency", "100", "--starts", "1", "--strict"],
-                       capture_output=True, text=True, timeout=900)
+    r = cli_in_process("identify", str(tmp_path / "rig.csv"), "--out", str(out), "--map", "force_N=Tendon",
+                       "--frequency", "100", "--starts", "1", "--strict")
     assert r.returncode == 3, r.stderr
     assert "warning: the model does not fit" in r.stderr
     summary = json.loads((out / "summary.json").read_text())

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.errors import InputError
 from musclepipe.studies.identify.design import information, nominal_muscle
@@ -132,9 +133,9 @@ def test_cli_small_search_writes_everything(tmp_path):
     from musclepipe.analysis.identify_design_section import identify_design_study
 
     assert identify_design_study(tmp_path) is None
-    r = subprocess.run([*CLI, "identify-design", "--out", str(tmp_path / "identify-design"), "--clamps-mm", "50,57.5", "--loads",
-                        "-0.5,0,1.75", "--release-times", "1.0", "--phases", "0", "--muscles", "1", "--trials", "3",
-                        "--config-out", str(tmp_path / "p.toml")], capture_output=True, text=True, timeout=300)
+    r = cli_in_process("identify-design", "--out", str(tmp_path / "identify-design"), "--clamps-mm", "50,57.5", "--loads",
+                       "-0.5,0,1.75", "--release-times", "1.0", "--phases", "0", "--muscles", "1", "--trials", "3",
+                       "--config-out", str(tmp_path / "p.toml"))
     assert r.returncode == 0, r.stderr
     o = tmp_path / "identify-design"
     w = pd.read_csv(o / "widths.csv")
@@ -296,8 +297,8 @@ def test_sweep_the_designed_config_and_identify_it(tmp_path):
     cfg = ROOT / "configs" / "identify-protocol.toml"
     mp.sweep(cfg, tmp_path / "data", jobs=1)
     out = tmp_path / "o"
-    r = subprocess.run([*CLI, "identify", "--data", str(tmp_path / "data"), "--config", str(cfg), "--out", str(out),
-                        "--starts", "1"], capture_output=True, text=True, timeout=600)
+    r = cli_in_process("identify", "--data", str(tmp_path / "data"), "--config", str(cfg), "--out", str(out),
+                       "--starts", "1")
     assert r.returncode == 0, r.stderr
     assert "trials = 7" in (out / "summary.txt").read_text()
     fv = pd.read_csv(out / "fv.csv")
@@ -309,6 +310,5 @@ def test_sweep_the_designed_config_and_identify_it(tmp_path):
     par = pd.read_csv(out / "parameters.csv").set_index("name")
     half = (par.ci_high - par.estimate) / Z95
     assert np.all(np.abs(par.estimate - par.nominal) <= 4 * half), par
-    r = subprocess.run([*CLI, "identify", "--config", str(cfg), "--out", str(out)], capture_output=True, text=True,
-                       timeout=120)
+    r = cli_in_process("identify", "--config", str(cfg), "--out", str(out))
     assert r.returncode == 2 and r.stderr.startswith("error: ") and len(r.stderr.strip().splitlines()) == 1

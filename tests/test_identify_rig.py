@@ -3,12 +3,11 @@ other names, units in the headers, separators, file formats, a release time foun
 and one-line errors naming the file, the column and the row."""
 
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 from musclepipe.errors import InputError
 from musclepipe.studies.identify.rigfile import detect_release, parse_map
@@ -121,8 +120,7 @@ def test_bad_map_one_line(item, words):
 
 def test_cli_rig_error_exit_2(tmp_path):
     p = _bad(tmp_path, "trial,time_s,length [um],force (mN),load_N\na,0,1,2,3\n")
-    r = subprocess.run([sys.executable, "-m", "musclepipe.cli.main", "identify", str(p), "--out", str(tmp_path / "o"),
-                        "--map", "force_N=force"], capture_output=True, text=True, timeout=120)
+    r = cli_in_process("identify", str(p), "--out", str(tmp_path / "o"), "--map", "force_N=force")
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "no frequency column" in lines[0], r.stderr
