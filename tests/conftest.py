@@ -57,11 +57,23 @@ MODULE_GROUPS = (
     "tests/test_quickrelease_roundtrip.py", "tests/test_recording.py", "tests/test_report.py",
     "tests/test_sensitivity.py",
 )
-#: Tests that serve or join ports on 127.0.0.1 (a Dask cluster, the rerun viewer): one group, so
-#: that no two of them run at once and a port one frees is never another one's by chance.
-NETWORK_GROUP = ("tests/test_cluster.py", "tests/test_view_command.py",
-                 "tests/test_sweep_run.py::test_dask_local_cluster_and_scheduler_from_the_command_line",
-                 "tests/test_sweep_run.py::test_same_results_bit_for_bit_whatever_the_executor_and_chunking")
+#: Tests that serve or join ports on 127.0.0.1 (a Dask cluster, the rerun viewer), and tests that
+#: signal or kill the processes they start and bound how soon these end: one group, so that no two
+#: of them run at once (a port one frees is never another one's by chance, and no two sweeps of
+#: ``--jobs 2`` share the cores while a test times an exit).  Their time is mostly waiting, so
+#: the other worker's computing beside them costs little.
+PROCESS_GROUP = (
+    "tests/test_cluster.py", "tests/test_view_command.py", "tests/test_sweep_signals.py", "tests/test_sweep_kill.py",
+    "tests/test_sweep_run.py::test_dask_local_cluster_and_scheduler_from_the_command_line",
+    "tests/test_sweep_run.py::test_same_results_bit_for_bit_whatever_the_executor_and_chunking",
+    "tests/test_limits.py::test_a_long_kernel_call_honours_sigint_within_a_second", "tests/test_limits.py::test_run_stops_on_",
+    "tests/test_identify_limits.py::test_cancel_all_stops_a_kernel_call_in_another_thread",
+    "tests/test_identify_limits.py::test_identify_stops_on_a_signal_within_seconds_whichever_thread_is_busy",
+    "tests/test_stream.py::test_a_streamed_run_stops_on_a_signal_and_leaves_nothing",
+    "tests/test_sweep_scale.py::test_a_sweep_over_inline_runs_writes_its_record_as_parquet_and_resumes_after_kill_9",
+    "tests/test_sweep_scale.py::test_ctrl_c_while_a_million_runs_are_surveyed_stops_at_once_and_leaves_nothing",
+    "tests/test_sweep_limits.py::test_a_huge_grid_is_counted_not_expanded_and_refused_in_a_second",
+)
 
 
 def pytest_sessionstart(session):
@@ -80,8 +92,8 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
         if "swept" in item.fixturenames:  # the closure: `source` and the module fixtures built on it too
             item.add_marker(pytest.mark.xdist_group("swept"))
-        elif item.nodeid.startswith(NETWORK_GROUP):
-            item.add_marker(pytest.mark.xdist_group("network"))
+        elif item.nodeid.startswith(PROCESS_GROUP):
+            item.add_marker(pytest.mark.xdist_group("processes"))
         elif item.nodeid.startswith(MODULE_GROUPS):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     if hasattr(config, "workerinput"):
