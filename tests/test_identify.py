@@ -144,9 +144,9 @@ def test_outputs_and_cli(hidden_cases, tmp_path):
 
 def test_structure_mismatch_warns():
     """Data from a muscle whose velocity filter is 300 taps, fitted with the thesis's 500: the
-    residual-to-noise ratio says the model does not fit.  Two of the thesis's seven loads: on seed
-    7 the residuals are ~50 x the noise with two loads or seven, the length channel's z 4e5 or 9e5
-    against the check's threshold of 3.5, and two loads fit in ~2/5 of the CPU time."""
+    residual-to-noise ratio says the model does not fit.  Two of the thesis's seven loads show it
+    as plainly as all seven (seed 7: residuals ~50 x the noise with either, the length channel's z
+    4e5 or 9e5 against the check's threshold of 3.5), at a fraction of the fit's cost."""
     rng = np.random.default_rng(7)
     muscle = hidden_muscle(rng, filter_taps=300)
     res = identify(thesis_trials(muscle, rng, fractions=(0.2, 0.65)), starts=1)
