@@ -61,10 +61,10 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     seed = random.randrange(10**6)
     rng = random.Random(seed)
     cfg = tmp_path / "kill.toml"
-    cfg.write_text(CONFIG.format(stop=10.0))  # 5 x 100 runs: enough work that no attempt can finish it
+    cfg.write_text(CONFIG.format(stop=5.0))  # 5 x 50 runs: no attempt can finish them (each ends <= 40 runs on)
     expected = {r.run_id for r in expand(load_config(cfg))}
     total = len(expected)
-    assert total == 500
+    assert total == 250
     data = tmp_path / "data"
     kills = []
     for attempt in range(3):
