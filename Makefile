@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup test test-parallel test-fast wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
+.PHONY: setup test test-serial test-fast wheel-check reproduce sweep-thesis sweep-quick-release sweep-figures claims figures quick-release compare sensitivity identify-design bench clean browser-check
 
 $(BIN)/musclepipe: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,14 +16,15 @@ $(BIN)/musclepipe: pyproject.toml
 
 setup: $(BIN)/musclepipe
 
-# Every tier, serially: what CI runs.  --durations=15: pyproject.toml.
+# Every tier, on two pytest-xdist workers: what CI runs.  Tests that share an expensive fixture, serve
+# ports or time the processes they signal run together on one (xdist_group marks, tests/conftest.py).
+# --durations=15: pyproject.toml.
 test: setup
-	$(BIN)/python -m pytest -q
-
-# Every tier on two pytest-xdist workers (tests sharing an expensive fixture or serving ports run
-# together on one: xdist_group marks, tests/conftest.py).  Not yet what CI runs: see docs/performance.md.
-test-parallel: setup
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+
+# Every tier in one process, in file order (a failure's neighbours as they ran; pdb works).
+test-serial: setup
+	$(BIN)/python -m pytest -q
 
 # The inner loop: every test but those marked slow (compiles, sweeps, signalled processes).
 test-fast: setup
