@@ -5,12 +5,11 @@ and each trial's protocol).  The 20-seed coverage study is `python benchmarks/id
 
 import re
 from concurrent.futures import ThreadPoolExecutor
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import cli_in_process
 
 import musclepipe as mp
 from musclepipe.model.relations import THESIS_RELATIONS, Relations
@@ -22,11 +21,9 @@ from musclepipe.studies.identify.outputs import write_outputs
 from musclepipe.studies.identify.synthetic import hidden_muscle, thesis_trials
 from musclepipe.studies.identify.trials import Trial, to_frame
 
-CLI = [sys.executable, "-m", "musclepipe.cli.main"]
-
-
 def _cli(*args):
-    return subprocess.run([*CLI, "identify", *args], capture_output=True, text=True, timeout=300)
+    """`musclepipe identify ARGS` in this process, as the console script runs it."""
+    return cli_in_process("identify", *args)
 
 
 def test_run_relations_per_run_match_separate_calls():
@@ -147,10 +144,12 @@ def test_outputs_and_cli(hidden_cases, tmp_path):
 
 def test_structure_mismatch_warns():
     """Data from a muscle whose velocity filter is 300 taps, fitted with the thesis's 500: the
-    residual-to-noise ratio says the model does not fit."""
+    residual-to-noise ratio says the model does not fit.  Two of the thesis's seven loads show it
+    as plainly as all seven (seed 7: residuals ~50 x the noise with either, the length channel's z
+    4e5 or 9e5 against the check's threshold of 3.5), at a fraction of the fit's cost."""
     rng = np.random.default_rng(7)
     muscle = hidden_muscle(rng, filter_taps=300)
-    res = identify(thesis_trials(muscle, rng), starts=1)
+    res = identify(thesis_trials(muscle, rng, fractions=(0.2, 0.65)), starts=1)
     assert not res.fits and res.warning().startswith("warning: the model does not fit")
 
 
