@@ -190,3 +190,30 @@ def test_an_interrupted_watched_call_returns_only_after_its_kernel_thread_ended(
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
     assert ended and ended[0] <= returned, "call_watched returned while its kernel thread still ran"
+
+
+def test_the_fit_runs_one_blas_thread(monkeypatch):
+    """Its starts run in threads of their own, so each least-squares step gets one BLAS thread
+    (OpenBLAS's own beside them only spin), whatever the process allows outside ``identify``."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from musclepipe.studies.identify import fit
+    from musclepipe.studies.identify.synthetic import hidden_muscle, thesis_trials
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def record(*args, **kwargs):
+        seen.extend(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+        raise Stop
+
+    rng = np.random.default_rng(3)
+    trials = thesis_trials(hidden_muscle(rng), rng, fractions=(0.3, 0.6), duration=1.05)
+    monkeypatch.setattr(fit, "_fit", record)
+    with threadpool_limits(2, user_api="blas"):
+        outside = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        with pytest.raises(Stop):
+            fit.identify(trials, starts=2)
+    assert seen and set(seen) == {1} and max(outside) == 2

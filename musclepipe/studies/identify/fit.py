@@ -24,6 +24,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from scipy import optimize, stats
+from threadpoolctl import threadpool_limits
 
 from musclepipe.studies.identify import noise as noise_mod
 from musclepipe.studies.identify import residuals as rs
@@ -234,6 +235,9 @@ def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
     return out
 
 
+# One BLAS thread: the fit's matrices are small (thousands of rows, tens of columns), its starts run
+# in threads of their own, and OpenBLAS's threads beside them only spin (docs/performance.md)
+@threadpool_limits.wrap(limits=1, user_api="blas")
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
              starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH,
              covariance: str = "prewhitened", prior_widen: float = 4.0, velocities=None) -> Identification:
