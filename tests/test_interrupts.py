@@ -61,3 +61,36 @@ def test_outside_raising_a_signal_is_only_noted():
     with stop.installed():
         _signal_inside_a_c_callback(signal.SIGTERM)
     assert stop.requested and stop.signum == signal.SIGTERM
+
+
+class _HalfBuilt:
+    """An object whose construction a signal cut short: its finaliser meets a missing attribute
+    (llvmlite's ObjectRef without ``_ptr``, seen once in a signalled sweep's start-up)."""
+
+    def __del__(self):
+        self._ptr.close()
+
+
+def test_after_a_stop_a_finaliser_cut_short_is_not_printed(monkeypatch):
+    said = []
+    monkeypatch.setattr(sys, "unraisablehook", said.append)
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _finaliser_after_a_stop(said)
+    finally:  # a stopped block leaves both signals ignored (for its exit): not for the tests after
+        for sig, h in handlers.items():
+            signal.signal(sig, h)
+
+
+def _finaliser_after_a_stop(said):
+    stop = StopRequest()
+    with stop.installed(ignore_after_stop=True):
+        obj = _HalfBuilt()
+        del obj  # no stop yet: reported
+        stop.request(signal.SIGINT)
+        obj = _HalfBuilt()
+        del obj  # stopping: not
+    assert [type(u.exc_value) for u in said] == [AttributeError]
+    obj = _HalfBuilt()
+    del obj  # collected after the block, on the way to exit 130: still not
+    assert len(said) == 1

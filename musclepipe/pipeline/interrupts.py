@@ -16,7 +16,9 @@ the first signal raise ``KeyboardInterrupt``, so that a long kernel call there i
 (numba's LLVM object cache calls Python while it loads or compiles a kernel), the exception cannot
 leave the callback: Python would print it as "Exception ignored ..." with a traceback and go on.
 So the block takes such a ``KeyboardInterrupt`` (:func:`sys.unraisablehook`) silently and raises
-it itself when it ends.
+it itself when it ends.  An object whose construction the interrupt cut short can fail in its
+finaliser when it is collected, later; once a stop is requested that is taken silently too, for
+as long as the handlers are installed (and on to the exit of a command that exits 130).
 
 A signal that was ignored when the sweep began (``nohup``, a background job's SIGINT) stays
 ignored.  The handlers can be installed only from the main thread; elsewhere no signal reaches
@@ -75,13 +77,8 @@ class StopRequest:
         if self.requested:
             raise KeyboardInterrupt
         outer = sys.unraisablehook
-
-        def hook(unraisable) -> None:
-            if not (isinstance(unraisable.exc_value, KeyboardInterrupt) and self.requested):
-                outer(unraisable)  # not our stop: as Python would say it
-
         self._raising += 1
-        sys.unraisablehook = hook
+        sys.unraisablehook = self._hook(outer)
         try:
             yield
         finally:
@@ -90,10 +87,25 @@ class StopRequest:
         if self.requested:  # the stop's KeyboardInterrupt was taken by a C callback: raised here
             raise KeyboardInterrupt
 
+    def _hook(self, outer):
+        """An unraisable-exception hook that, once a stop is requested, takes silently the stop's
+        own ``KeyboardInterrupt`` and what a finaliser raises: an object whose construction the
+        stop cut short (an LLVM reference without its pointer) fails in ``__del__`` when it is
+        collected, possibly after the block.  Anything else goes to ``outer``, as Python would
+        say it."""
+        def hook(unraisable) -> None:
+            if self.requested and (isinstance(unraisable.exc_value, KeyboardInterrupt)
+                                   or getattr(unraisable.object, "__name__", None) == "__del__"):
+                return
+            outer(unraisable)
+
+        return hook
+
     @contextlib.contextmanager
     def installed(self, ignore_after_stop: bool = False):
         """Be the SIGINT and SIGTERM handler inside the block (main thread only; a signal that
-        is ignored stays ignored).  The previous handlers come back afterwards, unless
+        is ignored stays ignored), and the unraisable-exception hook (:meth:`_hook`).  The
+        previous handlers and hook come back afterwards, unless
         ``ignore_after_stop`` and a signal came: a command about to exit 130 then ignores both,
         so that a later signal can neither raise while it prints nor kill it while it exits
         (Python's finalisation puts SIG_DFL back in place of a Python handler, not of SIG_IGN)."""
@@ -103,8 +115,12 @@ class StopRequest:
                 old = signal.getsignal(sig)
                 if old is not signal.SIG_IGN:
                     previous[sig] = signal.signal(sig, self.handler)
+        outer = sys.unraisablehook
+        sys.unraisablehook = self._hook(outer)
         try:
             yield self
         finally:
             for sig, old in previous.items():
                 signal.signal(sig, signal.SIG_IGN if ignore_after_stop and self.requested else old)
+            if not (ignore_after_stop and self.requested):  # else kept for the exit, as the signals
+                sys.unraisablehook = outer
