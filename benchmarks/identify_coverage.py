@@ -59,20 +59,27 @@ def case_muscle(case: str, rng):
     return m, (float(case[2:]) if case.startswith("ar") else 0.0)
 
 
-def case_trials(case, protocol, seed, refine=TRUTH_SUBSTEPS, noise=True):
+def case_trials(case, protocol, seed, refine=TRUTH_SUBSTEPS, noise=True, noise_scale=1.0, noise_seed=None):
+    """A case's hidden muscle and its trials; ``noise_scale`` times the noise, drawn from
+    ``noise_seed``'s stream if given (else the muscle's own, after it)."""
     rng = np.random.default_rng(seed)
     muscle, rho = case_muscle(case, rng)
-    kw = dict(refine=refine, rho=rho) if noise else dict(refine=refine, length_noise_mm=0.0, force_noise_frac=0.0)
+    if noise_seed is not None:
+        rng = np.random.default_rng(noise_seed)
+    scale = noise_scale if noise else 0.0
+    kw = dict(refine=refine, rho=rho, length_noise_mm=1e-3 * scale, force_noise_frac=0.01 * scale)
     trials = thesis_trials(muscle, rng, **kw) if protocol is None else protocol_trials(muscle, protocol, rng, **kw)
     return muscle, trials
 
 
-def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows, covariance="prewhitened"):
+def run_case(case, protocol, name, seeds, first, starts, fv_form, csv_rows, covariance="prewhitened",
+             noise_scale=1.0, noise_seed_offset=0):
     """One case on one protocol: the row of the cases table."""
     ok = ids = cov = 0
     err2, ratios, pcov, t0 = [], [], [], time.perf_counter()
     for seed in range(first, first + seeds):
-        muscle, trials = case_trials(case, protocol, seed)
+        muscle, trials = case_trials(case, protocol, seed, noise_scale=noise_scale,
+                                     noise_seed=seed + noise_seed_offset if noise_seed_offset else None)
         res = identify_forms(trials, None, fv_form, starts=starts, seed=seed, covariance=covariance)
         ok += res.fits
         truth = muscle.ratio_at(res.fv.nodes)
@@ -155,7 +162,7 @@ def cases_main(args) -> None:
     for case in cases:
         for name, protocol in protocols:
             rows.append(run_case(case, protocol, name, args.seeds, args.first, args.starts, args.fv_form, csv_rows,
-                                 args.covariance))
+                                 args.covariance, args.noise_scale, args.noise_seed_offset))
             if args.csv:
                 pd.DataFrame(csv_rows).to_csv(args.csv, index=False)
     print(f"\n| case | protocol | seeds | fit_ok | identified nodes (v != 0) | coverage (95 % CI) | rms error (fv(0)) | "
@@ -236,6 +243,9 @@ def main() -> None:
     ap.add_argument("--covariance", default="prewhitened", help="with --cases: prewhitened, hac or iid (identify's --covariance)")
     ap.add_argument("--fv-form", default=None, help="with --cases: table, hill, spline or auto (default table)")
     ap.add_argument("--discretisation", action="store_true", help="with --cases: the data's RK4 error only")
+    ap.add_argument("--noise-scale", type=float, default=1.0, help="with --cases: the noise times this")
+    ap.add_argument("--noise-seed-offset", type=int, default=0,
+                    help="with --cases: each seed's noise drawn from seed + this (0: after its muscle, as by default)")
     ap.add_argument("--figure", default=None, help="write the error/sd figure of the --figure-from CSVs (--csv of --cases runs)")
     ap.add_argument("--figure-from", nargs="*", default=(), help="with --figure")
     args = ap.parse_args()
