@@ -19,7 +19,7 @@
 3. With ``--rrd FILE`` (``make browser-check`` passes ``reports/thesis.rrd``): the same for that
    file (``OUT/viewer-thesis.png``), reported but not required to show data: the 184-run thesis
    recording's Model 1 tab (16 runs) was drawn after 115 s and 148 s in two tries, but once, on a
-   busier machine, no sample had arrived after 469 s (docs/performance.md).
+   busier machine, no sample had arrived after 469 s (CHANGELOG.md).
 
 Exit status 1 with one line per problem; 0 with the screenshots' paths.
 """

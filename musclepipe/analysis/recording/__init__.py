@@ -23,7 +23,7 @@ Several runs: one entity per signal, ``/runs/<run>/<scope>/<column>``
 (``/runs/m4_f100_ef5/forces/se_force_N``), styled statically in its run's colour (its position
 among its model's runs) and named by the run, so that a model's overlays need no blueprint
 overrides (with them, the web viewer of rerun 0.41 ingested nothing of the thesis recording for
-minutes; docs/performance.md).  Model 9 runs add ``/runs/<run>/release``, one point at the release.
+minutes; CHANGELOG.md).  Model 9 runs add ``/runs/<run>/release``, one point at the release.
 
 A signal is recorded only where the run has it: spindle signals and the Ia rate for models with a
 spindle, fv/fl factors for models with those relations, never an all-NaN column (and only columns

@@ -236,7 +236,7 @@ def _on_bound(fw: Forward, x: np.ndarray) -> dict[str, tuple[bool, bool]]:
 
 
 # One BLAS thread: the fit's matrices are small (thousands of rows, tens of columns), its starts run
-# in threads of their own, and OpenBLAS's threads beside them only spin (docs/performance.md)
+# in threads of their own, and OpenBLAS's threads beside them only spin (docs/performance.md, Identification)
 @threadpool_limits.wrap(limits=1, user_api="blas")
 def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[float, float] | None = None,
              starts: int = 2, seed: int = 0, max_nfev: int = 30, max_halfwidth: float = MAX_HALFWIDTH,
