@@ -51,11 +51,11 @@ def test_reml_on_white_noise_and_on_none():
     assert np.isnan(noise.ar1_reml([(np.ones(3), np.ones((3, 4)))]).sd)
 
 
-@pytest.mark.parametrize("rho", [0.0, 0.8])
-def test_fit_check_false_alarms_on_correlated_noise_alone(rho):
+def test_fit_check_false_alarms_on_correlated_noise_alone(rho=0.8):
     """The four statistics of a right model (noise alone) are close to standard normal in their
-    upper tail: at rho = 0.8 the residual spread and a normal approximation failed about one
-    right fit in 13 at the check's level (z > 3.48), and more than 10 % of z were above 2.33."""
+    upper tail (white noise: tests/test_identify_residuals.py): at rho = 0.8 the residual spread
+    and a normal approximation failed about one right fit in 13 at the check's level (z > 3.48),
+    and more than 10 % of z were above 2.33."""
     rng = np.random.default_rng(22)
     A = noise._periodic_design(HOLD_T, 100.0)
     z = [draw(rng, rho, A) for _ in range(200)]
