@@ -161,39 +161,43 @@ CONSOLE = {"process": False}
 
 def end_at_once() -> None:
     """Once this command returns, the console process exits without the interpreter's
-    finalisation (stdout and stderr flushed first), which with numba, pandas and pyarrow
-    loaded is a noticeable part of a short command (docs/performance.md).  For a command whose files are all written and
-    closed and whose workers are joined by then, and which leaves nothing to an atexit handler
-    (a rerun recording's sink is flushed by one).  In-process nothing changes."""
-    CONSOLE["end_at_once"] = True
+    finalisation (:func:`_exit_now`), which with numba, pandas and pyarrow loaded is a
+    noticeable part of a short command (docs/performance.md).  For a command whose files are
+    all written and closed and whose workers are joined by then, and which leaves nothing to an
+    atexit handler (a rerun recording's sink is flushed by one).  In-process nothing changes."""
+    if CONSOLE["process"]:
+        CONSOLE["end_at_once"] = True
+
+
+def _exit_now(code: int) -> None:
+    """stdout and stderr flushed, then the process ends with ``code`` at once (``os._exit``)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: what Python's own exit would meet
+            pass
+    os._exit(code)
 
 
 def console_exit(code: int) -> None:
     """The console script's exit with ``code``: at once after :func:`end_at_once`, else
     ``sys.exit``."""
     if CONSOLE.get("end_at_once"):
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):  # a closed pipe: what Python's own exit would meet
-                pass
-        os._exit(code)
+        _exit_now(code)
     sys.exit(code)
 
 
 def exit_interrupted() -> None:
     """Exit 130 now, without the interpreter's finalisation: a signal of the same burst that
     arrives during it could still end the process by SIGINT (-2), although both signals are
-    ignored by then (benchmarks/signals_replay.py: 2-5 attempts in 40 before, 0 after).  The
-    sweep has closed its workers and written every file atomically already; stdout and stderr
-    are flushed here.  In-process (a test's CliRunner, a notebook) it raises ``typer.Exit(130)``."""
+    ignored by then (``benchmarks/signals_replay.py`` replays such bursts).  The sweep has
+    closed its workers and written every file atomically already.  In-process (a test's
+    CliRunner, a notebook) it raises ``typer.Exit(130)``."""
     if not CONSOLE["process"]:
         import typer
 
         raise typer.Exit(130)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(130)
+    _exit_now(130)
 
 
 def run_app(app) -> int:

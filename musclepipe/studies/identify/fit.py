@@ -117,11 +117,14 @@ def _segments(r: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
     return [r[part] for part in np.split(idx, cut)]
 
 
-def fit_checks(trials: list[Trial], fw: Forward, r: np.ndarray, given: bool) -> tuple[rs.ChannelCheck, ...]:
-    """The fit check of :mod:`.residuals`, on the samples the noise levels were not read from."""
+def fit_checks(trials: list[Trial], fw: Forward, r: np.ndarray, levels: tuple[noise_mod.NoiseLevel, noise_mod.NoiseLevel],
+               given: bool) -> tuple[rs.ChannelCheck, ...]:
+    """The fit check of :mod:`.residuals`, on the samples the noise ``levels`` (length, force:
+    :func:`.noise.levels`) were not read from; ``given``: the levels the fit weighs by are the
+    user's (their correlations are still the data's)."""
     rows = _rows(fw)
     rest = noise_mod.uses_rest(trials)
-    length, force = noise_mod.levels(trials)
+    length, force = levels
     seg_l, seg_f = [], []
     for t, keep, (il, jf) in zip(trials, fw.keep, rows):
         tk = t.time_s[keep]
@@ -162,7 +165,7 @@ def _at_bound(fw: Forward, x: np.ndarray) -> np.ndarray:
     return (x - fw.lower <= tol) | (fw.upper - x <= tol)
 
 
-def _fit_spline(trials, prior, sig, starts, seed, max_nfev, given):
+def _fit_spline(trials, prior, sig, starts, seed, max_nfev, levels, given):
     """The spline form with its knots chosen by leave-one-trial-out cross-validation
     (:mod:`.splinecv`): a staged, multi-start fit of the coarsest candidate over the velocities
     the prior's muscle explores; then every candidate over the velocities that fit explores, each
@@ -187,7 +190,7 @@ def _fit_spline(trials, prior, sig, starts, seed, max_nfev, given):
         calls += fk.calls
         nd = res.fun.size - fk.n_fv  # the data's rows, then the prior's
         s = splinecv.loto(res.jac[:nd], res.fun[:nd], res.jac[nd:], res.fun[nd:], _rows(fk), _at_bound(fk, res.x))
-        ok = all(c.ok for c in fit_checks(trials, fk, res.fun[:nd], given))
+        ok = all(c.ok for c in fit_checks(trials, fk, res.fun[:nd], levels, given))
         fits.append((pr, fk, res, s, ok))
         fw, x = fk, res.x.copy()
     counted = splinecv.scored(sim.vf_ranges)
@@ -258,11 +261,12 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
     trials = check_trials(list(trials))
     prior = default_prior() if prior is None else prior
     given = noise is not None
-    sig = tuple(float(s) for s in (noise if given else noise_mod.estimate(trials)))
+    levels = noise_mod.levels(trials)
+    sig = tuple(float(s) for s in (noise if given else (levels[0].sd, levels[1].sd)))
     sig = (max(sig[0], NOISE_FLOOR), max(sig[1], NOISE_FLOOR))
     spline_cv = []
     if prior.form == "spline" and prior.knots_cm_s is None:
-        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev, given)
+        fw, x, costs, prior, spline_cv = _fit_spline(trials, prior, sig, starts, seed, max_nfev, levels, given)
     else:
         fw, x, costs = _fit(trials, prior, sig, starts, seed, max_nfev)
     calls = fw.calls
@@ -306,7 +310,7 @@ def identify(trials: list[Trial], prior: Prior | None = None, *, noise: tuple[fl
         cov, lags = rs.prewhitened_sandwich(Jd, r, P, rows)
     else:
         cov = rs.sandwich(Jd, r, P, rows, lags) if covariance == "hac" else cov_iid
-    checks = fit_checks(trials, fw, r, given)
+    checks = fit_checks(trials, fw, r, levels, given)
     nf = fw.n_fv
     nodes = np.asarray(prior.nodes(fw.frequency) if velocities is None else velocities, float)
     G = fw.form.gradient_at(x[:nf], nodes)

@@ -10,18 +10,18 @@ there because a hold need not have settled by the release (clamped long, as the 
 protocol is, the force still rises over the last 0.4 s before it: ``python
 benchmarks/identify_noise.py`` compares the estimate with the true noise there).
 
-How they are read.  Each sensor's level is the restricted maximum likelihood (REML) estimate of
-a stationary AR(1) noise common to the trials, each trial's nuisance terms (above) being fixed
+How they are read. Each sensor's level is the restricted maximum likelihood (REML) estimate of a
+stationary AR(1) noise common to the trials, each trial's nuisance terms (above) being fixed
 effects: for a lag-1 correlation rho the series and their designs are Prais-Winsten filtered
-(:func:`prais_winsten`), the filtered series regressed on the filtered designs, and rho
-(in [0, :data:`~musclepipe.studies.identify.residuals.RHO_MAX`]) maximises the restricted
-likelihood -(N - P) log(RSS / (N - P)) - sum log det(A*^T A*) + (trials) log(1 - rho^2), N
-samples, P fitted columns.  The level is sqrt(RSS / (N - P) / (1 - rho^2)).  Not the
-residuals' spread and their lag-1 correlation: correlated noise has most of its power at low
-frequencies, where the trend columns take far more than their share of the degrees of freedom,
-so both would read low (``tests/test_identify_noise.py`` measures by how much), and the fit
-check built on them would then fail fits that are right.  On white noise the two agree to the
-estimate's own noise.
+(:func:`~musclepipe.studies.identify.residuals.prais_winsten`), the filtered series regressed on
+the filtered designs, and rho (in [0, :data:`~musclepipe.studies.identify.residuals.RHO_MAX`])
+maximises the restricted likelihood -(N - P) log(RSS / (N - P)) - sum log det(A*^T A*) + (trials)
+log(1 - rho^2), N samples, P fitted columns. The level is sqrt(RSS / (N - P) / (1 - rho^2)). Not
+the residuals' spread and their lag-1 correlation: correlated noise has most of its power at low
+frequencies, where the trend columns take far more than their share of the degrees of freedom, so
+both would read low (``tests/test_identify_noise.py`` measures by how much), and the fit check
+built on them would then fail fits that are right. On white noise the two agree to the estimate's
+own noise.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from musclepipe.studies.identify.residuals import RHO_MAX
+from musclepipe.studies.identify.residuals import RHO_MAX, prais_winsten
 from musclepipe.studies.identify.trials import Trial
 
 MIN_REST = 50
@@ -47,14 +47,6 @@ class NoiseLevel:
     sd: float
     rho: float
     dof: int
-
-
-def prais_winsten(x: np.ndarray, rho: float) -> np.ndarray:
-    """The AR(1) innovations filter along axis 0: x_0 sqrt(1 - rho^2), then x_t - rho x_{t-1}."""
-    y = np.array(x, dtype=float)
-    y[1:] -= rho * np.asarray(x, dtype=float)[:-1]
-    y[0] *= np.sqrt(1.0 - rho * rho)
-    return y
 
 
 def ar1_reml(series: list[tuple[np.ndarray, np.ndarray]]) -> NoiseLevel:
@@ -143,9 +135,3 @@ def force_noise(trials: list[Trial]) -> float:
 def levels(trials: list[Trial]) -> tuple[NoiseLevel, NoiseLevel]:
     """(length, force) noise of the trials."""
     return length_level(trials), force_level(trials)
-
-
-def estimate(trials: list[Trial]) -> tuple[float, float]:
-    """(length noise mm, force noise N), from the data."""
-    length, force = levels(trials)
-    return length.sd, force.sd

@@ -118,18 +118,23 @@ def _hac_meat(K: np.ndarray, u: np.ndarray, L: int) -> np.ndarray:
     return M
 
 
+def prais_winsten(x: np.ndarray, rho: float) -> np.ndarray:
+    """The AR(1) innovations filter along axis 0: x_0 sqrt(1 - rho^2), then x_t - rho x_{t-1}."""
+    y = np.array(x, dtype=float)
+    y[1:] -= rho * np.asarray(x, dtype=float)[:-1]
+    y[0] *= np.sqrt(1.0 - rho * rho)
+    return y
+
+
 def ar1_prewhiten(r: np.ndarray, J: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
     """(u, K) = (D r, D^-T J) for the Prais-Winsten AR(1) filter D (rows u_0 = sqrt(1 - rho^2) r_0,
     u_t = r_t - rho r_{t-1}): then J^T Cov(r) J = K^T Cov(u) K for any Cov, and Cov(u) is
     sigma_u^2 I when r is AR(1) with coefficient rho."""
     from scipy.signal import lfilter
 
-    d0 = np.sqrt(1.0 - rho * rho)
-    u = np.array(r, dtype=float)
-    u[1:] -= rho * r[:-1]
-    u[0] *= d0
+    u = prais_winsten(r, rho)
     K = lfilter([1.0], [1.0, -rho], J[::-1], axis=0)[::-1].copy()  # K_t = J_t + rho K_{t+1}
-    K[0] /= d0
+    K[0] /= np.sqrt(1.0 - rho * rho)
     return u, K
 
 
