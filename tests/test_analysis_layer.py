@@ -17,8 +17,9 @@ from musclepipe.errors import InputError
 from musclepipe.model.protocols import ReflexPhase
 from musclepipe.numerics.solve import simulate
 
-#: What the analysis may take from numerics: quantities computed from a run's frame.
-ALLOWED_NUMERICS = ("musclepipe.numerics.quantities", "musclepipe.numerics.summary")
+#: What the analysis may take from numerics: quantities computed from a run's frame, and Arrow
+#: arrays made without pandas (no simulator in either).
+ALLOWED_NUMERICS = ("musclepipe.numerics.quantities", "musclepipe.numerics.summary", "musclepipe.numerics.arrow_arrays")
 #: Modules that run the simulator (the sweep runner included).
 FORBIDDEN_MODULES = ("musclepipe.numerics", "musclepipe.pipeline.execute", "musclepipe.pipeline.chunks",
                      "musclepipe.pipeline.executors")

@@ -176,7 +176,12 @@ def test_import_help_and_light_commands_load_no_heavy_library(code):
 
 
 def test_the_heavy_libraries_load_on_first_use_of_the_simulator():
-    assert {"numba", "pandas"} <= set(_heavy_modules_after("import musclepipe as mp; mp.simulate"))
+    assert "numba" in _heavy_modules_after("import musclepipe as mp; mp.simulate")
+    # pandas with the first frame; a summary from the kernel's arrays needs none
+    assert "pandas" in _heavy_modules_after("import musclepipe as mp; mp.simulate(4, 100, duration=0.01)")
+    summary = ("from musclepipe.numerics.batch_summary import summarize_batch\nfrom musclepipe import RunSpec\n"
+               "assert summarize_batch(4, [RunSpec(100)], 0.2)[0].row is not None")
+    assert "pandas" not in _heavy_modules_after(summary)
 
 
 def test_lazy_package_keeps_its_public_names():

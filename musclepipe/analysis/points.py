@@ -14,57 +14,68 @@ thesis's own (its parameters, protocol and duration).
 from __future__ import annotations
 
 import json
+from functools import reduce
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import THESIS
+from musclepipe.numerics.arrow_arrays import array
 from musclepipe.pipeline import read_metadata, write_parquet
 from musclepipe.pipeline.io import read_table
 from musclepipe.pipeline.store import complete_state
 from musclepipe.pipeline.summaries import read_summaries
+
+if TYPE_CHECKING:  # analyze's command never loads it: the points are made in Arrow
+    import pandas as pd
 
 POINTS = Path("processed") / "points.parquet"
 _CONFIG = ["run_id", "model", "frequency_hz", "load_N", "duration_s", "protocol", "substeps"]
 _POINTS = ["saturation_point_N", "ending_point_mm"]
 
 
-def _protocol(names: pd.Series) -> pd.DataFrame:
-    """Protocol.name ("held-then-free+single-twitch+integrated-phase") -> end, stimulation,
-    reflex_phase, as ``simulate``'s metadata spells them."""
-    parts = names.str.split("+")
-    return pd.DataFrame({
-        "end": parts.str[0].str.replace("-", "_"),
-        "stimulation": np.where(names.str.contains("single-twitch", regex=False), "single_twitch", "tetanus"),
-        "reflex_phase": np.where(names.str.contains("integrated-phase", regex=False), "integrated", "product"),
-    }, index=names.index)
+def _protocol(name: str) -> tuple[str, str, str]:
+    """Protocol.name ("held-then-free+single-twitch+integrated-phase") -> (end, stimulation,
+    reflex_phase), as ``simulate``'s metadata spells them."""
+    return (name.split("+")[0].replace("-", "_"), "single_twitch" if "single-twitch" in name else "tetanus",
+            "integrated" if "integrated-phase" in name else "product")
 
 
-def _changed(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
-    """Per row: the parameters that differ from the thesis (JSON), and whether there are none."""
+def _changed(table: pa.Table) -> tuple[pa.Array, pa.Array]:
+    """Per row: the parameters that differ from the thesis (JSON), and whether there are none
+    (a null or NaN parameter differs)."""
     thesis = {p.name: p.value for p in THESIS}
-    names = [n for n in thesis if n in frame.columns]
-    values = frame[names].to_numpy()
-    diff = values != np.array([thesis[n] for n in names])
-    changed = [json.dumps({names[j]: float(values[i, j]) for j in np.flatnonzero(row)}, sort_keys=True)
-               if row.any() else "{}" for i, row in enumerate(diff)]
-    return pd.Series(changed, index=frame.index), pd.Series(~diff.any(axis=1), index=frame.index)
+    names = [n for n in thesis if n in table.column_names]
+    n = table.num_rows
+    # Arrow scalars, not Python values: pyarrow converts those with pa.scalar, which imports pandas
+    true = array([True], pa.bool_())[0]
+    differs = [pc.fill_null(pc.not_equal(table.column(k), array([thesis[k]], pa.float64())[0]), true) for k in names]
+    if not differs:
+        return array(["{}"] * n, pa.string()), array([True] * n, pa.bool_())
+    anything = reduce(pc.or_, differs)
+    rows = pc.indices_nonzero(anything)
+    changed = ["{}"] * n
+    if len(rows):
+        values = [table.column(k).take(rows).to_pylist() for k in names]
+        flags = [d.take(rows).to_pylist() for d in differs]
+        for r, i in enumerate(rows.to_pylist()):
+            changed[i] = json.dumps({k: float("nan") if v[r] is None else float(v[r])
+                                     for k, v, f in zip(names, values, flags) if f[r]}, sort_keys=True)
+    return array(changed, pa.string()), pc.invert(anything)
 
 
-def analyze(data: str | Path) -> pd.DataFrame:
-    """One row per complete run: its config and its saturation (N) and ending (mm) points.  The
-    file records the digest of the runs it was made from (what :func:`compare` checks); an old
-    points file that no longer matches is removed when there is nothing to analyse."""
+def points_table(data: str | Path) -> pa.Table:
+    """:func:`analyze`'s points as a ``pyarrow.Table``, written to ``DIR/processed/points.parquet``
+    (what ``musclepipe analyze`` runs: no pandas on its path)."""
     data = Path(data)
     done, digest = complete_state(data)  # before the read: a change meanwhile makes the file stale
     table = read_summaries(data)
     if table is not None:
-        table = table.filter(pc.is_in(table.column("run_id"), pa.array(sorted(done), pa.string())))
+        table = table.filter(pc.is_in(table.column("run_id"), value_set=array(sorted(done), pa.string())))
     if table is None or table.num_rows == 0:
         try:
             (data / POINTS).unlink(missing_ok=True)  # it describes runs that are gone
@@ -72,16 +83,23 @@ def analyze(data: str | Path) -> pd.DataFrame:
             pass  # a read-only disk: compare refuses it anyway (its digest no longer matches)
         raise InputError(f"no complete runs under {str(data)!r} (summary rows under {str(data / 'summary')!r}, "
                          f"with their traces where the sweep keeps them); run `musclepipe sweep` first")
-    frame = table.to_pandas()
-    points = frame[_CONFIG].copy()
-    points = pd.concat([points, _protocol(frame.protocol)], axis=1)
-    points["changed_parameters"], points["thesis_parameters"] = _changed(frame)
-    for c in _POINTS:
-        points[c] = frame[c]
-    points = points.sort_values("run_id", ignore_index=True)
-    write_parquet(pa.Table.from_pandas(points, preserve_index=False), data / POINTS,  # atomic, makes the folder
-                  {"inputs": {"digest": digest, "runs": len(done)}})
+    kinds = {name: _protocol(name) for name in set(table.column("protocol").to_pylist())}
+    parts = list(zip(*(kinds[name] for name in table.column("protocol").to_pylist())))
+    changed, thesis = _changed(table)
+    columns = {c: table.column(c) for c in _CONFIG}
+    columns.update((c, array(list(v), pa.string())) for c, v in zip(("end", "stimulation", "reflex_phase"), parts))
+    columns.update(changed_parameters=changed, thesis_parameters=thesis)
+    columns.update((c, table.column(c)) for c in _POINTS)
+    points = pa.table(columns).sort_by("run_id")
+    write_parquet(points, data / POINTS, {"inputs": {"digest": digest, "runs": len(done)}})  # atomic, makes the folder
     return points
+
+
+def analyze(data: str | Path) -> pd.DataFrame:
+    """One row per complete run: its config and its saturation (N) and ending (mm) points.  The
+    file records the digest of the runs it was made from (what :func:`compare` checks); an old
+    points file that no longer matches is removed when there is nothing to analyse."""
+    return points_table(data).to_pandas()
 
 
 def read_points(data: str | Path) -> pd.DataFrame:
@@ -111,6 +129,8 @@ def _thesis_run(points: pd.DataFrame, model: int, frequency: int) -> pd.Series |
 
 def compare(data: str | Path) -> pd.DataFrame:
     """Thesis | reproduced | deviation | tolerance | verdict for every table cell."""
+    import pandas as pd
+
     from musclepipe.analysis.tables import compare_rows  # the thesis's tables: not needed by analyze
 
     points = read_points(data)

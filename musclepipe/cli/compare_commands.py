@@ -17,7 +17,7 @@ from musclepipe.errors import MusclepipeError
 def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory of `musclepipe sweep`")) -> None:
     """Saturation and ending points of every run in DIR -> DIR/processed/points.parquet."""
     from musclepipe.analysis.points import POINTS
-    from musclepipe.analysis.points import analyze as _analyze
+    from musclepipe.analysis.points import points_table
     from musclepipe.cli.progress import busy
     from musclepipe.cli.sweep_commands import _check_data, os_error_line
     from musclepipe.cli.whole_data import heal_or_refuse
@@ -26,12 +26,12 @@ def analyze(data: Path = typer.Option(..., "--data", "-d", help="data directory 
     try:
         heal_or_refuse(data, "analyze")  # damaged files to DIR/quarantine, one line each; never a partial dataset
         with busy("analyze: reading the runs"):
-            points = _analyze(data)
+            points = points_table(data)
     except OSError as exc:  # a full or read-only disk: the points file is written whole or not at all
         _fail(os_error_line(exc, "analyze"), 1)
     except MusclepipeError as exc:
         _fail(str(exc))
-    typer.echo(f"analysed {len(points)} runs -> {data / POINTS}")
+    typer.echo(f"analysed {points.num_rows} runs -> {data / POINTS}")
     end_at_once()  # the points file is written and closed
 
 

@@ -19,14 +19,18 @@ from __future__ import annotations
 
 import functools
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # imported where a frame is made: a summaries-only sweep never loads pandas
+    import pandas as pd
 
 #: Bytes of shared sample clocks kept (for the process's life); later clocks are per frame.
 MAX_SHARED_BYTES = 64 << 20
 
-_clocks: dict[tuple[int, float], pd.Series] = {}
+_clocks: dict[tuple[int, float], np.ndarray] = {}  # read-only arrays
+_series: dict[tuple[int, float], pd.Series] = {}  # the same clocks as Series, made when a frame asks
 _lock = threading.Lock()
 
 
@@ -34,30 +38,53 @@ def _sample_times(n_samples: int, dt: float, first: int = 0) -> np.ndarray:
     return np.arange(first, first + n_samples, dtype=np.float64) * dt  # exact integers k, times dt
 
 
+def _clock(n_samples: int, dt: float) -> np.ndarray | None:
+    """The shared read-only clock k * dt (k < n_samples), or None once :data:`MAX_SHARED_BYTES`
+    of clocks are kept.  Call with ``_lock`` held."""
+    key = (n_samples, dt)
+    hit = _clocks.get(key)
+    if hit is not None:
+        return hit
+    if 8 * (n_samples + sum(len(c) for c in _clocks.values())) > MAX_SHARED_BYTES:
+        return None
+    t = _sample_times(n_samples, dt)
+    t.flags.writeable = False  # on the owner: no view of it can be made writeable again
+    _clocks[key] = t
+    return t
+
+
 def _times(n_samples: int, dt: float) -> pd.Series:
     """The sample clock k * dt (k < n_samples) as a Series to insert into a frame: the shared
     read-only one, or a private one once :data:`MAX_SHARED_BYTES` of clocks are kept."""
+    import pandas as pd
+
     key = (n_samples, dt)
     with _lock:
-        hit = _clocks.get(key)
+        hit = _series.get(key)
         if hit is not None:
             return hit
-        t = _sample_times(n_samples, dt)
-        if 8 * (n_samples + sum(len(s) for s in _clocks.values())) > MAX_SHARED_BYTES:
-            return pd.Series(t, copy=False)
-        t.flags.writeable = False  # on the owner: no view of it can be made writeable again
-        _clocks[key] = shared = pd.Series(t, copy=False)
+        t = _clock(n_samples, dt)
+        if t is None:
+            return pd.Series(_sample_times(n_samples, dt), copy=False)
+        _series[key] = shared = pd.Series(t, copy=False)
         return shared
 
 
 def sample_clock(n_samples: int, dt: float) -> np.ndarray:
     """The frames' ``time_s`` (k * dt, k < n_samples) as a read-only array (the shared one while
     :data:`MAX_SHARED_BYTES` allows): for code that reads the kernel's output without a frame."""
-    return _times(n_samples, dt).to_numpy()
+    with _lock:
+        t = _clock(n_samples, dt)
+    if t is None:
+        t = _sample_times(n_samples, dt)
+        t.flags.writeable = False
+    return t
 
 
 @functools.lru_cache(maxsize=64)
 def _column_index(columns: tuple[str, ...]) -> pd.Index:
+    import pandas as pd
+
     return pd.Index(("time_s",) + columns)
 
 
@@ -66,6 +93,8 @@ def build(columns: tuple[str, ...], rows: np.ndarray, dt: float, first: int = 0)
     over the rows without a copy; stimulus_count, if kept (always the last in frame order), as
     int64 (a copy).  ``first``: the rows are samples first .. first + n - 1 of a run (a slice,
     :mod:`musclepipe.numerics.sliced`; its own clock, the same numbers as the whole run's)."""
+    import pandas as pd
+
     n = rows.shape[1]
     has_count = bool(columns) and columns[-1] == "stimulus_count"
     n_float = len(columns) - has_count

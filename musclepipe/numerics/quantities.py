@@ -19,13 +19,15 @@ same numbers.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
-import pandas as pd
 
 from musclepipe.errors import InputError
 from musclepipe.model.parameters import BY_NAME
+
+if TYPE_CHECKING:  # only a frame's readers need it, and they have a frame
+    import pandas as pd
 
 #: Window length over which the ripple's extremes are read: two 20 Hz periods.
 WINDOW_S = 0.1
@@ -39,6 +41,8 @@ _TOL = 1e-12  # s: sample times are k * filter_period, off by rounding only
 
 def require_columns(df: object, columns: tuple[str, ...], purpose: str) -> None:
     """One-line :class:`InputError` unless ``df`` is a DataFrame with all of ``columns``."""
+    import pandas as pd
+
     if not isinstance(df, pd.DataFrame):
         raise InputError(f"{purpose} needs a DataFrame from musclepipe.simulate, not {type(df).__name__}")
     missing = [c for c in columns if c not in df.columns]

@@ -12,10 +12,9 @@ import functools
 import math
 import operator
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
 from musclepipe.errors import InputError, SimulationDiverged
 from musclepipe.model.catalogue import End, Model, get_model
@@ -28,6 +27,9 @@ from musclepipe.numerics.options import COLUMNS, SimOptions, check_columns, opti
 from musclepipe.numerics.steps import FINE_FACTOR, FINE_WINDOW_TAUS, auto_substeps, check_substeps, fine_window
 from musclepipe.numerics.tables import kernel_tables
 from musclepipe.numerics.version import SIMULATOR_VERSION
+
+if TYPE_CHECKING:  # frames import it where they are made (:mod:`.frames`)
+    import pandas as pd
 
 __all__ = ["COLUMNS", "SIMULATOR_VERSION", "BatchResult", "RunSpec", "SimOptions", "FINE_FACTOR", "FINE_WINDOW_TAUS",
            "auto_substeps", "check_columns", "check_frequency", "check_substeps", "chunk_runs", "fine_window",

@@ -41,27 +41,27 @@ Definitions (docs/spec.md sections in brackets; "a column is absent" gives NaN, 
   load above Fmax).  The fitted slopes of the upper and middle points need the whole record and
   stay in the quick-release analysis.
 
-Cost: a few numpy reductions over the column arrays, no pandas row operations, and no Series
-(columns are read from a view of the frame without its attrs: pandas
-copies attrs into every Series it hands out).  :func:`summarize_columns` takes the arrays directly,
-and :func:`summarize_runs` the arrays of many runs sampled at the same times (one kernel call's
-runs, :mod:`musclepipe.numerics.batch_summary`), each quantity computed across the runs at once.
+Cost: numpy reductions over the column arrays (a frame's read from a view without its attrs, which
+pandas copies into every Series); :func:`summarize_runs` takes the arrays of one kernel call's runs
+(:mod:`musclepipe.numerics.batch_summary`), each quantity across the runs at once, without pandas.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import BY_NAME, THESIS
 from musclepipe.numerics.quantities import hold_end, require_columns, steady_window
+
+if TYPE_CHECKING:  # a frame's summary has the frame; summaries from the kernel's arrays need no pandas
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -153,6 +153,7 @@ class _FrameColumns(Mapping):
 
     def __getitem__(self, name: str) -> np.ndarray:
         if self._view is None:
+            import pandas as pd  # here: the summaries of kernel arrays never load it
             self._view = pd.DataFrame(self._frame, copy=False)  # without attrs: no deep copy per column
         return self._view[name].to_numpy()
 
@@ -171,8 +172,7 @@ def summarize(frame: pd.DataFrame) -> dict:
     :data:`RESULT_COLUMNS`), from its frame and ``frame.attrs["musclepipe"]``.
 
     Works on any subset of the columns: a quantity whose column is absent is NaN (None for the
-    stimulus count).  A frame without ``time_s`` raises :class:`InputError`.
-    """
+    stimulus count).  A frame without ``time_s`` raises :class:`InputError`."""
     require_columns(frame, ("time_s",), "summarize")
     return summarize_columns(_FrameColumns(frame), frame.attrs.get("musclepipe", {}))
 
@@ -384,6 +384,7 @@ def to_table(rows: Sequence[Mapping], parameters: Sequence[str] | None = None):
     parameter columns (default: every parameter some row changes, in the thesis's order); a row
     that does not change one gets the thesis's value, so every run of a sweep has every column."""
     import pyarrow as pa
+    from musclepipe.numerics.arrow_arrays import array  # pa.array would import pandas
 
     present = {k for r in rows for k in r if k in BY_NAME}
     if parameters is None:
@@ -395,5 +396,5 @@ def to_table(rows: Sequence[Mapping], parameters: Sequence[str] | None = None):
     arrays = []
     for field in sch:
         default = BY_NAME[field.name].value if field.name in BY_NAME else None
-        arrays.append(pa.array([r.get(field.name, default) for r in rows], type=field.type))
+        arrays.append(array([r.get(field.name, default) for r in rows], field.type))
     return pa.Table.from_arrays(arrays, schema=sch)

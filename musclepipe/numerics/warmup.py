@@ -24,11 +24,13 @@ def variants() -> list[tuple[int, tuple[bool, bool]]]:
 
 
 def compile_model(model: int) -> int:
-    """Run the model for a few samples (compiles its kernel or loads it from the cache; simulate
-    and simulate_batch share it)."""
-    from musclepipe.numerics.solve import RunSpec, simulate_batch
+    """Run the model for a few samples (compiles its kernel or loads it from the cache; simulate,
+    simulate_batch and summarize_batch share it), as a summary: no frame, so a summaries-only
+    sweep that warms its kernels here never loads pandas."""
+    from musclepipe.numerics.batch_summary import summarize_batch
+    from musclepipe.numerics.solve import RunSpec
 
-    simulate_batch(model, [RunSpec(100)], duration=3e-4)
+    summarize_batch(model, [RunSpec(100)], duration=3e-4)
     return model
 
 

@@ -179,12 +179,11 @@ def write_parquet(data, path: str | os.PathLike, metadata: dict | None = None, *
     ``metadata``, becomes the file's ``musclepipe`` metadata, and pandas's own schema metadata is
     left out (it would hold the attrs a second time).  A table keeps its schema metadata;
     ``metadata``, if given, replaces its ``musclepipe`` entry."""
-    import pandas as pd
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = Path(path)
-    if isinstance(data, pd.DataFrame):
+    if not isinstance(data, pa.Table):  # a DataFrame (a table's writer never loads pandas)
         meta = dict(data.attrs.get("musclepipe", {}))
         meta.update(metadata or {})
         table = pa.Table.from_pandas(data, preserve_index=False).replace_schema_metadata({})

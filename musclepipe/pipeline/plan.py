@@ -50,7 +50,8 @@ def summarised_u64(data: Path) -> np.ndarray:
     at = 0
     for f, n in files:
         try:
-            col = pq.read_table(f, columns=["run_id"], page_checksum_verification=True).column("run_id")
+            # a ParquetFile, not read_table: that loads pyarrow.dataset, which imports pandas
+            col = pq.ParquetFile(f, page_checksum_verification=True).read(columns=["run_id"]).column("run_id")
         except (OSError, pa.ArrowException):
             continue
         if len(col) != n:

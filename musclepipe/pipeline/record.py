@@ -93,11 +93,12 @@ class RecordWriter:
     def _write(self, rows) -> None:
         import pyarrow as pa
 
+        from musclepipe.numerics.arrow_arrays import array  # pa.array would import pandas
+
         cols = list(zip(*rows))
-        self._writer.write_table(pa.table({
-            "run_id": pa.array(cols[0], pa.string()), "model": pa.array(cols[1], pa.int8()),
-            "frequency": pa.array(cols[2], pa.int16()), "describe": pa.array(cols[3], pa.string()),
-            "labels": pa.array(["; ".join(x) for x in cols[4]], pa.string())}, schema=_schema()))
+        sch = _schema()
+        values = [*cols[:4], ["; ".join(x) for x in cols[4]]]
+        self._writer.write_table(pa.Table.from_arrays([array(v, f.type) for v, f in zip(values, sch)], schema=sch))
 
     def discard(self) -> None:
         if self._writer is not None:

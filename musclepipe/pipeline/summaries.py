@@ -98,21 +98,55 @@ def summary_files(data: Path) -> list[Path]:
                   if f.name.endswith(".parquet") and not f.name.startswith((".", "_")))
 
 
-def _read(files: list[Path], columns: list[str] | None):
-    """One dataset read of ``files``; (table, unreadable files).  Only when that read fails are
-    the files opened one by one, to leave out those that cannot be read (truncated, zero bytes,
-    not Parquet): their runs then count as not summarised, and the next sweep computes them."""
+def _read_files(files: list[Path], columns: list[str] | None):
+    """The rows of ``files`` as one table, as a ``pyarrow.dataset`` read of them gives it: the
+    first file's columns (``columns`` of them, in that order, and ``__filename``: the file's
+    path), null where a later file lacks one.  The files are read one by one with
+    ``ParquetFile``: ``pyarrow.dataset`` imports pandas (0.15 s of ``musclepipe analyze``)."""
     import pyarrow as pa
-    import pyarrow.dataset as ds
     import pyarrow.parquet as pq
+
+    from musclepipe.numerics.arrow_arrays import array
 
     # page checksums verified as the pages are read (pipeline.io writes them): a flipped byte
     # is an error here, not a silently different number
-    fmt = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
-        page_checksum_verification=True))
+    opened = [pq.ParquetFile(f, page_checksum_verification=True) for f in files]
+    first = opened[0].schema_arrow.remove_metadata()
+    names = first.names if columns is None else list(columns)
+    fields = []
+    for name in names:
+        if name == "__filename":
+            fields.append(pa.field(name, pa.string()))
+        elif first.get_field_index(name) < 0:
+            raise pa.ArrowInvalid(f"no column {name!r} in {files[0]}")
+        else:
+            fields.append(first.field(name))
+    schema = pa.schema(fields)
+    tables = []
+    for f, pf in zip(files, opened):
+        have = set(pf.schema_arrow.names)
+        t = pf.read(columns=[n for n in names if n in have and n != "__filename"])
+        n = t.num_rows
+        cols = []
+        for field in schema:
+            if field.name == "__filename":
+                cols.append(pa.repeat(array([str(f)], pa.string())[0], n))  # a Python str would import pandas
+            elif field.name in have:
+                cols.append(t.column(field.name).cast(field.type))
+            else:
+                cols.append(pa.nulls(n, field.type))
+        tables.append(pa.Table.from_arrays(cols, schema=schema))
+    return pa.concat_tables(tables)
+
+
+def _read(files: list[Path], columns: list[str] | None):
+    """One read of ``files`` (:func:`_read_files`); (table, unreadable files).  Only when that read fails are
+    the files opened one by one, to leave out those that cannot be read (truncated, zero bytes,
+    not Parquet): their runs then count as not summarised, and the next sweep computes them."""
+    import pyarrow as pa
 
     def read(fs):
-        return ds.dataset([str(f) for f in fs], format=fmt).to_table(columns=columns)
+        return _read_files(fs, columns)
 
     from musclepipe.pipeline.integrity import whole_files
 
@@ -124,7 +158,7 @@ def _read(files: list[Path], columns: list[str] | None):
     good, bad = [], damaged
     for f in files:
         try:
-            pq.read_table(f, columns=columns, page_checksum_verification=True)
+            _read_files([f], columns)
             good.append(f)
         except (pa.ArrowException, OSError):
             bad.append(f)
