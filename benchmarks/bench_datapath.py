@@ -1,7 +1,8 @@
 """Benchmark of the data path (not a test): ``python benchmarks/bench_datapath.py [--repeats N] [--big]``.
 
 Measured in one run, on the same 10,000 runs (configs/model4-10k.toml: Model 4, 5 frequencies x
-2,000 loads, 2 s each, summaries only), after the numba kernels are compiled:
+2,000 loads, 2 s each, summaries only), after the numba kernels and the package's bytecode are
+compiled:
 
 * ``simulate_batch`` alone, one core, in this process (96 runs a call, results dropped), with
   the two columns the saturation/ending points need and with the summary's nine columns;
@@ -186,6 +187,11 @@ def main() -> None:
     from musclepipe.pipeline.execute import warm_up
     from musclepipe.pipeline.summaries import kernel_columns, summary_files
 
+    # the package's bytecode as `make setup` (and a wheel's install) writes it: where
+    # PYTHONDONTWRITEBYTECODE is set, an edited module is compiled again by every command
+    import compileall
+
+    compileall.compile_dir(str(ROOT / "musclepipe"), quiet=1)
     warm_up({4})
     subprocess.run([sys.executable, "-c", "from musclepipe.pipeline.execute import warm_up; warm_up([4])"], check=True)
     t0 = time.perf_counter()

@@ -90,6 +90,31 @@ def test_streamed_chunks_cut_each_group_in_order():
         assert sorted(tuple(r.run_id for r in c.runs) for c in plan_chunks(runs, "/x", False, {}, 2, size)) == expected
 
 
+def test_the_chunk_count_of_a_summaries_sweep_is_known_without_making_its_runs(tmp_path):
+    """The driver counts chunks (to start no more workers than there are) from the runs to do
+    alone when every chunk holds the same number of runs; it makes them only when that is not
+    enough, and then counts the same as by making them (a grid of several groups)."""
+    from musclepipe.pipeline.execute import _count_chunks
+    from musclepipe.pipeline.plan import Plan, survey
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(_grid("count", 40, 0.5).replace("models = 4", "models = [2, 4]"))  # 2 models: 2 groups
+    plan = Plan.of_config(load_config(cfg))
+    sv = survey(plan, tmp_path / "d")
+    unread = Plan(plan.config, plan.total, lambda: iter(()), plan.traces, lambda: iter(()))  # no runs at all
+    for chunk_size, enough in ((None, 2), (100, 2), (150, 3), (350, 2), (350, 4)):
+        per = chunk_sizer(sv.n_todo, enough, chunk_size)
+        summary_runs = per(next(plan.blocks())[0])
+        made = _count_chunks(plan, sv, per, enough)
+        assert _count_chunks(plan, sv, per, enough, summary_runs) == made
+        if -(-sv.n_todo // summary_runs) >= enough:
+            assert _count_chunks(unread, sv, per, enough, summary_runs) == made == enough
+    # 400 runs in 2 groups of 200, chunks of 350: 400 / 350 gives 2, fewer than the 3 workers asked
+    # for, so the runs are read, and make 2 chunks (one per group)
+    per = chunk_sizer(sv.n_todo, 3, 350)
+    assert _count_chunks(plan, sv, per, 3, 350) == 2
+
+
 def test_ids_as_integers_round_trip_and_the_digest_is_the_manifests():
     import pyarrow as pa
 

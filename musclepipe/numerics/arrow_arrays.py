@@ -21,6 +21,8 @@ _NUMPY = {pa.int8(): np.int8, pa.int16(): np.int16, pa.int32(): np.int32, pa.int
 
 def _validity(values: Sequence) -> tuple[pa.Buffer | None, int]:
     """The validity bitmap (LSB first) of values whose None are null, and the null count."""
+    if None not in values:  # the usual case, at C speed
+        return None, 0
     valid = np.fromiter((v is not None for v in values), dtype=np.bool_, count=len(values))
     nulls = len(values) - int(valid.sum())
     if not nulls:

@@ -83,9 +83,14 @@ def chunk_sizer(n: int, workers: int, chunk_size: int | None = None):
         if run.output.traces:
             cap = max(1, MAX_CHUNK_SAMPLES // n_samples(run))
             return max(1, min(chunk_size or min(auto, MAX_CHUNK_RUNS), cap))
-        return max(1, chunk_size or min(auto, MAX_SUMMARY_CHUNK_RUNS))
+        return summary_chunk_runs(n, workers, chunk_size)
 
     return size
+
+
+def summary_chunk_runs(n: int, workers: int, chunk_size: int | None = None) -> int:
+    """The runs of every summaries-only chunk (:func:`chunk_sizer`): the same for each run."""
+    return max(1, chunk_size or min(max(1, math.ceil(n / (4 * max(1, workers)))), MAX_SUMMARY_CHUNK_RUNS))
 
 
 def stream_chunks(blocks, n: int, data_dir: str, force: bool, context: dict, workers: int,

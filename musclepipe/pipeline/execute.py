@@ -39,6 +39,7 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up, 
     plan_chunks,
     run_chunk,
     stream_chunks,
+    summary_chunk_runs,
     warm_up,
 )
 from musclepipe.pipeline.config import SweepConfig
@@ -309,7 +310,8 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
             warm_up(sv.models)  # forked workers inherit the loaded kernels
         size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
-        workers = _count_chunks(plan, sv, size, workers)
+        per_chunk = None if plan.traces else summary_chunk_runs(sv.n_todo, workers, o.chunk_size)
+        workers = _count_chunks(plan, sv, size, workers, per_chunk)
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
@@ -357,9 +359,13 @@ def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> No
         _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
 
 
-def _count_chunks(plan: Plan, sv: Survey, size, enough: int) -> int:
+def _count_chunks(plan: Plan, sv: Survey, size, enough: int, per_chunk: int | None = None) -> int:
     """How many chunks the runs to do make, up to ``enough`` (to start no more local workers than
-    chunks), from the runs per group, without keeping them: read until ``enough`` are seen."""
+    chunks), from the runs per group, without keeping them: read until ``enough`` are seen.
+    ``per_chunk``: the runs of every chunk, when that is known (summaries only): the runs to
+    do then make at least n_todo / per_chunk chunks, and are not read when that is enough."""
+    if per_chunk is not None and math.ceil(sv.n_todo / per_chunk) >= enough:
+        return enough
     groups: dict[tuple, list] = {}
     count = 0
     for block in todo_blocks(plan, sv):
