@@ -9,7 +9,8 @@ compiled:
   ``summarize_batch`` (the summaries-only sweep's numerics: kernel + rows, no frames), and the
   rows made as before it, through frames (``simulate_batch`` + ``summary_row``);
 * ``musclepipe sweep configs/model4-10k.toml --data D --jobs 2`` then ``musclepipe analyze --data D``
-  (subprocesses, interpreter start included): end to end, against ``simulate_batch`` alone;
+  (subprocesses, interpreter start included): end to end, against ``simulate_batch`` alone; the
+  same with ``output.energy=false`` (no energy residual: its terms not integrated);
 * ``analyze`` of the 10,000 summaries in this process; bytes of summaries per run;
 * expanding the 100,000 runs of configs/model4-100k.toml; with ``--big``, that sweep end to end;
 * traces, one file per run against one file per chunk (16 runs), on 160 runs with the trace
@@ -55,8 +56,14 @@ def run_cli(*args) -> tuple[float, str]:
 
 
 def rng(xs, unit="s", digits=2) -> str:
+    """min - max over the repeats, and their median (a shared machine's speed drifts
+    within a run: the median of a ratio taken in each repeat is the steadier figure)."""
+    import statistics
+
     lo, hi = min(xs), max(xs)
-    return f"{lo:.{digits}f} {unit}" if len(xs) == 1 else f"{lo:.{digits}f} - {hi:.{digits}f} {unit} ({len(xs)} runs)"
+    if len(xs) == 1:
+        return f"{lo:.{digits}f} {unit}"
+    return f"{lo:.{digits}f} - {hi:.{digits}f} {unit} ({len(xs)} runs, median {statistics.median(xs):.{digits}f})"
 
 
 def simulate_batch_alone(runs, columns, per_call: int = 96) -> float:
@@ -207,6 +214,7 @@ def main() -> None:
     summary_cols = [c for c in kernel_columns(4, None, False)]
     sb2, sb9, sweeps, analyzes, e2e, analyze_in, per_run = [], [], [], [], [], [], []
     e2e_cpu, sb2_cpu, sb9_cpu, sum_b, sum_b_cpu, old_cpu = [], [], [], [], [], []
+    e2e_ne = []  # end to end with output.energy=false
     out_sweep = ""
     for i in range(args.repeats):
         sb2.append(simulate_batch_alone(runs, ["se_force_N", "ce_length_mm"]))
@@ -232,6 +240,10 @@ def main() -> None:
         files = summary_files(d)
         per_run.append(sum(p.stat().st_size for p in files) / n)
         n_files = len(files)
+        shutil.rmtree(d, ignore_errors=True)
+        w_s, _ = run_cli("sweep", ROOT / "configs" / "model4-10k.toml", "--data", d, "--jobs", "2", "output.energy=false")
+        w_a, _ = run_cli("analyze", "--data", d)
+        e2e_ne.append(w_s + w_a)
         shutil.rmtree(d, ignore_errors=True)
     big_wall = []
     if args.big:
@@ -265,6 +277,8 @@ def main() -> None:
     ratios9 = [a / b for a, b in zip(e2e, sb9)]
     print(f"| end to end / simulate_batch alone (2 columns), same repeat | {rng(ratios2, 'x')} |")
     print(f"| end to end / simulate_batch alone (summary columns), same repeat | {rng(ratios9, 'x')} |")
+    print(f"| same, `output.energy=false` (no energy residual), end to end / simulate_batch 2 columns | "
+          f"{rng([a / b for a, b in zip(e2e_ne, sb2)], 'x')} |")
     print(f"| CPU time: simulate_batch 2 columns / summary columns / sweep + analyze (all processes) | "
           f"{rng(sb2_cpu)} / {rng(sb9_cpu)} / {rng(e2e_cpu)} |")
     print(f"| CPU time, sweep + analyze / 2 / simulate_batch 2 columns (the ratio on 2 idle cores) | "

@@ -62,3 +62,16 @@ def test_a_diverged_run_fails_alone_and_bad_input_is_an_input_error():
         assert list(r.row) == list(want) and all(same(r.row[k], want[k]) for k in want)
     with pytest.raises(InputError, match="frequency"):
         summarize_batch(4, [RunSpec(33)], 0.1)
+
+
+@pytest.mark.parametrize("model", [4, 9])
+def test_without_energy_the_rows_are_the_same_but_the_energy_residual(model):
+    """``energy=False`` (``[sweep.output] energy = false``) leaves the energy terms out of the
+    kernel: every other column keeps its bits, the residual is NaN."""
+    specs = [RunSpec(f, load) for f in (20, 100) for load in (0.0, 4.0)]
+    with_energy = summarize_batch(model, specs, 0.3)
+    without = summarize_batch(model, specs, 0.3, energy=False)
+    for a, b in zip(with_energy, without):
+        assert a.row["energy_residual"] < 1e-5 and math.isnan(b.row["energy_residual"])
+        assert list(a.row) == list(b.row)
+        assert all(same(a.row[k], b.row[k]) for k in a.row if k != "energy_residual")

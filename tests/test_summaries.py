@@ -161,3 +161,35 @@ def test_a_traced_run_without_its_trace_file_is_not_complete(tmp_path):
     s = run_sweep(c, runs, data, jobs=1)
     assert (s.computed, s.cached) == (1, N - 1) and victim.exists()
     assert len(pd.read_parquet(data / "summary")) == N  # its row is not written twice
+
+
+def test_a_sweep_without_energy_writes_the_same_rows_but_the_residual(tmp_path):
+    """``output.energy=false`` from the command line: the same run ids and rows, a NaN energy
+    residual, and the file says so in its metadata."""
+    import math
+
+    from conftest import cli_in_process
+
+    from musclepipe.pipeline.io import read_metadata, read_table
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[sweep]\nname = "e"\nmodels = 4\nfrequencies = [20, 100]\nloads = [0.0, 3.0]\nduration = 0.3\n'
+                   "[sweep.output]\ntraces = false\n")
+    rows = {}
+    for energy in ("true", "false"):
+        data = tmp_path / energy
+        r = cli_in_process("sweep", str(cfg), "--data", str(data), "--jobs", "1", f"output.energy={energy}")
+        assert r.returncode == 0, r.stderr
+        rows[energy] = {}
+        for f in sorted((data / "summary").glob("*.parquet")):
+            t = read_table(f)
+            assert read_metadata(t).get("energy", True) is (energy == "true")
+            rows[energy].update((row["run_id"], row) for row in t.to_pylist())
+    assert rows["true"].keys() == rows["false"].keys() and len(rows["true"]) == 4
+    def same(x, y):
+        return x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
+
+    for run_id, a in rows["true"].items():
+        b = rows["false"][run_id]
+        assert a["energy_residual"] < 1e-5 and math.isnan(b["energy_residual"])
+        assert list(a) == list(b) and all(same(a[k], b[k]) for k in a if k != "energy_residual")

@@ -161,6 +161,13 @@ def test_output_options_are_part_of_the_id():
     assert len({a, b, c}) == 3
 
 
+def test_the_energy_option_is_not_part_of_the_id():
+    """``energy = false`` drops a summary's bookkeeping, not a sample: the same runs."""
+    a = expand(cfg(models=4, frequencies=[20, 100], output={"traces": False}))
+    b = expand(cfg(models=4, frequencies=[20, 100], output={"traces": False, "energy": False}))
+    assert [r.run_id for r in a] == [r.run_id for r in b] and b[0].output.energy is False and a[0].output.energy
+
+
 def test_grids_are_deduplicated_and_labels_merged():
     c = cfg(frequencies=100, grid=[{"models": 4, "label": "x"}, {"models": [4, 3], "label": "y"}])
     runs = expand(c)
@@ -294,6 +301,8 @@ BAD = [
     ("bad-end.toml", "[sweep]\nmodels = 4\nfrequencies = 100\nend = \"loose\"\n", "end 'loose' is not one of fixed, free, held-then-free"),
     ("bad-output.toml", "[sweep]\nmodels = 4\nfrequencies = 100\n[sweep.output]\nevery = 0\n", "sweep.output.every = 0 must be"),
     ("bad-column.toml", "[sweep]\nmodels = 4\nfrequencies = 100\n[sweep.output]\ncolumns = [\"se_force\"]\n", "unknown column 'se_force'; did you mean se_force_N"),
+    ("bad-energy.toml", "[sweep]\nmodels = 4\nfrequencies = 100\n[sweep.output]\ntraces = false\nenergy = 0\n", "sweep.output.energy = 0 must be true or false"),
+    ("energy-traced.toml", "[sweep]\nmodels = 4\nfrequencies = 100\n[sweep.output]\nenergy = false\n", "energy = false is for summaries only"),
     ("bad-name.toml", "[sweep]\nname = \"a b\"\nmodels = 4\nfrequencies = 100\n", "sweep.name = 'a b' must be"),
     ("grid-unknown.toml", "[sweep]\nfrequencies = 100\n[[sweep.grid]]\nmodels = 4\nlaods = 1\n", "unknown key sweep.grid[0].laods; did you mean loads"),
 ]

@@ -94,8 +94,11 @@ def test_the_chunk_count_of_a_summaries_sweep_is_known_without_making_its_runs(t
     """The driver counts chunks (to start no more workers than there are) from the runs to do
     alone when every chunk holds the same number of runs; it makes them only when that is not
     enough, and then counts the same as by making them (a grid of several groups)."""
-    from musclepipe.pipeline.execute import _count_chunks
-    from musclepipe.pipeline.plan import Plan, survey
+    from musclepipe.pipeline.chunks import count_chunks
+    from musclepipe.pipeline.plan import Plan, survey, todo_blocks
+
+    def _count_chunks(plan, sv, size, enough, per_chunk=None):
+        return count_chunks(todo_blocks(plan, sv), sv.n_todo, size, enough, per_chunk)
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(_grid("count", 40, 0.5).replace("models = 4", "models = [2, 4]"))  # 2 models: 2 groups

@@ -35,6 +35,8 @@ from musclepipe.numerics.summary import summarize_runs
 FULL = ("ce_length_mm", "ce_velocity_cm_s", "se_force_N")
 #: read at the last sample only
 LAST = ("total_length_mm", "work_ce_J", "work_load_J", "dissipated_J", "stored_energy_change_J", "stimulus_count")
+#: the energy residual's terms: integrated in every RK4 step (their cost: docs/performance.md)
+ENERGY = ("work_ce_J", "work_load_J", "dissipated_J", "stored_energy_change_J")
 
 
 @dataclass(frozen=True)
@@ -44,27 +46,30 @@ class SummaryResult:
     error: str | None = None
 
 
-def summary_columns(reflex: bool, release: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def summary_columns(reflex: bool, release: bool, energy: bool = True) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(columns kept at every sample, columns kept at the last sample) for a model with or
-    without a reflex, and a run with or without a quick release, in frame order."""
+    without a reflex, and a run with or without a quick release, in frame order; without
+    ``energy``, not the energy residual's terms."""
     full = set(FULL) | ({"ia_rate_hz"} if reflex else set()) | ({"total_length_mm"} if release else set())
-    return check_columns(full), check_columns(set(LAST) - full)
+    return check_columns(full), check_columns(set(LAST) - full - (set() if energy else set(ENERGY)))
 
 
 def summarize_batch(model, specs: Sequence[RunSpec], duration: float | None = None, *, twitch: bool = False,
                     end: End | None = None, reflex_phase: ReflexPhase = ReflexPhase.PRODUCT,
                     substeps: int | None = None, relations: Relations | str | None = None,
-                    excitation: object = None, options: SimOptions | None = None) -> list[SummaryResult]:
+                    excitation: object = None, options: SimOptions | None = None,
+                    energy: bool = True) -> list[SummaryResult]:
     """The summary row of each run (:func:`musclepipe.numerics.summary.summarize` of its frame,
     without ``run_id``), in the order of ``specs``.  Options, errors and failed runs as
     :func:`musclepipe.numerics.solve.simulate_batch` (a failed run: ``row=None`` and its error;
     the options' columns are not read: the summary's own are computed); only one kernel call's
-    output is held at a time."""
+    output is held at a time.  ``energy=False``: ``energy_residual`` is NaN, and the kernel does
+    not integrate its work and dissipation terms (``[sweep.output] energy = false``)."""
     opts = options_of(options, duration=duration, twitch=twitch, end=end, reflex_phase=reflex_phase,
                       substeps=substeps, relations=relations, excitation=excitation)
     setup, specs, params = prepare_batch(model, specs, opts)
     substeps = opts.substeps
-    full, last = summary_columns(setup.model.reflex, setup.protocol.end is End.HELD_THEN_FREE)
+    full, last = summary_columns(setup.model.reflex, setup.protocol.end is End.HELD_THEN_FREE, energy)
     results: list[SummaryResult | None] = [None] * len(specs)
     for part, out, status, fail, nsub, tail in kernel_calls(setup, specs, params, substeps, full, last):
         ok = []

@@ -31,7 +31,7 @@ from musclepipe.pipeline.errors import ConfigError
 AXES = ("models", "frequencies", "loads", "duration", "twitch", "end", "reflex_phase", "substeps")
 SWEEP_KEYS = ("name", "description", "set", "output", "grid", "release_time", "relations", "excitation") + AXES
 GRID_KEYS = ("label", "set", "release_time", "excitation") + AXES
-OUTPUT_KEYS = ("traces", "every", "precision", "columns")
+OUTPUT_KEYS = ("traces", "every", "precision", "columns", "energy")
 #: keys that, overridden, *select* among the values of a grid that sets them (see config)
 SELECT_KEYS = ("models", "frequencies")
 #: most values one range may give

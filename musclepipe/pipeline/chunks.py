@@ -88,6 +88,29 @@ def chunk_sizer(n: int, workers: int, chunk_size: int | None = None):
     return size
 
 
+def count_chunks(blocks, n: int, size, enough: int, per_chunk: int | None = None) -> int:
+    """How many chunks the ``n`` runs to do (coming in ``blocks``) make, up to ``enough`` (to
+    start no more local workers than chunks), from the runs per group, without keeping them:
+    read until ``enough`` are seen.  ``per_chunk``: the runs of every chunk, when that is known
+    (summaries only): they make at least n / per_chunk chunks, and are not read when that is
+    enough."""
+    if per_chunk is not None and math.ceil(n / per_chunk) >= enough:
+        return enough
+    groups: dict[tuple, list] = {}
+    count = 0
+    for block in blocks:
+        for r in block:
+            g = groups.get(r.group_key())
+            if g is None:
+                groups[r.group_key()] = [size(r), 1]
+            else:
+                g[1] += 1
+        count = sum(math.ceil(k / s) for s, k in groups.values())
+        if count >= enough:
+            break
+    return min(count, enough)
+
+
 def summary_chunk_runs(n: int, workers: int, chunk_size: int | None = None) -> int:
     """The runs of every summaries-only chunk (:func:`chunk_sizer`): the same for each run."""
     return max(1, chunk_size or min(max(1, math.ceil(n / (4 * max(1, workers)))), MAX_SUMMARY_CHUNK_RUNS))
@@ -146,6 +169,8 @@ def _simulate(runs: list[Run]):
         kw["columns"] = None if cols is None else [c for c in cols if c != "time_s"]
     else:
         from musclepipe.numerics.batch_summary import summarize_batch as batch
+
+        kw["energy"] = first.output.energy
 
     def call(rs):
         from musclepipe.numerics.solve import RunSpec
@@ -289,7 +314,8 @@ def _write_rows(data: Path, chunk: Chunk, rows: list[dict], prov: dict, outcomes
     """The chunk's summary file; if it cannot be written, its runs are errors (not complete)."""
     t0 = time.perf_counter()
     meta = {"sweep": dict(chunk.context.get("sweep", {})), "provenance": prov,
-            "output": chunk.first.output.canonical(), "traces": chunk.first.output.traces}
+            "output": chunk.first.output.canonical(), "traces": chunk.first.output.traces,
+            **({} if chunk.first.output.energy else {"energy": False})}
     try:
         _, nbytes = write_summaries(data, rows, meta)
     except OSError as exc:

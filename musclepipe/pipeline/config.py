@@ -82,6 +82,9 @@ class Output:
     #: summarised run and a traced one are the same simulation, so a later sweep with traces
     #: adds the trace files to runs that only have their summary
     traces: bool = True
+    #: False (summaries only): no energy residual (NaN), its work and dissipation terms not
+    #: integrated.  Not part of the run id either: the same simulation, less of its bookkeeping
+    energy: bool = True
 
     def canonical(self) -> dict:
         return {"every": self.every, "precision": self.precision,
@@ -295,7 +298,13 @@ def _output(raw) -> Output:
     traces = raw.get("traces", True)
     if not isinstance(traces, bool):
         raise ConfigError(f"sweep.output.traces = {traces!r} must be true or false (false: summaries only)")
-    return Output(every, precision, columns, traces)
+    energy = raw.get("energy", True)
+    if not isinstance(energy, bool):
+        raise ConfigError(f"sweep.output.energy = {energy!r} must be true or false (false: no energy residual)")
+    if not energy and traces:
+        raise ConfigError("sweep.output.energy = false is for summaries only (traces = false): a traced run's "
+                          "energy columns cost nothing more")
+    return Output(every, precision, columns, traces, energy)
 
 
 def _excitation(loc: str, grid: dict, sweep: dict) -> Excitation | None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import math
 import os
 import sys
 import time
@@ -35,6 +34,7 @@ from musclepipe.pipeline.chunks import (  # noqa: F401 - _end, _phase, warm_up, 
     _end,
     _phase,
     chunk_sizer,
+    count_chunks,
     now_iso,
     plan_chunks,
     run_chunk,
@@ -310,8 +310,8 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
             warm_up(sv.models)  # forked workers inherit the loaded kernels
         size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
-        per_chunk = None if plan.traces else summary_chunk_runs(sv.n_todo, workers, o.chunk_size)
-        workers = _count_chunks(plan, sv, size, workers, per_chunk)
+        workers = count_chunks(todo_blocks(plan, sv), sv.n_todo, size, workers,
+                               None if plan.traces else summary_chunk_runs(sv.n_todo, workers, o.chunk_size))
         backend = executors.inline() if workers == 1 else executors.process_pool(workers)
         held.append(backend)
     summary.executor = backend.name
@@ -357,28 +357,6 @@ def _remove_repeats(data: Path, before: set, sv: Survey, summary: Summary) -> No
             summary.errors.append((None, f"repeated summary rows left ({exc}); `musclepipe verify --repair` removes them"))
             return
         _note_stderr(f"sweep {summary.name}: removed {found.line()} (a retried or orphaned Dask task)")
-
-
-def _count_chunks(plan: Plan, sv: Survey, size, enough: int, per_chunk: int | None = None) -> int:
-    """How many chunks the runs to do make, up to ``enough`` (to start no more local workers than
-    chunks), from the runs per group, without keeping them: read until ``enough`` are seen.
-    ``per_chunk``: the runs of every chunk, when that is known (summaries only): the runs to
-    do then make at least n_todo / per_chunk chunks, and are not read when that is enough."""
-    if per_chunk is not None and math.ceil(sv.n_todo / per_chunk) >= enough:
-        return enough
-    groups: dict[tuple, list] = {}
-    count = 0
-    for block in todo_blocks(plan, sv):
-        for r in block:
-            g = groups.get(r.group_key())
-            if g is None:
-                groups[r.group_key()] = [size(r), 1]
-            else:
-                g[1] += 1
-        count = sum(math.ceil(n / s) for s, n in groups.values())
-        if count >= enough:
-            break
-    return min(count, enough)
 
 
 def _count_on_disk(summary: Summary, data: Path, plan: Plan, sv: Survey, force: bool) -> None:
