@@ -101,58 +101,63 @@ def summary_files(data: Path) -> list[Path]:
 def _read_files(files: list[Path], columns: list[str] | None):
     """The rows of ``files`` as one table, as a ``pyarrow.dataset`` read of them gives it: the
     first file's columns (``columns`` of them, in that order, and ``__filename``: the file's
-    path), null where a later file lacks one.  The files are read one by one with
-    ``ParquetFile``: ``pyarrow.dataset`` imports pandas (0.15 s of ``musclepipe analyze``)."""
+    path), null where a later file lacks one.  Read one file at a time (each closed before the
+    next: a dataset of 10^7 runs has thousands), with ``ParquetFile``: ``pyarrow.dataset``
+    imports pandas, which nothing else on a summaries-only path needs."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from musclepipe.numerics.arrow_arrays import array
 
-    # page checksums verified as the pages are read (pipeline.io writes them): a flipped byte
-    # is an error here, not a silently different number
-    opened = [pq.ParquetFile(f, page_checksum_verification=True) for f in files]
-    first = opened[0].schema_arrow.remove_metadata()
-    names = first.names if columns is None else list(columns)
-    fields = []
-    for name in names:
-        if name == "__filename":
-            fields.append(pa.field(name, pa.string()))
-        elif first.get_field_index(name) < 0:
-            raise pa.ArrowInvalid(f"no column {name!r} in {files[0]}")
-        else:
-            fields.append(first.field(name))
-    schema = pa.schema(fields)
+    schema = None
     tables = []
-    for f, pf in zip(files, opened):
-        have = set(pf.schema_arrow.names)
-        t = pf.read(columns=[n for n in names if n in have and n != "__filename"])
-        n = t.num_rows
+    for f in files:
+        # page checksums verified as the pages are read (pipeline.io writes them): a flipped
+        # byte is an error here, not a silently different number
+        with pq.ParquetFile(f, page_checksum_verification=True) as pf:
+            have = pf.schema_arrow.remove_metadata()
+            if schema is None:
+                schema = _projection(have, columns, f)
+            t = pf.read(columns=[c.name for c in schema if c.name in have.names])
         cols = []
         for field in schema:
-            if field.name == "__filename":
-                cols.append(pa.repeat(array([str(f)], pa.string())[0], n))  # a Python str would import pandas
-            elif field.name in have:
+            if field.name == "__filename":  # an Arrow scalar: a Python str would import pandas
+                cols.append(pa.repeat(array([str(f)], pa.string())[0], t.num_rows))
+            elif field.name in have.names:
                 cols.append(t.column(field.name).cast(field.type))
             else:
-                cols.append(pa.nulls(n, field.type))
+                cols.append(pa.nulls(t.num_rows, field.type))
         tables.append(pa.Table.from_arrays(cols, schema=schema))
     return pa.concat_tables(tables)
 
 
-def _read(files: list[Path], columns: list[str] | None):
-    """One read of ``files`` (:func:`_read_files`); (table, unreadable files).  Only when that read fails are
-    the files opened one by one, to leave out those that cannot be read (truncated, zero bytes,
-    not Parquet): their runs then count as not summarised, and the next sweep computes them."""
+def _projection(first, columns: list[str] | None, path: Path):
+    """The schema of :func:`_read_files`' table: ``columns`` (all: None) of the first file's."""
     import pyarrow as pa
 
-    def read(fs):
-        return _read_files(fs, columns)
+    fields = []
+    for name in first.names if columns is None else columns:
+        if name == "__filename":
+            fields.append(pa.field(name, pa.string()))
+        elif first.get_field_index(name) < 0:
+            raise pa.ArrowInvalid(f"no column {name!r} in {path}")
+        else:
+            fields.append(first.field(name))
+    return pa.schema(fields)
+
+
+def _read(files: list[Path], columns: list[str] | None):
+    """One read of ``files`` (:func:`_read_files`); (table, unreadable files).  Only when that
+    read fails are the files opened one by one, to leave out those that cannot be read
+    (truncated, zero bytes, not Parquet): their runs then count as not summarised, and the next
+    sweep computes them."""
+    import pyarrow as pa
 
     from musclepipe.pipeline.integrity import whole_files
 
     files, damaged = whole_files(files)  # a damaged page in any column, not only those read
     try:
-        return (read(files) if files else None), damaged
+        return (_read_files(files, columns) if files else None), damaged
     except (pa.ArrowException, OSError):
         pass
     good, bad = [], damaged
@@ -162,7 +167,7 @@ def _read(files: list[Path], columns: list[str] | None):
             good.append(f)
         except (pa.ArrowException, OSError):
             bad.append(f)
-    return (read(good) if good else None), bad
+    return (_read_files(good, columns) if good else None), bad
 
 
 def damaged_summary_files(data: Path) -> list[Path]:
