@@ -1,8 +1,8 @@
 """Arrow arrays made from their buffers, for the writers on a summaries-only sweep's path.
 
 ``pyarrow.array`` asks pandas, on its first call in a process, whether its input is a pandas
-object: it imports pandas (0.13-0.17 s here, more than the rest of a worker's imports but
-numba), and a sweep's driver and workers never need it otherwise.  :func:`array` builds the
+object: it imports pandas (its cost: docs/performance.md), which a sweep's driver and workers
+never need otherwise.  :func:`array` builds the
 same arrays (``pa.array(values, type)``: None is null, NaN stays a float) from numpy buffers
 through ``pa.Array.from_buffers``, which asks nothing (``tests/test_arrow_arrays.py`` compares
 the two on every type here, and runs a sweep with pandas refused)."""
@@ -42,7 +42,7 @@ def array(values: Sequence | np.ndarray, type: pa.DataType) -> pa.Array:
         data = np.array([fill if v is None else v for v in values] if nulls else list(values), dtype=_NUMPY[type])
     elif type == pa.string():
         mask, nulls = _validity(values)
-        encoded = [b"" if v is None else str(v).encode() for v in values]
+        encoded = [b"" if v is None else v.encode() for v in values]  # str only, as pa.array
         offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
         np.cumsum(np.fromiter(map(len, encoded), dtype=np.int64, count=len(encoded)), out=offsets[1:])
         if offsets[-1] > np.iinfo(np.int32).max:  # past a string array's 32-bit offsets: pyarrow chunks it
