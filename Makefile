@@ -11,7 +11,7 @@ $(BIN)/musclepipe: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	@# bytecode as a normal install has it: pip writes none where PYTHONDONTWRITEBYTECODE is set
 	@# (as on these machines), and every fresh process then recompiles pandas and numba (~1.4 s)
-	@# and this package's modules (~0.05 s a command: the editable install leaves them as source)
+	@# and this package's modules (the editable install leaves them as source; docs/performance.md)
 	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib musclepipe > /dev/null || true
 	touch $@
 

@@ -83,8 +83,9 @@ def points_table(data: str | Path) -> pa.Table:
             pass  # a read-only disk: compare refuses it anyway (its digest no longer matches)
         raise InputError(f"no complete runs under {str(data)!r} (summary rows under {str(data / 'summary')!r}, "
                          f"with their traces where the sweep keeps them); run `musclepipe sweep` first")
-    kinds = {name: _protocol(name) for name in set(table.column("protocol").to_pylist())}
-    parts = list(zip(*(kinds[name] for name in table.column("protocol").to_pylist())))
+    protocols = table.column("protocol").to_pylist()
+    kinds = {name: _protocol(name) for name in set(protocols)}
+    parts = list(zip(*(kinds[name] for name in protocols)))
     changed, thesis = _changed(table)
     columns = {c: table.column(c) for c in _CONFIG}
     columns.update((c, array(list(v), pa.string())) for c, v in zip(("end", "stimulation", "reflex_phase"), parts))

@@ -24,10 +24,7 @@ def _validity(values: Sequence) -> tuple[pa.Buffer | None, int]:
     if None not in values:  # the usual case, at C speed
         return None, 0
     valid = np.fromiter((v is not None for v in values), dtype=np.bool_, count=len(values))
-    nulls = len(values) - int(valid.sum())
-    if not nulls:
-        return None, 0
-    return pa.py_buffer(np.packbits(valid, bitorder="little")), nulls
+    return pa.py_buffer(np.packbits(valid, bitorder="little")), len(values) - int(valid.sum())
 
 
 def array(values: Sequence | np.ndarray, type: pa.DataType) -> pa.Array:
@@ -39,7 +36,7 @@ def array(values: Sequence | np.ndarray, type: pa.DataType) -> pa.Array:
     elif type in _NUMPY:
         mask, nulls = _validity(values)
         fill = False if type == pa.bool_() else 0
-        data = np.array([fill if v is None else v for v in values] if nulls else list(values), dtype=_NUMPY[type])
+        data = np.array([fill if v is None else v for v in values] if nulls else values, dtype=_NUMPY[type])
     elif type == pa.string():
         mask, nulls = _validity(values)
         encoded = [b"" if v is None else v.encode() for v in values]  # str only, as pa.array

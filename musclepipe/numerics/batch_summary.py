@@ -29,14 +29,12 @@ from musclepipe.model.relations import Relations
 from musclepipe.numerics import frames, kernel
 from musclepipe.numerics.options import SimOptions, options_of
 from musclepipe.numerics.solve import RunSpec, check_columns, diverged_message, kernel_calls, prepare_batch, run_attrs
-from musclepipe.numerics.summary import summarize_runs
+from musclepipe.numerics.summary import ENERGY, summarize_runs
 
 #: read at every sample (with the Ia rate for a reflex, the total length for a quick release)
 FULL = ("ce_length_mm", "ce_velocity_cm_s", "se_force_N")
 #: read at the last sample only
 LAST = ("total_length_mm", "work_ce_J", "work_load_J", "dissipated_J", "stored_energy_change_J", "stimulus_count")
-#: the energy residual's terms: integrated in every RK4 step (their cost: docs/performance.md)
-ENERGY = ("work_ce_J", "work_load_J", "dissipated_J", "stored_energy_change_J")
 
 
 @dataclass(frozen=True)
@@ -49,7 +47,8 @@ class SummaryResult:
 def summary_columns(reflex: bool, release: bool, energy: bool = True) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(columns kept at every sample, columns kept at the last sample) for a model with or
     without a reflex, and a run with or without a quick release, in frame order; without
-    ``energy``, not the energy residual's terms."""
+    ``energy``, not the energy residual's terms (:data:`~musclepipe.numerics.summary.ENERGY`,
+    integrated in every RK4 step: their cost is in docs/performance.md)."""
     full = set(FULL) | ({"ia_rate_hz"} if reflex else set()) | ({"total_length_mm"} if release else set())
     return check_columns(full), check_columns(set(LAST) - full - (set() if energy else set(ENERGY)))
 

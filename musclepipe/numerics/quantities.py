@@ -83,9 +83,11 @@ def steady_window(t: np.ndarray, end_s: float | None = None, window_s: float = W
     return slice(lo, hi)
 
 
-def mid_ripple_of(x: np.ndarray) -> float:
-    """(max + min) / 2 of the samples ``x`` of a steady window."""
-    return 0.5 * (float(np.max(x)) + float(np.min(x)))
+def mid_ripple_of(x: np.ndarray, axis: int | None = None):
+    """(max + min) / 2 of the samples ``x`` of a steady window (a float); with ``axis``, of each
+    run's along it (an array: the same numbers, run by run)."""
+    mid = 0.5 * (np.max(x, axis=axis) + np.min(x, axis=axis))
+    return float(mid) if axis is None else mid
 
 
 def _meta(df: pd.DataFrame) -> Mapping:

@@ -58,7 +58,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import BY_NAME, THESIS
-from musclepipe.numerics.quantities import hold_end, require_columns, steady_window
+from musclepipe.numerics.quantities import hold_end, mid_ripple_of, require_columns, steady_window
 
 if TYPE_CHECKING:  # a frame's summary has the frame; summaries from the kernel's arrays need no pandas
     import pandas as pd
@@ -180,7 +180,7 @@ def summarize(frame: pd.DataFrame) -> dict:
 #: the sample columns :func:`summarize_runs` reads (any of them may be absent)
 READ = ("total_length_mm", "ce_length_mm", "ce_velocity_cm_s", "se_force_N", "work_ce_J", "work_load_J",
         "dissipated_J", "stored_energy_change_J", "stimulus_count", "ia_rate_hz")
-_ENERGY = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")
+ENERGY = ("work_ce_J", "work_load_J", "stored_energy_change_J", "dissipated_J")  # the residual's terms, in its order
 _RELEASE = ("release_force_ratio", "release_velocity_cm_s", "release_ce_length_mm", "release_ce_shortening_50ms_mm")
 _RESULT_KEYS = tuple(c.name for c in RESULT_COLUMNS if c.name not in _RELEASE)  # in row order, then _RELEASE
 
@@ -274,9 +274,9 @@ def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _energy_residual(cols: Mapping[str, np.ndarray], n: int) -> np.ndarray:
-    if not all(c in cols for c in _ENERGY) or not cols["work_ce_J"].shape[1]:
+    if not all(c in cols for c in ENERGY) or not cols["work_ce_J"].shape[1]:
         return _nans(n)
-    w_ce, w_load, stored, dissipated = (cols[c][:, -1] for c in _ENERGY)
+    w_ce, w_load, stored, dissipated = (cols[c][:, -1] for c in ENERGY)
     scale = np.abs(w_ce) + np.abs(w_load) + np.abs(dissipated)
     return np.divide(np.abs(w_ce + w_load - stored - dissipated), scale, out=_nans(n), where=scale > 0.0)
 
@@ -349,7 +349,7 @@ def summarize_runs(t: np.ndarray, cols: Mapping[str, np.ndarray], metas: Sequenc
         for x, dest in ((force, sat), (ce, end)):
             if x is not None:
                 w = _rows(x, idx)[:, window]
-                dest[idx] = 0.5 * (np.max(w, axis=1) + np.min(w, axis=1))  # each run's quantities.mid_ripple_of
+                dest[idx] = mid_ripple_of(w, axis=1)
     count = cols.get("stimulus_count")
     counts = [None] * n if count is None or not count.shape[1] else [int(c) for c in count[:, -1].tolist()]
     ia_mean, ia_max = _ia(cols, metas)
