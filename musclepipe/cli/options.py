@@ -84,14 +84,22 @@ MODEL_METAVAR = "[1-9]"
 FREQUENCY_METAVAR = "[" + "|".join(str(f) for f in FREQUENCIES_HZ) + "]"
 
 
+def _bad(message: str):
+    """A typer ``parser``'s refusal: ``typer.BadParameter``, which click reports with the option's
+    name and this message (a parser's ValueError it reports by the value alone)."""
+    import typer
+
+    return typer.BadParameter(message)
+
+
 def parse_model(value) -> int:
-    """``-m``: a thesis model number 1-9 (typer ``parser``: a ValueError is click's one-line error)."""
+    """``-m``: a thesis model number 1-9 (typer ``parser``: :func:`_bad` is click's one-line error)."""
     if isinstance(value, int):
         return value
     text = str(value).strip()
     if text.isdigit() and 1 <= int(text) <= 9:
         return int(text)
-    raise ValueError(f"model {value!r} is not one of 1-9 (`musclepipe models` lists them)")
+    raise _bad(f"model {value!r} is not one of 1-9 (`musclepipe models` lists them)")
 
 
 def parse_frequency(value) -> int:
@@ -102,9 +110,9 @@ def parse_frequency(value) -> int:
     try:
         f = float(str(value).strip())
     except ValueError:
-        raise ValueError(f"frequency {value!r} is not a number of Hz: {FREQUENCY_REASON}") from None
+        raise _bad(f"frequency {value!r} is not a number of Hz: {FREQUENCY_REASON}") from None
     if f != f or abs(f) == float("inf") or f != int(f):
-        raise ValueError(f"frequency {value!r} Hz is not one of {_five()}: {FREQUENCY_REASON}")
+        raise _bad(f"frequency {value!r} Hz is not one of {_five()}: {FREQUENCY_REASON}")
     return int(f)
 
 
@@ -127,7 +135,7 @@ def parse_load(value) -> float:
     try:
         return check_number("load", value, "N")
     except InputError as exc:
-        raise ValueError(str(exc)) from None
+        raise _bad(str(exc)) from None
 
 
 def fail(message: str, code: int = 2):
@@ -223,8 +231,7 @@ def run_app(app) -> int:
                 return 2
         if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
             raise  # not a usage error: a bug, shown as one
-        # typer's value coercion (pydantic) prefixes a parser's ValueError with "Value error, "
-        message = exc.format_message().replace("Value error, ", "").replace("\n", " ")
+        message = exc.format_message().replace("\n", " ")
         ctx = getattr(exc, "ctx", None)
         where = f"{ctx.command_path}: " if ctx is not None and getattr(ctx, "command_path", "") else ""
         if message.strip():  # empty: no arguments, the help is already printed
