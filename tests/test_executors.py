@@ -181,3 +181,28 @@ def test_closed_connections_are_quiet_on_distributeds_own_handler():
     assert all(h.filter(rec) is False for h in handlers)
     ok = logging.LogRecord("distributed.batched", logging.INFO, __file__, 1, "something else", (), None)
     assert all(h.filter(ok) for h in handlers)
+
+
+def test_warm_up_loads_the_kernels_without_collecting_and_freezes_what_it_made():
+    """The sweep loads its kernels (numba, its CPU target, the kernel's cache) before it forks its
+    workers with the cyclic collector paused, and freezes what that made (gc.freeze, so neither
+    this process nor a forked worker traverses it again); the collector is enabled after it.  In a
+    fresh interpreter, where the loading makes ~10^5 objects (~250 collections unpaused)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gc, sys\n"
+        "seen = []\n"
+        "gc.callbacks.append(lambda phase, info: seen.append(phase) if phase == 'start' else None)\n"
+        "from musclepipe.pipeline.chunks import warm_up\n"
+        "assert 'numba' not in sys.modules\n"
+        "before, frozen = len(seen), gc.get_freeze_count()\n"
+        "warm_up([4])\n"
+        "assert 'numba' in sys.modules\n"
+        "print(len(seen) - before, gc.isenabled(), gc.get_freeze_count() - frozen)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    collections, enabled, frozen = r.stdout.split()
+    assert collections == "0" and enabled == "True", r.stdout
+    assert int(frozen) > 50_000, r.stdout  # numba's and the kernel's objects

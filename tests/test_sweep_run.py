@@ -198,6 +198,37 @@ def test_an_input_error_inside_a_chunk_fails_only_its_run(tmp_path, monkeypatch)
     assert all("load 2.5 N is not allowed" in err and run.load == 2.5 for run, err in s.failed)
 
 
+def test_a_failed_summary_call_is_retried_a_kernel_call_at_a_time_then_run_by_run(tmp_path, monkeypatch):
+    """A summaries-only chunk is one summarize_batch call; when it raises, its runs are tried
+    again a kernel call's worth at a time, and only the piece that fails again run by run: one
+    bad run fails alone, and the others are not each simulated alone."""
+    import musclepipe.numerics.batch_summary as bs
+    from musclepipe.pipeline.chunks import _pieces
+
+    real, calls = bs.summarize_batch, []
+
+    def picky(model, specs, *a, **kw):
+        if (a[0] if a else kw.get("duration")) == 2.0:  # not the kernel's warm-up call
+            calls.append(len(specs))
+        if any(s.load == 2.5 for s in specs):
+            raise mp.InputError("load 2.5 N is not allowed in this test")
+        return real(model, specs, *a, **kw)
+
+    monkeypatch.setattr(bs, "summarize_batch", picky)
+    loads = [0.5 * i for i in range(100)]  # 2.5 among them
+    cfg = config_from_dict({"sweep": {"name": "pieces", "models": 4, "frequencies": 100, "loads": loads,
+                                      "duration": 2.0, "output": {"traces": False}}})
+    runs = expand(cfg)
+    pieces = list(_pieces(runs))
+    assert len(pieces) > 1  # the chunk spans several kernel calls
+    bad = next(p for p in pieces if any(r.load == 2.5 for r in p))
+    s = run_sweep(cfg, runs, tmp_path / "data", jobs=1, chunk_size=len(runs))
+    assert s.computed == len(runs) - 1 and [run.load for run, _ in s.failed] == [2.5]
+    assert "load 2.5 N is not allowed" in s.failed[0][1]
+    # the chunk, then each piece in turn, the failing one followed by its runs one at a time
+    assert calls == [len(runs), *[n for p in pieces for n in [len(p), *([1] * len(p) if p is bad else [])]]]
+
+
 def test_output_options_reduce_what_is_kept(tmp_path):
     text = SMALL.replace('name = "small"', 'name = "lean"') + """
 [sweep.output]

@@ -12,10 +12,11 @@ A summaries-only chunk holds up to ``MAX_SUMMARY_CHUNK_RUNS`` runs (one file, so
 few bytes of Parquet footers per run); the worker computes its rows with
 :func:`musclepipe.numerics.batch_summary.summarize_batch` (straight from the kernel's output, no
 DataFrame per run; the kernel keeps the energy terms and the stimulus count at the last sample
-only), one kernel call's worth of runs at a time (:func:`_batches`), so each call writes the
+only) in one call, which holds one kernel call's output at a time, each call writing the
 output buffer the previous one used (:mod:`musclepipe.numerics.buffers`).  A run that diverges,
 or that ``simulate_batch`` rejects as a combination (an :class:`~musclepipe.errors.InputError`
-for one run of a chunk: the chunk is then retried run by run), is recorded in
+for one run of a chunk: the chunk is then retried a kernel call's worth of runs at a time,
+:func:`_pieces`, and a piece that fails again run by run), is recorded in
 ``DIR/failed/<run_id>.json``.
 """
 
@@ -76,7 +77,7 @@ def chunk_sizer(n: int, workers: int, chunk_size: int | None = None):
     """The runs of a chunk whose first run is ``run``, in a sweep of ``n`` runs to do on
     ``workers``: at least 4 chunks per worker, at most MAX_CHUNK_RUNS with traces (and
     MAX_CHUNK_SAMPLES samples), MAX_SUMMARY_CHUNK_RUNS without (memory is bounded by
-    :func:`_batches` then, whatever the chunk's size)."""
+    ``summarize_batch`` then, whatever the chunk's size)."""
     auto = max(1, math.ceil(n / (4 * max(1, workers))))
 
     def size(run: Run) -> int:
@@ -156,8 +157,9 @@ def _simulate(runs: list[Run]):
     summaries-only group, summarize_batch -> [(run, summary row, error)] (no frames: the rows
     straight from the kernel's output, the same bits as ``summarize`` of the frames).
 
-    If the batch call rejects its input (InputError, or anything unexpected), each run is tried
-    alone, so one bad combination fails one run, not its chunk."""
+    If the batch call rejects its input (InputError, or anything unexpected), its runs are tried
+    again a kernel call's worth at a time (:func:`_pieces`) and, in a piece that fails again, each
+    run alone, so one bad combination fails one run, not its chunk."""
     first = runs[0]
     kw = dict(twitch=first.twitch, end=_end(first.end), reflex_phase=_phase(first.reflex_phase),
               substeps=first.substeps, relations=unpack_relations(first.relations), excitation=first.excitation)
@@ -185,7 +187,12 @@ def _simulate(runs: list[Run]):
         return [(r, value, _clean(error)) for r, (value, error) in zip(runs, res)], time.perf_counter() - t0
     except Exception:  # noqa: BLE001 - isolate the culprit below
         pass
+    pieces = list(_pieces(runs))
     out = []
+    if len(pieces) > 1:
+        for piece in pieces:
+            out.extend(_simulate(piece)[0])
+        return out, time.perf_counter() - t0
     for r in runs:
         try:
             value, error = call([r])[0]
@@ -215,9 +222,10 @@ def _phase(name: str):
     return ReflexPhase[name.upper()]
 
 
-def _batches(runs: list[Run]):
+def _pieces(runs: list[Run]):
     """Runs in groups of one kernel call each (``simulate_batch``'s own split), for a
-    summaries-only chunk; with traces, the chunk is one group (its size is bounded already)."""
+    summaries-only chunk whose call failed; with traces, the chunk is one group (its size is
+    bounded already)."""
     first = runs[0]
     if first.output.traces:
         yield runs
@@ -245,25 +253,22 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     outcomes, rows, kept = [], [], []
     prov = dict(chunk.context.get("provenance", {}))
     prov.update(host=HOST, pid=os.getpid(), started=now_iso())
-    sim_total = 0.0
-    for batch in _batches(list(chunk.runs)):
-        results, sim_s = _simulate(batch)
-        sim_total += sim_s
-        for r, frame, error in results:
-            t0 = time.perf_counter()
-            o = {"run_id": r.run_id, "status": "ok", "simulate_s": sim_s / len(batch), "bytes": 0}
-            outcomes.append(o)
-            if frame is not None:
-                if r.run_id not in chunk.summarised:  # a summaries-only chunk has the row itself
-                    rows.append(summary_row(frame, r.run_id) if traces else dict(frame, run_id=r.run_id))
-                if traces:
-                    kept.append((r, frame, o))
-            else:
-                o.update(status="failed", error=error)
-                _record_failure(data, chunk, r, error, prov, o)
-            o["write_s"] = time.perf_counter() - t0
-            del frame
-        del results
+    results, sim_total = _simulate(list(chunk.runs))
+    for r, frame, error in results:
+        t0 = time.perf_counter()
+        o = {"run_id": r.run_id, "status": "ok", "simulate_s": sim_total / len(chunk.runs), "bytes": 0}
+        outcomes.append(o)
+        if frame is not None:
+            if r.run_id not in chunk.summarised:  # a summaries-only chunk has the row itself
+                rows.append(summary_row(frame, r.run_id) if traces else dict(frame, run_id=r.run_id))
+            if traces:
+                kept.append((r, frame, o))
+        else:
+            o.update(status="failed", error=error)
+            _record_failure(data, chunk, r, error, prov, o)
+        o["write_s"] = time.perf_counter() - t0
+        del frame
+    del results
     prov.update(batch_size=len(chunk.runs), batch_simulate_s=round(sim_total, 6))
     if rows:
         _write_rows(data, chunk, rows, dict(prov, finished=now_iso()), outcomes)
@@ -330,8 +335,24 @@ def _write_rows(data: Path, chunk: Chunk, rows: list[dict], prov: dict, outcomes
 
 
 def warm_up(models) -> None:
-    """Load (or compile) the kernel of each model in this process: forked workers inherit it."""
-    from musclepipe.numerics.warmup import compile_model
+    """Load (or compile) the kernel of each model in this process: forked workers inherit it.
 
-    for m in sorted(set(models)):
-        compile_model(m)
+    The cyclic garbage collector is paused meanwhile and what the loading made is then frozen
+    (``gc.freeze``), as the :mod:`gc` documentation advises before a fork: importing numba and
+    setting up its CPU target make some 10^5 objects and few cycles, and collecting while they
+    are made is a fifth of the loading (docs/performance.md); frozen, they are never traversed
+    again, here or in the forked workers (whose collections would otherwise touch, and so copy,
+    the pages they share with this process)."""
+    import gc
+
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        from musclepipe.numerics.warmup import compile_model
+
+        for m in sorted(set(models)):
+            compile_model(m)
+    finally:
+        gc.freeze()
+        if enabled:
+            gc.enable()
