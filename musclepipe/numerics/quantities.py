@@ -13,7 +13,8 @@ column and the columns the frame has.
 
 The array forms (:func:`steady_window`, :func:`mid_ripple_of`, :func:`hold_end`) are what
 :mod:`musclepipe.numerics.summary` uses on a run's column arrays; the DataFrame forms give the
-same numbers.
+same numbers; :func:`trailing_extremes` is the running extreme over a trailing window that the
+summary's build-up search reads.
 """
 
 from __future__ import annotations
@@ -125,3 +126,29 @@ def ending_point(df: pd.DataFrame) -> float:
     NaN when the run shows no steady window (:func:`window_reason` says why)."""
     require_columns(df, ("time_s", "ce_length_mm"), "the ending point")
     return mid_ripple(df, "ce_length_mm", hold_end(_meta(df)))
+
+
+def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(max, min) of every full trailing window of ``n`` samples along the last axis: element j
+    is the extreme of x[..., j .. j + n - 1] (the window ending at sample j + n - 1),
+    x.shape[-1] - n + 1 of each.
+
+    The van Herk/Gil-Werman method, in numpy: over blocks of n samples, the running extreme from
+    each block's start (g) and to its end (h); a window of n samples starting inside a block
+    ends inside the next, so its extreme is that of h at its start and g at its end.  O(len(x))
+    whatever n, and exact (an extreme is one of the samples): the same numbers as
+    ``scipy.ndimage.maximum_filter1d`` and ``minimum_filter1d`` on the full windows, without
+    importing scipy.ndimage in every sweep worker."""
+    x = np.asarray(x, dtype=np.float64)
+    m = x.shape[-1]
+    if not 1 <= n <= m:
+        raise ValueError(f"window of {n} samples over {m}")
+    lead = x.shape[:-1]
+    pad = np.broadcast_to(x[..., -1:], (*lead, (-m) % n))
+    blocks = np.concatenate([x, pad], axis=-1).reshape(*lead, -1, n)
+    out = []
+    for op in (np.maximum, np.minimum):
+        g = op.accumulate(blocks, axis=-1).reshape(*lead, -1)
+        h = op.accumulate(blocks[..., ::-1], axis=-1)[..., ::-1].reshape(*lead, -1)
+        out.append(op(h[..., :m - n + 1], g[..., n - 1:m]))
+    return out[0], out[1]

@@ -58,7 +58,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from musclepipe.errors import InputError
 from musclepipe.model.catalogue import MODELS
 from musclepipe.model.parameters import BY_NAME, THESIS
-from musclepipe.numerics.quantities import hold_end, mid_ripple_of, require_columns, steady_window
+from musclepipe.numerics.quantities import hold_end, mid_ripple_of, require_columns, steady_window, trailing_extremes
 
 if TYPE_CHECKING:  # a frame's summary has the frame; summaries from the kernel's arrays need no pandas
     import pandas as pd
@@ -247,32 +247,6 @@ def _buildup(t: np.ndarray, force: np.ndarray | None, sat: np.ndarray, metas: Se
     return out
 
 
-def trailing_extremes(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(max, min) of every full trailing window of ``n`` samples along the last axis: element j
-    is the extreme of x[..., j .. j + n - 1] (the window ending at sample j + n - 1),
-    x.shape[-1] - n + 1 of each.
-
-    The van Herk/Gil-Werman method, in numpy: over blocks of n samples, the running extreme from
-    each block's start (g) and to its end (h); a window of n samples starting inside a block
-    ends inside the next, so its extreme is that of h at its start and g at its end.  O(len(x))
-    whatever n, and exact (an extreme is one of the samples): the same numbers as
-    ``scipy.ndimage.maximum_filter1d`` and ``minimum_filter1d`` on the full windows, without
-    importing scipy.ndimage in every sweep worker."""
-    x = np.asarray(x, dtype=np.float64)
-    m = x.shape[-1]
-    if not 1 <= n <= m:
-        raise ValueError(f"window of {n} samples over {m}")
-    lead = x.shape[:-1]
-    pad = np.broadcast_to(x[..., -1:], (*lead, (-m) % n))
-    blocks = np.concatenate([x, pad], axis=-1).reshape(*lead, -1, n)
-    out = []
-    for op in (np.maximum, np.minimum):
-        g = op.accumulate(blocks, axis=-1).reshape(*lead, -1)
-        h = op.accumulate(blocks[..., ::-1], axis=-1)[..., ::-1].reshape(*lead, -1)
-        out.append(op(h[..., :m - n + 1], g[..., n - 1:m]))
-    return out[0], out[1]
-
-
 def _energy_residual(cols: Mapping[str, np.ndarray], n: int) -> np.ndarray:
     if not all(c in cols for c in ENERGY) or not cols["work_ce_J"].shape[1]:
         return _nans(n)
@@ -395,6 +369,7 @@ def to_table(rows: Sequence[Mapping], parameters: Sequence[str] | None = None):
     sch = schema(parameters)
     arrays = []
     for field in sch:
-        default = BY_NAME[field.name].value if field.name in BY_NAME else None
-        arrays.append(array([r.get(field.name, default) for r in rows], field.type))
+        p = BY_NAME.get(field.name)  # a parameter: the thesis's value where a row does not change it
+        arrays.append(array(np.full(len(rows), p.value) if p is not None and field.name not in present
+                            else [r.get(field.name, None if p is None else p.value) for r in rows], field.type))
     return pa.Table.from_arrays(arrays, schema=sch)
