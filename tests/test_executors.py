@@ -183,26 +183,53 @@ def test_closed_connections_are_quiet_on_distributeds_own_handler():
     assert all(h.filter(ok) for h in handlers)
 
 
-def test_warm_up_loads_the_kernels_without_collecting_and_freezes_what_it_made():
-    """The sweep loads its kernels (numba, its CPU target, the kernel's cache) before it forks its
-    workers with the cyclic collector paused, and freezes what that made (gc.freeze, so neither
-    this process nor a forked worker traverses it again); the collector is enabled after it.  In a
-    fresh interpreter, where the loading makes ~10^5 objects (~250 collections unpaused)."""
+def test_warm_up_imports_the_kernels_without_collecting_and_a_sweep_thaws_what_it_froze(tmp_path):
+    """The sweep imports numba and the kernels' modules with the cyclic collector paused and
+    freezes what the process then holds (gc.freeze, so neither it nor a forked worker traverses
+    that again): a handful of collections instead of ~250.  What was frozen, garbage included,
+    is thawed and collectable again once the sweep's workers are gone; a second load freezes
+    nothing.  In a fresh interpreter (the modules not yet imported)."""
     import subprocess
     import sys
 
-    code = (
-        "import gc, sys\n"
-        "seen = []\n"
-        "gc.callbacks.append(lambda phase, info: seen.append(phase) if phase == 'start' else None)\n"
-        "from musclepipe.pipeline.chunks import warm_up\n"
-        "assert 'numba' not in sys.modules\n"
-        "before, frozen = len(seen), gc.get_freeze_count()\n"
-        "warm_up([4])\n"
-        "assert 'numba' in sys.modules\n"
-        "print(len(seen) - before, gc.isenabled(), gc.get_freeze_count() - frozen)\n"
-    )
+    code = f"""
+import gc, sys, weakref
+seen = []
+gc.callbacks.append(lambda phase, info: seen.append(phase) if phase == "start" else None)
+class Cycle: pass
+from musclepipe.pipeline.chunks import warm_up
+assert "numba" not in sys.modules
+gc.disable(); c = Cycle(); c.me = c; ref = weakref.ref(c); del c; gc.enable()  # garbage, not yet collected
+before = len(seen)
+thaw = warm_up([4])
+during, frozen = len(seen) - before, gc.get_freeze_count()
+gc.collect()
+kept = ref() is not None  # frozen with the rest
+thaw()
+gc.collect()
+print(during, frozen, kept, ref() is None, gc.get_freeze_count(), gc.isenabled())
+again = warm_up([4])
+print(again is not thaw, gc.get_freeze_count())
+"""
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    collections, enabled, frozen = r.stdout.split()
-    assert collections == "0" and enabled == "True", r.stdout
-    assert int(frozen) > 50_000, r.stdout  # numba's and the kernel's objects
+    first, second = r.stdout.split("\n")[:2]
+    during, frozen, kept, collected, left, enabled = first.split()
+    assert int(during) < 30, r.stdout  # ~250 with the collector running while numba is imported
+    assert int(frozen) > 50_000 and kept == "True" and collected == "True" and left == "0", r.stdout
+    assert enabled == "True" and second == "True 0", r.stdout
+    # a sweep in a fresh process: frozen when its pool forks, thawed when the pool is gone
+    sweep = f"""
+import gc
+import musclepipe.pipeline.execute as execute
+from musclepipe.pipeline import config_from_dict, executors, run_sweep
+at_fork = []
+def pool(n):
+    at_fork.append(gc.get_freeze_count())
+    return executors.process_pool(n)
+execute.executors = type("E", (), {{"process_pool": staticmethod(pool), "inline": executors.inline}})
+cfg = config_from_dict({{"sweep": {{"name": "t", "models": 4, "frequencies": 100, "loads": [0.0, 1.0], "duration": 0.02}}}})
+s = run_sweep(cfg, None, {str(tmp_path / "d")!r}, jobs=2)
+print(s.computed, at_fork[0] > 50_000, gc.get_freeze_count())
+"""
+    r = subprocess.run([sys.executable, "-c", sweep], capture_output=True, text=True, check=True)
+    assert r.stdout.split() == ["2", "True", "0"], r.stdout + r.stderr

@@ -334,25 +334,37 @@ def _write_rows(data: Path, chunk: Chunk, rows: list[dict], prov: dict, outcomes
         o["write_s"] += (time.perf_counter() - t0) / len(ok)
 
 
-def warm_up(models) -> None:
+def warm_up(models):
     """Load (or compile) the kernel of each model in this process: forked workers inherit it.
+    Returns a function that undoes its freeze (below; a no-op when it made none), to call once
+    the workers are gone.
 
-    The cyclic garbage collector is paused meanwhile and what the loading made is then frozen
-    (``gc.freeze``), as the :mod:`gc` documentation advises before a fork: importing numba and
-    setting up its CPU target make some 10^5 objects and few cycles, and collecting while they
-    are made is a fifth of the loading (docs/performance.md); frozen, they are never traversed
-    again, here or in the forked workers (whose collections would otherwise touch, and so copy,
-    the pages they share with this process)."""
+    The first time, the kernels' modules (numba, its CPU target and the kernels' Python side:
+    some 10^5 objects, ~10^3 of them garbage) are imported with the cyclic garbage collector
+    paused and then frozen (``gc.freeze``, as the :mod:`gc` documentation advises before a fork):
+    the ~250 collections the default threshold runs while they are made are a sixth of the
+    loading (docs/performance.md), and frozen they are not traversed again, here or in the forked
+    workers.  What the process held then stays uncollected until the returned function thaws it.
+    The kernels themselves load (or compile: millions of objects of garbage) with the collector
+    on."""
     import gc
+    import sys
 
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        from musclepipe.numerics.warmup import compile_model
-
-        for m in sorted(set(models)):
-            compile_model(m)
-    finally:
-        gc.freeze()
-        if enabled:
+    thaw = _no_thaw
+    if "musclepipe.numerics.batch_summary" not in sys.modules and gc.isenabled() and not gc.get_freeze_count():
+        gc.disable()
+        try:
+            import musclepipe.numerics.batch_summary  # noqa: F401 - numba, its CPU target, the kernels' modules
+        finally:
+            gc.freeze()
             gc.enable()
+        thaw = gc.unfreeze
+    from musclepipe.numerics.warmup import compile_model
+
+    for m in sorted(set(models)):
+        compile_model(m)
+    return thaw
+
+
+def _no_thaw() -> None:
+    pass

@@ -308,11 +308,16 @@ def _execute(config, plan: Plan, data: Path, data_dir, o: SweepOptions, summary:
         if o.progress is not None:
             o.progress.note("loading the model kernels (a first use compiles them: ~10 s a model)")
         with stop.raising():  # loading (or compiling) kernels writes nothing of ours
-            warm_up(sv.models)  # forked workers inherit the loaded kernels
-        size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
-        workers = count_chunks(todo_blocks(plan, sv), sv.n_todo, size, workers,
-                               None if plan.traces else summary_chunk_runs(sv.n_todo, workers, o.chunk_size))
-        backend = executors.inline() if workers == 1 else executors.process_pool(workers)
+            thaw = warm_up(sv.models)  # forked workers inherit the loaded kernels
+        try:
+            size = chunk_sizer(sv.n_todo, workers, o.chunk_size)
+            workers = count_chunks(todo_blocks(plan, sv), sv.n_todo, size, workers,
+                                   None if plan.traces else summary_chunk_runs(sv.n_todo, workers, o.chunk_size))
+            backend = executors.inline() if workers == 1 else executors.process_pool(workers)
+        except BaseException:
+            thaw()
+            raise
+        backend.closers.append(thaw)  # once the workers are gone (Backend.close)
         held.append(backend)
     summary.executor = backend.name
     context = {
