@@ -361,8 +361,12 @@ def warm_up(models):
         thaw = gc.unfreeze
     from musclepipe.numerics.warmup import compile_model
 
-    for m in sorted(set(models)):
-        compile_model(m)
+    try:
+        for m in sorted(set(models)):
+            compile_model(m)
+    except BaseException:  # an interrupted compile: nothing of the sweep's is left to freeze for
+        thaw()
+        raise
     return thaw
 
 
