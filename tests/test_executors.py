@@ -192,7 +192,7 @@ def test_warm_up_imports_the_kernels_without_collecting_and_a_sweep_thaws_what_i
     import subprocess
     import sys
 
-    code = f"""
+    code = """
 import gc, sys, weakref
 seen = []
 gc.callbacks.append(lambda phase, info: seen.append(phase) if phase == "start" else None)
@@ -220,13 +220,12 @@ print(again is not thaw, gc.get_freeze_count())
     # a sweep in a fresh process: frozen when its pool forks, thawed when the pool is gone
     sweep = f"""
 import gc
-import musclepipe.pipeline.execute as execute
 from musclepipe.pipeline import config_from_dict, executors, run_sweep
-at_fork = []
+at_fork, process_pool = [], executors.process_pool
 def pool(n):
     at_fork.append(gc.get_freeze_count())
-    return executors.process_pool(n)
-execute.executors = type("E", (), {{"process_pool": staticmethod(pool), "inline": executors.inline}})
+    return process_pool(n)
+executors.process_pool = pool  # what the sweep calls to fork its workers
 cfg = config_from_dict({{"sweep": {{"name": "t", "models": 4, "frequencies": 100, "loads": [0.0, 1.0], "duration": 0.02}}}})
 s = run_sweep(cfg, None, {str(tmp_path / "d")!r}, jobs=2)
 print(s.computed, at_fork[0] > 50_000, gc.get_freeze_count())

@@ -18,7 +18,6 @@ import os
 import sys
 import warnings
 
-import click
 from typer.core import TyperGroup
 
 #: the thesis's frequencies, :data:`musclepipe.model.relations.FREQUENCIES_HZ` (a test checks they

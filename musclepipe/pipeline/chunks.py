@@ -78,7 +78,7 @@ def chunk_sizer(n: int, workers: int, chunk_size: int | None = None):
     ``workers``: at least 4 chunks per worker, at most MAX_CHUNK_RUNS with traces (and
     MAX_CHUNK_SAMPLES samples), MAX_SUMMARY_CHUNK_RUNS without (memory is bounded by
     ``summarize_batch`` then, whatever the chunk's size)."""
-    auto = max(1, math.ceil(n / (4 * max(1, workers))))
+    auto = _four_per_worker(n, workers)
 
     def size(run: Run) -> int:
         if run.output.traces:
@@ -114,7 +114,12 @@ def count_chunks(blocks, n: int, size, enough: int, per_chunk: int | None = None
 
 def summary_chunk_runs(n: int, workers: int, chunk_size: int | None = None) -> int:
     """The runs of every summaries-only chunk (:func:`chunk_sizer`): the same for each run."""
-    return max(1, chunk_size or min(max(1, math.ceil(n / (4 * max(1, workers)))), MAX_SUMMARY_CHUNK_RUNS))
+    return max(1, chunk_size or min(_four_per_worker(n, workers), MAX_SUMMARY_CHUNK_RUNS))
+
+
+def _four_per_worker(n: int, workers: int) -> int:
+    """The runs of a chunk when ``n`` runs make 4 chunks per worker."""
+    return max(1, math.ceil(n / (4 * max(1, workers))))
 
 
 def stream_chunks(blocks, n: int, data_dir: str, force: bool, context: dict, workers: int,
